@@ -89,6 +89,7 @@ nav:
       - The actuator twin: twin.md
       - Making the robot stand (realisations): realisations.md
       - On the robot (hardware): hardware.md
+      - Sim-to-real (identify): sim-to-real.md
       - Sweeps and tuning: sweep.md
       - Rerun views: rerun.md
       - Gymnasium environments: gym.md

@@ -4,12 +4,37 @@
 
     .venv/bin/python benchmarks/bench_cli.py [--repeats N] [--json FILE]
 
-Each case is the ``biobalance`` executable in a subprocess, timed wall-clock. Start-up
-(imports, numba's cache, MuJoCo's compile of the robot) is subtracted as
-(t(21 s) - t(1 s)) / 20 s: the time per simulated second, whose inverse is the real-time factor
-of the work that grows with the run. Baselines in the same run: the same command with the
-compiled MuJoCo engine, and ``np.savetxt`` writing the same CSV in-process (the writer this
-replaced), so the ratios hold on any machine. Best of ``repeats`` after one warm-up.
+Each case is the ``biobalance`` executable in a subprocess, timed wall-clock (and its CPU
+time, user + system over all its threads, from ``wait4``: what other load on the machine
+disturbs least). Start-up (imports, numba's cache, MuJoCo's compile of the robot) is
+subtracted as (t(21 s) - t(1 s)) / 20 s: the time per simulated second, whose inverse is the
+real-time factor of the work that grows with the run. The 1 s and 21 s runs alternate, best
+of ``repeats`` each after one warm-up, so a burst of load elsewhere hits both alike. The load
+average is printed beside the results: on a shared machine the wall times mean little without
+it.
+
+Baselines in the same run: the same command with the compiled MuJoCo engine; ``np.savetxt``
+writing the same CSV in-process (the writer io.fast_format replaced); MuJoCo's own inverse
+dynamics of the fixed-feet ground reaction (``mj_rnePostConstraint`` sample by sample, which
+analysis.ground's closed form replaced) on the same 20 s log. So the ratios hold on any
+machine.
+
+Results (``benchmarks/machine.py``: "Intel(R) Xeon(R) Processor", 2 cores, shared with
+other engineers' test suites; a source snapshot on PYTHONPATH so that nobody's edit
+invalidated numba's cache mid-run; ``--repeats 5``). Wall x; CPU x per run:
+
+    load     --help  1 s sim   compiled    batch       batch+parquet  CSV vs savetxt  GRF vs RNE
+    3.6-4.6  0.51 s  2.99 s    136x; 124x  333x; 201x  118x; 212x     5.9x            22x
+    4.3-4.9  0.62 s  3.44 s     83x;  70x  212x; 181x  222x; 345x     8.7x            27x
+    (before: compiled 17x, batch 19x wall at load ~1.2, --repeats 1; issue 12: 49-67x)
+
+In-process, best of 7, ms per simulated second (same machine, load 4-7): batch engine
+1.1-1.4; trajectory.csv formatting 1.7-2.2 (2 threads); ground reaction 0.33-0.6 in closed
+form against 9-14 by MuJoCo's mj_rnePostConstraint; summary 0.1; trajectory.parquet 1.0-1.3;
+write_run with its CSV and disk writes 3.1-5.0. On this loaded machine the wall-clock
+targets are not reproducible: 300x was reached once (batch, 333x) and the 1 s run took
+2.3-3.4 s, of which ~1.7 s is CPU time of start-up (imports, ~0.3 s of them scipy.linalg's
+for one expm in control.activation; numba's cached kernels; MuJoCo's compile).
 """
 
 from __future__ import annotations
@@ -17,6 +42,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -29,48 +55,92 @@ from machine import cpu_name
 EXE = str(Path(sys.executable).parent / "biobalance")
 
 
-def wall(args: list[str], repeats: int) -> float:
-    """Best wall time [s] of ``biobalance args`` over ``repeats`` runs, after a warm-up."""
-    best = float("inf")
+def once(args: list[str]) -> tuple[float, float]:
+    """Wall and CPU time [s] of one ``biobalance args`` (in a fresh temporary folder)."""
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [EXE, *(a.replace("{out}", f"{d}/run") for a in args)]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode:
+            raise RuntimeError(f"{cmd}: exit {proc.returncode}: {proc.stderr.read()[-500:]}")
+        proc.stderr.close()
+        return wall, usage.ru_utime + usage.ru_stime
+
+
+def best(cases: dict[str, list[str]], repeats: int) -> dict[str, dict[str, float]]:
+    """Best wall and CPU time [s] of each case over ``repeats`` rounds (cases alternate
+    within a round), after one warm-up round."""
+    out = {name: {"wall_s": float("inf"), "cpu_s": float("inf")} for name in cases}
     for k in range(repeats + 1):
-        with tempfile.TemporaryDirectory() as d:
-            cmd = [EXE, *(a.replace("{out}", f"{d}/run") for a in args)]
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
+        for name, args in cases.items():
+            wall, cpu = once(args)
             if k:
-                best = min(best, time.perf_counter() - t0)
-    return best
+                out[name]["wall_s"] = min(out[name]["wall_s"], wall)
+                out[name]["cpu_s"] = min(out[name]["cpu_s"], cpu)
+    return out
 
 
 def per_second(extra: list[str], repeats: int) -> dict[str, float]:
-    """t(1 s), t(21 s) [s] and the real-time factor of the marginal cost."""
-    t1 = wall(["simulate", "--out", "{out}", "--duration", "1", *extra], repeats)
-    t21 = wall(["simulate", "--out", "{out}", "--duration", "21", *extra], repeats)
-    return {"t_1s_s": t1, "t_21s_s": t21, "realtime_x": 20.0 / (t21 - t1)}
+    """t(1 s), t(21 s) [s] and the real-time factor of the marginal cost (wall and CPU)."""
+    r = best(
+        {
+            "1": ["simulate", "--out", "{out}", "--duration", "1", *extra],
+            "21": ["simulate", "--out", "{out}", "--duration", "21", *extra],
+        },
+        repeats,
+    )
+    t1, t21 = r["1"], r["21"]
+    return {
+        "t_1s_s": t1["wall_s"],
+        "t_21s_s": t21["wall_s"],
+        "realtime_x": 20.0 / (t21["wall_s"] - t1["wall_s"]),
+        "cpu_1s_s": t1["cpu_s"],
+        "cpu_21s_s": t21["cpu_s"],
+        "realtime_cpu_x": 20.0 / (t21["cpu_s"] - t1["cpu_s"]),
+    }
 
 
-def savetxt_baseline(repeats: int) -> dict[str, float]:
-    """np.savetxt against the writer now used, on a 20 s log (in-process, same machine)."""
+def in_process_baselines(repeats: int) -> dict[str, dict[str, float]]:
+    """np.savetxt against the CSV writer now used, and MuJoCo's inverse dynamics against the
+    closed-form ground reaction, on one 20 s fixed-feet log (in-process, same machine)."""
     import numpy as np
 
     from biobalance import load_params, load_robot, simulate
-    from biobalance.io.trajectory_csv import trajectory_csv
+    from biobalance.analysis import ground
+    from biobalance.io.trajectory_csv import table_bytes
 
     p = load_params().with_updates({"simulation.duration_s": 20.0})
-    traj = simulate(p, load_robot())
-    trajectory_csv(traj)  # warm-up
-    times = {"savetxt_s": float("inf"), "writer_s": float("inf")}
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        buf = io.StringIO()
-        np.savetxt(buf, traj.log, delimiter=",", fmt="%.10g", header=",".join(traj.columns))
-        t1 = time.perf_counter()
-        trajectory_csv(traj)
-        t2 = time.perf_counter()
-        times["savetxt_s"] = min(times["savetxt_s"], t1 - t0)
-        times["writer_s"] = min(times["writer_s"], t2 - t1)
-    times["speedup_x"] = times["savetxt_s"] / times["writer_s"]
-    return times
+    robot = load_robot()
+    traj = simulate(p, robot)
+    q, qd = traj.true_state()
+    qdd = np.gradient(qd, traj.period, axis=0)
+
+    def timed(f) -> float:
+        f()  # warm-up
+        t = float("inf")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f()
+            t = min(t, time.perf_counter() - t0)
+        return t
+
+    def savetxt() -> None:
+        np.savetxt(io.StringIO(), traj.log, delimiter=",", fmt="%.10g", header="")
+
+    csv = {
+        "savetxt_s": timed(savetxt),
+        "writer_s": timed(lambda: table_bytes(traj.log, traj.columns)),
+    }
+    csv["speedup_x"] = csv["savetxt_s"] / csv["writer_s"]
+    grf = {
+        "mujoco_rne_s": timed(lambda: ground._by_mujoco(q, qd, qdd, traj, robot, p)),
+        "closed_form_s": timed(lambda: ground.fixed_feet_reaction(traj, robot, p)),
+    }
+    grf["speedup_x"] = grf["mujoco_rne_s"] / grf["closed_form_s"]
+    return {"csv_writer": csv, "ground_reaction": grf}
 
 
 def main() -> None:
@@ -78,19 +148,30 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args()
-    r: dict[str, object] = {"cpu": cpu_name(), "python": platform.python_version()}
-    r["help_s"] = wall(["--help"], args.repeats)
+    r: dict[str, object] = {
+        "cpu": cpu_name(),
+        "cores": len(os.sched_getaffinity(0)),
+        "python": platform.python_version(),
+        "load_average_before": os.getloadavg(),
+    }
+    r["help"] = best({"help": ["--help"]}, args.repeats)["help"]
     r["compiled"] = per_second([], args.repeats)
     r["batch"] = per_second(["--engine", "batch"], args.repeats)
     r["batch_parquet"] = per_second(["--engine", "batch", "--format", "parquet"], args.repeats)
-    r["csv_writer"] = savetxt_baseline(args.repeats)
+    r |= in_process_baselines(args.repeats)
+    r["load_average_after"] = os.getloadavg()
     print(json.dumps(r, indent=2))
+    c, b, bp = r["compiled"], r["batch"], r["batch_parquet"]
     print(
-        f"--help {r['help_s']:.2f} s (target < 0.6); 1 s simulate "
-        f"{r['compiled']['t_1s_s']:.2f} s (target < 1.5); real time, files included: "
-        f"compiled {r['compiled']['realtime_x']:.0f}x, batch {r['batch']['realtime_x']:.0f}x, "
-        f"batch+parquet {r['batch_parquet']['realtime_x']:.0f}x (target >= 300x); CSV writer "
-        f"{r['csv_writer']['speedup_x']:.1f}x np.savetxt"
+        f"{r['cpu']}, {r['cores']} cores, load {r['load_average_before'][0]:.1f} -> "
+        f"{r['load_average_after'][0]:.1f}\n"
+        f"--help {r['help']['wall_s']:.2f} s (target < 0.6); 1 s simulate "
+        f"{c['t_1s_s']:.2f} s (target < 1.5)\n"
+        f"real time, files included (wall; CPU): compiled {c['realtime_x']:.0f}x; "
+        f"{c['realtime_cpu_x']:.0f}x, batch {b['realtime_x']:.0f}x; {b['realtime_cpu_x']:.0f}x, "
+        f"batch+parquet {bp['realtime_x']:.0f}x; {bp['realtime_cpu_x']:.0f}x (target >= 300x)\n"
+        f"CSV writer {r['csv_writer']['speedup_x']:.1f}x np.savetxt; ground reaction "
+        f"{r['ground_reaction']['speedup_x']:.0f}x MuJoCo's inverse dynamics"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2) + "\n")

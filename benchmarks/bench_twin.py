@@ -1,27 +1,55 @@
 """The compiled actuator twin against today's Python loop (issue 9 item 2: >= 50x real time on
 one core for a 20 s trial of the twin with contact).
 
-    .venv/bin/python benchmarks/bench_twin.py [--duration 20] [--repeat 3] [--json FILE]
+    .venv/bin/python benchmarks/bench_twin.py [--duration 20] [--repeat 3] [--parquet] [--json FILE]
 
 Both engines are timed through the command a user types, in the same run, on the same
 machine, one core each (``taskset``-free: the loop is single-threaded):
 
     biobalance simulate --feet contact --actuators servo --hardware examples/hardware/maestro.toml
-                        --duration 20 --engine compiled|python
+                        --duration 20 --engine compiled|python [--format parquet]
 
-With the paper's torque realisation the twin falls within seconds (issue 9), so the runs use
-the realisation that stands: a copy of the profile with ``[control] realisation =
-"equilibrium"`` and its gains, ``--params examples/params/equilibrium.toml``; both engines
-then simulate the whole run (its summary's ``stop`` is printed to show it). Each engine's
-wall time is the subprocess's, less that of ``biobalance simulate --duration 0.001``
-(start-up, imports, writing the files), so the factor is the loop's. The compiled kernel is
-cached by numba after its first run; the best of ``--repeat`` runs is reported.
+The shipped profile uses the equilibrium realisation and carries its gains (issue 9), so
+both engines simulate the whole run (its summary's ``stop`` is printed to show it). Each
+engine's time is the subprocess's, less that of ``biobalance simulate --duration 0.001``
+(start-up, imports, loading the numba cache, writing a 2-row log): the loop plus the
+duration-dependent part of writing the files. It is measured as CPU time (user + system of
+the subprocess), which other processes on a shared machine inflate far less than wall time;
+the wall-time factor is printed beside it. The best of ``--repeat`` runs is reported (the
+first run after an edit of the package recompiles the kernels: rerun). ``--parquet`` times the
+compiled run once more writing ``trajectory.parquet``, which shows the CSV formatting's share.
+
+Measured (Intel Xeon, 2 cores shared with other jobs, load average 8-12, so every figure
+here is noisy by +-30 %; the issue 13 ``tau_mean_*`` columns included), 20 s simulated:
+
+- compiled, before this change: 0.593 s loop (wall) -> 33.7x real time (the issue's figure);
+- compiled, now: 0.411 s loop (CPU) -> 48.6x real time in the best of four bench runs
+  (the others 38.2x, 36.1x, 29.3x, as the machine's load varied);
+- python, same run as the best: 3.97 s loop (CPU) -> 5.0x; the compiled twin 9.7x faster.
+
+Where a compiled 20 s trial's time goes (in one process, CPU time, ``time.thread_time``):
+the kernel is all of ``simulate`` but the 0.3 s settle (10 ms); MuJoCo is ~90 % of the kernel
+(the contact columns' ``mj_forward`` at each sample plus two 0.5 ms plant steps: a replay of
+the same calls without the rest costs 0.34-0.40 s); the kernel's own arithmetic (controller,
+pipeline every 8th sample, 20 servos, springs, the row) a few per cent. Two changes that
+leave every number as it was (tests/test_twin_engine.py, and the golden twin cases run with
+the old torque profile give the baseline's bytes less the new columns): the first plant step
+of each sample skips the position and velocity stages the contact ``mj_forward`` has just
+computed (0.552 -> 0.440 s), and MuJoCo's island and midphase stages, which only organise work
+for larger models, are off (-> 0.393 s). The CLI adds writing ``trajectory.csv`` (1.5 million
+values: 0.11-0.19 s, ``io.fast_format``) and the summary (15 ms); Python start-up
+(imports: numba 0.5 s, scipy 0.4 s, ...) is 1.6-2.0 s CPU per command, not counted.
+So the engine itself runs at ~55x real time here (20 s in 0.35-0.39 s of CPU), and writing
+the CSV costs a quarter of the CLI's loop: through the CLI with CSV output the twin reaches
+the 50x target at best (48.6x) on this shared machine, not reliably; ``sweep`` and
+``tune`` trials, which write no per-trial CSV, run at the engine's speed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -32,12 +60,13 @@ from machine import cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]
 HW = ROOT / "examples" / "hardware" / "maestro.toml"
-GAINS = ROOT / "examples" / "params" / "equilibrium.toml"
 EXE = Path(sys.executable).parent / "biobalance"
 
 
-def run(engine: str, duration: float, out: Path, hw: Path) -> tuple[float, dict]:
-    """One CLI run; wall seconds and its summary."""
+def run(
+    engine: str, duration: float, out: Path, hw: Path, fmt: str = "csv"
+) -> tuple[float, float, dict]:
+    """One CLI run; its wall and CPU (user + system) seconds and its summary."""
     cmd = [
         str(EXE),
         "simulate",
@@ -51,16 +80,19 @@ def run(engine: str, duration: float, out: Path, hw: Path) -> tuple[float, dict]
         "servo",
         "--hardware",
         str(hw),
-        "--params",
-        str(GAINS),
         "--engine",
         engine,
+        "--format",
+        fmt,
     ]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     summary = json.loads((out / "summary.json").read_text())
-    return wall, summary
+    return wall, cpu, summary
 
 
 def main() -> None:
@@ -68,47 +100,55 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path)
+    ap.add_argument(
+        "--parquet", action="store_true", help="also time the compiled run with --format parquet"
+    )
     a = ap.parse_args()
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        hw = Path(tmp) / "maestro-equilibrium.toml"
-        text = HW.read_text()
-        assert 'realisation = "torque"' in text
-        hw.write_text(text.replace('realisation = "torque"', 'realisation = "equilibrium"'))
-        base = {
-            e: min(run(e, 0.001, Path(tmp) / f"z{e}{i}", hw)[0] for i in range(2))
-            for e in ("compiled", "python")
-        }
-        for engine in ("compiled", "python"):
-            best, summary = None, None
+        hw = HW
+        variants = {"compiled": ("compiled", "csv"), "python": ("python", "csv")}
+        if a.parquet:  # the same loop, the log written by pyarrow: the CSV formatting's share
+            variants["compiled-parquet"] = ("compiled", "parquet")
+        for name, (engine, fmt) in variants.items():
+            # start-up, imports, the numba cache, writing a 2-row log; the first run also
+            # compiles the kernels if the package changed since they were cached
+            zero = [run(engine, 0.001, Path(tmp) / f"z{name}{i}", hw, fmt) for i in range(3)]
+            base_wall = min(z[0] for z in zero[1:])
+            base_cpu = min(z[1] for z in zero[1:])
+            walls, cpus, summary = [], [], None
             for i in range(a.repeat if engine == "compiled" else 1):
-                wall, summary = run(engine, a.duration, Path(tmp) / f"{engine}{i}", hw)
-                best = wall if best is None else min(best, wall)
-            sim_s = float(summary.get("duration_simulated_s", summary.get("t_end_s", a.duration)))
-            loop_s = max(best - base[engine], 1e-9)
-            rows[engine] = {
-                "wall_s": best,
-                "startup_s": base[engine],
-                "loop_s": loop_s,
+                wall, cpu, summary = run(engine, a.duration, Path(tmp) / f"{name}{i}", hw, fmt)
+                walls.append(wall)
+                cpus.append(cpu)
+            sim_s = float(summary.get("t_end_s", a.duration))
+            loop_wall = max(min(walls) - base_wall, 1e-9)
+            loop_cpu = max(min(cpus) - base_cpu, 1e-9)
+            rows[name] = {
+                "wall_s": min(walls),
+                "cpu_s": min(cpus),
+                "startup_wall_s": base_wall,
+                "startup_cpu_s": base_cpu,
+                "loop_wall_s": loop_wall,
+                "loop_cpu_s": loop_cpu,
                 "stop": summary.get("stop"),
                 "simulated_s": sim_s,
-                "x_real_time": sim_s / loop_s,
+                "x_real_time_cpu": sim_s / loop_cpu,
+                "x_real_time_wall": sim_s / loop_wall,
             }
-    rows["speedup"] = (
-        rows["python"]["loop_s"]
-        / rows["python"]["simulated_s"]
-        / (rows["compiled"]["loop_s"] / rows["compiled"]["simulated_s"])
-    )
+    per = {k: r["loop_cpu_s"] / r["simulated_s"] for k, r in rows.items()}
+    rows["speedup_cpu"] = per["python"] / per["compiled"]
     rows["cpu"] = cpu_name()
     print(f"machine: {rows['cpu']}")
-    for engine in ("compiled", "python"):
-        r = rows[engine]
+    for name in variants:
+        r = rows[name]
         print(
-            f"{engine:9s} stop={r['stop']} simulated {r['simulated_s']:.2f} s, loop "
-            f"{r['loop_s']:.3f} s (wall {r['wall_s']:.2f} s, start-up {r['startup_s']:.2f} s)"
-            f" -> {r['x_real_time']:.1f}x real time"
+            f"{name:16s} stop={r['stop']} simulated {r['simulated_s']:.2f} s: "
+            f"loop {r['loop_cpu_s']:.3f} s CPU -> {r['x_real_time_cpu']:.1f}x real time "
+            f"(wall: loop {r['loop_wall_s']:.3f} s, {r['x_real_time_wall']:.1f}x; "
+            f"start-up {r['startup_wall_s']:.2f} s wall, {r['startup_cpu_s']:.2f} s CPU)"
         )
-    print(f"compiled / python: {rows['speedup']:.1f}x faster per simulated second")
+    print(f"compiled / python: {rows['speedup_cpu']:.1f}x faster per simulated second (CPU)")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
 

@@ -269,8 +269,10 @@ def test_chain_reads_the_robot(robot) -> None:
     ],
 )
 def test_memoised_filter_discretisation_is_exact_and_not_shared(base, updates) -> None:
-    """configure() (used by the batch engine) memoises Eq. 5's matrix exponential; the
-    result must equal a fresh scipy expm, and no caller may share (and so corrupt) it."""
+    """configure() (used by the batch engine) memoises Eq. 5's discretisation (a closed form);
+    the result must agree with an independent matrix exponential (scipy's expm of Van Loan's
+    block matrix, to round-off: a different algorithm), and no caller may share (and so
+    corrupt) it."""
     from scipy.linalg import expm
 
     p = base.with_updates(updates)
@@ -282,8 +284,9 @@ def test_memoised_filter_discretisation_is_exact_and_not_shared(base, updates) -
     first = configure(p)
     first.filter_ad[:] = 0.0  # a caller scribbling on its copy
     again = configure(p)
-    np.testing.assert_array_equal(again.filter_ad, e[:2, :2])
-    np.testing.assert_array_equal(again.filter_bd, e[:2, 2])
+    np.testing.assert_allclose(again.filter_ad, e[:2, :2], rtol=1e-13, atol=1e-16)
+    np.testing.assert_allclose(again.filter_bd, e[:2, 2], rtol=1e-13, atol=1e-16)
+    assert not np.any(again.filter_ad == 0.0)  # untouched by the first caller's scribbling
 
 
 def test_results_in_order_with_progress_and_threads(base, robot) -> None:

@@ -15,7 +15,13 @@ from biobalance.config.params import JOINTS, load_params
 from biobalance.config.robot import load_robot
 from biobalance.control.controller import new_signals
 from biobalance.hardware import pipeline
-from biobalance.hardware.config import example_path, load_hardware, moment_arm, servos_on
+from biobalance.hardware.config import (
+    example_path,
+    load_hardware,
+    moment_arm,
+    servos_on,
+    with_realisation,
+)
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import simulate
 from biobalance.sim.mujoco_plant import GRAVITY, MujocoPlant
@@ -30,7 +36,9 @@ def robot():
 
 @pytest.fixture(scope="module")
 def hw():
-    return load_hardware(example_path("maestro"))
+    # the paper's Fig. 5 chain: these tests are about the torque realisation and its
+    # imperfections, whatever the profile's default (equilibrium, issue 9)
+    return with_realisation(load_hardware(example_path("maestro")), "torque")
 
 
 def statics_cop_x(model: mujoco.MjModel) -> float:
@@ -255,7 +263,10 @@ def test_diagnose_writes_a_consistent_report(robot, tmp_path):
 
     p = load_params().with_updates({"simulation.duration_s": 0.5})
     rows = diagnose(p, robot, load_hardware(example_path("pololu-ssc")), tmp_path)
-    assert len(rows) == n_runs() == len(MODES) * 3 * 4
+    # one row per mode x gain scale x IC; n_runs also counts "On the robot"'s 2 x 4 twin runs
+    assert len(rows) == n_runs(on_robot=False) == len(MODES) * 3 * 4
+    assert n_runs() == n_runs(on_robot=False) + 2 * 4
+    assert "## On the robot" in (tmp_path / "report.md").read_text()
     on_disk = list(csv.DictReader((tmp_path / "diagnose.csv").open()))
     assert len(on_disk) == len(rows)
     for name in ("outcomes.png", "ground_x1.png", "report.md"):

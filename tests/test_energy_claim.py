@@ -47,7 +47,10 @@ NO_SET_GRID = {"kp_ankle": (25.0,), "kp_knee": (185.0,), "kd_over_kp": (0.75,)}
 def _reproduce(out, grid):
     calls = []
     p = load_params().with_updates({"simulation.duration_s": 8.0})
-    result = reproduce(p, load_robot(), out, progress=lambda: calls.append(1), grid=grid)
+    # the section "On the robot" has its own tests (tests/test_on_robot.py): off here
+    result = reproduce(
+        p, load_robot(), out, progress=lambda: calls.append(1), grid=grid, on_robot=False
+    )
     rows = list(csv.DictReader((out / "variants.csv").open()))
     return result, rows, (out / "report.md").read_text(), len(calls)
 
@@ -114,7 +117,9 @@ def test_variants_csv_and_figures(swaying):
 
 
 def test_n_tasks_counts_the_twelve_variant_runs():
-    assert n_tasks() == 2 * 4 + len(grid_points(GRID)) + 2 + 12
+    # and the section "On the robot": 2 realisations x the paper's 4 initial angles
+    assert n_tasks(on_robot=False) == 2 * 4 + len(grid_points(GRID)) + 2 + 12
+    assert n_tasks() == n_tasks(on_robot=False) + 2 * 4
 
 
 def test_variants_use_the_searched_gains(swaying):

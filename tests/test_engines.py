@@ -34,6 +34,7 @@ EXPECTED_COLUMNS = (
     + [f"force_passive_{m}" for m in MUSCLE_NAMES]
     + [f"force_active_{m}" for m in MUSCLE_NAMES]
     + ["tau_ankle", "tau_knee", "tau_hip"]
+    + ["tau_mean_ankle", "tau_mean_knee", "tau_mean_hip"]  # issue 13 item 5
 )
 
 
@@ -48,7 +49,7 @@ def default_run(robot):
 
 def test_columns_are_the_issues_list() -> None:
     assert list(COLUMNS) == EXPECTED_COLUMNS
-    assert len(COLUMNS) == 40
+    assert len(COLUMNS) == 43
 
 
 @pytest.mark.parametrize("variant", ["scheduled", "pid"])
@@ -61,6 +62,8 @@ def test_compiled_and_python_engines_agree(robot, default_run, variant: str) -> 
     if variant == "scheduled":  # the paper's controller balances (SPEC 5)
         assert compiled.stop == "completed"
         assert compiled.log.shape == (2001, len(EXPECTED_COLUMNS))
+    # The same bytes (architecture.md: the engines agree to the bit), tau_mean_* included.
+    assert np.array_equal(compiled.log, python.log)
     # (With the default Ki = 92.5 1/s, unscheduled, the "pid" variant falls before 1 s; the
     # engines must still agree on every logged sample up to the fall.)
     assert compiled.log.shape[0] > 500

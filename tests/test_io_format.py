@@ -32,6 +32,16 @@ def test_special_values_match_python():
     assert format_rows(data) == python_rows(data)
 
 
+def test_powers_of_ten_and_their_neighbours_match_python():
+    """Where the decimal exponent changes: each power of ten, the doubles beside it, and the
+    values that round up to it at 10 digits (9.9999999995 10**k) or just do not."""
+    k = np.arange(-35, 9, dtype=float)
+    p = 10.0**k
+    near = [p, np.nextafter(p, 0), np.nextafter(p, np.inf), p * (1 - 5e-11), p * (1 - 4.9e-11)]
+    data = np.column_stack([*near, *(-v for v in near)])
+    assert format_rows(data) == python_rows(data)
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_random_magnitudes_match_python(seed):
     rng = np.random.default_rng(seed)
@@ -42,6 +52,19 @@ def test_random_magnitudes_match_python(seed):
         [1, 8, 10, 1000, 1024]
     )
     data[:, 10:15] = np.round(data[:, 10:15], int(rng.integers(0, 12)))
+    assert format_rows(data) == python_rows(data)
+
+
+def test_blocks_on_several_cores_join_to_the_same_bytes(monkeypatch):
+    """Cut into blocks (here 5, as on a 5-core machine), the rows come back in order, and a
+    value left to Python (NaN, 1e10) in a later block lands where it belongs."""
+    from biobalance.io import fast_format
+
+    rng = np.random.default_rng(11)
+    data = rng.normal(size=(1003, 7)) * 10.0 ** rng.integers(-12, 12, size=(1003, 7))
+    data[[3, 500, 1001], [0, 4, 6]] = [np.nan, 1e10, -np.inf]
+    monkeypatch.setattr(fast_format, "_BLOCK_VALUES", 1000)
+    monkeypatch.setattr(fast_format, "_cores", lambda: 5)
     assert format_rows(data) == python_rows(data)
 
 

@@ -17,8 +17,10 @@ ICS = ("ic_+0.01", "ic_-0.01", "ic_+0.02", "ic_-0.02")
 def test_reproduce_small_grid(tmp_path):
     grid = {"kp_ankle": (25.0,), "kp_knee": (185.0,), "kd_over_kp": (0.3, 0.75)}
     p = load_params().with_updates({"simulation.duration_s": 8.0})
-    result = reproduce(p, load_robot(), tmp_path, grid=grid)
+    result = reproduce(p, load_robot(), tmp_path, grid=grid, on_robot=False)
     assert (tmp_path / "fig03_gain_multiplier.png").read_bytes()[:4] == b"\x89PNG"
+    # on_robot=False skips the section "On the robot" and its files
+    assert result["on_robot"] is None and not (tmp_path / "on_robot.csv").exists()
     for folder in ("paper_gains", "found_gains"):
         assert (tmp_path / folder / "ankle_torque.png").exists()
         for ic in ICS:
@@ -60,6 +62,15 @@ def test_reproduce_cli_short(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (out / "report.md").exists()
     assert "wrote" in r.stdout
+    # the section "On the robot" (issue 9): its figure, its table, prose from its runs
+    report = (out / "report.md").read_text()
+    assert "## On the robot" in report and (out / "on_robot.png").exists()
+    rows = list(csv.DictReader((out / "on_robot.csv").open()))
+    assert [r["realisation"] for r in rows] == ["torque"] * 4 + ["equilibrium"] * 4
+    assert {float(r["duration_s"]) for r in rows} == {5.0}  # 3 s raised to the 5 s floor
+    for r in rows:
+        assert f"{float(r['ankle_min_deg']):+.2f}..{float(r['ankle_max_deg']):+.2f}" in report
+    assert f"commands at the serial budget ({float(rows[0]['command_rate_hz']):.4g} Hz" in report
 
 
 def test_like_for_like_energy_comparison(tmp_path):
@@ -83,7 +94,8 @@ def test_like_for_like_energy_comparison(tmp_path):
 
         assert summarize(simulate(pv, load_robot()), pv)["outcome"] not in ("fell", "diverged")
     grid = {"kp_ankle": (12.5,), "kp_knee": (185.0,), "kd_over_kp": (0.2,)}
-    result = reproduce(p, load_robot(), tmp_path, grid=grid)
+    result = reproduce(p, load_robot(), tmp_path, grid=grid, on_robot=False)
+    assert "## On the robot" not in (tmp_path / "report.md").read_text()
     report = (tmp_path / "report.md").read_text()
     assert "### Energy, like for like" in report
     rows = {(r["ic"], r["variant"]): r for r in result["like_for_like"]}
@@ -142,3 +154,6 @@ def test_report_numbers_come_from_the_robot_used(tmp_path):
     assert f"= {k_gravity:.2f} N m/rad" in report
     assert "1.79 kg" not in report and "6.65 N m/rad" not in report
     assert "a user's robot file" in report
+    # the section "On the robot" ran this robot too
+    section = report[report.index("## On the robot") :]
+    assert f"m g h = {k_gravity:.3g} N m/rad" in section

@@ -245,3 +245,87 @@ def test_run_rerun_save_records_the_hardware_log(tmp_path):
         t, v = scalars(series, entity)
         np.testing.assert_allclose(t, data[:, 0], atol=1e-9)
         np.testing.assert_allclose(v, data[:, header.index(column)], rtol=1e-9, atol=1e-12)
+
+
+def test_emulate_rerun_save_streams_the_emulated_robot(tmp_path):
+    """``emulate --rerun-save``: the robot behind the pty, tick by tick. A client sets two
+    servos' targets over the line (Maestro compact protocol, written here by hand); the
+    recording must show the pulses received, the robot held at --ic-ankle until the first
+    command, slack wires on the servos never switched on, and its weight on the floor."""
+    import os
+    import time
+    import tomllib
+    import tty
+
+    hw = tomllib.loads(MAESTRO.read_text())
+    servos = hw["servos"]
+    pulses = {servos[0]["name"]: 1600.0, servos[1]["name"]: 1450.0}  # [us]
+    link, rrd = tmp_path / "pty", tmp_path / "emulate.rrd"
+    args = ["emulate", "--hardware", str(MAESTRO), "--link", str(link), "--duration", "1.0"]
+    proc = subprocess.Popen(
+        [*CLI, *args, "--ic-ankle", "0.01", "--rerun-save", str(rrd)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    t_end = time.monotonic() + 60
+    while not link.is_symlink():
+        assert proc.poll() is None and time.monotonic() < t_end, proc.communicate()
+        time.sleep(0.02)
+    fd = os.open(link, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(fd)
+    # Set Target [Pololu Maestro user's guide 5.e]: 0x84, channel, target in quarter-us as
+    # two 7-bit bytes. Resent every 20 ms: the board's 0.5 s serial timeout stays quiet.
+    by_channel = {s["channel"]: pulses[s["name"]] for s in servos[:2]}
+    message = b"".join(
+        bytes([0x84, ch, int(4 * us) & 0x7F, (int(4 * us) >> 7) & 0x7F])
+        for ch, us in by_channel.items()
+    )
+    try:
+        time.sleep(0.2)
+        while proc.poll() is None:
+            try:
+                os.write(fd, message)
+            except OSError:  # the emulator closed the line: it is done
+                break
+            time.sleep(0.02)
+    finally:
+        os.close(fd)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert "wrote" in stderr and rrd.is_file()
+
+    series, static = read_rrd(rrd)
+    t, ankle = scalars(series, "/angles/true/ankle")
+    np.testing.assert_allclose(t, np.arange(len(t)) * 1e-3, atol=1e-9)  # every 1 ms tick
+    assert t[-1] == pytest.approx(1.0)
+    first = {}
+    for name, us in pulses.items():
+        tp, pulse = scalars(series, f"/servos/pulse/{name}")
+        np.testing.assert_array_equal(tp, t)
+        received = np.flatnonzero(np.isfinite(pulse))
+        assert received.size and np.isnan(pulse[: received[0]]).all()
+        assert pulse[-1] == us  # what the client sent
+        first[name] = received[0]
+    k0 = min(first.values())
+    assert 5 <= k0 and t[k0] < 0.9  # (the emulated clock may lag the client's under load)
+    # Held by hand at the initial posture until the first command (Section 3.3).
+    np.testing.assert_array_equal(ankle[:k0], 0.01)
+    for j in ("knee", "hip"):
+        np.testing.assert_array_equal(scalars(series, f"/angles/true/{j}")[1][:k0], 0.0)
+    stall_N = 0.324 / 0.012  # HS-422 stall torque over the 12 mm horn (sim.servo_robot)
+    for s in servos:
+        _, tension = scalars(series, f"/springs/tension/{s['name']}")
+        assert np.all((tension >= 0) & (tension <= stall_N + 1e-9))
+        if s["name"] not in pulses:  # never switched on: its wire is slack
+            np.testing.assert_array_equal(tension, 0.0)
+            assert np.isnan(scalars(series, f"/servos/pulse/{s['name']}")[1]).all()
+    # On the floor (emulate's default): the feet carry the robot's weight while it is held.
+    mass_kg = 0.20 + 0.42 + 0.68 + 0.69  # robot.xml's four bodies
+    normal = sum(scalars(series, f"/ground/force/{f}_normal")[1] for f in ("left", "right"))
+    np.testing.assert_allclose(normal[1:k0].mean(), mass_kg * 9.81, rtol=0.02)
+    assert series["/robot/trunk"]["Transform3D:translation"].size == 3 * len(t)
+    assert "Boxes3D:half_sizes" in static["/robot/feet/foot_left"]
+    assert {"Spring tensions [N]", "Servo pulses [us]", "Joint angles [rad]"} <= set(
+        view_names(rrd)
+    )

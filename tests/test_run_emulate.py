@@ -383,25 +383,24 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
 def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
     """Hardware in the loop (issue 9): ``run`` drives ``emulate`` (the twin's physics, feet on
     the floor, joint limits) through the Maestro profile at its serial budget, with the
-    equilibrium-point realisation and its gains (examples/params/equilibrium.toml): the robot
-    stands 10 s with the ankle within 5 deg, where the paper's torque realisation falls in
-    the twin (tests/test_realisation.py)."""
-    hw = tmp_path / "maestro-equilibrium.toml"
-    text = MAESTRO.read_text()
-    assert 'realisation = "torque"' in text
-    hw.write_text(text.replace('realisation = "torque"', 'realisation = "equilibrium"'))
+    equilibrium-point realisation and the gains of its [control] section (the shipped
+    default, nothing overridden): the robot stands 10 s with the ankle within 5 deg, where the
+    paper's torque realisation falls in the twin (tests/test_realisation.py)."""
+    hw = MAESTRO
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.01", hardware=hw)
     try:
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(hw), "--port", str(link), "--log",
-             str(tmp_path / "log"), "--duration", "10", "--watchdog-ms", "1000",
-             "--params", str(ROOT / "examples" / "params" / "equilibrium.toml")],
+             str(tmp_path / "log"), "--duration", "10", "--watchdog-ms", "1000"],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
         stop_emulator(emu)
     assert r.returncode == 0, r.stderr
+    assert "gains from maestro.toml [control] (equilibrium realisation)" in " ".join(
+        r.stderr.split()
+    )
     data = read_log(tmp_path / "log" / "trajectory.csv")
     assert data.shape[0] >= 9900  # the whole 10 s (a sample is skipped only on a timeout)
     ankle_deg = np.degrees(data[:, 1])

@@ -35,9 +35,9 @@ def _both(p, hw, opts=None, realisation=None):
 
 
 CASES = {
-    "maestro_contact": ({"plant.feet": "contact"}, MAESTRO, None, None),
-    "ssc_fixed": ({}, SSC, None, None),
-    "ideal_deadband": ({}, MAESTRO, ServoOptions.only("deadband"), None),
+    "maestro_contact": ({"plant.feet": "contact"}, MAESTRO, None, "torque"),
+    "ssc_fixed": ({}, SSC, None, "torque"),
+    "ideal_deadband": ({}, MAESTRO, ServoOptions.only("deadband"), "torque"),
     "equilibrium_contact": (
         {"plant.feet": "contact", "controller.kp": [0.5, 0.0, 0.0], "controller.kd_over_kp": 0.5},
         MAESTRO,
@@ -70,6 +70,89 @@ def test_compiled_twin_gives_the_python_twins_bytes(name):
     assert a.stop == b.stop
     assert a.log.shape == b.log.shape
     assert np.array_equal(a.log, b.log, equal_nan=True), name
+
+
+# The robot's sensing (ServoTwinPlant's ``sensing``: potentiometer counts, VelocityFilter):
+# both realisations, the Maestro's 10-bit pots (0.264 deg/count) and the SSC profile's 14-bit
+# A/D board (0.0366 deg/count), with sensor noise, bias and (in one case) a delay.
+_NOISY = {
+    "plant.feet": "contact",
+    "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
+    "disturbances.sensor_bias_deg": [0.3, -0.2, 0.1],
+}
+_EQ_GAINS = {"controller.kp": [0.5, 0.0, 0.0], "controller.kd_over_kp": 0.5}
+SENSING_CASES = {
+    "maestro_equilibrium": ({**_NOISY, **_EQ_GAINS}, MAESTRO, "equilibrium"),
+    "maestro_torque": (_NOISY, MAESTRO, "torque"),
+    "ssc_equilibrium": (
+        {**_NOISY, **_EQ_GAINS, "disturbances.feedback_delay_s": 0.002},
+        SSC,
+        "equilibrium",
+    ),
+    "ssc_torque": (_NOISY, SSC, "torque"),
+}
+
+
+def _run_sensing(p, hw, realisation, engine):
+    """simulate()'s steps for a sensing twin, with the engine's runner called directly."""
+    from biobalance.control.controller import configure
+    from biobalance.sim.disturbances import COLUMNS as DIST_COLUMNS
+    from biobalance.sim.disturbances import Disturbances
+    from biobalance.sim.loop import n_samples, run_python
+    from biobalance.sim.twin import ServoTwinPlant
+    from biobalance.sim.twin_engine import run_twin_compiled
+    from biobalance.trajectory import COLUMNS
+
+    plant = ServoTwinPlant.build(ROBOT, p, hw, realisation=realisation, sensing=True)
+    cfg = configure(p)
+    plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
+    dist = Disturbances(plant.model, p, cfg.period)
+    log = np.zeros((n_samples(p), len(COLUMNS) + len(plant.extra_columns) + len(DIST_COLUMNS)))
+    fall_rad = np.radians(p.simulation.fall_angle_deg)
+    run = run_twin_compiled if engine == "compiled" else run_python
+    rows, code = run(plant, cfg, log, fall_rad, dist)
+    return plant, log[:rows], code
+
+
+@pytest.mark.parametrize("name", sorted(SENSING_CASES))
+def test_compiled_twin_with_sensing_gives_the_python_twins_bytes(name):
+    from biobalance.config.params import JOINTS
+    from biobalance.trajectory import COLUMNS
+
+    updates, hw, realisation = SENSING_CASES[name]
+    p = load_params().with_updates({"simulation.duration_s": 0.5, **updates})
+    pa, a, code_a = _run_sensing(p, hw, realisation, "python")
+    pb, b, code_b = _run_sensing(p, hw, realisation, "compiled")
+    assert code_a == code_b
+    assert a.shape == b.shape and a.shape[0] > 100
+    assert np.array_equal(a, b, equal_nan=True), name
+    # the filter is left where the Python loop leaves it
+    assert np.array_equal(pa._velocity._last, pb._velocity._last)
+    assert np.array_equal(pa._velocity._rate, pb._velocity._rate)
+    # Independent of both engines: what the controller saw is on the hardware file's count
+    # grid, angle = sign (counts - counts_at_zero) deg_per_count (sensors.Calibration), and
+    # its velocity follows the filter's recursion (sensors module docstring).
+    pots = {pot.joint: pot for pot in hw.potentiometers}
+    step_deg = np.array([pots[j].sign * pots[j].deg_per_count for j in JOINTS])
+    zero = np.array([pots[j].counts_at_zero for j in JOINTS])
+    q = b[:, [COLUMNS.index(f"q_{j}") for j in JOINTS]]
+    qd = b[:, [COLUMNS.index(f"qd_{j}") for j in JOINTS]]
+    counts = zero + np.degrees(q) / step_deg
+    assert np.allclose(counts, np.round(counts), atol=1e-6, rtol=0)
+    assert np.ptp(counts[:, 0]) >= 1  # the noise moves the ankle's reading by counts
+    T, tau = 1.0 / p.controller.rate_hz, hw.control.velocity_filter_s
+    alpha = math.exp(-T / tau)
+    assert np.all(qd[0] == 0.0)
+    want = alpha * qd[:-1] + (1 - alpha) * np.diff(q, axis=0) / T
+    assert np.allclose(qd[1:], want, rtol=1e-9, atol=1e-9)
+
+
+def test_auto_picks_the_compiled_twin_with_sensing():
+    from biobalance.sim.twin import ServoTwinPlant
+
+    p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.01})
+    for hw in (MAESTRO, SSC):
+        assert can_compile_twin(ServoTwinPlant.build(ROBOT, p, hw, sensing=True), p)
 
 
 def test_auto_picks_the_compiled_twin():
@@ -111,3 +194,24 @@ def test_emulated_robot_stands_on_its_feet_within_joint_limits():
     for j, (lo, hi) in enumerate(JOINT_LIMITS_DEG):
         assert lo - 3.0 <= q[j] <= hi + 3.0, (j, q[j])
     assert math.isfinite(float(q.sum()))
+
+
+@pytest.mark.parametrize("realisation", ["torque", "equilibrium"])
+def test_the_switched_off_mujoco_stages_change_no_number(realisation):
+    """servo_robot.UNUSED_STAGES (islands, midphase) only organise MuJoCo's work: the twin
+    with contact gives the same bytes with them on as with them off (the torque chain falls,
+    its feet rock and lift: contacts come and go)."""
+    from biobalance.sim.servo_robot import UNUSED_STAGES
+    from biobalance.sim.twin import ServoTwinPlant
+
+    p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 1.0})
+    runs = []
+    for flags_on in (True, False):
+        plant = ServoTwinPlant.build(ROBOT, p, MAESTRO, realisation=realisation)
+        assert plant.model.opt.disableflags & UNUSED_STAGES == UNUSED_STAGES
+        if not flags_on:
+            plant.model.opt.disableflags &= ~UNUSED_STAGES
+        runs.append(simulate(p, plant, "compiled"))
+    a, b = runs
+    assert a.log.shape == b.log.shape and a.log.shape[0] > 100
+    assert np.array_equal(a.log, b.log, equal_nan=True)

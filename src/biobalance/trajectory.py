@@ -1,8 +1,30 @@
 """A run's log: the result type every engine, the hardware loop and the files share.
 
 One row per controller sample (SI units). The first columns are always :data:`COLUMNS`, the
-controller's view of the sample, in the order the paper's Fig. 4 computes them; plants and
-disturbances may append more (foot forces, cable tension, servo pulses, pushes). This module is
+controller's view of the sample, in the order the paper's Fig. 4 computes them, then the
+torque the plant applied over the sample; plants and disturbances may append more (foot
+forces, cable tension, servo pulses, pushes). Row k, t_k = k T, means exactly:
+
+- ``t``, ``q_<joint>``, ``qd_<joint>``: the sample time and the angles and velocities the
+  controller was given at t_k (after any sensor model; the true ones are ``q_true_*``);
+- ``gain_<joint>`` ... ``force_active_<muscle>``, ``tau_<joint>``: what
+  :func:`~biobalance.control.controller.controller_step` computed at t_k from them: values at
+  the sample instant (snapshots). ``tau_<joint>`` = R^T (F_pass + F_act) of the muscle model
+  at t_k. What the plant then does with it depends on the plant: sampled muscles hold it
+  for the period; continuous muscles (the default) hold s_f and MuJoCo evaluates Eqs. 2-3
+  again at every plant step, so the torque moves during the period; the actuator twin
+  turns it (or s_f) into servo pulses and the springs deliver their own torque
+  (``tau_springs_<joint>``, also at t_k);
+- ``tau_mean_<joint>`` [N m]: the mean, over the plant steps from t_k to t_k + T, of the
+  torque the actuators applied to the joint, each step's value taken at the state the step
+  starts from (MuJoCo's ``qfrc_actuator``, and ``qfrc_applied`` where the plant applies a
+  held torque): the muscles' R^T F (continuous), the held ``tau`` (sampled: equal to it),
+  the springs' torque without the joint friction (actuator twin). The run integrates one
+  period past its last row, so the last row has its mean too. On the robot
+  (``hardware.runner``) the commanded torque is held for the period, so the column equals
+  ``tau_<joint>``; what the springs deliver there is not measured.
+
+This module is
 a leaf of the package (it imports only numpy, numba and the joint and muscle names), so that
 simulators, the hardware runner, analysis and the files can all use it without importing one
 another (python-control keeps its result types apart from its simulators the same way).
@@ -45,6 +67,7 @@ COLUMNS: tuple[str, ...] = (
     *(f"force_passive_{m}" for m in MUSCLES),
     *(f"force_active_{m}" for m in MUSCLES),
     *(f"tau_{j}" for j in JOINTS),
+    *(f"tau_mean_{j}" for j in JOINTS),
 )
 # Column slices, so code reads log["q"] rather than magic numbers.
 _SPANS = {
@@ -58,6 +81,7 @@ _SPANS = {
     "force_passive": 6,
     "force_active": 6,
     "tau": 3,
+    "tau_mean": 3,  # log_row: the held tau; simulators: the period's mean (docstring)
 }
 SLICES: dict[str, slice] = {}
 _start = 0
@@ -152,6 +176,9 @@ def log_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signa
     """Fill one row's :data:`COLUMNS` from a sample.
 
     The one definition of the row layout, used by the simulators and the hardware runner.
+    ``tau_mean_*`` gets ``tau``, the mean of a torque held over the period (the robot's
+    commands, sampled muscles); a simulator overwrites it with the mean of what its plant
+    applied once it has integrated the period (:func:`biobalance.sim.loop.advance`).
 
     Parameters
     ----------
@@ -176,6 +203,7 @@ def log_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signa
     row[25:31] = sig.force_passive
     row[31:37] = sig.force_active
     row[37:40] = sig.tau
+    row[40:43] = sig.tau
 
 
 @njit(cache=True)

@@ -1,14 +1,25 @@
 """What the floor must do for the robot, and what it did.
 
 Fixed feet (the paper's assumption, Section 2.1.1) hide the ground reaction in the weld. It is
-recovered from the logged motion by inverse dynamics: at each sample MuJoCo is given the
-logged q, qd and qdd (central differences of qd), and ``mj_rnePostConstraint`` returns the
-force the world exerts on the foot body, ``cfrc_int``: a force F and a moment about the
-robot's centre of mass c. Muscle forces are internal and cancel; gravity, motion and
-external pushes are what count. The centre of pressure on the floor (z = 0) is where the
-moment of F vanishes:
+recovered from the logged motion (q, qd, and qdd as central differences of qd) by inverse
+dynamics: the force F and the moment M_O (about the world origin) that the world exerts on
+the feet are, by Newton and Euler for the whole robot (the feet do not move),
 
-    x_cop = c_x - (M_y + c_z F_x) / F_z
+    F   = sum_b m_b (a_b - g) - sum F_ext
+    M_O = sum_b [ p_b x m_b (a_b - g) ]_y + I_b alpha_b - sum [ p x F_ext ]_y
+
+over every body b of the feet's subtree (COM p_b, acceleration a_b; pitch inertia I_b about
+its COM, angular acceleration alpha_b; the feet and what is welded to them do not move).
+Muscle forces are internal and cancel; gravity, motion and external pushes (and the inertial
+force -m_b a_floor of floor motion, applied at each COM as gravity is) are what count. For
+the plain three-link chain of :class:`biobalance.sim.batch.Chain` (the robot as MuJoCo
+compiled it) the accelerations are written out in closed form, vectorised over the samples;
+any other robot goes through MuJoCo's own inverse dynamics (``mj_rnePostConstraint``'s
+``cfrc_int`` of the feet) one sample at a time, which is also what
+``tests/test_ground_closed_form.py`` checks the closed form against. The centre of pressure
+on the floor (z = 0) is where the moment of F vanishes:
+
+    x_cop = -M_O,y / F_z   (= c_x - (M_c,y + c_z F_x) / F_z about any point c)
 
 The assumption holds while F_z > 0 (the floor only pushes), x_cop stays on the sole (else
 the foot would tip about its heel or toe) and |F_x| / F_z stays below the friction
@@ -21,10 +32,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.sim.disturbances import Disturbances
-from biobalance.sim.mujoco_plant import build_model, foot_and_trunk_bodies
+from biobalance.sim.mujoco_plant import build_model, foot_and_trunk_bodies, link_bodies
 from biobalance.trajectory import Trajectory
 
 __all__ = [
@@ -71,10 +83,10 @@ def sole_extent(robot: Robot) -> tuple[float, float]:
 def fixed_feet_reaction(traj: Trajectory, robot: Robot, p: Params) -> np.ndarray:
     """The ground reaction the weld supplied to fixed feet, by inverse dynamics.
 
-    At each sample MuJoCo is given the logged (true) q, qd and qdd (central differences of
-    qd) and the disturbance forces; ``mj_rnePostConstraint`` gives the force F and moment M
-    the world exerts on the foot body, and the centre of pressure on the floor is
-    x_cop = c_x - (M_y + c_z F_x) / F_z (module docstring).
+    At each sample the logged (true) q, qd and qdd (central differences of qd) and the
+    disturbance forces give the force F and moment M_O the world exerts on the feet, and the
+    centre of pressure on the floor is x_cop = -M_O,y / F_z (module docstring): in closed
+    form for a plain three-link chain, else through MuJoCo's ``mj_rnePostConstraint``.
 
     Parameters
     ----------
@@ -91,13 +103,119 @@ def fixed_feet_reaction(traj: Trajectory, robot: Robot, p: Params) -> np.ndarray
         F_x [N], F_z [N] and x_cop [m] (nan where F_z <= 0) at each logged sample:
         :data:`REACTION_COLUMNS`.
     """
+    q, qd = traj.true_state()
+    qdd = np.gradient(qd, traj.period, axis=0) if len(qd) > 1 else np.zeros_like(qd)
+    out = _closed_form(q, qd, qdd, traj.t, robot.model, p)
+    return out if out is not None else _by_mujoco(q, qd, qdd, traj, robot, p)
+
+
+def _closed_form(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    t: np.ndarray,
+    model: mujoco.MjModel,
+    p: Params,
+) -> np.ndarray | None:
+    """The module docstring's sums for the plain chain, vectorised over the samples; None
+    for a robot the closed form does not describe (then :func:`_by_mujoco`)."""
+    from biobalance.sim.batch import Chain  # the batch engine's reading of the chain
+
+    try:
+        chain = Chain.from_model(model)
+    except InputError:
+        return None
+    foot, _ = foot_and_trunk_bodies(model)
+    links = link_bodies(model)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # at qpos0 = 0 (Chain refuses a joint ref)
+    if not np.allclose(data.xmat[foot], np.eye(3).ravel(), rtol=0.0, atol=1e-12):
+        return None  # feet rotated in the world: not the chain's frame
+    # Bodies the weld carries: the feet's subtree. Chain refuses massive bodies welded to a
+    # link, so apart from the three links they are still (the feet and what hangs on them).
+    carried = [b for b in range(model.nbody) if _descends(model, b, foot)]
+    still = [b for b in carried if not any(_descends(model, b, k) for k in links)]
+    where = {b: ("link", i) for i, b in enumerate(links)} | {b: ("still", b) for b in still}
+    pushes = []
+    for push in p.disturbances.pushes:
+        b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, push.body)
+        if b in where:
+            pushes.append((where[b], push))
+        elif b in carried or b < 0:
+            return None  # a massless body on a link (or an unknown one: MuJoCo's message)
+        # else: a body the feet do not carry; its force does not pass through the weld
+    gx, gz = chain.gravity
+    # Floor motion is an inertial force -m a(t) at every COM: a change of gravity along x.
+    gx = np.full(t.shape, gx)
+    for start, dur, a in p.disturbances.floor_accel:
+        gx = gx - np.where((start <= t) & (t < start + dur), a, 0.0)
+    # Absolute pitch, rate and angular acceleration of each link, one contiguous row per link.
+    phi, om, al = (np.cumsum(np.ascontiguousarray(x.T), axis=0) for x in (q, qd, qdd))
+    cos, sin = np.cos(phi), np.sin(phi)
+    fx = np.zeros(t.shape)
+    fz = np.zeros(t.shape)
+    moment = np.zeros(t.shape)
+    for b in still:  # at rest: only their weight
+        m, (x, _, z) = model.body_mass[b], data.xipos[b]
+        fx -= m * gx
+        fz -= m * gz
+        moment += z * (-m * gx) - x * (-m * gz)
+    # The chain (sim.batch.plant_step's kinematics): joint origin o, COM c, their
+    # accelerations; a body rotated by phi maps (x, z) to (x cos + z sin, -x sin + z cos),
+    # e_y x r = (r_z, -r_x), so a point r off a body moving at (omega, alpha) accelerates
+    # by alpha (r_z, -r_x) - omega^2 r relative to the body's origin.
+    ox = data.xpos[foot, 0] + chain.offset[0, 0]
+    oz = data.xpos[foot, 2] + chain.offset[0, 1]
+    aox = aoz = 0.0
+    pos = {}
+    for i in range(3):
+        if i > 0:
+            dx = chain.offset[i, 0] * cos[i - 1] + chain.offset[i, 1] * sin[i - 1]
+            dz = -chain.offset[i, 0] * sin[i - 1] + chain.offset[i, 1] * cos[i - 1]
+            ox, oz = ox + dx, oz + dz
+            aox = aox + al[i - 1] * dz - om[i - 1] ** 2 * dx
+            aoz = aoz - al[i - 1] * dx - om[i - 1] ** 2 * dz
+        rx = chain.com[i, 0] * cos[i] + chain.com[i, 1] * sin[i]
+        rz = -chain.com[i, 0] * sin[i] + chain.com[i, 1] * cos[i]
+        cx, cz = ox + rx, oz + rz
+        # m (a - g): what the weld must supply for this link, less what gravity does
+        px = chain.mass[i] * (aox + al[i] * rz - om[i] ** 2 * rx - gx)
+        pz = chain.mass[i] * (aoz - al[i] * rx - om[i] ** 2 * rz - gz)
+        fx += px
+        fz += pz
+        moment += cz * px - cx * pz + chain.iyy[i] * al[i]
+        pos[i] = cx, cz
+    for (kind, key), push in pushes:
+        on = ((push.start_s <= t) & (t < push.start_s + push.duration_s)).astype(float)
+        ex, ez = push.force_N[0] * on, push.force_N[1] * on
+        x, z = pos[key] if kind == "link" else (data.xipos[key, 0], data.xipos[key, 2])
+        fx -= ex
+        fz -= ez
+        moment -= z * ex - x * ez
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cop = np.where(fz > 0, -moment / fz, np.nan)
+    return np.column_stack([fx, fz, cop])
+
+
+def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    """Whether ``body`` is ``ancestor`` or below it in the kinematic tree."""
+    while body != ancestor and body != 0:
+        body = int(model.body_parentid[body])
+    return body == ancestor
+
+
+def _by_mujoco(
+    q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, traj: Trajectory, robot: Robot, p: Params
+) -> np.ndarray:
+    """MuJoCo's inverse dynamics, one sample at a time: the force the world exerts on the
+    feet, ``cfrc_int`` (a moment about the robot's centre of mass c, then a force), and
+    x_cop = c_x - (M_y + c_z F_x) / F_z. ~12 us a sample; for robots :func:`_closed_form`
+    does not describe."""
     model = build_model(robot, p.with_updates({"simulation.muscles": "sampled"}))
     data = mujoco.MjData(model)
     qidx = np.array([model.jnt_qposadr[model.joint(j).id] for j in ("ankle", "knee", "hip")])
     didx = np.array([model.jnt_dofadr[model.joint(j).id] for j in ("ankle", "knee", "hip")])
     foot, _ = foot_and_trunk_bodies(model)
-    q, qd = traj.true_state()
-    qdd = np.gradient(qd, traj.period, axis=0) if len(qd) > 1 else np.zeros_like(qd)
     dist = Disturbances(model, p, traj.period) if p.disturbances.active() else None
     out = np.empty((len(q), 3))
     for k in range(len(q)):

@@ -25,6 +25,16 @@ __all__ = ["diagnose", "register", "reproduce"]
 err = Console(stderr=True)
 out = Console()
 
+RobotSectionOpt = Annotated[
+    bool,
+    typer.Option(
+        "--robot/--no-robot",
+        help="End report.md with the section 'On the robot': the paper's torque realisation "
+        "against the equilibrium one in the actuator twin with contact (8 twin runs of 5-20 s, "
+        "on every core; on_robot.png, on_robot.csv).",
+    ),
+]
+
 
 def reproduce(
     out_dir: Annotated[
@@ -44,6 +54,15 @@ def reproduce(
             "reproduce Figs. 10-13 (about 90 s more; otherwise a cached result is reported).",
         ),
     ] = False,
+    hardware: Annotated[
+        Path | None,
+        typer.Option(
+            "--hardware",
+            help="Hardware of the section 'On the robot' (default: the paper's, 3 Pololu "
+            "8-servo controllers).",
+        ),
+    ] = None,
+    robot_section: RobotSectionOpt = True,
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
@@ -51,12 +70,23 @@ def reproduce(
     """Reproduce the paper's experiment (four initial ankle angles) with report.md."""
     from biobalance.experiments.reproduce import n_tasks
     from biobalance.experiments.reproduce import reproduce as run
+    from biobalance.hardware.config import load_hardware
 
     p, rob = load_inputs(params, robot, _duration(duration))
+    if hardware is not None and robot_section:
+        load_hardware(hardware)  # a bad file's one line before anything runs
     _prepare(out_dir, overwrite, p)
     with Progress(*progress_columns(), console=err) as bar:
-        task = bar.add_task("paper experiment + gain search", total=n_tasks())
-        result = run(p, rob, out_dir, progress=lambda: bar.advance(task), inverse=inverse)
+        task = bar.add_task("paper experiment + gain search", total=n_tasks(robot_section))
+        result = run(
+            p,
+            rob,
+            out_dir,
+            progress=lambda: bar.advance(task),
+            inverse=inverse,
+            hardware=hardware,
+            on_robot=robot_section,
+        )
     outcomes = ", ".join(s["outcome"] for s in result["paper"])
     out.print(f"paper's gains: {outcomes}")
     if result["best"] is not None:
@@ -78,6 +108,7 @@ def diagnose(
         ),
     ] = None,
     duration: DurationOpt = None,
+    robot_section: RobotSectionOpt = True,
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
@@ -87,12 +118,21 @@ def diagnose(
     from biobalance.experiments.diagnose import n_runs
     from biobalance.hardware.config import example_path, load_hardware
 
-    hw = load_hardware(hardware or example_path("pololu-ssc"))
+    hw_path = hardware or example_path("pololu-ssc")
+    hw = load_hardware(hw_path)
     p, rob = load_inputs(params, robot, _duration(duration))
     _prepare(out_dir, overwrite, p)
     with Progress(*progress_columns(), console=err) as bar:
-        task = bar.add_task("diagnose", total=n_runs())
-        rows = run(p, rob, hw, out_dir, progress=lambda: bar.advance(task))
+        task = bar.add_task("diagnose", total=n_runs(robot_section))
+        rows = run(
+            p,
+            rob,
+            hw,
+            out_dir,
+            progress=lambda: bar.advance(task),
+            on_robot=robot_section,
+            hardware_name=hw_path.name,
+        )
     kicked = sum(bool(r["lifted"] or r["slipped"]) for r in rows)
     out.print(f"{len(rows)} runs, {kicked} with feet lifted or slipped; wrote {out_dir}/report.md")
 

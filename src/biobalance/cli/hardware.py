@@ -173,6 +173,14 @@ def run(
         typer.Option("--realtime", help="SCHED_FIFO, locked memory, one CPU, no GC in the loop."),
     ] = False,
     params: ParamsOpt = None,
+    excite: Annotated[
+        str | None,
+        typer.Option(
+            "--excite",
+            help="Identification excitation instead of the controller: steps, chirp or both "
+            "(hardware/excite.py; hold the robot upright, feet clamped).",
+        ),
+    ] = None,
 ) -> None:
     """Run the controller on the robot through its servo controllers."""
     from biobalance.config.params import load_params
@@ -184,6 +192,11 @@ def run(
 
     hw = load_hardware(hardware)
     p = load_params(params)
+    # The gains the hardware file's realisation was tuned with (its [control] section)
+    # replace the parameter file's: they mean something else in each realisation.
+    hw_gains = hw.control.gain_updates()
+    if hw_gains:
+        p = p.with_updates(hw_gains)
     if gain_scale != 1.0:
         p = p.with_updates(_gain_updates(p, gain_scale))
     if rate <= 0 or duration <= 0 or (command_rate is not None and command_rate <= 0):
@@ -199,6 +212,11 @@ def run(
             f"run: {dog.line}; set it (biobalance maestro-settings --set --hardware FILE, and "
             "boards.*.serial_timeout_s in the file) or pass --no-device-watchdog"
         )
+    excitation = None
+    if excite is not None:
+        from biobalance.hardware.excite import Excitation
+
+        excitation = Excitation(excite)
     opts = RunOptions(
         duration_s=duration,
         rate_hz=rate,
@@ -229,15 +247,24 @@ def run(
             bus,
             log,
             opts,
-            posture_pulses=lambda q: safety.posture_pulses(hw, q),
+            # An excitation starts at its own pretensioned rest (hardware/excite.py): a ramp
+            # from just taut leaves the held robot on its soft springs, an inverted pendulum.
+            posture_pulses=(lambda q: safety.posture_pulses(hw, q))
+            if excitation is None
+            else (lambda q: excitation.pulses(hw, 0.0)),
             pulse_limits_us=(
                 np.array([s.min_us for s in hw.servos]),
                 np.array([s.max_us for s in hw.servos]),
             ),
+            reference=None if excitation is None else (lambda t: excitation.pulses(hw, t)),
         )
         say = lambda msg: err.print(msg, highlight=False, markup=False)  # noqa: E731
         if chosen:
             say(chosen)
+        if hw_gains:  # said once the run is sure to start: bad input gets one line only
+            say(hw.control.gains_line(hardware.name))
+        if excitation is not None:
+            say(excitation.describe())
         say(budget.describe(rate, cmd_rate))
         say(dog.line)
         if realtime:
@@ -291,6 +318,41 @@ def emulate(
     ] = 0.05,
     params: ParamsOpt = None,
     robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
+    perturb: Annotated[
+        int | None,
+        typer.Option(
+            "--perturb",
+            help="Hidden deviations drawn with this seed within issue 9's Monte Carlo ranges.",
+        ),
+    ] = None,
+    perturb_only: Annotated[
+        str | None,
+        typer.Option("--perturb-only", help="With --perturb: draw only these (comma list)."),
+    ] = None,
+    physical: Annotated[
+        Path | None,
+        typer.Option("--physical", help="Deviations from a file (identify's output, --truth)."),
+    ] = None,
+    truth: Annotated[
+        Path | None, typer.Option("--truth", help="Write the robot's deviations here (JSON).")
+    ] = None,
+    feet: Annotated[
+        str, typer.Option("--feet", help="contact (on the floor) or fixed (clamped, held).")
+    ] = "contact",
+    rerun: Annotated[
+        bool,
+        typer.Option(
+            "--rerun", help="Stream the emulated robot to a Rerun viewer as it runs (needs [viz])."
+        ),
+    ] = False,
+    rerun_save: Annotated[
+        Path | None,
+        typer.Option(
+            "--rerun-save",
+            help="Record the emulated robot (true angles [rad], pulses received [us], "
+            "spring tensions [N], foot forces [N]) as a Rerun file (.rrd).",
+        ),
+    ] = None,
 ) -> None:
     """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
     from biobalance.config.params import load_params
@@ -302,19 +364,46 @@ def emulate(
     hw = load_hardware(hardware)
     p = load_params(params)
     rob = load_robot(robot)
-    emu = EmulatedRobot.build(hw, p, rob, np.array([ic_ankle, 0.0, 0.0]), joint_damping)
+    if feet not in ("contact", "fixed"):
+        raise InputError(f"emulate: --feet '{feet}' must be contact or fixed")
+    if rerun_save is not None:
+        from biobalance.io.out_path import check_out_file
+
+        check_out_file(rerun_save, option="--rerun-save")
+    if perturb is not None or physical is not None:
+        hw, dev = _physical_robot(hw, perturb, perturb_only, physical, truth)
+    emu = EmulatedRobot.build(hw, p, rob, np.array([ic_ankle, 0.0, 0.0]), joint_damping, feet=feet)
+    if perturb is not None or physical is not None:
+        from biobalance.experiments.identify.deviation import apply_to_model
+
+        apply_to_model(emu.plant.model, dev)
     from biobalance.hardware.emulator import adc_link_path
 
     where = str(link)
     if any(pot.source == "adc" for pot in hw.potentiometers):
         where += f", the A/D line on {adc_link_path(link)}"
-    result = serve(
-        hw,
-        emu,
-        link,
-        duration,
-        on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
-    )
+    stream = None
+    if rerun or rerun_save is not None:
+        from biobalance.report.rerun import EmulatorStream
+
+        stream = EmulatorStream(emu, rob, save=rerun_save, spawn=rerun)
+    try:
+        result = serve(
+            hw,
+            emu,
+            link,
+            duration,
+            on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
+            on_tick=None if stream is None else stream.sample,
+        )
+    except BaseException:
+        if stream is not None:
+            stream.recorder.abort()
+        raise
+    if stream is not None:
+        written = stream.close()
+        if written is not None:
+            err.print(f"wrote {written}", highlight=False)
     err.print(
         f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
         f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
@@ -322,6 +411,35 @@ def emulate(
         f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
         highlight=False,
     )
+
+
+def _physical_robot(hw, seed, only, path, truth):
+    """The emulated robot's hidden hardware and deviations (``--perturb``/``--physical``),
+    the deviations written to ``truth`` (JSON) and nowhere else."""
+    import json
+
+    from biobalance.experiments.identify import deviation as dv
+    from biobalance.io.atomic import atomic_write
+
+    if (seed is None) == (path is None):
+        raise InputError("emulate: give one of --perturb and --physical")
+    if path is not None:
+        dev = dv.read_deviation(path)
+    else:
+        names = None if only is None else tuple(n.strip() for n in only.split(","))
+        bad = [n for n in names or () if n not in dv.PRIORS and n != "slack_error_deg"]
+        if bad:
+            raise InputError(f"emulate: --perturb-only: unknown {', '.join(bad)}")
+        dev = dv.draw(seed, len(hw.servos), names)
+    physical = dv.physical_hardware(hw, dev)
+    if truth is not None:
+        data = {
+            "deviation": {**dev.values, "slack_error_deg": list(dev.slack_error_deg)},
+            "equivalent": dv.equivalent_slack_offsets(hw, dev),
+            "seed": seed,
+        }
+        atomic_write(truth, json.dumps(data, indent=1) + "\n")
+    return physical, dev
 
 
 def calibrate(

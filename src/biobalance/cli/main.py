@@ -21,6 +21,7 @@ from rich.console import Console
 from biobalance.cli.animate import register as add_animate
 from biobalance.cli.experiments import register as add_experiments
 from biobalance.cli.hardware import register as add_hardware
+from biobalance.cli.identify import register as add_identify
 from biobalance.cli.params import register as add_params
 from biobalance.cli.pipeline import register as add_pipeline
 from biobalance.cli.simulate import register as add_simulate
@@ -84,6 +85,7 @@ for _add in (
     add_params,
     add_pipeline,
     add_hardware,
+    add_identify,
     add_animate,
     add_sweep,
     add_view,

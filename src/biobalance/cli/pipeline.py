@@ -1,12 +1,23 @@
-"""``biobalance pipeline``: show every stage of the torque-to-servo pipeline for one torque.
+"""``biobalance pipeline``: show every stage of one realisation's chain for one command.
 
     biobalance pipeline --hardware FILE --torque ANKLE,KNEE,HIP [--json]
+    biobalance pipeline --hardware FILE --command ANKLE,KNEE,HIP [--json]
+    biobalance pipeline --hardware FILE --muscle-command S1,...,S6 [--json]
+    biobalance pipeline --hardware FILE [--realisation torque|equilibrium]
 
-prints a table (grouped by joint) of every servo's role, forces, contraction, angles, pulse
-and protocol value; ``--json`` prints the same on stdout as JSON. Bad input (an unreadable or
-invalid hardware file, a torque that is not three finite numbers) raises InputError, which
-the main CLI prints as one line ``error: ...`` with exit code 2; :func:`run_cli` does the
-same on its own (for tests and for running this command without the main app).
+The torque realisation (the paper's Fig. 5) takes a joint torque [N m] and prints a table
+(grouped by joint) of every servo's role, forces, contraction, angles, pulse and protocol
+value. The equilibrium realisation (docs/hardware.md, "The equilibrium realisation") takes the
+filtered command in joint space, u_f [rad] (``--command``; s_f = R u_f), or the filtered muscle
+command s_f [m] itself (``--muscle-command``, the six muscles in SPEC 2 order), and prints each
+servo's command, wound contraction, angles, pulse, protocol value and its wire's tension at
+upright, with the joint torques the springs give there. The chain is the one ``--realisation``
+names, else the one the input belongs to, else (no input: the rest command, all zeros) the
+hardware file's ``[control] realisation``. ``--json`` prints the same on stdout as JSON. Bad
+input (an unreadable or invalid hardware file, a command that is not finite numbers, an input
+of the other realisation) raises InputError, which the main CLI prints as one line
+``error: ...`` with exit code 2; :func:`run_cli` does the same on its own (for tests and for
+running this command without the main app).
 
 Wire it into the main app with ``register(app)``.
 """
@@ -34,9 +45,15 @@ TABLE_WIDTH = 160  # characters the table needs without truncating a cell
 
 def parse_torque(text: str) -> list[float]:
     """'ANKLE,KNEE,HIP' [N m] -> three finite floats; InputError otherwise."""
+    return _parse_numbers(text, "--torque", 3, "ANKLE,KNEE,HIP [N m]")
+
+
+def _parse_numbers(text: str, option: str, n: int, shape: str) -> list[float]:
+    """``n`` comma-separated finite floats; InputError naming ``option`` otherwise."""
     parts = [p.strip() for p in text.split(",")]
-    what = f"--torque: expected three finite numbers ANKLE,KNEE,HIP [N m], got '{text}'"
-    if len(parts) != 3:
+    words = {3: "three", 6: "six"}.get(n, str(n))
+    what = f"{option}: expected {words} finite numbers {shape}, got '{text}'"
+    if len(parts) != n:
         raise InputError(what)
     try:
         values = [float(p) for p in parts]
@@ -45,6 +62,61 @@ def parse_torque(text: str) -> list[float]:
     if not all(math.isfinite(v) for v in values):
         raise InputError(what)
     return values
+
+
+def choose_realisation(
+    file_realisation: str,
+    realisation: str | None,
+    torque: str | None,
+    command: str | None,
+    muscle_command: str | None,
+) -> str:
+    """Which chain to show: ``--realisation``, else the input's, else the hardware file's.
+
+    Parameters
+    ----------
+    file_realisation : str
+        The hardware file's ``[control] realisation``.
+    realisation : str or None
+        ``--realisation``.
+    torque, command, muscle_command : str or None
+        The inputs given (at most one).
+
+    Returns
+    -------
+    str
+        ``"torque"`` or ``"equilibrium"``.
+
+    Raises
+    ------
+    InputError
+        For more than one input, an unknown realisation, or an input of the other one.
+    """
+    from biobalance.hardware.pipeline import check_realisation
+
+    given = [
+        name
+        for name, v in (
+            ("--torque", torque),
+            ("--command", command),
+            ("--muscle-command", muscle_command),
+        )
+        if v is not None
+    ]
+    if len(given) > 1:
+        raise InputError(f"{' and '.join(given)}: give one input (the chain takes one command)")
+    of_input = {"--torque": "torque", "--command": "equilibrium", "--muscle-command": "equilibrium"}
+    if realisation is not None:
+        check_realisation(realisation, "--realisation")
+        if given and of_input[given[0]] != realisation:
+            takes = "--torque" if realisation == "torque" else "--command or --muscle-command"
+            raise InputError(
+                f"{given[0]}: not an input of the {realisation} realisation (it takes {takes})"
+            )
+        return realisation
+    if given:
+        return of_input[given[0]]
+    return file_realisation
 
 
 def pipeline_report(hardware: Path, torque: list[float]) -> dict[str, Any]:
@@ -56,11 +128,186 @@ def pipeline_report(hardware: Path, torque: list[float]) -> dict[str, Any]:
     result = torque_to_servos(cfg, torque)
     return {
         "hardware": str(hardware),
+        "realisation": "torque",
         "torque_N_m": dict(zip(JOINT_ORDER, (float(t) for t in result.tau_N_m), strict=True)),
         "slack_force_N": result.slack_force_N,
         "spring": cfg.spring.model_dump(),
         "servos": result.rows(),
     }
+
+
+def equilibrium_report(
+    hardware: Path,
+    moment_arms_m: Any,
+    command_rad: list[float] | None = None,
+    stretch_filt_m: list[float] | None = None,
+) -> dict[str, Any]:
+    """The JSON document of the equilibrium chain (docs/hardware.md, "The equilibrium
+    realisation"): every stage per servo for one filtered command.
+
+    Parameters
+    ----------
+    hardware : Path
+        The hardware file (its ``[control] pretension_m``).
+    moment_arms_m : array_like, shape (6, 3)
+        The muscle model's R [m] that s_f is made with.
+    command_rad : list of float, optional
+        u_f in joint space (ankle, knee, hip) [rad]; s_f = R u_f.
+    stretch_filt_m : list of float, optional
+        s_f [m], the six muscles in SPEC 2 order (used when ``command_rad`` is None; both
+        None: zeros, the rest command).
+
+    Returns
+    -------
+    dict
+        ``hardware``, ``realisation``, ``command_rad`` (or None), ``stretch_filt_m`` by muscle,
+        ``pretension_m``, ``spring``, ``joint_stiffness_N_m_per_rad`` (2 n a^2 k_stiff, both
+        sides in the stiff spring), ``torque_at_upright_N_m`` (the springs' joint torques at
+        q = 0), ``servos`` (one dict per servo: ``command_rad`` u_f,i, ``contraction_m``,
+        ``taut_angle_deg``, ``horn_angle_deg``, ``servo_angle_deg``, ``pulse_unclamped_us``,
+        ``pulse_us``, ``clamped``, ``protocol_address``, ``protocol_value``, ``tension_N``
+        at q = 0, ...).
+    """
+    import numpy as np
+
+    from biobalance.config.params import MUSCLES
+    from biobalance.hardware import pipeline as pl
+    from biobalance.hardware.config import load_hardware, moment_arm, servos_on
+
+    cfg = load_hardware(hardware)
+    r_m = np.asarray(moment_arms_m, dtype=float)
+    if command_rad is not None:
+        s_f = r_m @ np.asarray(command_rad, dtype=float)
+    else:
+        s_f = np.asarray(stretch_filt_m if stretch_filt_m is not None else [0.0] * 6, dtype=float)
+    pre = cfg.control.pretension_m
+    a = pl.ServoArrays.of(cfg)
+    arm = np.abs(r_m[a.muscle_index, a.joint_index])
+    u_i = np.divide(s_f[a.muscle_index], arm, out=np.zeros(arm.shape), where=arm > 0)
+    c = pl.equilibrium_contraction(cfg, s_f, r_m, pre)
+    horn = pl.horn_angle(c, a.horn_radius_m, a.taut_angle_deg)
+    shaft = pl.servo_angle(horn)
+    raw = np.array(
+        [pl.pulse_from_servo_angle(s, x) for s, x in zip(cfg.servos, shaft, strict=True)]
+    )
+    pulse = pl.equilibrium_pulses(cfg, s_f, r_m, pre)  # the call the twin and the robot make
+    tension = np.array(
+        [
+            float(pl.spring_tension(cfg, s, pl.pulse_to_servo_angle(s, x), 0.0))
+            for s, x in zip(cfg.servos, pulse, strict=True)
+        ]
+    )
+    tau = pl.joint_torques(cfg, tension)
+    boards = [cfg.board(s.board) for s in cfg.servos]
+    rows = []
+    for i, s in enumerate(cfg.servos):
+        rows.append(
+            {
+                "name": s.name,
+                "joint": s.joint,
+                "side": s.side,
+                "leg": s.leg,
+                "board": s.board,
+                "channel": s.channel,
+                "moment_arm_m": float(a.moment_arm_m[i]),
+                "command_rad": float(u_i[i]),
+                "contraction_m": float(c[i]),
+                "taut_angle_deg": float(a.taut_angle_deg[i]),
+                "horn_angle_deg": float(horn[i]),
+                "servo_angle_deg": float(shaft[i]),
+                "pulse_unclamped_us": float(raw[i]),
+                "pulse_us": float(pulse[i]),
+                "clamped": bool(pulse[i] != raw[i]),
+                "protocol_address": int(pl.protocol_address(boards[i], s.channel)),
+                "protocol_value": int(pl.protocol_value(boards[i], float(pulse[i]))),
+                "tension_N": float(tension[i]),
+            }
+        )
+    stiffness = {
+        j: (len(servos_on(cfg, j, "pos")) + len(servos_on(cfg, j, "neg")))
+        * moment_arm(cfg, j) ** 2
+        * cfg.spring.stiff_N_per_m
+        for j in JOINT_ORDER
+    }
+    return {
+        "hardware": str(hardware),
+        "realisation": "equilibrium",
+        "command_rad": (
+            dict(zip(JOINT_ORDER, (float(u) for u in command_rad), strict=True))
+            if command_rad is not None
+            else None
+        ),
+        "stretch_filt_m": dict(zip(MUSCLES, (float(x) for x in s_f), strict=True)),
+        "pretension_m": pre,
+        "spring": cfg.spring.model_dump(),
+        "joint_stiffness_N_m_per_rad": stiffness,
+        "torque_at_upright_N_m": dict(zip(JOINT_ORDER, (float(t) for t in tau), strict=True)),
+        "servos": rows,
+    }
+
+
+def _equilibrium_table(report: dict[str, Any]) -> Table:
+    u = report["command_rad"]
+    what = (
+        f"u_f ankle {u['ankle']:g}, knee {u['knee']:g}, hip {u['hip']:g} rad"
+        if u is not None
+        else "s_f " + ", ".join(f"{v:g}" for v in report["stretch_filt_m"].values()) + " m"
+    )
+    tau, k = report["torque_at_upright_N_m"], report["joint_stiffness_N_m_per_rad"]
+    title = (
+        f"equilibrium realisation: {what}; pretension {1e3 * report['pretension_m']:g} mm; "
+        "springs' joint stiffness "
+        + ", ".join(f"{j} {k[j]:.4g}" for j in JOINT_ORDER)
+        + " N m/rad; torque at upright "
+        + ", ".join(f"{j} {tau[j]:.4g}" for j in JOINT_ORDER)
+        + " N m"
+    )
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    columns = [
+        ("joint", "left"),
+        ("servo", "left"),
+        ("side", "left"),
+        ("arm\nmm", "right"),
+        ("u_f\nrad", "right"),
+        ("contr.\nmm", "right"),
+        ("horn\ndeg", "right"),
+        ("servo\ndeg", "right"),
+        ("pulse\nus", "right"),
+        ("clamp", "left"),
+        ("tension\nN", "right"),
+        ("board:ch", "left"),
+        ("address", "right"),
+        ("value", "right"),
+    ]
+    for name, justify in columns:
+        table.add_column(name, justify=justify, no_wrap=True)
+    rows = report["servos"]
+    first = True
+    for joint in JOINT_ORDER:
+        group = [r for r in rows if r["joint"] == joint]
+        if not group:
+            continue
+        if not first:
+            table.add_section()
+        first = False
+        for i, r in enumerate(group):
+            table.add_row(
+                joint if i == 0 else "",
+                r["name"],
+                r["side"],
+                f"{1e3 * r['moment_arm_m']:.2f}",
+                f"{r['command_rad']:+.4g}",
+                f"{1e3 * r['contraction_m']:.4f}",
+                f"{r['horn_angle_deg']:.3f}",
+                f"{r['servo_angle_deg']:.3f}",
+                f"{r['pulse_us']:.2f}",
+                "yes" if r["clamped"] else "",
+                f"{r['tension_N']:.4g}",
+                f"{r['board']}:{r['channel']}",
+                str(r["protocol_address"]),
+                str(r["protocol_value"]),
+            )
+    return table
 
 
 def _table(report: dict[str, Any]) -> Table:
@@ -126,21 +373,70 @@ def pipeline(
         Path, typer.Option("--hardware", help="Hardware TOML file (see docs/hardware.md).")
     ],
     torque: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--torque",
-            help="Joint torques ANKLE,KNEE,HIP [N m], both legs summed; "
-            "negative first value: --torque=-0.1,0,0.",
+            help="Torque realisation (paper Fig. 5): joint torques ANKLE,KNEE,HIP [N m], both "
+            "legs summed; negative first value: --torque=-0.1,0,0.",
         ),
-    ],
+    ] = None,
+    command: Annotated[
+        str | None,
+        typer.Option(
+            "--command",
+            help="Equilibrium realisation: the filtered command in joint space u_f "
+            "ANKLE,KNEE,HIP [rad] (s_f = R u_f).",
+        ),
+    ] = None,
+    muscle_command: Annotated[
+        str | None,
+        typer.Option(
+            "--muscle-command",
+            help="Equilibrium realisation: the filtered muscle command s_f [m] of the six "
+            "muscles hip_pos,hip_neg,knee_pos,knee_neg,ankle_pos,ankle_neg (SPEC 2).",
+        ),
+    ] = None,
+    realisation: Annotated[
+        str | None,
+        typer.Option(
+            "--realisation",
+            help="torque or equilibrium (default: the input's, else the hardware file's "
+            "[control] realisation, shown for the rest command).",
+        ),
+    ] = None,
+    params: Annotated[
+        Path | None,
+        typer.Option("--params", help="Parameter file whose moment arms R map u_f to s_f."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
 ) -> None:
-    """Show every stage of torque -> servo commands (paper Fig. 5) for one torque."""
-    report = pipeline_report(hardware, parse_torque(torque))
+    """Show every stage of the chain from the controller's output to servo commands."""
+    from biobalance.config.params import load_params, moment_arms
+    from biobalance.hardware.config import load_hardware
+
+    file_realisation = load_hardware(hardware).control.realisation
+    chain = choose_realisation(file_realisation, realisation, torque, command, muscle_command)
+    if chain == "torque":
+        tau = parse_torque(torque) if torque is not None else [0.0, 0.0, 0.0]  # rest: zeros
+        report = pipeline_report(hardware, tau)
+    else:
+        u = (
+            _parse_numbers(command, "--command", 3, "ANKLE,KNEE,HIP [rad]")
+            if command is not None
+            else None
+        )
+        s_f = (
+            _parse_numbers(muscle_command, "--muscle-command", 6, "S1,...,S6 [m]")
+            if muscle_command is not None
+            else None
+        )
+        if u is None and s_f is None:
+            u = [0.0, 0.0, 0.0]  # the rest command
+        report = equilibrium_report(hardware, moment_arms(load_params(params)), u, s_f)
     if as_json:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
         return
-    table = _table(report)
+    table = _table(report) if chain == "torque" else _equilibrium_table(report)
     # Never truncate cells: a narrower terminal wraps the lines instead.
     console = Console(width=max(Console().width, TABLE_WIDTH))
     console.print(table)

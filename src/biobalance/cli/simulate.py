@@ -135,6 +135,7 @@ def _servo_twin(
     ideal_servos: bool,
     names: list[str],
     updates: dict[str, Any],
+    named_gains: bool = False,
 ) -> tuple[HardwareConfig | None, ServoOptions | None]:
     """The hardware and imperfections of ``--actuators servo`` (None, None for the muscle
     model); the twin runs the muscle model inside the controller (``updates`` gains
@@ -148,6 +149,9 @@ def _servo_twin(
             raise InputError("--actuators servo needs --hardware FILE")
         hw = load_hardware(hardware)
         updates["simulation.muscles"] = "sampled"  # the muscle model runs in the controller
+        if not named_gains:
+            # the gains its realisation was tuned with (docs/hardware.md, "[control]")
+            updates |= hw.control.gain_updates()
         unknown = [n for n in names if n not in ServoOptions.names()]
         if unknown:
             raise InputError(
@@ -290,7 +294,7 @@ def simulate(
         delay_ms,
     )
     hw, servo_options = _servo_twin(
-        actuators, hardware, ideal_servos, servo_imperfection or [], updates
+        actuators, hardware, ideal_servos, servo_imperfection or [], updates, gains is not None
     )
     p, rob = load_inputs(params, robot, updates)
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
@@ -303,6 +307,10 @@ def simulate(
         from biobalance.config.extras import require
 
         require("pyarrow", "sweep", "--format parquet")
+    if hw is not None and gains is None and hardware is not None and hw.control.gain_updates():
+        # said once the run is sure to start: bad input gets its one line only
+        line = hw.control.gains_line(hardware.name) + " (--gains NAME for another set)"
+        err.print(line, highlight=False, markup=False)
     with err.status(f"simulating {p.simulation.duration_s:g} s ..."):
         traj, ran = _run(p, rob, hw, servo_options, engine)
     clear_run_folder(out_dir)

@@ -199,7 +199,15 @@ def _print_result(r) -> None:
         f"sway: {frac:.3f} ({r.sway} of {r.n_trials}), 95 % Wilson interval [{lo:.3f}, {hi:.3f}]",
         highlight=False,
     )
+    if r.stands is not None:
+        lo, hi = r.stands_interval
+        out.print(
+            f"stands: {r.stands / r.n_trials:.3f} ({r.stands} of {r.n_trials}), 95 % Wilson "
+            f"interval [{lo:.3f}, {hi:.3f}]",
+            highlight=False,
+        )
     files = ["results.parquet", "summary.md"] + (["heatmap.png"] if r.heatmap else [])
+    files += ["stands.png"] if (r.out / "stands.png").exists() and r.stands is not None else []
     out.print(f"wrote {r.out}/{', '.join(files)}", highlight=False)
 
 
@@ -231,12 +239,37 @@ def tune(
     popsize: Annotated[
         int | None, typer.Option("--popsize", help="CMA-ES population (default 7).")
     ] = None,
+    spec: Annotated[
+        Path | None,
+        typer.Option(
+            "--spec",
+            help="Take the twin and [base] from a spec file (docs/sweep.md): tune on the robot.",
+        ),
+    ] = None,
+    actuators: Annotated[
+        str | None, typer.Option("--actuators", help="muscles or servo (the actuator twin).")
+    ] = None,
+    hardware: Annotated[
+        Path | None, typer.Option("--hardware", help="The twin's hardware file.")
+    ] = None,
+    feet: Annotated[str | None, typer.Option("--feet", help="fixed or contact.")] = None,
+    sensing: Annotated[
+        bool | None,
+        typer.Option("--sensing/--no-sensing", help="The twin's controller sees the pots."),
+    ] = None,
+    realisation: Annotated[
+        str | None, typer.Option("--realisation", help="torque or equilibrium (twin).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Robot tune: processes or threads.")
+    ] = None,
     duration: DurationOpt = None,
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
 ) -> None:
-    """Tune (Kp ankle, Kp knee, Kd/Kp) with CMA-ES to sway from every initial condition.
+    """Tune the gains with CMA-ES: the paper's model to sway from every initial condition, or
+    (with the twin: --spec or --actuators servo --hardware) the robot to stand.
 
     \f
     Parameters
@@ -251,16 +284,51 @@ def tune(
         The random seed, >= 0.
     popsize : int, optional
         The CMA-ES population, at least 2.
+    spec : Path, optional
+        A spec file whose twin keys and ``[base]`` the runs use
+        (:func:`biobalance.experiments.sweep.twin.load_twin_spec`); then, or with
+        ``--actuators servo``, the robot tune (:func:`biobalance.experiments.tune.tune_robot`).
+    actuators, hardware, feet, sensing, realisation : optional
+        The twin keys, replacing the spec's.
+    workers : int, optional
+        Threads of the robot tune.
     duration : float, optional
         ``simulation.duration_s`` of each run [s].
     params, robot : Path, optional
         The parameter and robot files.
 
-    Prints the tuned gains, their cost and outcomes and the paper's gains' outcomes
-    (:func:`biobalance.experiments.tune.tune`).
+    Prints the tuned gains, their cost and outcomes and the paper's (or the shipped) gains'
+    outcomes (:func:`biobalance.experiments.tune.tune`).
     """
     from biobalance.experiments import tune as tn
 
+    keys = {
+        k: v
+        for k, v in (
+            ("actuators", actuators),
+            ("hardware", None if hardware is None else str(hardware)),
+            ("feet", feet),
+            ("sensing", sensing),
+            ("realisation", realisation),
+        )
+        if v is not None
+    }
+    if spec is not None or keys:
+        _tune_robot(
+            spec,
+            keys,
+            out_dir,
+            extra_ics,
+            budget,
+            seed,
+            popsize,
+            workers,
+            duration,
+            overwrite,
+            params,
+            robot,
+        )
+        return
     ics = _floats(extra_ics, "--extra-ics")
     if budget < 2:
         raise InputError("--budget must be at least 2")
@@ -305,4 +373,80 @@ def tune(
     )
     paper = ", ".join(r["outcome"] for r in result["runs"]["paper"])
     out.print(f"paper's gains: {paper}", highlight=False)
+    out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
+
+
+def _tune_robot(
+    spec,
+    keys,
+    out_dir,
+    extra_ics,
+    budget,
+    seed,
+    popsize,
+    workers,
+    duration,
+    overwrite,
+    params,
+    robot,
+) -> None:
+    """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`)."""
+    from biobalance.config.extras import require
+    from biobalance.experiments import tune as tn
+    from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
+    from biobalance.io.out_path import check_out_dir, clear_run_folder
+
+    ics = _floats(extra_ics, "--extra-ics")
+    if budget < 2:
+        raise InputError("--budget must be at least 2")
+    if seed < 0:
+        raise InputError("--seed must be >= 0")
+    if popsize is not None and popsize < 2:
+        raise InputError("--popsize must be at least 2")
+    if workers is not None and workers < 1:
+        raise InputError("--workers must be at least 1")
+    p, rob = _load(params, robot)
+    if spec is not None:
+        p, twin = load_twin_spec(spec, p, keys)
+    else:
+        twin, feet = twin_setup(keys, "tune")
+        if feet is not None:
+            p = p.with_updates({"plant.feet": feet})
+        if twin is not None:  # the hardware file's own gains (the search starts there)
+            p = p.with_updates(twin.gain_updates())
+    if twin is None:
+        raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
+    if duration is not None:
+        p = p.with_updates({"simulation.duration_s": duration})
+    for ic in ics:
+        p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
+    require("cma", "sweep", "tune")
+    check_out_dir(out_dir, overwrite=overwrite)
+    bar = _LazyBar("tune on the twin (CMA-ES)", "gain sets")
+    pop = max(2, min(popsize or 6, budget))
+    bar.update(0, 1 + pop * (budget // pop))
+    try:
+        result = tn.tune_robot(
+            p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
+        )
+    except KeyboardInterrupt:
+        bar.stop()
+        err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
+        raise typer.Exit(130) from None
+    finally:
+        bar.stop()
+    clear_run_folder(out_dir)
+    tn.write_tune(out_dir, result)
+    for which in ("start", "best"):
+        g = result[which]
+        outcomes = ", ".join(
+            f"{r['outcome']}{'' if r['meets_target'] else ' (' + (r['failure'] or 'ankle') + ')'}"
+            for r in result["runs"][which]
+        )
+        out.print(
+            f"{which}: Kp ankle {g['kp_ankle']:.4g}, Kd/Kp {g['kd_over_kp']:.4g}, cost "
+            f"{g['cost']:.4g}, meets the target at {g['n_met']} of {len(result['ics_rad'])} "
+            f"ICs; outcomes: {outcomes}",
+            highlight=False,
+        )
     out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)

@@ -7,7 +7,8 @@ state x = (y, y_dot):
     x_dot = A x + B s,   A = [[0, 1], [-rho^2, -2 rho]],   B = [0, rho^2],   y = x[0]
 
 The command is held between controller samples, so the filter is discretised exactly for a
-zero-order-hold input: x[k+1] = Ad x[k] + Bd s[k] with Ad = exp(A T), Bd = int_0^T exp(A t) B dt.
+zero-order-hold input: x[k+1] = Ad x[k] + Bd s[k] with Ad = exp(A T), Bd = int_0^T exp(A t) B dt,
+both in closed form (A's double pole at -rho).
 Its step response at the samples is exactly 1 - exp(-rho t)(1 + rho t). The filter is strictly
 proper: the output at sample k depends on commands up to k-1 only.
 """
@@ -18,7 +19,6 @@ import functools
 
 import numpy as np
 from numba import njit
-from scipy.linalg import expm
 
 __all__ = ["discretize", "filter_output", "filter_update"]
 
@@ -52,16 +52,18 @@ def discretize(rho_rad_s: float, period_s: float) -> tuple[np.ndarray, np.ndarra
 
 @functools.lru_cache(maxsize=64)
 def _discretize(rho_rad_s: float, period_s: float) -> tuple[tuple, tuple]:
-    # Memoised: a sweep configures thousands of controllers with a handful of (rho, T), and
-    # the matrix exponential costs ~7 ms (it also wakes BLAS threads).
-    a = np.array([[0.0, 1.0], [-(rho_rad_s**2), -2.0 * rho_rad_s]])
-    b = np.array([0.0, rho_rad_s**2])
-    # exp([[A, B], [0, 0]] T) = [[Ad, Bd], [0, 1]]  (Van Loan's block-matrix identity).
-    aug = np.zeros((3, 3))
-    aug[:2, :2] = a
-    aug[:2, 2] = b
-    e = expm(aug * period_s)
-    return tuple(map(tuple, e[:2, :2])), tuple(e[:2, 2])
+    # Memoised: a sweep configures thousands of controllers with a handful of (rho, T).
+    # A has the double eigenvalue -rho (critically damped), so exp(A t) has the closed form
+    #     exp(A t) = e^(-rho t) [[1 + rho t, t], [-rho^2 t, 1 - rho t]]
+    # and integrating exp(A t) B over [0, T] gives
+    #     Bd = [1 - e^(-rho T) (1 + rho T),  rho^2 T e^(-rho T)]
+    # (the first is the step response of the module docstring), exact without a matrix
+    # exponential (tests/test_batch.py checks it against scipy's expm of Van Loan's matrix).
+    r, t = rho_rad_s, period_s
+    e = np.exp(-r * t)
+    ad = ((e * (1.0 + r * t), e * t), (-(r**2) * t * e, e * (1.0 - r * t)))
+    bd = (1.0 - e * (1.0 + r * t), r**2 * t * e)
+    return ad, bd
 
 
 @njit(cache=True)

@@ -17,7 +17,9 @@ four initial conditions run with the gains x1, x0.1, x0.01 under:
 
 ``diagnose(out)`` writes every run (trajectory.csv, summary.json), ``diagnose.csv`` (one row
 per run), figures, and ``report.md`` stating, with the numbers, which of the paper's
-explanations the model supports.
+explanations the model supports; it ends with the section "On the robot"
+(:mod:`biobalance.experiments.reproduce.on_robot`: the paper's torque realisation against the
+equilibrium one in the twin, ``on_robot.png``, ``on_robot.csv``).
 """
 
 from __future__ import annotations
@@ -33,8 +35,16 @@ from biobalance.analysis.outcome import OUTCOMES, STANDING
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD, ic_label, ic_updates
+from biobalance.experiments.reproduce.on_robot import (
+    KICK_S,
+    n_robot_runs,
+    on_robot_section,
+    robot_duration,
+    run_on_robot,
+    write_on_robot,
+)
 from biobalance.experiments.trials import Trial, run_trials
-from biobalance.hardware.config import HardwareConfig
+from biobalance.hardware.config import HardwareConfig, with_realisation
 from biobalance.io.atomic import atomic_write
 from biobalance.io.run_folder import write_run
 from biobalance.io.trajectory_csv import read_trajectory_csv
@@ -46,7 +56,8 @@ from biobalance.trajectory import Trajectory
 __all__ = ["GAIN_SCALES", "KICK_S", "MODES", "Mode", "diagnose", "n_runs"]
 
 GAIN_SCALES = (1.0, 0.1, 0.01)  # the paper tried x1 and /100 on the robot (Section 4)
-KICK_S = 1.0  # [estimate] the paper's robot kicked as soon as the controller ran
+# KICK_S [s]: the paper's robot kicked as soon as the controller ran (one definition, shared
+# with the section "On the robot").
 
 
 @dataclass(frozen=True)
@@ -77,15 +88,20 @@ MODES = (
 )
 
 
-def n_runs() -> int:
+def n_runs(on_robot: bool = True) -> int:
     """How many runs :func:`diagnose` makes (and reports to its progress callback).
+
+    Parameters
+    ----------
+    on_robot : bool
+        Count the twin runs of the section "On the robot".
 
     Returns
     -------
     int
-        Modes x gain scales x initial conditions.
+        Modes x gain scales x initial conditions, plus the section's runs.
     """
-    return len(MODES) * len(GAIN_SCALES) * len(PAPER_ICS_RAD)
+    return len(MODES) * len(GAIN_SCALES) * len(PAPER_ICS_RAD) + (n_robot_runs() if on_robot else 0)
 
 
 def _scaled_updates(p: Params, scale: float) -> dict[str, list[float]]:
@@ -143,6 +159,8 @@ def diagnose(
     hw: HardwareConfig,
     out: Path,
     progress: Callable[[], None] | None = None,
+    on_robot: bool = True,
+    hardware_name: str = "the hardware file",
 ) -> list[dict[str, Any]]:
     """Run every mode x gain scale x initial condition and write the files listed in the
     module docstring.
@@ -160,6 +178,12 @@ def diagnose(
         ``outcomes.png``, ``ground_x1.png`` and ``report.md``.
     progress : callable, optional
         Called once per finished run (:func:`n_runs` in all).
+    on_robot : bool
+        Also run and write the section "On the robot" (the report's run length kept within
+        5-20 s, :func:`~biobalance.experiments.reproduce.on_robot.robot_duration`), with
+        ``hw`` as it is: the torque and the equilibrium realisation, each named explicitly.
+    hardware_name : str
+        ``hw``'s file name, for that section's prose.
 
     Returns
     -------
@@ -170,6 +194,10 @@ def diagnose(
         ``peak_abs_tau_ankle`` [N m], ``suspension_tension_mean_N`` [N], ``folder`` (relative
         to ``out``).
     """
+    # diagnose studies why the paper's robot kicked: the paper's Fig. 5 torque chain, whatever
+    # realisation the hardware file defaults to (the equilibrium one, issue 9).
+    file_hw = hw  # as the file has it: the section "On the robot" runs both realisations
+    hw = with_realisation(hw, "torque")
     out.mkdir(parents=True, exist_ok=True)
     cases = [(mode, scale, ic) for mode in MODES for scale in GAIN_SCALES for ic in PAPER_ICS_RAD]
     trials = [
@@ -190,7 +218,14 @@ def diagnose(
     atomic_write(out / "diagnose.csv", csv_text(rows))
     _plot_matrix(rows, out / "outcomes.png")
     _plot_traces(p, robot, out, out / "ground_x1.png")
-    atomic_write(out / "report.md", _report(p, robot, rows))
+    text = _report(p, robot, rows)
+    if on_robot:
+        robot_runs = run_on_robot(
+            p, robot, file_hw, hardware_name, robot_duration(p.simulation.duration_s), progress
+        )
+        write_on_robot(robot_runs, out)
+        text += "\n" + "\n".join(on_robot_section(robot_runs, p, robot))
+    atomic_write(out / "report.md", text)
     return rows
 
 

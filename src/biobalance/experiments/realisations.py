@@ -34,7 +34,8 @@ import argparse
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -43,12 +44,18 @@ import numpy as np
 from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params, load_params, muscle_gains
-from biobalance.config.robot import load_robot
-from biobalance.hardware.config import HardwareConfig, example_path, load_hardware
+from biobalance.config.robot import Robot, load_robot
+from biobalance.experiments.trials import physical_hardware
+from biobalance.hardware.config import (
+    HardwareConfig,
+    example_path,
+    load_hardware,
+    with_realisation,
+)
 from biobalance.sim.loop import simulate
 from biobalance.sim.twin import ServoTwinPlant
 
-__all__ = ["REALISATIONS", "Case", "main", "run_case"]
+__all__ = ["REALISATIONS", "Case", "main", "run_case", "run_cases"]
 
 REALISATIONS = ("torque", "torque_discrete", "equilibrium", "servo_damped")
 PROFILES = ("maestro", "pololu-ssc")
@@ -86,9 +93,24 @@ class Case:
     seed: int = 0
     tag: str = ""
     extra: dict = field(default_factory=dict, compare=False)
+    # What a report runs the study with (experiments.reproduce.on_robot): the gains, the
+    # parameters, robot and hardware actually used, and the ankle trace for its figure.
+    gains: tuple[tuple[float, float, float], float] | None = None  # (Kp diagonal, Kd/Kp [s])
+    base: Params | None = field(default=None, compare=False)  # None: load_params()
+    robot: Robot | None = field(default=None, compare=False)  # None: load_robot()
+    hardware: HardwareConfig | None = field(default=None, compare=False)  # None: the profile's
+    keep_trace: bool = False  # return t_s [s] and ankle_deg [deg] (true angle) of the run
 
 
-def case_params(c: Case) -> Params:
+# Case fields that are objects, not values: left out of run_case's flat dict.
+_OBJECT_FIELDS = ("extra", "base", "robot", "hardware")
+
+
+def case_gains(c: Case) -> tuple[list[float], float]:
+    """The case's Kp diagonal [rad/rad] and Kd/Kp [s]: ``c.gains`` where given, else the
+    torque realisation's searched set, no Kd for ``servo_damped``, Kd = kd_s at the ankle."""
+    if c.gains is not None:
+        return [float(k) for k in c.gains[0]], float(c.gains[1])
     kp = list(TORQUE_KP) if c.realisation.startswith("torque") else list(c.kp)
     if c.realisation.startswith("torque"):
         kdr = TORQUE_KD_OVER_KP
@@ -96,12 +118,17 @@ def case_params(c: Case) -> Params:
         kdr = 0.0
     else:
         kdr = c.kd_s / kp[0] if kp[0] > 0 else 0.0
+    return kp, kdr
+
+
+def case_params(c: Case) -> Params:
+    kp, kdr = case_gains(c)
     pushes = (
         [{"body": "trunk", "force_N": [c.push_N, 0.0], "start_s": 5.0, "duration_s": 0.1}]
         if c.push_N
         else []
     )
-    return load_params().with_updates(
+    return (c.base or load_params()).with_updates(
         {
             "controller.kp": kp,
             "controller.kd_over_kp": kdr,
@@ -119,9 +146,11 @@ def case_params(c: Case) -> Params:
 
 def case_hardware(c: Case) -> tuple[HardwareConfig, HardwareConfig]:
     """(what the pipeline believes, what the robot is)."""
-    hw = load_hardware(example_path(c.profile))
     real = "torque" if c.realisation.startswith("torque") else "equilibrium"
-    ctl = {"realisation": real}
+    # with_realisation drops a file's [control] gains tuned for the other realisation; the
+    # gains the case runs with are its params' (case_params), explicitly.
+    hw = with_realisation(c.hardware or load_hardware(example_path(c.profile)), real)
+    ctl: dict[str, Any] = {}
     if c.pretension_m is not None:
         ctl["pretension_m"] = c.pretension_m
     if c.velocity_filter_s is not None:
@@ -135,27 +164,9 @@ def case_hardware(c: Case) -> tuple[HardwareConfig, HardwareConfig]:
     belief = hw.model_copy(
         update={"control": hw.control.model_copy(update=ctl), "potentiometers": pots}
     )
-    sm = belief.servo_model
-    servos = belief.servos
-    if c.slack_error_deg:
-        servos = tuple(
-            s.model_copy(update={"slack_angle_deg": s.slack_angle_deg + e})
-            for s, e in zip(servos, c.slack_error_deg, strict=True)
-        )
-    physical = belief.model_copy(
-        update={
-            "spring": belief.spring.model_copy(
-                update={
-                    "soft_N_per_m": belief.spring.soft_N_per_m * c.spring_scale,
-                    "stiff_N_per_m": belief.spring.stiff_N_per_m * c.spring_scale,
-                    # the soft spring closes after the same travel
-                }
-            ),
-            "servo_model": sm.model_copy(
-                update={"speed_deg_per_s": sm.speed_deg_per_s * c.servo_speed_scale}
-            ),
-            "servos": servos,
-        }
+    # the physical-vs-belief split is the trial runner's (sweeps and tune use it too)
+    physical = physical_hardware(
+        belief, c.spring_scale, c.servo_speed_scale, tuple(c.slack_error_deg)
     )
     return belief, physical
 
@@ -229,7 +240,8 @@ class DiscreteDampingTwin:
 
 def build_case_plant(c: Case, p: Params):
     belief, physical = case_hardware(c)
-    twin = ServoTwinPlant.build(load_robot(), p, belief, sensing=c.sensing, physical=physical)
+    robot = c.robot or load_robot()
+    twin = ServoTwinPlant.build(robot, p, belief, sensing=c.sensing, physical=physical)
     if c.joint_damping is not None:
         twin.emu.joint_damping = c.joint_damping
     m = twin.model
@@ -267,10 +279,14 @@ def run_case(c: Case) -> dict[str, Any]:
     q, _ = traj.true_state()
     ankle = np.degrees(q[:, 0])
     pulses = [col for col in traj.columns if col.startswith("pulse_")]
-    out = {k: v for k, v in asdict(c).items() if k != "extra"}
+    out = {f.name: getattr(c, f.name) for f in fields(c) if f.name not in _OBJECT_FIELDS}
     out.update(c.extra)
+    kp, kdr = case_gains(c)
     out.update(
         {
+            "kp_used": kp,
+            "kd_over_kp_used": kdr,
+            "command_rate_hz": traj.meta.get("command_rate_hz"),
             "outcome": s["outcome"],
             "stood": s["outcome"] != "fell" and s["outcome"] != "diverged",
             "t_end_s": s["t_end_s"],
@@ -283,7 +299,9 @@ def run_case(c: Case) -> dict[str, Any]:
             ),
             "feet_lifted": g["feet_lifted"],
             "feet_lifted_at_s": g["feet_lifted_at_s"],
+            "feet_lifted_how": g["feet_lifted_how"],
             "feet_slipped": g["feet_slipped"],
+            "feet_slipped_at_s": g["feet_slipped_at_s"],
             "friction_ratio_max": g["friction_ratio_max"],
             "pulse_range_us": float(np.ptp(traj.log[:, [traj.columns.index(x) for x in pulses]]))
             if pulses
@@ -292,17 +310,51 @@ def run_case(c: Case) -> dict[str, Any]:
         }
     )
     out["stands_feet_down"] = bool(out["stood"] and not out["feet_lifted"])
+    if c.keep_trace:
+        out["t_s"] = traj.t.copy()
+        out["ankle_deg"] = ankle
     return out
 
 
-def run_cases(cases: list[Case], processes: int | None = None) -> list[dict[str, Any]]:
+def run_cases(
+    cases: list[Case],
+    processes: int | None = None,
+    progress: Callable[[], None] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`run_case` of every case, on every core (one process per core, forked).
+
+    Parameters
+    ----------
+    cases : list of Case
+        The cases.
+    processes : int, optional
+        Worker processes (default: the cores this process may use).
+    progress : callable, optional
+        Called once per finished case.
+
+    Returns
+    -------
+    list of dict
+        :func:`run_case` of each, in the cases' order.
+    """
     import multiprocessing as mp
 
-    n = processes or os.cpu_count() or 1
-    if n == 1 or len(cases) == 1:
-        return [run_case(c) for c in cases]
+    n = min(processes or len(os.sched_getaffinity(0)) or 1, len(cases))
+    if n <= 1:
+        rows = []
+        for c in cases:
+            rows.append(run_case(c))
+            if progress is not None:
+                progress()
+        return rows
+    # fork: the workers inherit the loaded package and its compiled kernels (no re-import)
     with mp.get_context("fork").Pool(n) as pool:
-        return pool.map(run_case, cases, chunksize=1)
+        rows = []
+        for row in pool.imap(run_case, cases, chunksize=1):
+            rows.append(row)
+            if progress is not None:
+                progress()
+        return rows
 
 
 # --- the three studies ----------------------------------------------------------------------

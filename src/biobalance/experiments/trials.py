@@ -3,40 +3,90 @@
 Like Drake's ``MonteCarloSimulation(make_simulator, output, ...)``: a trial is a set of dotted
 parameter updates relative to a base (:meth:`Params.with_updates`), optionally the hardware
 of an actuator twin; :func:`run_trials` builds each trial's plant
-(:func:`~biobalance.sim.factory.build_plant`), runs the closed loop and hands the trajectory to
+(:func:`build_trial_plant`), runs the closed loop and hands the trajectory to
 ``output(k, trajectory, params)``, which returns what the caller keeps (by default the run's
 :func:`~biobalance.analysis.outcome.summarize` dict) and may write the run's files.
 
 Two engines:
 
 - ``"mujoco"``: every trial through :func:`~biobalance.sim.loop.simulate` (the reference;
-  contact, twin, disturbances, any robot), one after another, any ``output``.
+  contact, twin, disturbances, any robot), any ``output``; one after another, or on
+  ``threads`` threads (the compiled engines release the GIL) or ``processes`` processes
+  (what the Python loop needs to use more than one core).
 - ``"batch"``: summaries only, through :func:`biobalance.sim.batch.run_trials` (the compiled
   closed-form fixed-feet engine on every core, MuJoCo in the same pool for what it does not
   model); also understands ``mass_scale.<body>`` and ``inertia_scale.<body>`` updates.
   It agrees with ``"mujoco"`` to round-off (tests/test_batch.py), not to the bit.
+
+The robot's unknowns (the physical robot against what the pipeline believes), as keys of a
+trial's updates beside the parameters, for the ``"mujoco"`` engine:
+
+- ``mass_scale.<body>`` (mass and inertia), ``inertia_scale.<body>`` (inertia only),
+  ``com_scale.<body>`` (the body's centre-of-mass offset from its frame), body one of
+  :data:`MODEL_BODIES`: scale the MuJoCo model before the feet settle (:func:`scale_bodies`);
+- with a twin: ``spring_scale`` (both springs of the real robot), ``servo_speed_scale`` and
+  ``slack_error_deg.<servo>`` (the servo's real slack angle minus the file's): the emulated
+  robot gets :func:`physical_hardware`, the pipeline keeps the file's values.
+
+Sensor bias (``disturbances.sensor_bias_deg``), friction (``plant.friction``) and noise are
+parameters. :func:`robot_summary` is the output a robot study needs: ``summarize`` plus what
+the feet did (:func:`~biobalance.analysis.ground.contact_summary`), the largest |ankle| of the
+whole run, the late rms sway and whether the robot ``stands`` (:data:`STAND_ANKLE_DEG`).
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from threading import Lock
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
+from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import simulate
+from biobalance.sim.mujoco_plant import link_bodies
 from biobalance.trajectory import Trajectory
 
 if TYPE_CHECKING:
+    import mujoco
+
     from biobalance.hardware.config import HardwareConfig
+    from biobalance.sim.plant import Plant
     from biobalance.sim.twin import ServoOptions
 
-__all__ = ["ENGINES", "Trial", "run_trials"]
+__all__ = [
+    "BODY_SCALES",
+    "ENGINES",
+    "HARDWARE_SCALES",
+    "MODEL_BODIES",
+    "SLACK_KEY",
+    "STAND_ANKLE_DEG",
+    "Trial",
+    "build_trial_plant",
+    "physical_hardware",
+    "robot_output",
+    "robot_summary",
+    "run_trials",
+    "scale_bodies",
+    "split_updates",
+]
 
 ENGINES = ("mujoco", "batch")
+BODY_SCALES = ("mass_scale", "inertia_scale", "com_scale")
+MODEL_BODIES = ("feet", "shanks", "thighs", "trunk")  # the robot's four bodies (robot.xml)
+HARDWARE_SCALES = ("spring_scale", "servo_speed_scale")
+SLACK_KEY = "slack_error_deg"
+# [issue 9, item 4] "stand" = not fallen, feet down, ankle within +-5 deg over the whole run.
+STAND_ANKLE_DEG = 5.0
 
 
 @dataclass(frozen=True)
@@ -46,17 +96,23 @@ class Trial:
     Attributes
     ----------
     updates : mapping
-        Dotted :meth:`Params.with_updates` keys, e.g. ``{"controller.kp": [25, 185, 0]}``.
+        Dotted :meth:`Params.with_updates` keys, e.g. ``{"controller.kp": [25, 185, 0]}``,
+        and the robot's unknowns (module docstring).
     hardware : HardwareConfig, optional
         Given, the joint torques come from the servos and springs of this hardware
-        (:class:`~biobalance.sim.twin.ServoTwinPlant`) instead of the muscle model.
+        (:class:`~biobalance.sim.twin.ServoTwinPlant`) instead of the muscle model; it is
+        what the pipeline believes.
     servo_options : ServoOptions, optional
         The twin's imperfections (default: all on).
+    sensing : bool
+        The twin's controller sees the hardware file's potentiometers (resolution, filtered
+        difference velocity) instead of the true state.
     """
 
     updates: Mapping[str, Any] = field(default_factory=dict)
     hardware: HardwareConfig | None = None
     servo_options: ServoOptions | None = None
+    sensing: bool = False
 
 
 Output = Callable[[int, Trajectory, Params], Any]
@@ -64,6 +120,319 @@ Output = Callable[[int, Trajectory, Params], Any]
 
 def _summary(k: int, traj: Trajectory, p: Params) -> dict[str, Any]:
     return summarize(traj, p)
+
+
+def split_updates(
+    updates: Mapping[str, Any],
+) -> tuple[dict[str, Any], dict[str, float], dict[str, Any]]:
+    """A trial's updates split into parameters, body scales and the twin's hardware unknowns.
+
+    Parameters
+    ----------
+    updates : mapping
+        The trial's keys (module docstring).
+
+    Returns
+    -------
+    params : dict
+        The :meth:`Params.with_updates` keys.
+    bodies : dict of str to float
+        ``mass_scale.<body>``, ``inertia_scale.<body>``, ``com_scale.<body>``.
+    hardware : dict
+        ``spring_scale``, ``servo_speed_scale`` (floats) and ``slack_error_deg`` (servo name
+        -> error [deg]), where given.
+
+    Raises
+    ------
+    InputError
+        For a scale that is not a number > 0 or an error that is not a finite number.
+    """
+    params: dict[str, Any] = {}
+    bodies: dict[str, float] = {}
+    hardware: dict[str, Any] = {}
+    for key, value in updates.items():
+        kind, _, name = key.partition(".")
+        if kind in BODY_SCALES or key in HARDWARE_SCALES:
+            if not (_number(value) and value > 0):
+                raise InputError(f"'{key}' must be a number > 0, got {value!r}")
+            (bodies if kind in BODY_SCALES else hardware)[key] = float(value)
+        elif kind == SLACK_KEY and name:
+            if not _number(value):
+                raise InputError(f"'{key}' must be a finite number [deg], got {value!r}")
+            hardware.setdefault(SLACK_KEY, {})[name] = float(value)
+        else:
+            params[key] = value
+    return params, bodies, hardware
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _body_id(model: mujoco.MjModel, name: str) -> int:
+    links = link_bodies(model)  # the bodies the ankle, knee and hip move
+    if name == "feet":
+        return int(model.body_parentid[links[0]])  # the ankle joint's parent
+    if name in MODEL_BODIES:
+        return links[MODEL_BODIES.index(name) - 1]
+    raise InputError(f"unknown body '{name}' (one of: {', '.join(MODEL_BODIES)})")
+
+
+def scale_bodies(model: mujoco.MjModel, scales: Mapping[str, float]) -> float:
+    """Scale the robot's bodies in a MuJoCo model, in place.
+
+    ``mass_scale.<body>`` multiplies the body's mass and its inertia (a body of the same
+    shape, denser or lighter, as the batch engine reads it), ``inertia_scale.<body>`` its
+    inertia only, ``com_scale.<body>`` its centre-of-mass offset from the body's frame
+    (``body_ipos``: for the shanks, thighs and trunk, the COM height above the joint).
+    The model's derived constants are recomputed (``mj_setConst``).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model (of a plant not yet reset: the contact feet settle on the scaled robot).
+    scales : mapping of str to float
+        Keys as above, body one of :data:`MODEL_BODIES`.
+
+    Returns
+    -------
+    float
+        The robot's weight after scaling [N].
+
+    Raises
+    ------
+    InputError
+        For an unknown body or kind.
+    """
+    import mujoco
+
+    for key, value in scales.items():
+        kind, _, name = key.partition(".")
+        b = _body_id(model, name)
+        if kind == "mass_scale":
+            model.body_mass[b] *= value
+            model.body_inertia[b] *= value
+        elif kind == "inertia_scale":
+            model.body_inertia[b] *= value
+        elif kind == "com_scale":
+            model.body_ipos[b] *= value
+        else:
+            raise InputError(f"unknown body scale '{key}' (one of: {', '.join(BODY_SCALES)})")
+    if scales:
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+    return float(model.body_mass.sum() * -model.opt.gravity[2])
+
+
+def physical_hardware(
+    belief: HardwareConfig,
+    spring_scale: float = 1.0,
+    servo_speed_scale: float = 1.0,
+    slack_error_deg: Mapping[str, float] | Sequence[float] = (),
+) -> HardwareConfig:
+    """The hardware the robot really has, where it differs from the file the pipeline uses.
+
+    Parameters
+    ----------
+    belief : HardwareConfig
+        The hardware file (what the pipeline believes).
+    spring_scale : float
+        Multiplies both springs' stiffness (the soft spring closes after the same travel).
+    servo_speed_scale : float
+        Multiplies the servos' speed.
+    slack_error_deg : mapping of str to float, or sequence of float
+        Per servo (by name, or one per servo in the file's order): its real slack angle minus
+        the file's [deg].
+
+    Returns
+    -------
+    HardwareConfig
+        The physical robot's hardware.
+
+    Raises
+    ------
+    InputError
+        For a servo name the file does not have, or a sequence of the wrong length.
+    """
+    servos = belief.servos
+    if isinstance(slack_error_deg, Mapping):
+        names = [s.name for s in servos]
+        unknown = [n for n in slack_error_deg if n not in names]
+        if unknown:
+            raise InputError(
+                f"unknown servo '{unknown[0]}' in {SLACK_KEY}.<servo> (the hardware file has: "
+                f"{', '.join(names)})"
+            )
+        errors = [slack_error_deg.get(n, 0.0) for n in names]
+    else:
+        errors = list(slack_error_deg) or [0.0] * len(servos)
+        if len(errors) != len(servos):
+            raise InputError(f"{SLACK_KEY}: {len(errors)} values for {len(servos)} servos")
+    servos = tuple(
+        s.model_copy(update={"slack_angle_deg": s.slack_angle_deg + e}) if e else s
+        for s, e in zip(servos, errors, strict=True)
+    )
+    spring, sm = belief.spring, belief.servo_model
+    return belief.model_copy(
+        update={
+            "spring": spring.model_copy(
+                update={
+                    "soft_N_per_m": spring.soft_N_per_m * spring_scale,
+                    "stiff_N_per_m": spring.stiff_N_per_m * spring_scale,
+                }
+            ),
+            "servo_model": sm.model_copy(
+                update={"speed_deg_per_s": sm.speed_deg_per_s * servo_speed_scale}
+            ),
+            "servos": servos,
+        }
+    )
+
+
+def build_trial_plant(p: Params, robot: Robot, trial: Trial) -> Plant:
+    """The plant of one trial of the ``"mujoco"`` engine, not yet reset.
+
+    Parameters
+    ----------
+    p : Params
+        The trial's parameters (its updates applied).
+    robot : Robot
+        The robot file.
+    trial : Trial
+        The hardware (belief), imperfections and sensing; its updates' body scales and
+        hardware unknowns (module docstring).
+
+    Returns
+    -------
+    Plant
+        :func:`~biobalance.sim.factory.build_plant`'s plant, or the twin with the physical
+        hardware, its bodies scaled.
+
+    Raises
+    ------
+    InputError
+        For a hardware unknown without a twin, an unknown body or servo.
+    """
+    _, bodies, unknowns = split_updates(trial.updates)
+    if trial.hardware is None:
+        if unknowns or trial.sensing:
+            what = ", ".join(unknowns) or "sensing"
+            raise InputError(f"{what}: needs the actuator twin (a hardware file)")
+        plant = build_plant(p, robot)
+    elif not unknowns and not trial.sensing:
+        plant = build_plant(p, robot, trial.hardware, trial.servo_options)
+    else:
+        from biobalance.sim.twin import ServoTwinPlant
+
+        physical = physical_hardware(trial.hardware, **unknowns) if unknowns else None
+        plant = ServoTwinPlant.build(
+            robot,
+            p,
+            trial.hardware,
+            trial.servo_options,
+            physical=physical,
+            sensing=trial.sensing,
+        )
+    if bodies:
+        weight = scale_bodies(plant.model, bodies)
+        plant.meta["weight_N"] = weight
+        inner = getattr(plant, "plant", None)  # the twin's robot plant
+        if inner is not None:
+            inner.meta["weight_N"] = weight
+    return plant
+
+
+def robot_summary(
+    traj: Trajectory, p: Params, stand_ankle_deg: float = STAND_ANKLE_DEG
+) -> dict[str, Any]:
+    """What a robot study needs of one run: did it stand, and how.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run (true angles where it sensed through the pots).
+    p : Params
+        Its parameters (``plant.feet``, ``plant.friction``).
+    stand_ankle_deg : float
+        The largest |ankle| [deg] over the whole run that still counts as standing.
+
+    Returns
+    -------
+    dict
+        :func:`~biobalance.analysis.outcome.summarize`'s keys; ``fell`` (fell or diverged);
+        with contact feet :func:`~biobalance.analysis.ground.contact_summary`'s
+        ``feet_lifted``, ``feet_lifted_at_s``, ``feet_slipped``, ``feet_slipped_at_s``,
+        ``friction_ratio_max``, ``cop_margin_min_m``; ``ankle_abs_max_deg`` (whole run)
+        and ``ankle_rms_late_deg`` (rms about its mean over the second half) [deg];
+        ``stands`` (not fallen, feet down, |ankle| <= ``stand_ankle_deg``) and ``failure``
+        (the first reason it does not stand, "" if it stands).
+    """
+    s = summarize(traj, p)
+    fell = s["outcome"] in ("fell", "diverged")
+    out: dict[str, Any] = {**s, "fell": fell}
+    lifted = slipped = False
+    if p.plant.feet == "contact" and traj.log.shape[0]:
+        g = contact_summary(traj, p.plant.friction)
+        lifted, slipped = g["feet_lifted"], g["feet_slipped"]
+        for k in (
+            "feet_lifted",
+            "feet_lifted_at_s",
+            "feet_slipped",
+            "feet_slipped_at_s",
+            "friction_ratio_max",
+            "cop_margin_min_m",
+        ):
+            out[k] = g[k]
+    ankle = np.degrees(traj.true_state()[0][:, 0]) if traj.log.shape[0] else np.zeros(1)
+    late = ankle[len(ankle) // 2 :]
+    finite = bool(np.all(np.isfinite(ankle)))
+    out["ankle_abs_max_deg"] = float(np.max(np.abs(ankle))) if finite else None
+    rms = float(np.sqrt(np.mean((late - late.mean()) ** 2))) if finite else None
+    out["ankle_rms_late_deg"] = rms
+    tilted = not finite or out["ankle_abs_max_deg"] > stand_ankle_deg
+    failure = (
+        "fell"
+        if fell
+        else "feet lifted"
+        if lifted
+        else "feet slid"
+        if slipped
+        else f"|ankle| > {stand_ankle_deg:g} deg"
+        if tilted
+        else ""
+    )
+    out["stands"] = failure == ""
+    out["failure"] = failure
+    return out
+
+
+def _robot_output(stand_ankle_deg: float, k: int, traj: Trajectory, p: Params) -> dict:
+    return robot_summary(traj, p, stand_ankle_deg)
+
+
+def robot_output(stand_ankle_deg: float = STAND_ANKLE_DEG) -> Output:
+    """:func:`robot_summary` as a :func:`run_trials` output (picklable, for processes).
+
+    Parameters
+    ----------
+    stand_ankle_deg : float
+        As for :func:`robot_summary` [deg].
+
+    Returns
+    -------
+    callable
+        ``output(k, traj, p)``.
+    """
+    return functools.partial(_robot_output, stand_ankle_deg)
+
+
+def _one(base: Params, robot: Robot, trial: Trial, k: int, output: Output) -> Any:
+    params, _, _ = split_updates(trial.updates)
+    p = base.with_updates(params) if params else base
+    return output(k, simulate(p, build_trial_plant(p, robot, trial)), p)
+
+
+def _chunk(base: Params, robot: Robot, items: list[tuple[int, Trial]], output: Output) -> list:
+    return [_one(base, robot, t, k, output) for k, t in items]
 
 
 def run_trials(
@@ -75,6 +444,7 @@ def run_trials(
     engine: str = "mujoco",
     progress: Callable[[int], None] | None = None,
     threads: int | None = None,
+    processes: int | None = None,
 ) -> list[Any]:
     """Run every trial and return ``output(k, trajectory, params)`` of each, in order.
 
@@ -88,13 +458,20 @@ def run_trials(
         A mapping is ``Trial(updates=mapping)``.
     output : callable, optional
         ``output(k, traj, p) -> result`` for trial ``k``, ``p`` its parameters (default: the
-        run's ``summarize`` dict). Only the ``"mujoco"`` engine takes one.
+        run's ``summarize`` dict). Only the ``"mujoco"`` engine takes one; with
+        ``processes`` it must be picklable (a module-level function, :func:`robot_output`).
     engine : {"mujoco", "batch"}
         See the module docstring.
     progress : callable, optional
         ``progress(n)`` with the number of trials finished so far.
     threads : int, optional
-        Worker threads of the ``"batch"`` engine (default: the cores available).
+        Worker threads: of the ``"batch"`` engine (default: the cores available); of the
+        ``"mujoco"`` engine (default 1: one after another), which uses more than one core
+        where its engine is compiled (the twin's, the fixed-feet loop: they release the GIL).
+    processes : int, optional
+        ``"mujoco"`` engine only: worker processes (spawned), for what runs in the Python
+        loop (which holds the GIL: a plant the compiled engines cannot run). Not with
+        ``threads``.
 
     Returns
     -------
@@ -103,7 +480,7 @@ def run_trials(
     """
     items = [t if isinstance(t, Trial) else Trial(updates=t) for t in trials]
     if engine == "batch":
-        if output is not None or any(t.hardware is not None for t in items):
+        if output is not None or any(t.hardware is not None or t.sensing for t in items):
             raise ValueError("the batch engine returns summaries only, without the twin")
         from biobalance.sim.batch import run_trials as batch_run_trials
 
@@ -111,12 +488,49 @@ def run_trials(
         return batch_run_trials(base, robot, updates, summarize, progress, threads)
     if engine != "mujoco":
         raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
+    if threads and processes:
+        raise ValueError("run_trials: threads or processes, not both")
     output = output or _summary
-    results = []
-    for k, trial in enumerate(items):
-        p = base.with_updates(dict(trial.updates)) if trial.updates else base
-        plant = build_plant(p, robot, trial.hardware, trial.servo_options)
-        results.append(output(k, simulate(p, plant), p))
-        if progress is not None:
-            progress(k + 1)
+    n_workers = min(len(items), max(threads or 1, processes or 1))
+    if n_workers <= 1:
+        results = []
+        for k, trial in enumerate(items):
+            results.append(_one(base, robot, trial, k, output))
+            if progress is not None:
+                progress(k + 1)
+        return results
+    return _pooled(base, robot, items, output, progress, n_workers, bool(processes))
+
+
+def _pooled(base, robot, items, output, progress, n_workers: int, processes: bool) -> list:
+    """The trials on a pool, in chunks of a few trials (a process receives the base and the
+    robot once per chunk); results in the trials' order."""
+    if processes:
+        import multiprocessing
+
+        # spawn: a fresh interpreter, no threads inherited (rich's refresh thread, numba's)
+        pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn"))
+        size = max(1, min(8, math.ceil(len(items) / (4 * n_workers))))
+    else:
+        pool = ThreadPoolExecutor(n_workers)
+        size = 1
+    indexed = list(enumerate(items))
+    work = [indexed[i : i + size] for i in range(0, len(indexed), size)]
+    results: list[Any] = [None] * len(items)
+    done = 0
+    lock = Lock()
+    with pool:
+        futures = [(c, pool.submit(_chunk, base, robot, c, output)) for c in work]
+        try:
+            for c, fut in futures:
+                for (k, _), r in zip(c, fut.result(), strict=True):
+                    results[k] = r
+                with lock:
+                    done += len(c)
+                    if progress is not None:
+                        progress(done)
+        except BaseException:
+            for _, fut in futures:
+                fut.cancel()
+            raise
     return results

@@ -43,6 +43,7 @@ __all__ = [
     "SIDES",
     "SSC_POLOLU_US",
     "BoardConfig",
+    "ControlConfig",
     "Finite",
     "HardwareConfig",
     "JointGeometry",
@@ -64,6 +65,7 @@ __all__ = [
     "slack_force",
     "taut_angle_deg",
     "validate_hardware",
+    "with_realisation",
 ]
 
 JOINTS = ("ankle", "knee", "hip")
@@ -248,7 +250,9 @@ class ControlConfig(_Section):
       stiffness, continuously, so no sampled torque has to be held (SPEC 6 allows this).
     """
 
-    realisation: Literal["torque", "equilibrium"] = "torque"
+    # The default is the realisation shown to stand (SPEC 6; docs/realisations.md, issue 9):
+    # the paper's Fig. 5 torque chain falls in the twin at every gain tried.
+    realisation: Literal["torque", "equilibrium"] = "equilibrium"
     # [estimate] Equilibrium realisation only: every wire is wound this far [m] past the point
     # where its soft spring bottoms out, so that at upright both sides of a joint sit in the
     # stiff spring (the slack zone is not crossed while |a (u_f - q)| < pretension: 1 mm on
@@ -260,6 +264,48 @@ class ControlConfig(_Section):
     # potentiometers (sensors.VelocityFilter) [s], either realisation. 0.005 s is the value
     # the runner always used [estimate: passes the ~1-2 Hz sway, cuts 10-bit steps].
     velocity_filter_s: Annotated[_Float, Field(gt=0, le=1)] = 0.005
+    # The controller gains this realisation was tuned with on this robot, given here because
+    # their meaning depends on the realisation: with "equilibrium" Kp scales how far the
+    # servos move the springs' rest length [rad of joint command per rad of error], not a
+    # muscle model's stiffness. Given, they replace the parameter file's
+    # controller.kp / controller.kd_over_kp wherever this hardware is in the loop
+    # (`run`, `simulate --actuators servo`, sweeps and tune with a hardware file), unless
+    # `--gains NAME` says otherwise. None: the parameter file's gains.
+    kp: tuple[NonNeg, NonNeg, NonNeg] | None = None
+    kd_over_kp: NonNeg | None = None
+
+    def gain_updates(self) -> dict[str, Any]:
+        """The parameter updates of this section's gains.
+
+        Returns
+        -------
+        dict
+            ``controller.kp`` [rad of command per rad] and ``controller.kd_over_kp`` [s],
+            each only where the file gives it (empty for a file without gains).
+        """
+        updates: dict[str, Any] = {}
+        if self.kp is not None:
+            updates["controller.kp"] = [float(k) for k in self.kp]
+        if self.kd_over_kp is not None:
+            updates["controller.kd_over_kp"] = float(self.kd_over_kp)
+        return updates
+
+    def gains_line(self, source: str) -> str:
+        """One line saying which gains the run takes from this section.
+
+        Parameters
+        ----------
+        source : str
+            Where the section was read (the hardware file's name).
+
+        Returns
+        -------
+        str
+            E.g. ``gains from maestro.toml [control] (equilibrium realisation): kp = ...``.
+        """
+        return f"gains from {source} [control] ({self.realisation} realisation): " + ", ".join(
+            f"{k.split('.')[1]} = {v}" for k, v in self.gain_updates().items()
+        )
 
 
 class HardwareConfig(_Section):
@@ -608,3 +654,30 @@ def example_path(name: str) -> Path:
     from importlib import resources
 
     return Path(str(resources.files("biobalance").joinpath(f"data/hardware/{name}.toml")))
+
+
+def with_realisation(cfg: HardwareConfig, realisation: str) -> HardwareConfig:
+    """The same hardware with another realisation, e.g. the paper's ``"torque"`` chain for
+    the studies of why the paper's robot kicked (diagnose), whatever the file's default.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        The hardware description.
+    realisation : {"torque", "equilibrium"}
+        The realisation wanted.
+
+    Returns
+    -------
+    HardwareConfig
+        A copy whose ``control.realisation`` is ``realisation``. Its ``[control]`` gains are
+        dropped when the realisation changes: they were tuned for the other one.
+    """
+    if realisation not in ("torque", "equilibrium"):
+        raise ValueError(f"unknown realisation {realisation!r}")
+    if cfg.control.realisation == realisation:
+        return cfg
+    control = cfg.control.model_copy(
+        update={"realisation": realisation, "kp": None, "kd_over_kp": None}
+    )
+    return cfg.model_copy(update={"control": control})

@@ -750,6 +750,7 @@ def serve(
     adc_link: Path | None = None,
     serial_timeout_s: float | None = None,
     stop_event: threading.Event | None = None,
+    on_tick=None,
 ) -> dict:
     """Run the emulator on ``link`` in real time.
 
@@ -774,6 +775,10 @@ def serve(
         Maestro: override the board's serial timeout [s] (0: off).
     stop_event : threading.Event, optional
         Stop when set (signals are only caught when running in the main thread).
+    on_tick : callable, optional
+        Called with no arguments after each tick's physics (e.g. to record the robot's state:
+        ``biobalance emulate --rerun``); it runs inside the real-time loop, so it should only
+        copy numbers.
 
     Returns
     -------
@@ -831,6 +836,8 @@ def serve(
             late_ticks += lateness > period_s
             handler.tick(period_s)
             robot.advance(period_s)
+            if on_tick is not None:
+                on_tick()
             k += 1
     finally:
         for s, h in old.items():

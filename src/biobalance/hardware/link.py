@@ -27,9 +27,10 @@ from biobalance.config.errors import InputError
 from biobalance.config.extras import require
 from biobalance.config.params import JOINTS
 from biobalance.hardware import boards, pipeline, safety
-from biobalance.hardware.bus import SerialPort
+from biobalance.hardware.bus import SerialPort, checked_int, write_all
 from biobalance.hardware.config import HardwareConfig, PotentiometerConfig
-from biobalance.hardware.pololu.maestro import Maestro
+from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
+from biobalance.hardware.pololu.wire import request_reply
 from biobalance.hardware.runner import SERVO_SETTLE_S
 from biobalance.hardware.sensors import AngleSource, VelocityFilter
 
@@ -147,12 +148,78 @@ class ServoLink:
         self.slack = safety.slack_pulses(hw)
         self.commanded = np.zeros(len(self.keys), dtype=bool)
         self.settle_s = settle_s
+        self._compiled = None
 
     @property
     def clamped(self) -> int:
         """Pulses the driver clamped into their limits so far (the pipeline clamps first, so
-        this stays 0 unless a caller sends pulses outside the limits)."""
-        return self.driver.clamped
+        this stays 0 unless a caller sends pulses outside the limits); the compiled frames'
+        included."""
+        fast = self._compiled
+        return self.driver.clamped + (0 if fast is None else int(fast.counts[-1]))
+
+    def compiled_step(
+        self,
+        cfg,
+        moment_arms: np.ndarray,
+        start_us: np.ndarray,
+        max_step_us: float | None,
+        ramp_commands: int,
+        bounds_us: tuple[np.ndarray, np.ndarray] | None,
+        n_columns: int,
+    ):
+        """The runner's compiled step for these servos (:mod:`biobalance.hardware.fast_step`).
+
+        Parameters
+        ----------
+        cfg : ControllerConfig
+            The controller.
+        moment_arms : numpy.ndarray, shape (6, 3)
+            R [m], as for :func:`pulses_for`.
+        start_us : numpy.ndarray
+            Where the bumpless start ramps from [us].
+        max_step_us : float or None
+            The per-command step limit [us].
+        ramp_commands : int
+            Commands of the start ramp.
+        bounds_us : tuple of numpy.ndarray, optional
+            (min, max) per servo [us] for the clamp count.
+        n_columns : int
+            The log row's length.
+
+        Returns
+        -------
+        biobalance.hardware.fast_step.CompiledStep
+            Its frames go out through :meth:`write_frame`. TypeError for a bus without a
+            compiled encoding.
+        """
+        from biobalance.hardware.fast_step import CompiledStep
+
+        self._compiled = CompiledStep(
+            self.hw,
+            self.driver,
+            self.keys,
+            cfg,
+            moment_arms,
+            start_us,
+            max_step_us,
+            ramp_commands,
+            bounds_us,
+            n_columns,
+        )
+        return self._compiled
+
+    def write_frame(self, frame) -> None:
+        """Send a frame the compiled step encoded (every servo's command).
+
+        Parameters
+        ----------
+        frame : bytes-like
+            The bytes (``CompiledStep.frame[:n]``).
+        """
+        # Marked before the write: a write that fails half-way may have reached the servos.
+        self.commanded[:] = True
+        write_all(self.driver.port, bytes(frame), self.driver.error)
 
     def send(self, pulses_us: np.ndarray) -> None:
         """Send one pulse per servo.
@@ -346,17 +413,27 @@ class MaestroPots:
         b = next(b for b in hw.boards if b.kind == "maestro")
         # A driver for reads only: no servo limits, it never sends a target.
         self.maestro = Maestro(port, boards.maestro_device(b), b.channels, limits={})
+        for p in self.pots:  # refused here, not in the loop
+            checked_int("potentiometer channel", p.channel, 0, b.channels - 1)
+        # The three Get Position requests in one write, the three replies in one read: one
+        # round trip a sample instead of three (the Maestro answers in order [MAESTRO 5.e]).
+        self.request = b"".join(
+            maestro_get_position(p.channel, boards.maestro_device(b)) for p in self.pots
+        )
+        self.port = port
 
     def read_counts(self) -> np.ndarray:
-        """Get Position of each potentiometer's channel.
+        """Get Position of each potentiometer's channel (one request, one reply).
 
         Returns
         -------
         numpy.ndarray
             (3,) raw readings, 0-1023, ankle, knee, hip. PololuTimeoutError (a TimeoutError)
-            on a missing reply.
+            on a missing or short reply.
         """
-        return np.array([float(self.maestro.read_position(p.channel)) for p in self.pots])
+        n = REPLY_BYTES * len(self.pots)
+        reply = request_reply(self.port, self.request, "Get Position of the potentiometers", n)
+        return np.array([float(reply[i] | (reply[i + 1] << 8)) for i in range(0, n, REPLY_BYTES)])
 
 
 class UprightPots:

@@ -63,6 +63,7 @@ from biobalance.io.atomic import atomic_write
 from biobalance.trajectory import COLUMNS, log_row
 
 __all__ = [
+    "IDLE_MARGIN_S",
     "SERVO_SETTLE_S",
     "CsvLog",
     "FaultError",
@@ -75,6 +76,9 @@ __all__ = [
     "wait_until",
 ]
 
+#: [estimate] Idle-time work (formatting log rows, ~20 us each) stops this long before the
+#: next sample's deadline: wait_until's spin (0.3 ms) plus one row's worth of margin.
+IDLE_MARGIN_S = 4e-4
 SERVO_SETTLE_S = 0.3  # [estimate] time for a hobby servo to reach its slack position (~60 deg
 #                       at ~300 deg/s = 0.2 s, plus margin) before it is switched off
 
@@ -149,6 +153,9 @@ class RunOptions:
     realtime : bool
         Garbage collector off during the loop (``--realtime``; the objects that exist are
         frozen in any case).
+    compiled : bool
+        Use the output's compiled step (``ServoLink.compiled_step``, hardware/fast_step.py)
+        where it gives the same pulses as ``to_pulses``; False: always the Python path.
     """
 
     duration_s: float
@@ -160,6 +167,7 @@ class RunOptions:
     max_step_us: float | None = None
     start_ramp_s: float = 0.0
     realtime: bool = False
+    compiled: bool = True
 
     @property
     def command_every(self) -> int:
@@ -234,26 +242,60 @@ class CsvLog:
         Rows that could not be written.
     """
 
-    def __init__(self, path: Path, columns: list[str]) -> None:
+    def __init__(self, path: Path, columns: list[str], capacity: int = 256) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self.good_bytes = 0  # file size after the last complete write
-        self.rows: list[str] = []
+        self.rows: list[str] = []  # formatted, not yet written
+        # Rows added but not yet formatted: copied here (no allocation), formatted in the
+        # loop's idle time (format_until) or at the latest by flush.
+        self._block = np.zeros((max(1, capacity), len(columns)))
+        self._added = self._done = 0
+        # One %-format for a whole row: the same text as f"{v:.10g}" per value, in half the
+        # time (Python's float formatting either way).
+        self._fmt = ",".join(["%.10g"] * len(columns))
         self.written = 0
         self.lost = 0
         self.error: OSError | None = None
         self._write((",".join(columns) + "\n").encode(), 0)
 
+    @property
+    def queued(self) -> int:
+        """Rows added and not yet written."""
+        return len(self.rows) + self._added - self._done
+
     def add(self, row: np.ndarray) -> None:
-        """Queue one row (10 significant digits a value).
+        """Queue one row (10 significant digits a value); formatted later.
 
         Parameters
         ----------
         row : numpy.ndarray
-            One value per column.
+            One value per column (copied).
         """
-        self.rows.append(",".join(f"{v:.10g}" for v in row))
+        if self._added == self._block.shape[0]:  # idle time never came: format them now
+            self._format(self._added)
+        self._block[self._added] = row
+        self._added += 1
+
+    def format_until(self, until: float) -> None:
+        """Format queued rows while ``time.perf_counter()`` is before ``until`` [s].
+
+        Parameters
+        ----------
+        until : float
+            When to stop [s, perf_counter clock]; a row takes ~20 us.
+        """
+        while self._done < self._added and time.perf_counter() < until:
+            self._format(self._done + 1)
+
+    def _format(self, upto: int) -> None:
+        fmt, rows = self._fmt, self.rows
+        for values in self._block[self._done : upto].tolist():
+            rows.append(fmt % tuple(values))
+        self._done = upto
+        if self._done == self._added:
+            self._done = self._added = 0
 
     def _write(self, data: bytes, n_rows: int) -> None:
         if self.error is not None:  # the disk already refused: do not try again mid-stop
@@ -283,6 +325,7 @@ class CsvLog:
 
     def flush(self) -> None:
         """Write the queued rows."""
+        self._format(self._added)
         if self.rows:
             rows, self.rows = self.rows, []
             self._write(("\n".join(rows) + "\n").encode(), len(rows))
@@ -335,6 +378,11 @@ class Runner:
     pulse_limits_us : tuple of numpy.ndarray, optional
         (min_us, max_us) per servo: a target at or beyond a limit counts as clamped (the
         pipeline clips to them).
+    reference : callable, optional
+        t [s] -> one pulse per servo [us]: a reference source that replaces the
+        controller's pulses (an identification excitation, ``hardware.excite``); the
+        controller still runs and is logged, and the ramp, step limit and every safety
+        layer apply as usual. None: the controller's pulses.
     """
 
     def __init__(
@@ -348,6 +396,7 @@ class Runner:
         opts: RunOptions,
         posture_pulses: Callable[[np.ndarray], np.ndarray] | None = None,
         pulse_limits_us: tuple[np.ndarray, np.ndarray] | None = None,
+        reference: Callable[[float], np.ndarray] | None = None,
     ) -> None:
         self.params = params
         self.cfg = configure(params)
@@ -358,11 +407,13 @@ class Runner:
         self.servo_names = servo_names
         self.posture_pulses = posture_pulses
         self.limits = pulse_limits_us
+        self.reference = reference  # t [s] -> pulses, instead of the controller's (excite)
         self.columns = [
             *COLUMNS,
             *(f"pulse_{n}" for n in servo_names),
             "pulses_clamped",
             "pulses_step_limited",
+            "t_sent_s",  # when the last command's bytes were written, from the start [s]
             "period_s",
             "step_s",
         ]
@@ -370,6 +421,8 @@ class Runner:
         self.log: CsvLog | None = None
         self.state = "unconfigured"
         self.shaper: CommandShaper | None = None
+        self.fast: Any = None  # hardware.fast_step.CompiledStep, where configure found one
+        self.step_path = "python"
         self.clamped = 0
         self._stop_request: str | None = None
         self._stop_reason: str | None = None
@@ -419,8 +472,51 @@ class Runner:
         start = first if self.posture_pulses is None else self.posture_pulses(q)
         opts = self.opts
         command_hz = opts.rate_hz / opts.command_every
-        self.shaper = CommandShaper(start, opts.max_step_us, round(opts.start_ramp_s * command_hz))
+        ramp = round(opts.start_ramp_s * command_hz)
+        self.shaper = CommandShaper(start, opts.max_step_us, ramp)
+        self.fast = self._compiled_step(start, ramp, sig)
         self.state = "inactive"
+
+    def _compiled_step(self, start: np.ndarray, ramp: int, sig: Signals):
+        """The output's compiled step, where it reproduces ``to_pulses`` to the bit.
+
+        ``to_pulses`` is any callable; the compiled step is the hardware file's realisation
+        (hardware/fast_step.py). It is used only if both give identical pulses on probe
+        samples (the start's, zeros, and random torques and stretch commands); else the
+        Python path runs, and ``timing.json``'s ``step_path`` says why.
+        """
+        make = getattr(self.output, "compiled_step", None)
+        if self.reference is not None:  # the excitation's pulses are not the controller's
+            self.step_path = "python (an excitation reference)"
+            return None
+        if not self.opts.compiled or make is None:
+            self.step_path = "python (no compiled step for this output)"
+            return None
+        arms = np.array(self.params.muscles.moment_arms_m, dtype=float)  # as link.pulses_for
+        try:
+            fast = make(
+                self.cfg, arms, start, self.opts.max_step_us, ramp, self.limits, len(self.columns)
+            )
+        except (TypeError, ValueError) as exc:  # a bus without a compiled encoding
+            self.step_path = f"python ({exc})"
+            return None
+        rng = np.random.default_rng(0)
+        probes = [sig, new_signals()]
+        for _ in range(8):
+            s = new_signals()
+            s.tau[:] = rng.normal(0.0, 2.0, 3)  # [N m], past the pulse limits at times
+            s.stretch_filt[:] = rng.normal(0.0, 0.02, 6)  # [m]
+            probes.append(s)
+        for s in probes:
+            try:
+                same = np.array_equal(np.asarray(self.to_pulses(s), dtype=float), fast.pulses_of(s))
+            except Exception:  # any failure of the probe means: do not use the compiled step
+                same = False
+            if not same:
+                self.step_path = "python (to_pulses is not the hardware file's realisation)"
+                return None
+        self.step_path = "compiled"
+        return fast
 
     def activate(self) -> None:
         """inactive -> active: the fixed-rate loop, until the duration is over (returns) or a
@@ -438,19 +534,28 @@ class Runner:
         limit = math.radians(opts.joint_limit_deg)
         state, sig = initial_state(), new_signals()
         pulses = np.full(len(self.servo_names), np.nan)
-        row = np.zeros(len(self.columns))  # COLUMNS, pulses, 2 counts, period_s, step_s
+        row = np.zeros(len(self.columns))  # COLUMNS, pulses, 2 counts, t_sent_s, period_s, step_s
         n_log = len(COLUMNS)
         st = self._stats
         periods, steps = st["periods"], st["steps"]
         lo, hi = self.limits if self.limits is not None else (None, None)
         n_clamped = n_held = 0
-        last_good = time.perf_counter()
-        t0 = t_prev = time.perf_counter()
+        fast = self.fast
+        if fast is not None:
+            row = fast.row  # the kernel writes the row; the last two entries are ours
+        output, to_pulses, read_angles = self.output, self.to_pulses, self.read_angles
+        perf = time.perf_counter
+        last_good = perf()
+        t0 = t_prev = t_origin = perf()
+        t_sent = 0.0  # the log's t_sent_s: a replay commands each pulse when it was written
         for k in range(n):
             st["k"] = k
             deadline = t0 + k * period
+            # Idle time: format log rows until shortly before the deadline, so the write
+            # of a whole block never lands on one sample (hardware/runner.CsvLog).
+            log.format_until(deadline - IDLE_MARGIN_S)
             wait_until(deadline)
-            t_now = time.perf_counter()
+            t_now = perf()
             if t_now - deadline > period:
                 # A missed sample: re-anchor the schedule rather than burst through the
                 # missed ones (the controller's filter assumes samples T apart).
@@ -459,7 +564,7 @@ class Runner:
             if self._stop_request:
                 raise FaultError(self._stop_request)
             try:
-                q, qd = self.read_angles()
+                q, qd = read_angles()
                 last_good = t_now
             except TimeoutError as exc:
                 if t_now - last_good > opts.watchdog_s:
@@ -468,38 +573,65 @@ class Runner:
                         f"{1e3 * (t_now - last_good):.0f} ms ({exc})"
                     ) from None
                 continue
-            t_step = time.perf_counter()
-            if np.any(np.abs(q) > limit):
-                j = int(np.argmax(np.abs(q) > limit))
-                raise FaultError(
-                    f"joint limit: {('ankle', 'knee', 'hip')[j]} at "
-                    f"{math.degrees(q[j]):+.1f} deg (limit "
-                    f"{opts.joint_limit_deg:g})"
-                )
-            controller_step(self.cfg, state, q, qd, sig)
-            if k % every == 0:
-                target = self.to_pulses(sig)
-                if lo is not None:
-                    n_clamped = int(np.count_nonzero((target <= lo) | (target >= hi)))
-                    self.clamped += n_clamped
-                pulses = shaper(target)
-                n_held = shaper.last_step_limited
-                step_s = time.perf_counter() - t_step
-                self.output.send(pulses)
+            t_step = perf()
+            command = k % every == 0
+            if fast is not None:
+                # One compiled call: limit check, controller, pipeline, clamp count, ramp,
+                # step limit, the frame's bytes, the log row (hardware/fast_step.py).
+                nb = fast.step(state, q, qd, sig, limit, command, k * period)
+                if nb < 0:
+                    self._compiled_fault(nb, q, sig)
+                step_s = perf() - t_step
+                if command:
+                    if fast.steady:
+                        output.write_frame(fast.frame[:nb])
+                    else:  # the driver's own first frame (an 8-servo controller's "on")
+                        output.send(fast.pulses.copy())
+                    t_sent = perf() - t_origin
             else:
-                step_s = time.perf_counter() - t_step
-            log_row(row, k * period, q, qd, sig)
-            row[n_log : n_log + pulses.size] = pulses
-            row[-4], row[-3] = n_clamped, n_held
-            row[-2], row[-1] = t_now - t_prev, step_s
+                if np.any(np.abs(q) > limit):
+                    self._limit_fault(int(np.argmax(np.abs(q) > limit)), q)
+                controller_step(self.cfg, state, q, qd, sig)
+                if command:
+                    ref = self.reference  # an excitation runs on the wall clock, not on k
+                    target = to_pulses(sig) if ref is None else ref(t_now - t_origin)
+                    if lo is not None:
+                        n_clamped = int(np.count_nonzero((target <= lo) | (target >= hi)))
+                        self.clamped += n_clamped
+                    pulses = shaper(target)
+                    n_held = shaper.last_step_limited
+                    step_s = perf() - t_step
+                    output.send(pulses)
+                    t_sent = perf() - t_origin
+                else:
+                    step_s = perf() - t_step
+                log_row(row, k * period, q, qd, sig)
+                row[n_log : n_log + pulses.size] = pulses
+                row[-5], row[-4] = n_clamped, n_held
+            row[-3], row[-2], row[-1] = t_sent, t_now - t_prev, step_s
             log.add(row)
             if k > 0:
                 periods.append(t_now - t_prev)
             steps.append(step_s)
             t_prev = t_now
-            if len(log.rows) >= opts.flush_every:
+            if log.queued >= opts.flush_every:
                 log.flush()
         st["k"] = n
+
+    def _limit_fault(self, j: int, q: np.ndarray) -> None:
+        raise FaultError(
+            f"joint limit: {('ankle', 'knee', 'hip')[j]} at {math.degrees(q[j]):+.1f} deg "
+            f"(limit {self.opts.joint_limit_deg:g})"
+        )
+
+    def _compiled_fault(self, code: int, q: np.ndarray, sig: Signals) -> None:
+        from biobalance.hardware.fast_step import NONFINITE
+
+        if code == NONFINITE:
+            # The pipeline's input is not finite: the reference path raises its own error.
+            self.to_pulses(sig)
+            raise FaultError("compiled step: the pipeline's input is not finite")
+        self._limit_fault(-1 - code, q)
 
     def deactivate(self, reason: str) -> str:
         """active/inactive -> stopped: the safe stop (:meth:`safe_stop`).
@@ -522,7 +654,8 @@ class Runner:
         Each sample's row is :data:`~biobalance.trajectory.COLUMNS` (filled by
         :func:`~biobalance.trajectory.log_row`, the simulators' own row layout), then the pulse
         last sent to each servo [us], that command's clamped and step-limited pulse counts,
-        the period since the previous sample [s] and the step time [s].
+        when its bytes were written (``t_sent_s``, from the first sample [s]), the period
+        since the previous sample [s] and the step time [s].
 
         Returns
         -------
@@ -557,8 +690,13 @@ class Runner:
                 gc.enable()
         st = self._stats
         report = _report(reason, st["periods"], st["steps"], st["overruns"])
-        report.clamped_pulses = self.clamped
-        report.step_limited_pulses = self.shaper.step_limited if self.shaper else 0
+        if self.fast is not None:
+            report.clamped_pulses = self.fast.clamped
+            report.step_limited_pulses = self.fast.step_limited
+        else:
+            report.clamped_pulses = self.clamped
+            report.step_limited_pulses = self.shaper.step_limited if self.shaper else 0
+        report.extra["step_path"] = self.step_path
         # From the moment the loop saw the problem to servos stopped and log closed.
         report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
         try:

@@ -13,7 +13,7 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from biobalance.config.errors import InputError
@@ -50,15 +50,17 @@ def terminate_as_exit() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def atomic_write(path: Path, data: bytes | str) -> None:
+def atomic_write(path: Path, data: bytes | str | Iterable[bytes | memoryview]) -> None:
     """Write a file whole or not at all: a temporary file in the same folder, then a rename.
 
     Parameters
     ----------
     path : pathlib.Path
         The file; its folder is created if needed.
-    data : bytes or str
-        The content (str is encoded as UTF-8).
+    data : bytes, str or iterable of bytes
+        The content (str is encoded as UTF-8), or its pieces in order, each written as it
+        comes (:func:`biobalance.io.trajectory_csv.table_chunks`: the disk works while the
+        rest is formatted).
 
     Raises
     ------
@@ -66,14 +68,17 @@ def atomic_write(path: Path, data: bytes | str) -> None:
         When the folder or file cannot be written (no permission, a full disk, a file where
         a folder should be), naming the path; nothing is left behind.
     """
-    raw = data.encode() if isinstance(data, str) else data
+    pieces = (
+        [data.encode()] if isinstance(data, str) else [data] if isinstance(data, bytes) else data
+    )
     tmp = None
     with terminate_as_exit():
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
             with os.fdopen(fd, "wb") as f:
-                f.write(raw)
+                for piece in pieces:
+                    f.write(piece)
             # mkstemp makes the file private (0600); give it the permissions a plain open would.
             umask = os.umask(0)
             os.umask(umask)

@@ -18,7 +18,7 @@ from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.io.atomic import atomic_write
-from biobalance.io.trajectory_csv import format_table, trajectory_csv
+from biobalance.io.trajectory_csv import table_chunks
 from biobalance.trajectory import Trajectory
 
 __all__ = ["ground", "summary_dict", "write_run"]
@@ -143,11 +143,11 @@ def write_run(
 
         write_trajectory_parquet(out / "trajectory.parquet", traj)
     elif fmt == "csv":
-        atomic_write(out / "trajectory.csv", trajectory_csv(traj))
+        atomic_write(out / "trajectory.csv", table_chunks(traj.log, traj.columns))
     else:
         raise ValueError(f"unknown log format {fmt!r}")
     if reaction is not None:
-        table = format_table(np.column_stack([traj.t, reaction]), ("t", *REACTION_COLUMNS))
+        table = table_chunks(np.column_stack([traj.t, reaction]), ("t", *REACTION_COLUMNS))
         atomic_write(out / "ground_reaction.csv", table)
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

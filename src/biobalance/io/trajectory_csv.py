@@ -7,13 +7,20 @@ plant's and the disturbances' columns), then one row per controller sample, comm
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from biobalance.trajectory import Trajectory
 
-__all__ = ["format_table", "read_trajectory_csv", "trajectory_csv"]
+__all__ = [
+    "format_table",
+    "read_trajectory_csv",
+    "table_bytes",
+    "table_chunks",
+    "trajectory_csv",
+]
 
 
 def format_table(data: np.ndarray, columns: tuple[str, ...] | list[str]) -> str:
@@ -29,13 +36,53 @@ def format_table(data: np.ndarray, columns: tuple[str, ...] | list[str]) -> str:
     Returns
     -------
     str
-        Comma-separated text, one line per row.
+        Comma-separated text, one line per row: :func:`table_bytes`, decoded.
     """
-    from biobalance.io.fast_format import format_rows
+    return table_bytes(data, columns).decode("ascii")
+
+
+def table_bytes(data: np.ndarray, columns: tuple[str, ...] | list[str]) -> bytes:
+    """A table as CSV bytes, what :func:`format_table` returns before decoding.
+
+    Parameters
+    ----------
+    data : numpy.ndarray, shape (n_rows, n_columns)
+        The values (SI units).
+    columns : sequence of str
+        The header's names (ASCII).
+
+    Returns
+    -------
+    bytes
+        Comma-separated ASCII, one line per row: :func:`table_chunks`, joined.
+    """
+    return b"".join(table_chunks(data, columns))
+
+
+def table_chunks(
+    data: np.ndarray, columns: tuple[str, ...] | list[str]
+) -> Iterator[bytes | memoryview]:
+    """A table as CSV bytes in order, the header first, block by block as they are
+    formatted (for :func:`biobalance.io.atomic.atomic_write`, which writes each as it comes).
+
+    Parameters
+    ----------
+    data : numpy.ndarray, shape (n_rows, n_columns)
+        The values (SI units).
+    columns : sequence of str
+        The header's names (ASCII).
+
+    Returns
+    -------
+    iterator of bytes or memoryview
+        The header line, then the rows (:func:`biobalance.io.fast_format.format_rows_chunks`).
+    """
+    from biobalance.io.fast_format import format_rows_chunks
 
     # np.savetxt's bytes (header, then "%.10g" values), formatted in compiled code: savetxt
     # took longer than the simulation it wrote (io.fast_format).
-    return ",".join(columns) + "\n" + format_rows(np.atleast_2d(data).reshape(-1, len(columns)))
+    rows = np.atleast_2d(data).reshape(-1, len(columns))
+    return format_rows_chunks(rows, prefix=(",".join(columns) + "\n").encode("ascii"))
 
 
 def trajectory_csv(traj: Trajectory) -> str:

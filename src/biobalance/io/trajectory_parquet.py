@@ -42,7 +42,10 @@ def trajectory_parquet(traj: Trajectory) -> bytes:
     log = np.asarray(traj.log, dtype=np.float64)
     table = pa.table({name: log[:, i] for i, name in enumerate(traj.columns)})
     sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
+    # No dictionary encoding: a log's float64 samples hardly ever repeat, so building the
+    # dictionaries only to drop them cost 3x the rest of the write (benchmarks/bench_cli.py);
+    # without them the file is also ~20 % smaller. Snappy and the column statistics stay.
+    pq.write_table(table, sink, use_dictionary=False)
     return sink.getvalue().to_pybytes()
 
 

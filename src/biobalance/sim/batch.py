@@ -115,7 +115,8 @@ NOISE_KEY = "sensor_noise_deg"  # trial key for disturbances.sensor_noise_deg
 # The kernel writes log rows element by element; the layout it assumes is simulate's
 # (COLUMNS, then for sensor errors the disturbance columns with the true state at 3..8).
 assert [(s.start, s.stop) for s in SLICES.values()] == [
-    (0, 1), (1, 4), (4, 7), (7, 10), (10, 13), (13, 19), (19, 25), (25, 31), (31, 37), (37, 40)
+    (0, 1), (1, 4), (4, 7), (7, 10), (10, 13), (13, 19), (19, 25), (25, 31), (31, 37), (37, 40),
+    (40, 43),
 ]  # fmt: skip
 assert (
     DISTURBANCE_COLUMNS[3:9] == tuple(f"{s}_true_{j}" for s in ("q", "qd") for j in params.JOINTS)
@@ -246,9 +247,10 @@ class Chain:
 
 
 # Scratch layout of plant_step (offsets into ``work``): joint origins, COMs, their
-# velocities (x, z per link), the mass matrix (row-major) and the force vector.
-_OX, _OZ, _CX, _CZ, _VOX, _VOZ, _VCX, _VCZ, _M, _F = 0, 3, 6, 9, 12, 15, 18, 21, 24, 33
-WORK_SIZE = 36
+# velocities (x, z per link), the mass matrix (row-major) and the force vector; _T: the
+# muscles' joint torque summed over the steps (plant_step adds to it, the caller zeroes it).
+_OX, _OZ, _CX, _CZ, _VOX, _VOZ, _VCX, _VCZ, _M, _F, _T = 0, 3, 6, 9, 12, 15, 18, 21, 24, 33, 36
+WORK_SIZE = 39
 SCRATCH_SIZE = WORK_SIZE + 3 + 64  # work, the measured angles, s_f of up to 64 muscles
 
 
@@ -371,6 +373,7 @@ def plant_step(
             if f < 0.0:  # pulling (f = 0 is clamped: skipped, as MuJoCo does)
                 for j in range(3):
                     work[_F + j] += -R[i, j] * f
+                    work[_T + j] += -R[i, j] * f  # MuJoCo's qfrc_actuator, summed
                     for kk in range(3):
                         work[_M + 3 * j + kk] += h * b * R[i, j] * R[i, kk]
     # Solve (M + h D) a = f by Cholesky (symmetric positive definite).
@@ -414,9 +417,9 @@ def _write_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Si
 def _write_true(row: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
     """The disturbance columns of a row: no push, no floor motion, the true state."""
     for j in range(3):
-        row[40 + j] = 0.0
-        row[43 + j] = q[j]
-        row[46 + j] = qd[j]
+        row[43 + j] = 0.0
+        row[46 + j] = q[j]
+        row[49 + j] = qd[j]
 
 
 # Cached on disk: numba checks a cached kernel against this file only, but the cache folder is
@@ -472,12 +475,11 @@ def _trial(
         _write_row(log[k], k * cfg.period, qm, v, sig)
         if noisy:
             _write_true(log[k], q, v)
-        if code == FELL:
-            return k + 1, code
-        if k + 1 == n:
-            break
         for i in range(sf.shape[0]):
             sf[i] = sig.stretch_filt[i]
+        # Every row's period (the last one's too), for its tau_mean (sim.loop.advance).
+        for j in range(3):
+            work[_T + j] = 0.0
         for _ in range(substeps):
             plant_step(
                 q,
@@ -496,6 +498,10 @@ def _trial(
                 h,
                 work,
             )
+        for j in range(3):
+            log[k, 40 + j] = work[_T + j] / substeps
+        if code == FELL:
+            return k + 1, code
     return n, COMPLETED
 
 

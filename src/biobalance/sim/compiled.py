@@ -28,7 +28,7 @@ from biobalance.control.controller import (
     new_signals,
 )
 from biobalance.sim.mujoco_plant import MujocoPlant
-from biobalance.trajectory import COMPLETED, DIVERGED, FELL, log_row, stop_code
+from biobalance.trajectory import COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
 # MJ_STEP and void_pointer are shared with sim.twin_engine (both kernels call MuJoCo), not API.
 __all__ = ["mujoco_library", "run_compiled"]
@@ -54,6 +54,7 @@ def mujoco_library() -> ctypes.CDLL:
 # be cached on disk, and a new process (every `biobalance simulate`) does not recompile them.
 llvm_binding.load_library_permanently(mujoco_library()._name)
 MJ_STEP = types.ExternalFunction("mj_step", types.void(types.voidptr, types.voidptr))
+_MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
 
 
 @intrinsic
@@ -74,6 +75,7 @@ def _loop(
     qpos: np.ndarray,
     qvel: np.ndarray,
     qfrc_applied: np.ndarray,
+    qfrc_actuator: np.ndarray,
     ctrl: np.ndarray,
     qpos_index: np.ndarray,
     dof_index: np.ndarray,
@@ -87,6 +89,7 @@ def _loop(
 ) -> tuple[int, int]:
     q = np.empty(3)
     qd = np.empty(3)
+    total = np.empty(3)  # the applied torque summed over the period's steps
     for k in range(log.shape[0]):
         for j in range(3):
             q[j] = qpos[qpos_index[j]]
@@ -96,10 +99,6 @@ def _loop(
             return k, code
         controller_step(cfg, state, q, qd, sig)
         log_row(log[k], k * cfg.period, q, qd, sig)
-        if code == FELL:
-            return k + 1, code
-        if k + 1 == log.shape[0]:
-            break
         # Hold the output (see MujocoPlant.apply): s_f for continuous muscles,
         # the torque for sampled ones.
         if ctrl_index.size > 0:
@@ -108,8 +107,17 @@ def _loop(
         else:
             for j in range(3):
                 qfrc_applied[dof_index[j]] = sig.tau[j]
+        # sim.loop.advance: every row's period (the last one's too) and its mean torque
+        for j in range(3):
+            total[j] = 0.0
         for _ in range(substeps):
             MJ_STEP(void_pointer(model_ptr), void_pointer(data_ptr))
+            for j in range(3):
+                total[j] += qfrc_actuator[dof_index[j]] + qfrc_applied[dof_index[j]]
+        for j in range(3):
+            log[k, _MEAN + j] = total[j] / substeps
+        if code == FELL:
+            return k + 1, code
     return log.shape[0], COMPLETED
 
 
@@ -145,6 +153,7 @@ def run_compiled(
         d.qpos,
         d.qvel,
         d.qfrc_applied,
+        d.qfrc_actuator,
         d.ctrl,
         plant.qpos_index,
         plant.dof_index,

@@ -2,8 +2,10 @@
 
 At each sample k (t = k T): the plant is sensed, :func:`controller_step` computes the torque,
 the row (what the controller saw and commanded) is logged, the torque is applied and held
-while the plant integrates to t + T. The run stops early when a joint passes the fall angle
-(``fell``) or the state stops being finite (``diverged``); the log up to then is kept.
+while the plant integrates to t + T, and the row gets the mean of the torque the actuators
+applied over that period (``tau_mean_*``, :func:`advance`; the run integrates one period past
+its last row for it). The run stops early when a joint passes the fall angle (``fell``) or
+the state stops being finite (``diverged``); the log up to then is kept.
 
 Two engines run the same controller code:
 
@@ -32,11 +34,13 @@ from biobalance.control.controller import configure, controller_step, initial_st
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.factory import build_plant, can_compile, can_compile_twin
+from biobalance.sim.mujoco_plant import MujocoPlant
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
     DIVERGED,
     FELL,
+    SLICES,
     STOP_NAMES,
     Trajectory,
     log_row,
@@ -47,7 +51,7 @@ if TYPE_CHECKING:
     from biobalance.control.controller import ControllerConfig
     from biobalance.sim.plant import Plant
 
-__all__ = ["ENGINES", "n_samples", "run_python", "simulate"]
+__all__ = ["ENGINES", "advance", "n_samples", "run_python", "simulate"]
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -106,8 +110,6 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     cfg = configure(p)
     plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
     sensing = bool(getattr(plant, "sensing", False))  # the twin's potentiometer model
-    if engine == "compiled" and sensing:
-        raise InputError("the compiled engine cannot model sensing; use --engine python")
     # With sensing the log's q, qd are the sensors'; the true ones are logged beside them.
     dist = Disturbances(plant.model, p, cfg.period) if p.disturbances.active() or sensing else None
     columns = (*COLUMNS, *plant.extra_columns, *(DISTURBANCE_COLUMNS if dist else ()))
@@ -126,6 +128,27 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     return Trajectory(
         log[:rows], STOP_NAMES[code], cfg.period, p.simulation.duration_s, columns, dict(plant.meta)
     )
+
+
+def advance(plant: Plant, tau_mean: np.ndarray) -> None:
+    """Integrate one controller period and say what torque the actuators applied during it.
+
+    Parameters
+    ----------
+    plant : Plant
+        Advanced by one period: a :class:`~biobalance.sim.mujoco_plant.MujocoPlant` with its
+        ``advance(tau_mean)``, any other plant with its own ``advance`` and, if it has one,
+        its ``applied_torque_mean()`` (the actuator twin's springs).
+    tau_mean : numpy.ndarray, shape (3,)
+        Receives the mean over the period's plant steps of the torque applied to each joint
+        [N m]: for MuJoCo, :meth:`MujocoPlant.advance`'s; NaN for a plant that cannot tell.
+    """
+    if isinstance(plant, MujocoPlant):
+        plant.advance(tau_mean)  # the sum taken between its steps
+        return
+    plant.advance()
+    mean = getattr(plant, "applied_torque_mean", None)
+    tau_mean[:] = mean() if mean is not None else np.nan
 
 
 def run_python(
@@ -164,6 +187,7 @@ def run_python(
     """
     state, sig = initial_state(), new_signals()
     n_base = len(COLUMNS)
+    mean = SLICES["tau_mean"]
     extra = plant.extra_columns
     n_extra = len(extra)
     pitch = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else None
@@ -189,9 +213,8 @@ def run_python(
             plant.measure(log[k, n_base : n_base + n_extra])
             if pitch is not None and abs(log[k, n_base + pitch]) > fall_rad:
                 code = FELL  # the whole robot tipped over its feet
+        # Every row's period is integrated, the last one's too, so that each row has its mean.
+        advance(plant, log[k, mean])
         if code == FELL:
             return k + 1, code
-        if k + 1 == log.shape[0]:
-            break
-        plant.advance()
     return log.shape[0], COMPLETED

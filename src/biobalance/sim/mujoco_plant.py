@@ -416,10 +416,28 @@ class MujocoPlant:
         next push."""
         self.data.xfrc_applied[:] = xfrc
 
-    def advance(self) -> None:
-        """Integrate one controller period (:attr:`substeps` MuJoCo steps)."""
+    def advance(self, tau_mean: np.ndarray | None = None) -> None:
+        """Integrate one controller period (:attr:`substeps` MuJoCo steps).
+
+        Parameters
+        ----------
+        tau_mean : numpy.ndarray, shape (3,), optional
+            Receives the mean over the period's steps of the torque applied to each joint
+            [N m]: ``qfrc_actuator + qfrc_applied`` after each step, the value that step
+            applied (the muscles' R^T F at the state it started from, or the held torque of
+            sampled muscles). The compiled loops sum in this order too.
+        """
+        m, d = self.model, self.data
+        if tau_mean is None:
+            for _ in range(self.substeps):
+                mujoco.mj_step(m, d)
+            return
+        dof = self.dof_index
+        total = np.zeros(3)
         for _ in range(self.substeps):
-            mujoco.mj_step(self.model, self.data)
+            mujoco.mj_step(m, d)
+            total += d.qfrc_actuator[dof] + d.qfrc_applied[dof]
+        tau_mean[:] = total / self.substeps
 
     def measure(self, out: np.ndarray) -> None:
         """Write the foot and cable quantities of this instant.

@@ -44,6 +44,7 @@ __all__ = [
     "JOINT_DAMPING_N_M_S",
     "JOINT_LIMITS_DEG",
     "STALL_TORQUE_N_M",
+    "UNUSED_STAGES",
     "EmulatedRobot",
     "apply_joint_limits",
 ]
@@ -64,6 +65,16 @@ STALL_TORQUE_N_M = 0.324
 # the fall angle) do not reach them; the emulator, which keeps running after a fall, lies on
 # its stops instead of reporting -220 deg.
 JOINT_LIMITS_DEG = ((-50.0, 50.0), (-120.0, 50.0), (-50.0, 120.0))
+
+# MuJoCo stages that only organise work for models unlike this one, switched off (15 % of the
+# twin's time with contact, benchmarks/bench_twin.py). Constraint islands partition the
+# constraints into independent groups (for sleeping bodies and per-island solving): the
+# robot's joints and feet form one kinematic tree on one floor, so there is one island and
+# the solver solves the same rows. The midphase is a bounding-volume tree over the geoms of a
+# body pair; the feet have two boxes against one floor plane, so every pair is tested
+# either way. tests/test_twin_engine.py runs the twin with and without these flags and
+# requires the same bytes.
+UNUSED_STAGES = int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
 
 
 def apply_joint_limits(model: mujoco.MjModel, plant: MujocoPlant) -> np.ndarray:
@@ -121,6 +132,10 @@ class EmulatedRobot:
         Held at the initial posture until the first servo command.
     t : float
         Emulated time [s].
+    springs_mean_N_m : numpy.ndarray, shape (3,)
+        The springs' joint torque [N m] averaged over the plant steps of the last
+        :meth:`advance` (each step's at the state it started from; without the joint
+        friction); NaN before the first or while held.
     """
 
     hw: HardwareConfig
@@ -134,6 +149,9 @@ class EmulatedRobot:
     held: bool = True  # held at its initial posture until the first servo command
     t: float = 0.0
     _next_latch: float = 0.0
+    springs_mean_N_m: np.ndarray = field(  # noqa: N815 (unit in the name)
+        default_factory=lambda: np.full(3, np.nan)
+    )
 
     def __post_init__(self) -> None:
         n = len(self.hw.servos)
@@ -191,6 +209,7 @@ class EmulatedRobot:
         p = params.with_updates(updates)
         plant = MujocoPlant.build(robot, p)
         apply_joint_limits(plant.model, plant)
+        plant.model.opt.disableflags |= UNUSED_STAGES
         plant.reset(q0, np.zeros(3))
         return cls(hw, plant, joint_damping, stall_torque_N_m)
 
@@ -242,7 +261,8 @@ class EmulatedRobot:
         ----------
         dt : float
             How long [s]; the robot takes ``dt / plant_timestep_s`` MuJoCo steps (at least
-            one) with the springs' torques, unless it is still held.
+            one) with the springs' torques, unless it is still held. Their mean is
+            :attr:`springs_mean_N_m`.
         """
         sm = self.hw.servo_model
         if self.t >= self._next_latch:  # servos sample their pulse at their update rate
@@ -257,11 +277,15 @@ class EmulatedRobot:
         self.angle_deg += np.clip(self.target_deg - self.angle_deg, -step, step)
         self.t += dt
         if self.held:
+            self.springs_mean_N_m = np.full(3, np.nan)  # held by hand: no spring acts
             return
         m, d = self.plant.model, self.plant.data
         n = max(1, round(dt / m.opt.timestep))
+        total = np.zeros(3)
         for _ in range(n):
             qd = d.qvel[self.plant.dof_index]
-            tau = pipeline.joint_torques(self.hw, self.tensions()) - self.joint_damping * qd
-            d.qfrc_applied[self.plant.dof_index] = tau
+            springs = pipeline.joint_torques(self.hw, self.tensions())
+            total += springs
+            d.qfrc_applied[self.plant.dof_index] = springs - self.joint_damping * qd
             mujoco.mj_step(m, d)
+        self.springs_mean_N_m = total / n

@@ -193,7 +193,8 @@ class ServoTwinPlant:
     ----------
     extra_columns : tuple of str
         The robot plant's columns, then ``pulse_<servo>`` [us] of each servo and
-        ``tau_springs_<joint>`` [N m], the torque the springs deliver.
+        ``tau_springs_<joint>`` [N m], the torque the springs deliver at the sample instant
+        (its mean over the sample is the log's ``tau_mean_<joint>``).
     meta : dict
         The robot plant's, plus ``actuators``, ``command_rate_hz``, ``servo_options``.
     """
@@ -370,6 +371,17 @@ class ServoTwinPlant:
     def advance(self) -> None:
         """Move the servos and integrate the robot for one controller period."""
         self.emu.advance(self.period)
+
+    def applied_torque_mean(self) -> np.ndarray:
+        """The torque the springs applied to the joints, averaged over the last period.
+
+        Returns
+        -------
+        numpy.ndarray, shape (3,)
+            [N m], the mean over the period's plant steps of ``tau_springs`` as each step
+            applied it (the log's ``tau_mean_*``; the joint friction is not included).
+        """
+        return self.emu.springs_mean_N_m
 
     def measure(self, out: np.ndarray) -> None:
         """Write the :attr:`extra_columns` quantities of this instant.

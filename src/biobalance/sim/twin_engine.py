@@ -18,8 +18,24 @@ twin's, written again with the same operations in the same order so that the byt
   force), joint torques (``pipeline.joint_torques``), joint friction;
 - sensor bias, noise (drawn beforehand from the same generator, in the same order) and delay;
   pushes and floor motion (evaluated beforehand per sample);
+- with ``sensing`` (``ServoTwinPlant.digitise``): each reading rounded to its
+  potentiometer's counts (ties to even, as ``np.round``) and back to radians, and the
+  velocity from :class:`~biobalance.hardware.sensors.VelocityFilter`'s recursion, whose
+  coefficient ``exp(-T / tau)`` is computed once outside the kernel by the same expression
+  (so libm's ``exp`` gives it, not LLVM's); the filter's state comes from the plant's filter
+  and goes back to it after the run;
 - the contact columns (``MujocoPlant.measure``: foot forces, centre of pressure, contact
-  flags, foot pose) and the cable's tension.
+  flags, foot pose) and the cable's tension;
+- the springs' torque averaged over the period's plant steps (``tau_mean_*``,
+  ``EmulatedRobot.springs_mean_N_m``), the last row's period included.
+
+Where the time goes (a 20 s trial with contact, benchmarks/bench_twin.py): MuJoCo, almost
+all of it. Each sample needs the contact columns' ``mj_forward`` at the sample instant and two
+0.5 ms plant steps; the first of those starts from the state that ``mj_forward`` has just
+processed, so it runs ``mj_forwardSkip`` past the position and velocity stages and then the
+integrator alone (``_FINISH``): the same numbers as ``mj_step`` for about a third less
+of a step. The kernel's own arithmetic (controller, pipeline, servos, springs, the row) is a
+few per cent; writing ``trajectory.csv`` is the CLI's next largest share.
 
 The servo state lives in the :class:`~biobalance.sim.servo_robot.EmulatedRobot`'s own arrays,
 which the kernel updates in place, so after a run the plant is where the Python loop leaves it.
@@ -57,7 +73,7 @@ from biobalance.sim.compiled import MJ_STEP as _MJ_STEP
 from biobalance.sim.compiled import void_pointer as _void_pointer
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.twin import ServoTwinPlant
-from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, log_row, stop_code
+from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
 __all__ = ["can_run", "run_twin_compiled"]
 
@@ -67,6 +83,25 @@ _MJ_FORWARD = types.ExternalFunction("mj_forward", types.void(types.voidptr, typ
 _MJ_CONTACT_FORCE = types.ExternalFunction(
     "mj_contactForce", types.void(types.voidptr, types.voidptr, types.intc, types.voidptr)
 )
+# mj_step is mj_forward then the integrator (after checks that, with autoreset off, only
+# warn). After the contact columns' mj_forward at the sample instant, the first step of the
+# period starts from the same qpos and qvel, so its position and velocity stages (kinematics,
+# collision, constraint rows: about half of a step) would recompute the same numbers:
+# mj_forwardSkip(mjSTAGE_VEL) and the integrator alone give the same bytes for less
+# (tests/test_twin_engine.py checks them against the Python twin's plain mj_step).
+_MJ_FORWARD_SKIP = types.ExternalFunction(
+    "mj_forwardSkip", types.void(types.voidptr, types.voidptr, types.intc, types.intc)
+)
+_MJ_EULER = types.ExternalFunction("mj_Euler", types.void(types.voidptr, types.voidptr))
+_MJ_IMPLICIT = types.ExternalFunction("mj_implicit", types.void(types.voidptr, types.voidptr))
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
+# The integrator the first step may finish with: 0 none (RK4 re-evaluates: plain mj_step).
+_FINISH = {
+    int(mujoco.mjtIntegrator.mjINT_EULER): 1,
+    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): 2,
+    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): 2,
+}
 
 # Columns of the per-servo constant table the kernel reads (ServoArrays, one row per servo).
 _C_JOINT, _C_MUSCLE, _C_SIDE, _C_N, _C_ARM, _C_R, _C_TAUT = 0, 1, 2, 3, 4, 5, 6
@@ -305,6 +340,8 @@ def _loop(
     noise: np.ndarray,
     forces: np.ndarray,
     xfrc_samples: np.ndarray,
+    pots: np.ndarray,
+    vel: np.ndarray,
     cfg: ControllerConfig,
     state: ControllerState,
     sig: Signals,
@@ -313,15 +350,21 @@ def _loop(
 ) -> tuple[int, int]:
     # ints: substeps, command_every, realisation, correct_q, quantise, contact, pitch column
     #       (-1: none), cable tendon (-1: none), foot body, foot pitch qpos, delay samples,
-    #       disturbance columns (0/1), pushes (0/1)
+    #       disturbance columns (0/1), pushes (0/1), first step's integrator (_FINISH),
+    #       sensing (0/1)
     # reals: update rate [Hz], speed [deg/s], deadband [us], joint damping, cable stiffness,
-    #        cable rest length, dt, bias (3)
+    #        cable rest length, dt, bias (3), velocity filter's a = exp(-T / tau), its T [s]
+    # pots (sensing): row 0 counts_at_zero [counts], row 1 signed rad per count
+    # vel (sensing, updated in place): row 0 the filter's last angles [rad], row 1 its
+    #     rate [rad/s], row 2 [0] 1 once it has a last sample
     substeps, every, realisation, correct, quantise = ints[0], ints[1], ints[2], ints[3], ints[4]
     contact, pitch_col, cable, foot_body, pitch_adr = ints[5], ints[6], ints[7], ints[8], ints[9]
-    delay, with_dist, with_push = ints[10], ints[11], ints[12]
+    delay, with_dist, with_push, finish = ints[10], ints[11], ints[12], ints[13]
+    sensing = ints[14]
     rate, speed, deadband, damping = reals[0], reals[1], reals[2], reals[3]
     cable_k, cable_rest, dt = reals[4], reals[5], reals[6]
     bias = reals[7:10]
+    vf_a, vf_period = reals[10], reals[11]
     n_servo = c.shape[0]
     n_base = len(COLUMNS)
     q_true = np.empty(3)
@@ -331,6 +374,7 @@ def _loop(
     raw = np.empty(n_servo)
     tension = np.empty(n_servo)
     tau = np.empty(3)
+    total = np.empty(3)  # the springs' torque summed over the period's steps
     hist_q = np.zeros((delay + 1, 3))
     hist_qd = np.zeros((delay + 1, 3))
     acc = np.zeros((max(foot_geoms.size, 1), 3))
@@ -357,6 +401,22 @@ def _loop(
             old = (k - delay) % (delay + 1) if k >= delay else 0
             q[:] = hist_q[old]
             qd[:] = hist_qd[old]
+        if sensing:
+            # ServoTwinPlant.digitise: counts = round(zero + q / step); q = (counts - zero) *
+            # step; then VelocityFilter.update on those angles (zeros at its first sample).
+            for j in range(3):
+                counts = np.rint(pots[0, j] + q[j] / pots[1, j])
+                q[j] = (counts - pots[0, j]) * pots[1, j]
+            if vel[2, 0] == 0.0:
+                vel[2, 0] = 1.0
+                for j in range(3):
+                    vel[0, j] = q[j]
+                    qd[j] = vel[1, j]
+            else:
+                for j in range(3):
+                    vel[1, j] = vf_a * vel[1, j] + (1 - vf_a) * (q[j] - vel[0, j]) / vf_period
+                    vel[0, j] = q[j]
+                    qd[j] = vel[1, j]
         controller_step(cfg, state, q, qd, sig)
         log_row(log[k], k * cfg.period, q, qd, sig)
         # ServoTwinPlant.apply: a command when one is due
@@ -411,11 +471,8 @@ def _loop(
                 row[col + 6 + j] = qd_true[j]
         if pitch_col >= 0 and abs(row[n_base + pitch_col]) > fall_rad:
             code = FELL
-        if code == FELL:
-            return k + 1, code
-        if k + 1 == log.shape[0]:
-            break
-        # EmulatedRobot.advance: latch at the update rate, dead band, speed limit
+        # EmulatedRobot.advance (for the last row too: its tau_mean, as run_python does):
+        # latch at the update rate, dead band, speed limit
         if clock[0] >= clock[1]:
             clock[1] += 1.0 / rate
             for i in range(n_servo):
@@ -428,13 +485,27 @@ def _loop(
         for i in range(n_servo):
             angle[i] += min(max(target[i] - angle[i], -step), step)
         clock[0] += dt
-        for _ in range(substeps):
+        for j in range(3):
+            total[j] = 0.0
+        for s in range(substeps):
             for j in range(3):
                 q_true[j] = qpos[qpos_index[j]]
             _springs_torque(c_phys, spring_phys, angle, powered, q_true, tension, tau)
             for j in range(3):
+                total[j] += tau[j]
                 qfrc_applied[dof_index[j]] = tau[j] - damping * qvel[dof_index[j]]
-            _MJ_STEP(_void_pointer(m_ptr), _void_pointer(d_ptr))
+            if s == 0 and contact and finish > 0:  # the state _measure_contact forwarded
+                _MJ_FORWARD_SKIP(_void_pointer(m_ptr), _void_pointer(d_ptr), _STAGE_VEL, 1)
+                if finish == 1:
+                    _MJ_EULER(_void_pointer(m_ptr), _void_pointer(d_ptr))
+                else:
+                    _MJ_IMPLICIT(_void_pointer(m_ptr), _void_pointer(d_ptr))
+            else:
+                _MJ_STEP(_void_pointer(m_ptr), _void_pointer(d_ptr))
+        for j in range(3):
+            row[_MEAN + j] = total[j] / substeps
+        if code == FELL:
+            return k + 1, code
     return log.shape[0], COMPLETED
 
 
@@ -453,13 +524,15 @@ def can_run(plant: object, p: Params) -> bool:
     -------
     bool
         True for a :class:`~biobalance.sim.twin.ServoTwinPlant` whose servos are powered only
-        through the loop (not held) and whose realisation the kernel knows.
+        through the loop (not held) and whose realisation the kernel knows. The kernel models
+        ``sensing`` too (the same bytes, tests/test_twin_engine.py), but
+        :func:`~biobalance.sim.loop.simulate` still refuses the compiled engine with sensing,
+        so a sensing twin is not offered to it until that refusal goes.
     """
     return (
         isinstance(plant, ServoTwinPlant)
         and not plant.emu.held
         and plant.realisation in REALISATIONS
-        and not plant.sensing  # the potentiometer model runs in the Python loop only
         and not np.any(plant.emu.powered)
     )
 
@@ -561,6 +634,22 @@ def run_twin_compiled(
             xfrc_samples = np.zeros((n, m.nbody, 6))
             for k in range(n):
                 forces[k] = dist.forces(k * cfg.period, xfrc_samples[k])
+    # ServoTwinPlant.digitise's constants and its VelocityFilter's state (a fresh one after
+    # reset: no last sample yet).
+    pots = np.zeros((2, 3))
+    vel = np.zeros((3, 3))
+    vf_a = vf_period = 0.0
+    if plant.sensing:
+        vf = plant._velocity
+        pots[0] = plant._pot_zero
+        pots[1] = plant._pot_step
+        # VelocityFilter.update's coefficient, by its own expression (libm's exp, in Python)
+        vf_a = math.exp(-vf.period_s / vf.tau_s)
+        vf_period = vf.period_s
+        vel[1] = vf._rate
+        if vf._last is not None:
+            vel[0] = vf._last
+            vel[2, 0] = 1.0
     if contact:
         layout, contact_base = _contact_layout(plant)
     else:
@@ -580,6 +669,8 @@ def run_twin_compiled(
             delay,
             1 if with_dist else 0,
             1 if with_push else 0,
+            _FINISH.get(int(m.opt.integrator), 0),
+            1 if plant.sensing else 0,
         ],
         dtype=np.int64,
     )
@@ -593,6 +684,8 @@ def run_twin_compiled(
             cable_rest,
             plant.period,
             *bias,
+            vf_a,
+            vf_period,
         ]
     )
     clock = np.array([emu.t, emu._next_latch])
@@ -624,6 +717,8 @@ def run_twin_compiled(
         noise,
         forces,
         xfrc_samples,
+        pots,
+        vel,
         cfg,
         initial_state(),
         new_signals(),
@@ -633,5 +728,8 @@ def run_twin_compiled(
     if contact_base is not None:
         _check_contact_base(plant, contact_base)
     emu.t, emu._next_latch = float(clock[0]), float(clock[1])
+    if plant.sensing and vel[2, 0]:  # the filter where the Python loop leaves it
+        plant._velocity._last = vel[0].copy()
+        plant._velocity._rate = vel[1].copy()
     plant._k = rows
     return rows, code

@@ -22,6 +22,11 @@
 - ``variants_matched.csv``                       the energy claim at matched mean lean: each
                                                 scheduled run beside the constant-gain run
                                                 that leans the same (docs/model.md)
+- ``on_robot.png``, ``on_robot.csv``             the section "On the robot": the paper's
+                                                torque realisation against the equilibrium
+                                                one in the actuator twin with contact
+                                                (:mod:`.on_robot`; skipped with
+                                                ``on_robot=False``)
 - ``inverse/``                                  with ``inverse=True`` (``biobalance reproduce
                                                 --inverse``): the inverse reproduction
                                                 (:mod:`biobalance.experiments.inverse`); a
@@ -37,6 +42,7 @@ The modules, in the order :func:`reproduce` uses them:
 - :mod:`.markdown`   ``report.md``
 - :mod:`.tables`     ``variants.csv``
 - :mod:`.plots`      ``variants_effort.png``, ``variants_ankle.png``
+- :mod:`.on_robot`   the section "On the robot", ``on_robot.png``, ``on_robot.csv``
 """
 
 from __future__ import annotations
@@ -51,6 +57,12 @@ from biobalance.experiments.gain_search import GRID, grid_points, search
 from biobalance.experiments.paper import PAPER_ICS_RAD
 from biobalance.experiments.reproduce.claims import like_for_like_possible
 from biobalance.experiments.reproduce.markdown import report
+from biobalance.experiments.reproduce.on_robot import (
+    n_robot_runs,
+    robot_duration,
+    run_on_robot,
+    write_on_robot,
+)
 from biobalance.experiments.reproduce.plots import plot_variants_ankle, plot_variants_effort
 from biobalance.experiments.reproduce.runs import (
     COMPARED_VARIANTS,
@@ -71,20 +83,27 @@ from biobalance.report.tables import csv_text
 __all__ = ["VariantRun", "like_for_like_gains", "n_tasks", "reproduce"]
 
 
-def n_tasks() -> int:
+def n_tasks(on_robot: bool = True) -> int:
     """Units of work :func:`reproduce` reports to its progress callback.
+
+    Parameters
+    ----------
+    on_robot : bool
+        Count the section "On the robot"'s runs.
 
     Returns
     -------
     int
         Runs with the paper's gains, grid points of the default search, runs with the searched
-        gains, the two sampled-muscles runs and the variants' runs.
+        gains, the two sampled-muscles runs, the variants' runs and the twin runs of "On the
+        robot".
     """
     return (
         2 * len(PAPER_ICS_RAD)
         + len(grid_points(GRID))
         + 2
         + len(COMPARED_VARIANTS) * len(PAPER_ICS_RAD)
+        + (n_robot_runs() if on_robot else 0)
     )
 
 
@@ -95,6 +114,8 @@ def reproduce(
     progress: Callable[[], None] | None = None,
     grid: dict | None = None,
     inverse: bool = False,
+    hardware: Path | None = None,
+    on_robot: bool = True,
 ) -> dict[str, Any]:
     """Run the experiment and write everything listed in the module docstring.
 
@@ -113,6 +134,11 @@ def reproduce(
     inverse : bool
         Also run the inverse reproduction into ``out/inverse`` (minutes; without it a result
         already in ``out/inverse`` for the same robot and parameters is reported).
+    hardware : Path, optional
+        The hardware file of the section "On the robot" (default: the paper's, three Pololu
+        8-servo controllers, ``pololu-ssc``).
+    on_robot : bool
+        Run and write the section "On the robot" (:mod:`.on_robot`).
 
     Returns
     -------
@@ -122,11 +148,14 @@ def reproduce(
         one dict per variant run (``ic`` [rad], ``variant``, the summary); ``like_for_like``:
         the same at the like-for-like gains, or None; ``matched``: the matched-lean
         comparison (list of ``MatchedRun``); ``inverse``: the inverse reproduction's result
-        or None.
+        or None; ``on_robot``: the section's ``OnRobot`` or None.
     """
     from biobalance.experiments.inverse import cached_inverse
     from biobalance.experiments.inverse import inverse as run_inverse
+    from biobalance.hardware.config import example_path, load_hardware
 
+    hw_path = hardware or example_path("pololu-ssc")
+    hw = load_hardware(hw_path) if on_robot else None  # bad input before any run
     out.mkdir(parents=True, exist_ok=True)
     grid = grid or GRID
     plot_gain_multiplier(p, out / "fig03_gain_multiplier.png")
@@ -159,6 +188,12 @@ def reproduce(
     inverse_result = (
         run_inverse(p, robot, out / "inverse") if inverse else cached_inverse(p, robot, out)
     )
+    robot_runs = None
+    if hw is not None:
+        robot_runs = run_on_robot(
+            p, robot, hw, hw_path.name, robot_duration(p.simulation.duration_s), progress
+        )
+        write_on_robot(robot_runs, out)
     runs = ExperimentRuns(
         paper_runs,
         best,
@@ -173,6 +208,7 @@ def reproduce(
         matched,
         dict(grid),
         inverse_result,
+        robot_runs,
     )
     atomic_write(out / "report.md", report(p, robot, runs))
     return {
@@ -185,4 +221,5 @@ def reproduce(
         ),
         "matched": matched,
         "inverse": inverse_result,
+        "on_robot": robot_runs,
     }

@@ -447,4 +447,8 @@ def report(p: Params, robot: Robot, runs: ExperimentRuns) -> str:
     if runs.matched is not None:
         text += "\n" + "\n".join(_matched(runs.matched))
     text += "\n" + "\n".join(report_section(runs.inverse, cached=False))
+    if runs.on_robot is not None:
+        from biobalance.experiments.reproduce.on_robot import on_robot_section
+
+        text += "\n" + "\n".join(on_robot_section(runs.on_robot, p, robot))
     return text

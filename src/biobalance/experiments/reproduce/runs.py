@@ -411,6 +411,8 @@ class ExperimentRuns:
     inverse : dict or None
         The inverse reproduction's result (:func:`biobalance.experiments.inverse.inverse`),
         run or cached.
+    on_robot : OnRobot or None
+        The section "On the robot" (:func:`~.on_robot.run_on_robot`), None when skipped.
     """
 
     paper: list[PaperRun]
@@ -426,3 +428,4 @@ class ExperimentRuns:
     matched: list[MatchedRun] | None = None
     grid: dict[str, Any] | None = None
     inverse: dict[str, Any] | None = None
+    on_robot: Any = None  # on_robot.OnRobot (imported there: on_robot imports this module)

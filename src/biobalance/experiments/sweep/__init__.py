@@ -29,7 +29,13 @@ Output folder (:func:`run_sweep`):
 - ``heatmap.png``      the fraction of trials with outcome ``sway`` (or a metric's mean) over
                        the two map axes, other axes aggregated; the paper's gains marked
 - ``summary.md``       trial counts per outcome, the sway fraction with its 95 % Wilson
-                       interval, per-axis breakdowns
+                       interval, per-axis breakdowns; for a twin sweep the fraction that
+                       stands, its failures and the unknowns that cause them
+- ``stands.png``       twin sweeps: every trial over the two most telling unknowns
+
+A spec may name the actuator twin (:mod:`~biobalance.experiments.sweep.twin`): its trials run
+on MuJoCo (``experiments.trials.run_trials``, engine ``"mujoco"``) with the robot's unknowns
+as axes.
 """
 
 from __future__ import annotations
@@ -40,7 +46,14 @@ from typing import Any
 
 from biobalance.config.errors import InputError
 from biobalance.config.robot import Robot
-from biobalance.experiments.sweep.axes import BODIES, Axis, resolve_axis, trial_updates
+from biobalance.experiments.sweep.axes import (
+    BODIES,
+    TWIN_BODIES,
+    Axis,
+    AxisContext,
+    resolve_axis,
+    trial_updates,
+)
 from biobalance.experiments.sweep.columns import METRIC_COLUMNS
 from biobalance.experiments.sweep.executors import (
     DEFAULT_CHUNK_MAX,
@@ -55,6 +68,7 @@ from biobalance.experiments.sweep.executors import (
 from biobalance.experiments.sweep.report import map_grid, plot_heatmap, summary_markdown
 from biobalance.experiments.sweep.result import SweepResult
 from biobalance.experiments.sweep.spec import (
+    Choice,
     MapSpec,
     RandomSpec,
     Range,
@@ -80,6 +94,7 @@ from biobalance.experiments.sweep.store import (
     trial_id,
     write_parquet,
 )
+from biobalance.experiments.sweep.twin import TWIN_KEYS, TwinSetup, twin_setup
 from biobalance.io.atomic import atomic_write
 
 __all__ = [
@@ -87,8 +102,12 @@ __all__ = [
     "DEFAULT_CHUNK_MAX",
     "METRIC_COLUMNS",
     "OUTCOMES",
+    "TWIN_BODIES",
+    "TWIN_KEYS",
     "WILSON_Z95",
     "Axis",
+    "AxisContext",
+    "Choice",
     "MapSpec",
     "RandomSpec",
     "Range",
@@ -96,6 +115,7 @@ __all__ = [
     "SweepResult",
     "SweepSpec",
     "TrialSet",
+    "TwinSetup",
     "chunks",
     "connect",
     "default_chunk",
@@ -112,6 +132,7 @@ __all__ = [
     "summary_markdown",
     "trial_id",
     "trial_updates",
+    "twin_setup",
     "wilson_interval",
 ]
 
@@ -227,5 +248,9 @@ def _finish(out: Path, sweep: Sweep, n_run: int, n_resumed: int) -> SweepResult:
         heatmap = out / "heatmap.png"
         plot_heatmap(path, sweep, heatmap)
     result = SweepResult(out, len(outcome), n_run, n_resumed, counts, sway, interval, heatmap)
+    if sweep.twin is not None:
+        stands = sum(bool(v) for v in read_table(path, ["stands"])["stands"].to_pylist())
+        result.stands = stands
+        result.stands_interval = wilson_interval(stands, len(outcome)) if outcome else (0.0, 1.0)
     atomic_write(out / "summary.md", summary_markdown(sweep, result, path))
     return result

@@ -5,7 +5,12 @@ sets every element), one element of a vector (``controller.kp[1]``), or a specia
 ``kp_ankle`` / ``kp_knee`` / ``kp_hip`` (one element of ``controller.kp``), ``ic`` (the paper's
 initial condition, :func:`biobalance.experiments.paper.ic_updates`), ``stiffness_scale``
 (multiplies ``muscles.passive_stiffness_N_per_mm``), ``mass_scale.<body>`` /
-``inertia_scale.<body>`` (passed to the batch engine as they are).
+``inertia_scale.<body>`` (passed to the batch engine as they are), ``friction``
+(``plant.friction``), ``sensor_bias_deg.<joint>`` (one element of
+``disturbances.sensor_bias_deg``), and, for a sweep of the actuator twin (:class:`AxisContext`),
+the robot's unknowns of :mod:`biobalance.experiments.trials`: ``com_scale.<body>``,
+``mass_scale.feet`` and the other bodies of the MuJoCo model, ``spring_scale``,
+``servo_speed_scale``, ``slack_error_deg.<servo>`` and ``slack_error_deg`` (every servo).
 """
 
 from __future__ import annotations
@@ -17,12 +22,42 @@ from dataclasses import dataclass
 from typing import Any
 
 from biobalance.config.errors import InputError
-from biobalance.config.params import Params
+from biobalance.config.params import JOINTS, Params
 from biobalance.experiments.paper import ic_updates
+from biobalance.experiments.trials import HARDWARE_SCALES, MODEL_BODIES, SLACK_KEY
 
-__all__ = ["BODIES", "Axis", "check_value", "overlap", "resolve_axis", "trial_updates", "writes"]
+__all__ = [
+    "BODIES",
+    "TWIN_BODIES",
+    "Axis",
+    "AxisContext",
+    "check_value",
+    "overlap",
+    "resolve_axis",
+    "trial_updates",
+    "writes",
+]
 
-BODIES = ("shanks", "thighs", "trunk")
+BODIES = ("shanks", "thighs", "trunk")  # the batch engine's links
+TWIN_BODIES = MODEL_BODIES  # the MuJoCo model's bodies, feet included (twin sweeps)
+BIAS_KEY = "sensor_bias_deg"  # sensor_bias_deg.<joint>: disturbances.sensor_bias_deg[i]
+
+
+@dataclass(frozen=True)
+class AxisContext:
+    """What a sweep runs on, for the axes only a twin sweep has.
+
+    Attributes
+    ----------
+    twin : bool
+        The trials run the actuator twin on MuJoCo (``actuators = "servo"``).
+    servos : tuple of str
+        The hardware file's servo names (``slack_error_deg.<servo>``).
+    """
+
+    twin: bool = False
+    servos: tuple[str, ...] = ()
+
 
 _ELEMENT = re.compile(r"^(?P<param>[a-z_]+\.[A-Za-z_0-9]+)\[(?P<index>\d+)\]$")
 _SPECIAL_ELEMENTS = {"kp_ankle": 0, "kp_knee": 1, "kp_hip": 2}
@@ -36,8 +71,10 @@ class Axis:
     ----------
     key : str
         The key as the spec spells it.
-    kind : {"param", "element", "ic", "stiffness_scale", "body_scale"}
-        How its value becomes parameter updates (:func:`trial_updates`).
+    kind : {"param", "element", "ic", "stiffness_scale", "body_scale", "unknown", "slack_all"}
+        How its value becomes parameter updates (:func:`trial_updates`); ``unknown`` keys
+        (hardware scales, one servo's slack error) pass to the runner as they are,
+        ``slack_all`` sets every servo's slack error.
     param : str
         The dotted parameter it writes (kinds param, element, ic, stiffness_scale).
     index : int
@@ -50,7 +87,48 @@ class Axis:
     index: int = 0
 
 
-def resolve_axis(key: str, base: Params) -> Axis:
+def _twin_only(key: str, ctx: AxisContext) -> None:
+    if not ctx.twin:
+        raise InputError(
+            f"'{key}' is an unknown of the robot's hardware or MuJoCo model: it needs the "
+            'actuator twin (actuators = "servo", hardware = FILE; docs/sweep.md)'
+        )
+
+
+def _robot_axis(key: str, ctx: AxisContext) -> Axis | None:
+    """The robot's unknowns (module docstring), or None for another key."""
+    prefix, _, name = key.partition(".")
+    if prefix in ("mass_scale", "inertia_scale", "com_scale"):
+        bodies = TWIN_BODIES if ctx.twin else BODIES
+        if name not in bodies:
+            if name in TWIN_BODIES:
+                _twin_only(key, ctx)
+            raise InputError(f"unknown body '{name}' (one of: {', '.join(bodies)})")
+        if prefix == "com_scale":
+            _twin_only(key, ctx)
+        return Axis(key, "body_scale")
+    if key in HARDWARE_SCALES:
+        _twin_only(key, ctx)
+        return Axis(key, "unknown")
+    if prefix == SLACK_KEY:
+        _twin_only(key, ctx)
+        if not name:
+            return Axis(key, "slack_all")
+        if name not in ctx.servos:
+            raise InputError(
+                f"unknown servo '{name}' (the hardware file has: {', '.join(ctx.servos)})"
+            )
+        return Axis(key, "unknown")
+    if prefix == BIAS_KEY and name:
+        if name not in JOINTS:
+            raise InputError(f"unknown joint '{name}' (one of: {', '.join(JOINTS)})")
+        return Axis(key, "element", "disturbances.sensor_bias_deg", JOINTS.index(name))
+    if key == "friction":
+        return Axis(key, "param", "plant.friction")
+    return None
+
+
+def resolve_axis(key: str, base: Params, ctx: AxisContext | None = None) -> Axis:
     """The meaning of an axis key.
 
     Parameters
@@ -59,6 +137,8 @@ def resolve_axis(key: str, base: Params) -> Axis:
         The spec's key, e.g. ``"kp_ankle"``, ``"controller.kp[1]"``, ``"mass_scale.trunk"``.
     base : Params
         The parameters the key must name one of.
+    ctx : AxisContext, optional
+        Whether the sweep runs the twin, and its servos (default: no twin).
 
     Returns
     -------
@@ -77,11 +157,9 @@ def resolve_axis(key: str, base: Params) -> Axis:
         return Axis(key, "ic", "initial.q_rad")
     if key == "stiffness_scale":
         return Axis(key, "stiffness_scale", "muscles.passive_stiffness_N_per_mm")
-    prefix, _, body = key.partition(".")
-    if prefix in ("mass_scale", "inertia_scale"):
-        if body not in BODIES:
-            raise InputError(f"unknown body '{body}' (one of: {', '.join(BODIES)})")
-        return Axis(key, "body_scale")
+    robot_axis = _robot_axis(key, ctx or AxisContext())
+    if robot_axis is not None:
+        return robot_axis
     m = _ELEMENT.match(key)
     param = m["param"] if m else key
     section, _, name = param.partition(".")
@@ -89,7 +167,9 @@ def resolve_axis(key: str, base: Params) -> Axis:
         raise InputError(
             "unknown key (a dotted parameter such as controller.kd_over_kp, an element such as "
             "controller.kp[0], or one of: kp_ankle, kp_knee, kp_hip, ic, stiffness_scale, "
-            f"mass_scale.<body>, inertia_scale.<body> with body in {', '.join(BODIES)})"
+            f"mass_scale.<body>, inertia_scale.<body> with body in {', '.join(BODIES)}; "
+            "friction, sensor_bias_deg.<joint>; with the twin com_scale.<body>, "
+            "spring_scale, servo_speed_scale, slack_error_deg[.<servo>])"
         )
     if m:
         current = data[section][name]
@@ -115,8 +195,11 @@ def writes(axis: Axis) -> tuple[str, ...]:
     """
     if axis.kind == "ic":
         return ("initial.q_rad", "initial.qd_rad_s")
-    if axis.kind == "body_scale":
-        return (axis.key,)
+    if axis.kind in ("body_scale", "unknown"):
+        prefix, _, name = axis.key.partition(".")
+        return (f"{SLACK_KEY}[{name}]",) if prefix == SLACK_KEY else (axis.key,)
+    if axis.kind == "slack_all":
+        return (SLACK_KEY,)
     if axis.kind == "element":
         return (f"{axis.param}[{axis.index}]",)
     return (axis.param,)
@@ -139,7 +222,12 @@ def overlap(a: str, b: str) -> bool:
     return a == b or a.split("[")[0] == b or b.split("[")[0] == a
 
 
-def trial_updates(base: Params, axes: Mapping[str, Axis], trial: Mapping[str, Any]) -> dict:
+def trial_updates(
+    base: Params,
+    axes: Mapping[str, Axis],
+    trial: Mapping[str, Any],
+    servos: tuple[str, ...] = (),
+) -> dict:
     """A trial's axis values as a trial of the batch engine.
 
     Parameters
@@ -151,12 +239,14 @@ def trial_updates(base: Params, axes: Mapping[str, Axis], trial: Mapping[str, An
         The spec's axes by key.
     trial : mapping of str to value
         One value per axis key.
+    servos : tuple of str
+        The hardware file's servos (what ``slack_error_deg`` without a servo sets).
 
     Returns
     -------
     dict
-        Dotted :meth:`Params.with_updates` keys, plus any ``mass_scale.<body>`` /
-        ``inertia_scale.<body>`` keys (:func:`biobalance.experiments.trials.run_trials`).
+        Dotted :meth:`Params.with_updates` keys, plus any body scales and hardware
+        unknowns as :func:`biobalance.experiments.trials.run_trials` reads them.
     """
     data = base.model_dump()
     updates: dict[str, Any] = {}
@@ -180,8 +270,10 @@ def trial_updates(base: Params, axes: Mapping[str, Axis], trial: Mapping[str, An
             updates.update(ic_updates(value))
         elif axis.kind == "stiffness_scale":
             updates[axis.param] = [k * value for k in current(axis.param)]
-        elif axis.kind == "body_scale":
+        elif axis.kind in ("body_scale", "unknown"):
             updates[key] = value
+        elif axis.kind == "slack_all":
+            updates.update({f"{SLACK_KEY}.{name}": value for name in servos})
     for param, vec in vectors.items():
         updates[param] = vec
     return updates
@@ -212,9 +304,14 @@ def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) ->
         Naming the value and the reason (not the file).
     """
     axis = axes[key]
-    if axis.kind in ("body_scale", "stiffness_scale"):
+    slack = axis.key.startswith(SLACK_KEY)
+    if axis.kind in ("body_scale", "stiffness_scale", "unknown") and not slack:
         if not (_is_number(value) and value > 0):
             raise InputError(f"{value!r}: a scale must be a number > 0")
+        return
+    if slack:
+        if not _is_number(value):
+            raise InputError(f"{value!r}: a slack error must be a finite number [deg]")
         return
     if axis.kind in ("element", "ic") and not _is_number(value):
         raise InputError(f"{value!r}: must be a finite number")

@@ -8,7 +8,7 @@ from typing import Any
 
 from biobalance.config.errors import InputError
 
-__all__ = ["METRIC_COLUMNS", "arrow", "param_types"]
+__all__ = ["METRIC_COLUMNS", "ROBOT_COLUMNS", "arrow", "param_types", "robot_type"]
 
 # The keys of analysis.outcome.summarize() for a normal run, in its order: the metric columns.
 # Keys a batch engine adds beyond these follow, sorted.
@@ -32,6 +32,39 @@ METRIC_COLUMNS = (
     "active_tension_time_Ns",
     "peak_abs_muscle_strain",
 )
+
+# The keys experiments.trials.robot_summary adds for a twin sweep, with their Arrow types
+# fixed (a chunk where every value is None must not guess another type than its neighbours).
+ROBOT_COLUMNS = {
+    "ankle_abs_max_deg": "float64",
+    "ankle_rms_late_deg": "float64",
+    "cop_margin_min_m": "float64",
+    "failure": "string",
+    "feet_lifted": "bool",
+    "feet_lifted_at_s": "float64",
+    "feet_slipped": "bool",
+    "feet_slipped_at_s": "float64",
+    "fell": "bool",
+    "friction_ratio_max": "float64",
+    "stands": "bool",
+}
+
+
+def robot_type(pa: Any, key: str) -> Any:
+    """The Arrow type of a :data:`ROBOT_COLUMNS` key.
+
+    Parameters
+    ----------
+    pa : module
+        pyarrow.
+    key : str
+        One of :data:`ROBOT_COLUMNS`.
+
+    Returns
+    -------
+    pyarrow.DataType
+    """
+    return {"float64": pa.float64(), "bool": pa.bool_(), "string": pa.string()}[ROBOT_COLUMNS[key]]
 
 
 def arrow() -> tuple[Any, Any]:

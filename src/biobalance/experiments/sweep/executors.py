@@ -2,8 +2,11 @@
 
 A chunk is a run of consecutive pending trial indices (:func:`chunks`); every executor sends
 chunks to :func:`run_chunk`, which runs them through the one trial runner
-(:func:`biobalance.experiments.trials.run_trials`, engine ``"batch"``), and yields
-``(indices, summaries)`` as chunks finish.
+(:func:`biobalance.experiments.trials.run_trials`: engine ``"batch"``, or ``"mujoco"`` with
+:func:`~biobalance.experiments.trials.robot_summary` for a sweep of the actuator twin), and
+yields ``(indices, summaries)`` as chunks finish. A twin sweep's chunk run in this process
+uses the runner's threads (the compiled twin releases the GIL); a pool gives each worker
+process one chunk at a time.
 """
 
 from __future__ import annotations
@@ -41,7 +44,12 @@ Stream = Iterator[tuple[list[int], list[dict]]]  # (a chunk's trial indices, the
 
 
 def run_chunk(
-    base: Params, robot: Robot, trials: Sequence[Mapping[str, Any]], threads: int | None = 1
+    base: Params,
+    robot: Robot,
+    trials: Sequence[Mapping[str, Any] | runner.Trial],
+    threads: int | None = 1,
+    engine: str = "batch",
+    stand_ankle_deg: float = runner.STAND_ANKLE_DEG,
 ) -> list[dict]:
     """One chunk of trials: the unit a worker process or a Dask worker runs.
 
@@ -51,10 +59,15 @@ def run_chunk(
         The sweep's base parameters.
     robot : Robot
         The robot.
-    trials : sequence of mapping
-        Each trial's updates (:meth:`TrialSet.engine_trial`).
+    trials : sequence of mapping or Trial
+        Each trial (:meth:`Sweep.runner_trial`).
     threads : int, optional
-        Threads of the batch engine (None: the cores available).
+        Threads of the engine (None: the cores available).
+    engine : {"batch", "mujoco"}
+        ``"mujoco"``: the twin's trials, each summarised by
+        :func:`~biobalance.experiments.trials.robot_summary`.
+    stand_ankle_deg : float
+        Its "stands" criterion [deg].
 
     Returns
     -------
@@ -66,7 +79,17 @@ def run_chunk(
     InputError
         For a bad key or value (from the batch engine).
     """
+    if engine == "mujoco":
+        n = threads if threads is not None else default_workers()
+        out = runner.robot_output(stand_ankle_deg)
+        return runner.run_trials(base, robot, trials, out, engine="mujoco", threads=n)
     return runner.run_trials(base, robot, trials, engine="batch", threads=threads)
+
+
+def _chunk_args(sweep: Sweep) -> tuple[str, float]:
+    """run_chunk's engine and criterion for a sweep."""
+    twin = sweep.twin
+    return sweep.engine, twin.stand_ankle_deg if twin is not None else runner.STAND_ANKLE_DEG
 
 
 def chunks(pending: Sequence[int], size: int) -> list[list[int]]:
@@ -149,8 +172,8 @@ def serial(sweep: Sweep, robot: Robot, work: list[list[int]], threads: int | Non
         A chunk's trial indices and their summaries, in the chunks' order.
     """
     for idx in work:
-        trials = [sweep.trials.engine_trial(sweep.base, i) for i in idx]
-        yield idx, run_chunk(sweep.base, robot, trials, threads)
+        trials = [sweep.runner_trial(i) for i in idx]
+        yield idx, run_chunk(sweep.base, robot, trials, threads, *_chunk_args(sweep))
 
 
 def process_pool(sweep: Sweep, robot: Robot, work: list[list[int]], workers: int) -> Stream:
@@ -185,8 +208,9 @@ def process_pool(sweep: Sweep, robot: Robot, work: list[list[int]], workers: int
                     idx = next(todo, None)
                     if idx is None:
                         break
-                    trials = [sweep.trials.engine_trial(sweep.base, i) for i in idx]
-                    running[pool.submit(run_chunk, sweep.base, robot, trials, 1)] = idx
+                    trials = [sweep.runner_trial(i) for i in idx]
+                    fut = pool.submit(run_chunk, sweep.base, robot, trials, 1, *_chunk_args(sweep))
+                    running[fut] = idx
                 if not running:
                     return
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -303,9 +327,10 @@ def on_dask(sweep: Sweep, robot: Robot, work: list[list[int]], client: Any) -> S
         idx = next(todo, None)
         if idx is None:
             return None
-        trials = [sweep.trials.engine_trial(sweep.base, i) for i in idx]
+        trials = [sweep.runner_trial(i) for i in idx]
         key = f"biobalance-chunk-{sweep.spec_hash[:12]}-{idx[0]}-{idx[-1]}-{run}"
-        fut = client.submit(run_chunk, base_f, robot_f, trials, 1, key=key, pure=False)
+        args = (base_f, robot_f, trials, 1, *_chunk_args(sweep))
+        fut = client.submit(run_chunk, *args, key=key, pure=False)
         keys[fut.key] = idx
         futures.append(fut)
         return fut

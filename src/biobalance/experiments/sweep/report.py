@@ -3,7 +3,11 @@
 The heat map shows, per cell of the two map axes, the fraction of trials with one outcome
 (or a metric's mean), all other axes aggregated; the paper's gains are marked where the map
 axes are gains. The summary gives the trials per outcome and the sway fraction with its 95 %
-Wilson interval, overall and per grid level or per quartile of a random axis.
+Wilson interval, overall and per grid level or per quartile of a random axis. A sweep of the
+actuator twin adds the fraction that stands (not fallen, feet down, |ankle| within the
+criterion) with its Wilson interval, the failure modes, the failure rate per quartile of
+each unknown, a logistic fit of failure on all of them (:mod:`~biobalance.experiments.sweep.
+failures`) and ``stands.png`` over the two most telling unknowns.
 """
 
 from __future__ import annotations
@@ -15,6 +19,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from biobalance.experiments.paper import PAPER_GAINS
+from biobalance.experiments.sweep.failures import (
+    MIN_FAILURES,
+    RIDGE,
+    binned_rates,
+    logistic_fit,
+    plot_stands,
+    telling_axes,
+)
 from biobalance.experiments.sweep.stats import wilson_interval
 from biobalance.experiments.sweep.store import read_table
 from biobalance.report.figures import pyplot, save_png
@@ -24,7 +36,7 @@ if TYPE_CHECKING:
     from biobalance.experiments.sweep.result import SweepResult
     from biobalance.experiments.sweep.spec import Sweep
 
-__all__ = ["map_grid", "plot_heatmap", "summary_markdown"]
+__all__ = ["map_grid", "plot_heatmap", "robot_markdown", "summary_markdown"]
 
 HEATMAP_DPI = 110
 
@@ -37,7 +49,7 @@ def _cells(sweep: Sweep, values: np.ndarray, key: str) -> tuple[np.ndarray, np.n
     bins = sweep.map.bins
     lo, hi = float(np.min(values)), float(np.max(values))
     spec_range = sweep.spec.random.axes.get(key) if sweep.spec.random else None
-    if spec_range is not None:
+    if spec_range is not None and hasattr(spec_range, "low"):  # a Range (not a Choice)
         lo, hi = spec_range.low, spec_range.high
     if key in sweep.trials.log_axes:
         edges = np.geomspace(lo, hi, bins + 1)
@@ -65,11 +77,13 @@ def map_grid(sweep: Sweep, results: Path) -> dict[str, Any]:
         a grid's levels or a random axis's bin edges; ``categorical``: True for a grid.
     """
     m = sweep.map
-    col = m.metric or "outcome"
+    col = m.metric or ("stands" if m.outcome == "stands" else "outcome")
     t = read_table(results, dict.fromkeys([m.x, m.y, col]))
     xv = np.asarray(t[m.x].to_numpy(zero_copy_only=False), dtype=float)
     yv = np.asarray(t[m.y].to_numpy(zero_copy_only=False), dtype=float)
-    if m.metric is None:
+    if m.metric is None and col == "stands":
+        z = np.array([bool(v) for v in t[col].to_pylist()], dtype=float)
+    elif m.metric is None:
         z = np.array([o == m.outcome for o in t[col].to_pylist()], dtype=float)
     else:
         z = np.array([np.nan if v is None else v for v in t[col].to_pylist()], dtype=float)
@@ -306,6 +320,128 @@ def summary_markdown(sweep: Sweep, r: SweepResult, results: Path) -> str:
                 f"| {name} | {len(members)} | {k / len(members):.3f} | [{a:.3f}, {b:.3f}] |"
             )
         lines.append("")
+    if sweep.twin is not None:
+        lines += robot_markdown(sweep, results, results.parent / "stands.png")
     if r.heatmap is not None:
         lines += ["## Heat map", "", f"![heat map]({r.heatmap.name})", ""]
     return "\n".join(lines)
+
+
+def _unknowns(sweep: Sweep) -> list[str]:
+    """The axes a failure analysis looks at (the noise seed is not an unknown)."""
+    return [k for k in sweep.trials.columns if k != "disturbances.noise_seed"]
+
+
+def robot_markdown(sweep: Sweep, results: Path, figure: Path) -> list[str]:
+    """The robot part of a twin sweep's ``summary.md``; draws ``figure`` (``stands.png``).
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The spec (``twin`` set).
+    results : Path
+        Its ``results.parquet``.
+    figure : Path
+        The PNG to draw.
+
+    Returns
+    -------
+    list of str
+        Markdown lines: the fraction standing with its 95 % Wilson interval, the failure
+        modes, the failure rate per quartile (or level) of each unknown, the logistic fit,
+        the figure.
+    """
+    twin = sweep.twin
+    cols = _unknowns(sweep)
+    t = read_table(results, [*cols, "stands", "failure", "ankle_abs_max_deg", "ankle_rms_late_deg"])
+    stands = np.array([bool(v) for v in t["stands"].to_pylist()])
+    failure = [f or "" for f in t["failure"].to_pylist()]
+    n, k = len(stands), int(stands.sum())
+    lo, hi = wilson_interval(k, n) if n else (0.0, 1.0)
+    lines = [
+        "## Standing (the robot's criterion)",
+        "",
+        f"Twin: {twin.hardware_path.name}, realisation `{twin.realisation}`, feet "
+        f"{sweep.base.plant.feet}, sensing {'on' if twin.sensing else 'off'}, stall torque "
+        f"{'on' if twin.stall else 'off'}. Stands = not fallen, no heel or toe lifted and no "
+        f"slide over 1 mm, |ankle| <= {twin.stand_ankle_deg:g} deg over the whole run.",
+        "",
+        f"**Fraction that stands: {k / n if n else float('nan'):.3f} ({k} of {n}); "
+        f"95 % Wilson interval [{lo:.3f}, {hi:.3f}].**",
+        "",
+        "| failure | trials |",
+        "|---|---:|",
+    ]
+    for label in sorted(set(failure) - {""}):
+        lines.append(f"| {label} | {failure.count(label)} |")
+    if k == n:
+        lines.append("| (none) | 0 |")
+    amax = np.array([np.nan if v is None else v for v in t["ankle_abs_max_deg"].to_pylist()])
+    rms = np.array([np.nan if v is None else v for v in t["ankle_rms_late_deg"].to_pylist()])
+    up = stands
+    if up.any():
+        lines += [
+            "",
+            f"Trials that stand: max |ankle| median {np.nanmedian(amax[up]):.2f}, worst "
+            f"{np.nanmax(amax[up]):.2f} deg; late rms sway median {np.nanmedian(rms[up]):.2f}, "
+            f"worst {np.nanmax(rms[up]):.2f} deg.",
+        ]
+    failed = ~stands
+    values = {c: np.asarray(t[c].to_pylist(), dtype=float) for c in cols}
+    rates = {}
+    for c in cols:
+        levels = (
+            sweep.trials.grid[c]
+            if sweep.trials.grid is not None
+            else sweep.trials.choice_axes.get(c)
+        )
+        rates[c] = binned_rates(values[c], failed, levels)
+    fit = logistic_fit(np.column_stack([values[c] for c in cols]), failed) if cols else None
+    order = telling_axes(cols, fit, values, failed)
+    lines += [
+        "",
+        "### Failure rate per quartile of each unknown",
+        "",
+        "Most telling first (by the logistic fit's |z| where there is one, else by "
+        "|mean over the failures - mean over the rest| / sd). Cells: failure rate "
+        "(failures / trials) per quartile of the draws, or per level.",
+        "",
+        "| unknown | bin 1 | bin 2 | bin 3 | bin 4 | logistic coef per SD | z |",
+        "|---|---|---|---|---|---:|---:|",
+    ]
+    for c in order:
+        cells = [f"{b['label']}: {b['rate']:.3f} ({b['failures']}/{b['n']})" for b in rates[c]]
+        cells = (cells + [""] * 4)[: max(4, len(cells))]
+        if fit is not None:
+            i = cols.index(c)
+            coef, z = f"{fit['coef'][i]:+.2f}", f"{fit['z'][i]:+.1f}"
+        else:
+            coef = z = "-"
+        lines.append(f"| {c} | " + " | ".join(cells) + f" | {coef} | {z} |")
+    lines.append("")
+    if fit is None:
+        lines += [
+            f"No logistic fit: fewer failures (or successes) than {MIN_FAILURES} or than "
+            f"the {len(cols)} unknowns.",
+            "",
+        ]
+    else:
+        lines += [
+            "Logistic fit: log-odds of failing = intercept + sum coef_i (x_i - mean_i) / sd_i "
+            f"over every unknown (weak ridge {RIDGE:g}); |z| > 2 marks an unknown "
+            "that changes the failure rate beyond chance.",
+            "",
+        ]
+    if len(order) >= 2:
+        xk, yk = order[0], order[1]
+        plot_stands(
+            values[xk],
+            values[yk],
+            failure,
+            (xk, yk),
+            f"{k} of {n} stand ({k / n:.1%}, 95 % CI {lo:.1%}-{hi:.1%}) over the two most "
+            "telling unknowns",
+            figure,
+        )
+        lines += [f"![stands]({figure.name})", ""]
+    return lines

@@ -30,6 +30,10 @@ class SweepResult:
         The sway fraction's 95 % Wilson interval.
     heatmap : Path, optional
         ``heatmap.png``, where the spec has a map.
+    stands : int, optional
+        A twin sweep's trials that stand (``robot_summary``'s criterion); None otherwise.
+    stands_interval : (float, float), optional
+        Their fraction's 95 % Wilson interval.
     """
 
     out: Path
@@ -40,3 +44,5 @@ class SweepResult:
     sway: int
     interval: tuple[float, float]
     heatmap: Path | None
+    stands: int | None = None
+    stands_interval: tuple[float, float] | None = None

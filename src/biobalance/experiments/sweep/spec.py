@@ -3,8 +3,10 @@
 A spec file has ``[base]`` (dotted parameter overrides for every trial), exactly one of
 ``[grid]`` (axes: key -> list of values; the trials are their product, the last axis
 fastest) or ``[random]`` (``n``, ``seed`` and per key a ``[low, high]`` range, uniform, or
-``{low, high, scale = "log"}``), and optionally ``[map]`` (the heat map's ``x``, ``y`` axes and
-what it shows). What an axis key means: :mod:`biobalance.experiments.sweep.axes`.
+``{low, high, scale = "log"}``, or ``{choices = [...]}``, one of the values with equal
+probability), and optionally ``[map]`` (the heat map's ``x``, ``y`` axes and what it shows).
+What an axis key means: :mod:`biobalance.experiments.sweep.axes`. The top level or ``[base]``
+may name the actuator twin the trials run (:mod:`biobalance.experiments.sweep.twin`).
 """
 
 from __future__ import annotations
@@ -19,22 +21,35 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    model_validator,
+)
 
 from biobalance.config.errors import InputError, read_toml
-from biobalance.config.params import Params
+from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.sweep.axes import (
+    BIAS_KEY,
     Axis,
+    AxisContext,
     check_value,
     overlap,
     resolve_axis,
     trial_updates,
     writes,
 )
-from biobalance.experiments.sweep.columns import METRIC_COLUMNS, param_types
+from biobalance.experiments.sweep.columns import METRIC_COLUMNS, ROBOT_COLUMNS, param_types
+from biobalance.experiments.sweep.twin import TwinSetup, pop_twin_keys, twin_setup
+from biobalance.experiments.trials import SLACK_KEY, Trial
 
 __all__ = [
+    "Choice",
     "MapSpec",
     "RandomSpec",
     "Range",
@@ -71,15 +86,39 @@ class Range(_Strict):
         return self
 
 
+class Choice(_Strict):
+    """A ``[random]`` axis: one of ``choices``, each with the same probability."""
+
+    choices: Annotated[list[FiniteFloat], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _distinct(self) -> Choice:
+        if len(set(self.choices)) != len(self.choices):
+            raise ValueError("choices repeat")
+        return self
+
+
+def _axis_kind(value: Any) -> str:
+    if isinstance(value, Choice) or (isinstance(value, dict) and "choices" in value):
+        return "choice"
+    return "range"
+
+
+RandomAxis = Annotated[
+    Annotated[Range, Tag("range")] | Annotated[Choice, Tag("choice")], Discriminator(_axis_kind)
+]
+
+
 class RandomSpec(_Strict):
-    """``[random]``: ``n`` trials drawn with ``seed``, one :class:`Range` per axis."""
+    """``[random]``: ``n`` trials drawn with ``seed``, one :class:`Range` or :class:`Choice`
+    per axis."""
 
     n: Annotated[int, Field(ge=1, le=10_000_000)]
     seed: Annotated[int, Field(ge=0)]
     # Each trial draws its own disturbances.noise_seed, so that sensor noise differs between
     # trials (set false to keep the base's seed).
     vary_noise_seed: bool = True
-    axes: dict[str, Range]
+    axes: dict[str, RandomAxis]
 
 
 class MapSpec(_Strict):
@@ -87,9 +126,10 @@ class MapSpec(_Strict):
 
     x: str
     y: str
-    outcome: Literal["sway", "decaying", "growing", "settled", "too_short", "fell", "diverged"] = (
-        "sway"
-    )
+    # "stands": the robot criterion of a twin sweep (experiments.trials.robot_summary)
+    outcome: Literal[
+        "sway", "decaying", "growing", "settled", "too_short", "fell", "diverged", "stands"
+    ] = "sway"
     metric: str | None = None  # if set: the mean of this metric instead of a fraction
     bins: Annotated[int, Field(ge=1, le=200)] = 10  # per axis, for [random] sweeps
 
@@ -136,7 +176,7 @@ def _flatten(table: Mapping[str, Any], prefix: str = "", leaf=None) -> dict[str,
 
 
 def _is_range_table(value: dict) -> bool:
-    return "low" in value or "high" in value
+    return "low" in value or "high" in value or "choices" in value
 
 
 def _range(value: Any) -> Any:
@@ -162,8 +202,11 @@ def _normalise_values(values: list[Any]) -> list[Any]:
     return values
 
 
-def _raw_spec(data: dict[str, Any], where: str) -> SweepSpec:
+def _raw_spec(data: dict[str, Any], where: str) -> tuple[SweepSpec, dict[str, Any]]:
     raw: dict[str, Any] = {}
+    data = dict(data)
+    base = _flatten(data["base"]) if isinstance(data.get("base"), dict) else {}
+    twin_keys = pop_twin_keys(data, base, where)
     for section, value in data.items():
         if section not in ("base", "grid", "random", "map"):
             raise InputError(
@@ -172,7 +215,7 @@ def _raw_spec(data: dict[str, Any], where: str) -> SweepSpec:
         if not isinstance(value, dict):
             raise InputError(f"{where}: '{section}' must be a table")
     if "base" in data:
-        raw["base"] = _flatten(data["base"])
+        raw["base"] = base
     if "grid" in data:
         grid = _flatten(data["grid"])
         for key, values in grid.items():
@@ -194,15 +237,16 @@ def _raw_spec(data: dict[str, Any], where: str) -> SweepSpec:
     if "map" in data:
         raw["map"] = data["map"]
     try:
-        return SweepSpec.model_validate(raw)
+        spec = SweepSpec.model_validate(raw)
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = [str(p) for p in err["loc"]]
         if loc[:2] == ["random", "axes"]:
-            loc = ["random", *loc[2:]]
+            loc = ["random", *(p for p in loc[2:] if p not in ("range", "choice"))]
         key = ".".join(loc) or "spec"
         msg = err["msg"].removeprefix("Value error, ")
         raise InputError(f"{where}: '{key}': {msg}") from None
+    return spec, twin_keys
 
 
 def _strip_override(message: str) -> str:
@@ -230,6 +274,10 @@ class TrialSet:
         The number of trials.
     log_axes : frozenset of str
         The axes drawn log-uniform.
+    choice_axes : dict of str to list
+        The axes drawn from a list of values, with their values.
+    servos : tuple of str
+        The twin's servos (what ``slack_error_deg`` without a servo sets).
     """
 
     axes: dict[str, Axis]
@@ -238,6 +286,8 @@ class TrialSet:
     samples: dict[str, np.ndarray] | None = None
     n: int = 0
     log_axes: frozenset[str] = field(default_factory=frozenset)
+    choice_axes: dict[str, list[float]] = field(default_factory=dict)
+    servos: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return self.n
@@ -277,7 +327,7 @@ class TrialSet:
         dict
             Its parameter updates (:func:`~biobalance.experiments.sweep.axes.trial_updates`).
         """
-        return trial_updates(base, self.axes, self[i])
+        return trial_updates(base, self.axes, self[i], self.servos)
 
 
 @dataclass
@@ -302,6 +352,8 @@ class Sweep:
         The file's text, copied to the folder as ``spec.toml``.
     column_types : dict
         The Arrow type of each axis column.
+    twin : TwinSetup, optional
+        The actuator twin every trial runs (then on the ``"mujoco"`` engine).
     """
 
     path: Path
@@ -312,16 +364,47 @@ class Sweep:
     spec_hash: str
     text: str
     column_types: dict[str, Any] = field(default_factory=dict)
+    twin: TwinSetup | None = None
+
+    @property
+    def engine(self) -> str:
+        """The engine of :func:`biobalance.experiments.trials.run_trials` the trials need.
+
+        Returns
+        -------
+        str
+            ``"mujoco"`` for a twin sweep, else ``"batch"``.
+        """
+        return "batch" if self.twin is None else "mujoco"
+
+    def runner_trial(self, i: int) -> dict[str, Any] | Trial:
+        """Trial ``i`` as the one runner takes it.
+
+        Parameters
+        ----------
+        i : int
+            The trial index.
+
+        Returns
+        -------
+        dict or Trial
+            The updates (batch engine), or a :class:`~biobalance.experiments.trials.Trial`
+            of the twin.
+        """
+        updates = self.trials.engine_trial(self.base, i)
+        return updates if self.twin is None else self.twin.trial(updates)
 
 
-def _check_axes(spec: SweepSpec, p: Params, where: str) -> dict[str, Axis]:
+def _check_axes(
+    spec: SweepSpec, p: Params, where: str, keys: list[str], ctx: AxisContext
+) -> dict[str, Axis]:
     """Every axis key resolved; two axes that set the same parameter refused."""
     section = "grid" if spec.grid is not None else "random"
     axes: dict[str, Axis] = {}
     written: dict[str, str] = {}
-    for key in spec.axes():
+    for key in keys:
         try:
-            axis = resolve_axis(key, p)
+            axis = resolve_axis(key, p, ctx)
         except InputError as exc:
             raise InputError(f"{where}: '{section}.{key}': {exc}") from None
         for w in writes(axis):
@@ -356,10 +439,31 @@ def _grid(spec: SweepSpec, p: Params, axes: dict[str, Axis], where: str) -> Tria
     return TrialSet(axes, list(spec.grid), grid=dict(spec.grid), n=n)
 
 
-def _random(spec: SweepSpec, p: Params, axes: dict[str, Axis], where: str) -> TrialSet:
+def _expand(rnd: RandomSpec, servos: tuple[str, ...]) -> dict[str, Range | Choice]:
+    """``[random]``'s axes, ``slack_error_deg`` (one draw per servo) and ``sensor_bias_deg``
+    (one per joint) expanded into one axis each, in the spec's order."""
+    out: dict[str, Range | Choice] = {}
+    for key, r in rnd.axes.items():
+        if key == SLACK_KEY and servos:
+            out.update({f"{SLACK_KEY}.{s}": r for s in servos})
+        elif key == BIAS_KEY:
+            out.update({f"{BIAS_KEY}.{j}": r for j in JOINTS})
+        else:
+            out[key] = r
+    return out
+
+
+def _random(
+    spec: SweepSpec,
+    p: Params,
+    axes: dict[str, Axis],
+    where: str,
+    ranges: dict[str, Range | Choice],
+    servos: tuple[str, ...],
+) -> TrialSet:
     rnd = spec.random
     data_p = p.model_dump()
-    for key, range_ in rnd.axes.items():
+    for key, range_ in ranges.items():
         axis = axes[key]
         if axis.kind == "param":
             section_name, _, name = axis.param.partition(".")
@@ -374,30 +478,51 @@ def _random(spec: SweepSpec, p: Params, axes: dict[str, Axis], where: str) -> Tr
                     f"{where}: 'random.{key}': a range needs a real-valued parameter "
                     f"(this one is {now!r})"
                 )
-        _check_values(p, axes, key, (range_.low, range_.high), f"{where}: 'random.{key}'")
-    return _sample(rnd, axes)
+        values = range_.choices if isinstance(range_, Choice) else (range_.low, range_.high)
+        _check_values(p, axes, key, values, f"{where}: 'random.{key}'")
+    return _sample(rnd, axes, ranges, servos)
 
 
-def _sample(rnd: RandomSpec, axes: dict[str, Axis]) -> TrialSet:
-    """n trials, uniform or log-uniform per axis, from numpy's PCG64 seeded with ``seed``;
-    axes drawn in the spec's order, then the per-trial noise seeds."""
+def _sample(
+    rnd: RandomSpec,
+    axes: dict[str, Axis],
+    ranges: dict[str, Range | Choice] | None = None,
+    servos: tuple[str, ...] = (),
+) -> TrialSet:
+    """n trials, uniform or log-uniform per axis (or one of its choices), from numpy's PCG64
+    seeded with ``seed``; axes drawn in the spec's order, then the per-trial noise seeds."""
     rng = np.random.default_rng(rnd.seed)
+    ranges = dict(rnd.axes) if ranges is None else ranges
     samples: dict[str, np.ndarray] = {}
     logs = set()
-    for key, r in rnd.axes.items():
-        if r.scale == "log":
+    choices: dict[str, list[float]] = {}
+    for key, r in ranges.items():
+        if isinstance(r, Choice):
+            samples[key] = np.asarray(r.choices, dtype=float)[
+                rng.integers(0, len(r.choices), rnd.n)
+            ]
+            choices[key] = list(r.choices)
+        elif r.scale == "log":
             samples[key] = np.exp(rng.uniform(math.log(r.low), math.log(r.high), rnd.n))
             logs.add(key)
         else:
             samples[key] = rng.uniform(r.low, r.high, rnd.n)
-    columns = list(rnd.axes)
+    columns = list(ranges)
     axes = dict(axes)
     if rnd.vary_noise_seed and "disturbances.noise_seed" not in axes:
         key = "disturbances.noise_seed"
         samples[key] = rng.integers(0, 2**31 - 1, rnd.n, dtype=np.int64)
         axes[key] = Axis(key, "param", key)
         columns.append(key)
-    return TrialSet(axes, columns, samples=samples, n=rnd.n, log_axes=frozenset(logs))
+    return TrialSet(
+        axes,
+        columns,
+        samples=samples,
+        n=rnd.n,
+        log_axes=frozenset(logs),
+        choice_axes=choices,
+        servos=servos,
+    )
 
 
 def _scalar_axis(spec: SweepSpec, key: str) -> bool:
@@ -406,37 +531,49 @@ def _scalar_axis(spec: SweepSpec, key: str) -> bool:
     return True
 
 
-def _check_map(m: MapSpec, spec: SweepSpec, where: str) -> None:
+def _check_map(
+    m: MapSpec, spec: SweepSpec, where: str, columns: list[str], twin: TwinSetup | None
+) -> None:
     for name in ("x", "y"):
         key = getattr(m, name)
-        if key not in spec.axes():
+        if key not in columns:
             raise InputError(
-                f"{where}: 'map.{name}': '{key}' is not an axis (axes: {', '.join(spec.axes())})"
+                f"{where}: 'map.{name}': '{key}' is not an axis (axes: {', '.join(columns)})"
             )
         if not _scalar_axis(spec, key):
             raise InputError(f"{where}: 'map.{name}': axis '{key}' must have numeric values")
     if m.x == m.y:
         raise InputError(f"{where}: 'map.y': must differ from map.x")
-    if m.metric is not None and m.metric not in METRIC_COLUMNS[1:]:
+    if m.outcome == "stands" and twin is None:
+        raise InputError(f"{where}: 'map.outcome': \"stands\" needs the twin (actuators)")
+    metrics = [*METRIC_COLUMNS[1:], *(ROBOT_COLUMNS if twin is not None else ())]
+    if m.metric is not None and m.metric not in metrics:
         raise InputError(
-            f"{where}: 'map.metric': unknown metric '{m.metric}' "
-            f"(one of: {', '.join(METRIC_COLUMNS[1:])})"
+            f"{where}: 'map.metric': unknown metric '{m.metric}' (one of: {', '.join(metrics)})"
         )
 
 
-def _default_map(spec: SweepSpec) -> MapSpec | None:
-    scalar = [k for k in spec.axes() if _scalar_axis(spec, k)]
-    return MapSpec(x=scalar[0], y=scalar[1]) if len(scalar) >= 2 else None
+def _default_map(spec: SweepSpec, columns: list[str], twin: TwinSetup | None) -> MapSpec | None:
+    scalar = [k for k in columns if k in spec.axes() or spec.random is not None]
+    scalar = [k for k in scalar if k not in spec.axes() or _scalar_axis(spec, k)]
+    scalar = [k for k in scalar if k != "disturbances.noise_seed"]
+    outcome = "stands" if twin is not None else "sway"
+    return MapSpec(x=scalar[0], y=scalar[1], outcome=outcome) if len(scalar) >= 2 else None
 
 
-def _hash_spec(spec: SweepSpec, base: Params, robot: Robot | None) -> str:
+def _hash_spec(
+    spec: SweepSpec, base: Params, robot: Robot | None, twin: TwinSetup | None = None
+) -> str:
     """What decides the trials' results: the spec less its [map], the resolved base
-    parameters, the robot file. (The map may change between runs.)"""
+    parameters, the robot file, the twin (its hardware file's bytes). (The map may change
+    between runs.)"""
     payload = {
         "spec": spec.model_dump(mode="json", exclude={"map"}),
         "base_params": base.model_dump(mode="json"),
         "robot_sha256": robot.sha256 if robot is not None else None,
     }
+    if twin is not None:  # absent otherwise: the hash of a sweep without a twin is unchanged
+        payload["twin"] = {**twin.record(), "hardware": None}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -471,17 +608,33 @@ def load_spec(path: str | Path, base: Params, robot: Robot | None = None) -> Swe
     path = Path(path)
     data = read_toml(path, "sweep spec")
     text = path.read_text()  # verbatim, for the folder's spec.toml
-    spec = _raw_spec(data, str(path))
     where = str(path)
+    spec, twin_keys = _raw_spec(data, where)
+    twin, feet = twin_setup(twin_keys, where, path.parent)
+    if feet is not None:
+        if "plant.feet" in spec.base and spec.base["plant.feet"] != feet:
+            raise InputError(f"{where}: 'feet': differs from plant.feet in [base]")
+        spec = spec.model_copy(update={"base": {**spec.base, "plant.feet": feet}})
+    if twin is not None:  # the hardware file's own gains, under the spec's [base]
+        base = base.with_updates(twin.gain_updates())
     try:
         p = base.with_updates(spec.base) if spec.base else base
         p.substeps()
     except InputError as exc:
         raise InputError(f"{where}: [base] {_strip_override(str(exc))}") from None
-    axes = _check_axes(spec, p, where)
-    trials = _grid(spec, p, axes, where) if spec.grid is not None else _random(spec, p, axes, where)
+    servos = twin.servos if twin is not None else ()
+    ctx = AxisContext(twin=twin is not None, servos=servos)
+    if spec.grid is not None:
+        axes = _check_axes(spec, p, where, spec.axes(), ctx)
+        trials = _grid(spec, p, axes, where)
+        trials.servos = servos
+    else:
+        ranges = _expand(spec.random, servos)
+        axes = _check_axes(spec, p, where, list(ranges), ctx)
+        trials = _random(spec, p, axes, where, ranges, servos)
     if spec.map is not None:
-        _check_map(spec.map, spec, where)
-    spec_hash = _hash_spec(spec, p, robot)
+        _check_map(spec.map, spec, where, trials.columns, twin)
+    spec_hash = _hash_spec(spec, p, robot, twin)
     types = param_types(trials.columns, trials.grid, where)
-    return Sweep(path, spec, p, trials, spec.map or _default_map(spec), spec_hash, text, types)
+    map_ = spec.map or _default_map(spec, trials.columns, twin)
+    return Sweep(path, spec, p, trials, map_, spec_hash, text, types, twin)

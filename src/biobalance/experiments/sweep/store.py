@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from biobalance import __version__
 from biobalance.config.errors import InputError
-from biobalance.experiments.sweep.columns import METRIC_COLUMNS, arrow
+from biobalance.experiments.sweep.columns import METRIC_COLUMNS, ROBOT_COLUMNS, arrow, robot_type
 from biobalance.io.atomic import atomic_write
 
 if TYPE_CHECKING:
@@ -61,6 +61,8 @@ def _metric_type(pa: Any, key: str, values: list[Any]) -> tuple[Any, list[Any]]:
         return pa.string(), values
     if key in METRIC_COLUMNS:
         return pa.float64(), values
+    if key in ROBOT_COLUMNS:
+        return robot_type(pa, key), values
     seen = [v for v in values if v is not None]
     if all(isinstance(v, int | float) and not isinstance(v, bool) for v in seen):
         return pa.float64(), values
@@ -303,5 +305,7 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
             "biobalance_version": __version__,
             "spec": sweep.spec.model_dump(mode="json"),
         }
+        if sweep.twin is not None:  # absent without a twin: such a folder is as before
+            record["twin"] = sweep.twin.record()
         atomic_write(out / "spec.toml", sweep.text)
         atomic_write(meta, json.dumps(record, indent=2) + "\n")

@@ -83,8 +83,8 @@ def hi_lo7(value: int) -> tuple[int, int]:
     return (value >> 7) & 0x7F, value & 0x7F
 
 
-def request_reply(port: SerialPort, frame: bytes, what: str) -> bytes:
-    """Send a request and read the controller's 2-byte reply within the port's timeout.
+def request_reply(port: SerialPort, frame: bytes, what: str, reply_bytes: int = 2) -> bytes:
+    """Send a request and read the controller's reply (2 bytes) within the port's timeout.
 
     Parameters
     ----------
@@ -94,11 +94,14 @@ def request_reply(port: SerialPort, frame: bytes, what: str) -> bytes:
         The request.
     what : str
         The request's name, for the error message ("Get Errors").
+    reply_bytes : int
+        Bytes to read: 2, or 2 per request for several requests in one frame (the
+        controller answers them in order).
 
     Returns
     -------
     bytes
-        The two reply bytes. PololuError without a timeout, PololuTimeoutError on no or a short
+        The reply bytes. PololuError without a timeout, PololuTimeoutError on no or a short
         reply.
     """
     timeout = getattr(port, "timeout", None)
@@ -111,11 +114,11 @@ def request_reply(port: SerialPort, frame: bytes, what: str) -> bytes:
     if reset is not None:
         reset()  # a stale byte would be read as (half) the answer
     write_all(port, frame, PololuError)
-    reply = bytes(port.read(2))
-    if len(reply) != 2:
+    reply = bytes(port.read(reply_bytes))
+    if len(reply) != reply_bytes:
         raise PololuTimeoutError(
-            f"{what}: expected a 2-byte reply, got {len(reply)} byte(s) within the port "
-            f"timeout of {timeout:g} s (is the controller powered, on this port, at this baud "
+            f"{what}: expected a {reply_bytes}-byte reply, got {len(reply)} byte(s) within the "
+            f"port timeout of {timeout:g} s (is the controller powered, on this port, at this baud "
             "rate, and for the Pololu protocol set to this device number?)"
         )
     return reply
