@@ -77,8 +77,23 @@ def test_bash_completion_offers_commands_and_options():
     assert "--command-rate" in complete_bash("biobalance run --comm")
 
 
+def run_in_bash(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """The command typed at a bash prompt: typer detects the shell from the parent process
+    (shellingham), so it must run under bash, whatever started the test suite (a second
+    command, ``exit $?`` with the command's own status, keeps bash from exec'ing it in its
+    own place)."""
+    line = " ".join(shlex.quote(a) for a in (str(SCRIPT), *args)) + "; exit $?"
+    return subprocess.run(
+        ["bash", "-c", line],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, **(env or {})},
+    )
+
+
 def test_show_completion_prints_a_script_for_the_biobalance_command():
-    r = run("--show-completion", "bash")
+    r = run_in_bash("--show-completion")
     assert r.returncode == 0, r.stderr
     assert "_BIOBALANCE_COMPLETE=complete_bash" in r.stdout
     assert re.search(r"^complete .* biobalance$", r.stdout, re.MULTILINE)
@@ -86,7 +101,7 @@ def test_show_completion_prints_a_script_for_the_biobalance_command():
 
 def test_install_completion_writes_into_the_users_shell_files(tmp_path):
     # A throwaway HOME: the test must not touch the real ~/.bashrc.
-    r = run("--install-completion", "bash", env={"HOME": str(tmp_path)})
+    r = run_in_bash("--install-completion", env={"HOME": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     bashrc = (tmp_path / ".bashrc").read_text()
     sourced = [shlex.split(ln)[1] for ln in bashrc.splitlines() if ln.startswith("source ")]

@@ -299,14 +299,18 @@ def test_moving_state_go_home_and_script_status_over_the_line(hw, tmp_path):
         c = Client(link)
         try:
             assert c.ask(GET_SCRIPT_STATUS, 1) == b"\x01"  # no script: stopped [5.f]
-            c.send(set_speed(3, 140) + set_target(3, 4000))  # from off: at once
+            # Speed 14 (0.25 us per 10 ms units [5.e]): 350 us take 1 s, long enough that the
+            # two questions below land mid-move on a loaded machine (the guide's own example,
+            # speed 140 = 100 ms, is checked per emulated ms by
+            # test_set_speed_ramps_as_the_guide_says).
+            c.send(set_speed(3, 14) + set_target(3, 4000))  # from off: at once
             assert c.ask(GET_MOVING_STATE, 1) == b"\x00"
-            c.send(set_target(3, 5400))  # 100 ms at speed 140 (the guide's example, 5.e)
+            c.send(set_target(3, 5400))
             assert c.ask(GET_MOVING_STATE, 1) == b"\x01"
             mid = word(c.ask(get_position(3), 2))
             assert 4000 <= mid < 5400
             # Poll (each poll is a valid command, so the file's serial timeout never fires).
-            t_end = time.monotonic() + 1.0
+            t_end = time.monotonic() + 3.0
             while c.ask(GET_MOVING_STATE, 1) == b"\x01" and time.monotonic() < t_end:
                 time.sleep(0.02)
             assert c.ask(GET_MOVING_STATE, 1) == b"\x00"

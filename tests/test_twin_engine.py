@@ -215,3 +215,25 @@ def test_the_switched_off_mujoco_stages_change_no_number(realisation):
     a, b = runs
     assert a.log.shape == b.log.shape and a.log.shape[0] > 100
     assert np.array_equal(a.log, b.log, equal_nan=True)
+
+
+def test_simulate_command_runs_the_twin_on_the_compiled_engine(tmp_path):
+    """``biobalance simulate --actuators servo`` resolves ``auto`` by the same rule as
+    :func:`simulate` (sim.factory.resolve_engine): the compiled twin, said in summary.json."""
+    import json
+    import subprocess
+    import sys
+
+    from biobalance.sim.factory import resolve_engine
+
+    p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.05})
+    assert resolve_engine(build_plant(p, ROBOT, MAESTRO), p) == "compiled"
+    assert resolve_engine(build_plant(p, ROBOT), p) == "python"  # contact, no twin
+    r = subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "simulate", "--out", str(tmp_path / "t"),
+         "--duration", "0.05", "--feet", "contact", "--actuators", "servo",
+         "--hardware", "examples/hardware/maestro.toml"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "t" / "summary.json").read_text())["engine"] == "compiled"

@@ -362,13 +362,11 @@ def _run(
         if why:
             raise InputError(f"--engine batch cannot run this: {'; '.join(why)}")
         return simulate_fixed(p, rob), "batch"
-    from biobalance.sim.factory import build_plant, can_compile
+    from biobalance.sim.factory import build_plant, resolve_engine
     from biobalance.sim.loop import simulate as run
 
     plant = build_plant(p, rob, hw, servo_options)
-    ran = engine.value
-    if engine == Engine.auto:
-        ran = "compiled" if can_compile(plant, p) else "python"
+    ran = resolve_engine(plant, p, engine.value)  # the same rule simulate() applies
     return run(p, plant, ran), ran
 
 

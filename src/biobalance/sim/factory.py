@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from biobalance.hardware.config import HardwareConfig
     from biobalance.sim.twin import ServoOptions
 
-__all__ = ["build_plant", "can_compile", "can_compile_twin"]
+__all__ = ["build_plant", "can_compile", "can_compile_twin", "resolve_engine"]
 
 
 def build_plant(
@@ -96,3 +96,43 @@ def can_compile_twin(plant: Plant, p: Params) -> bool:
     from biobalance.sim.twin_engine import can_run
 
     return can_run(plant, p)
+
+
+def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:
+    """The engine that runs this case: ``auto`` resolved, the one rule for every caller.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to run.
+    p : Params
+        The parameters.
+    engine : {"auto", "compiled", "python"}
+        What was asked for.
+
+    Returns
+    -------
+    str
+        ``"compiled"`` where :func:`can_compile` or :func:`can_compile_twin` allows it and
+        ``engine`` is ``auto`` or ``compiled``; else ``"python"``.
+
+    Raises
+    ------
+    InputError
+        ``compiled`` asked for a case it cannot run.
+    ValueError
+        An unknown engine.
+    """
+    if engine not in ("auto", "compiled", "python"):
+        raise ValueError(f"unknown engine {engine!r}")
+    if engine == "python":
+        return engine
+    able = can_compile(plant, p) or can_compile_twin(plant, p)
+    if engine == "compiled" and not able:
+        from biobalance.config.errors import InputError
+
+        raise InputError(
+            "the compiled engine runs the fixed-feet plant without disturbances and the "
+            "actuator twin; use --engine python (or auto)"
+        )
+    return "compiled" if able else "python"

@@ -27,13 +27,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.control.controller import configure, controller_step, initial_state, new_signals
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
-from biobalance.sim.factory import build_plant, can_compile, can_compile_twin
+from biobalance.sim.factory import build_plant, can_compile, resolve_engine
 from biobalance.sim.mujoco_plant import MujocoPlant
 from biobalance.trajectory import (
     COLUMNS,
@@ -96,17 +95,7 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     """
     if isinstance(plant, Robot):
         plant = build_plant(p, plant)
-    plain = can_compile(plant, p)
-    twin = not plain and can_compile_twin(plant, p)
-    if engine == "auto":
-        engine = "compiled" if plain or twin else "python"
-    if engine == "compiled" and not (plain or twin):
-        raise InputError(
-            "the compiled engine runs the fixed-feet plant without disturbances and the "
-            "actuator twin; use --engine python (or auto)"
-        )
-    if engine not in ("compiled", "python"):
-        raise ValueError(f"unknown engine {engine!r}")
+    engine = resolve_engine(plant, p, engine)
     cfg = configure(p)
     plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
     sensing = bool(getattr(plant, "sensing", False))  # the twin's potentiometer model
@@ -115,7 +104,7 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     columns = (*COLUMNS, *plant.extra_columns, *(DISTURBANCE_COLUMNS if dist else ()))
     log = np.zeros((n_samples(p), len(columns)))
     fall_rad = np.radians(p.simulation.fall_angle_deg)
-    if engine == "compiled" and twin:
+    if engine == "compiled" and not can_compile(plant, p):  # the actuator twin
         from biobalance.sim.twin_engine import run_twin_compiled
 
         rows, code = run_twin_compiled(plant, cfg, log, fall_rad, dist)

@@ -524,10 +524,8 @@ def can_run(plant: object, p: Params) -> bool:
     -------
     bool
         True for a :class:`~biobalance.sim.twin.ServoTwinPlant` whose servos are powered only
-        through the loop (not held) and whose realisation the kernel knows. The kernel models
-        ``sensing`` too (the same bytes, tests/test_twin_engine.py), but
-        :func:`~biobalance.sim.loop.simulate` still refuses the compiled engine with sensing,
-        so a sensing twin is not offered to it until that refusal goes.
+        through the loop (not held) and whose realisation the kernel knows; ``sensing``
+        included (the same bytes as the Python twin, tests/test_twin_engine.py).
     """
     return (
         isinstance(plant, ServoTwinPlant)
