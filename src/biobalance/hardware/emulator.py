@@ -790,13 +790,16 @@ def serve(
     handler = LineHandler(hw, robot, serial_timeout_s)
     if adc_link is None and any(p.source == "adc" for p in hw.potentiometers):
         adc_link = adc_link_path(link)
-    lines = [_Line(link, *open_link(link), handler, OutputFifo())]
+    # The A/D line first: a client waits for the servo line's link to appear (tests, `run`
+    # after `emulate &`), so that link must mean both are ready.
+    adc_lines = []
     if adc_link is not None:
-        try:
-            lines.append(_Line(adc_link, *open_link(adc_link), AdcHandler(hw, robot), OutputFifo()))
-        except BaseException:
-            _close(lines)
-            raise
+        adc_lines = [_Line(adc_link, *open_link(adc_link), AdcHandler(hw, robot), OutputFifo())]
+    try:
+        lines = [_Line(link, *open_link(link), handler, OutputFifo()), *adc_lines]
+    except BaseException:
+        _close(adc_lines)
+        raise
     stop = {"flag": False}
 
     def _stop(*_a) -> None:
