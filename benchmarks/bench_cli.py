@@ -13,7 +13,9 @@ of ``repeats`` each after one warm-up, so a burst of load elsewhere hits both al
 average is printed beside the results: on a shared machine the wall times mean little without
 it.
 
-Baselines in the same run: the same command with the compiled MuJoCo engine; ``np.savetxt``
+The command as typed (``--engine auto``: the closed-form batch engine for these fixed-feet
+runs) against baselines in the same run: the same command with ``--engine compiled`` (the
+MuJoCo loop, auto's choice before) and ``--engine batch`` explicitly; ``np.savetxt``
 writing the same CSV in-process (the writer io.fast_format replaced); MuJoCo's own inverse
 dynamics of the fixed-feet ground reaction (``mj_rnePostConstraint`` sample by sample, which
 analysis.ground's closed form replaced) on the same 20 s log. So the ratios hold on any
@@ -155,21 +157,24 @@ def main() -> None:
         "load_average_before": os.getloadavg(),
     }
     r["help"] = best({"help": ["--help"]}, args.repeats)["help"]
-    r["compiled"] = per_second([], args.repeats)
+    r["default"] = per_second([], args.repeats)  # the command as typed: --engine auto
+    r["compiled"] = per_second(["--engine", "compiled"], args.repeats)
     r["batch"] = per_second(["--engine", "batch"], args.repeats)
     r["batch_parquet"] = per_second(["--engine", "batch", "--format", "parquet"], args.repeats)
     r |= in_process_baselines(args.repeats)
     r["load_average_after"] = os.getloadavg()
     print(json.dumps(r, indent=2))
-    c, b, bp = r["compiled"], r["batch"], r["batch_parquet"]
+    d, c, b, bp = r["default"], r["compiled"], r["batch"], r["batch_parquet"]
     print(
         f"{r['cpu']}, {r['cores']} cores, load {r['load_average_before'][0]:.1f} -> "
         f"{r['load_average_after'][0]:.1f}\n"
         f"--help {r['help']['wall_s']:.2f} s (target < 0.6); 1 s simulate "
-        f"{c['t_1s_s']:.2f} s (target < 1.5)\n"
-        f"real time, files included (wall; CPU): compiled {c['realtime_x']:.0f}x; "
+        f"{d['t_1s_s']:.2f} s (target < 1.5)\n"
+        f"real time, files included (wall; CPU): simulate as typed (auto) "
+        f"{d['realtime_x']:.0f}x; {d['realtime_cpu_x']:.0f}x (target >= 300x); baselines: "
+        f"compiled {c['realtime_x']:.0f}x; "
         f"{c['realtime_cpu_x']:.0f}x, batch {b['realtime_x']:.0f}x; {b['realtime_cpu_x']:.0f}x, "
-        f"batch+parquet {bp['realtime_x']:.0f}x; {bp['realtime_cpu_x']:.0f}x (target >= 300x)\n"
+        f"batch+parquet {bp['realtime_x']:.0f}x; {bp['realtime_cpu_x']:.0f}x\n"
         f"CSV writer {r['csv_writer']['speedup_x']:.1f}x np.savetxt; ground reaction "
         f"{r['ground_reaction']['speedup_x']:.0f}x MuJoCo's inverse dynamics"
     )

@@ -216,12 +216,16 @@ def test_summary_records_the_engine_that_ran_and_gains_by_name(tmp_path):
     r = run("simulate", "--out", str(tmp_path / "a"), *SHORT, "--gains", "searched")
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
-    assert s["engine"] == "compiled"  # auto, resolved: fixed feet, no disturbances
+    assert s["engine"] == "batch"  # auto, resolved: fixed feet, the muscle model, a chain
     # the searched set as the README and config/gains.py state it: Kp = diag(12.5, 185, 0)
     assert s["params"]["controller"]["kp"] == [12.5, 185.0, 0.0]
     assert s["params"]["controller"]["kd_over_kp"] == 0.2
     r = run("simulate", "--out", str(tmp_path / "b"), *SHORT, "--feet", "contact")
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["engine"] == "python"
+    # sampled muscles: not the batch engine's case; the compiled MuJoCo loop's
+    r = run("simulate", "--out", str(tmp_path / "d"), *SHORT, "--muscles", "sampled")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "d" / "summary.json").read_text())["engine"] == "compiled"
     one_error_line(run("simulate", "--out", str(tmp_path / "c"), "--gains", "mine"), "paper")
 
 

@@ -247,9 +247,10 @@ def simulate(
         Engine,
         typer.Option(
             "--engine",
-            help="compiled (fixed feet, no disturbances), python (anything), auto (compiled "
-            "where it can), or batch (closed-form fixed-feet chain, ~5x compiled; equal to "
-            "MuJoCo to round-off, not to the bit).",
+            help="auto (batch where it can, else compiled, else python), batch (closed-form "
+            "fixed-feet chain, the fastest; equal to MuJoCo to round-off, not to the bit), "
+            "compiled (MuJoCo: fixed feet without disturbances, or the actuator twin), or "
+            "python (anything; the reference).",
         ),
     ] = Engine.auto,
     log_format: Annotated[
@@ -354,7 +355,17 @@ def _run(
     servo_options: ServoOptions | None,
     engine: Engine,
 ) -> tuple[Any, str]:
-    """The run and the engine that ran it (``auto`` resolved, for summary.json)."""
+    """The run and the engine that ran it (``auto`` resolved, for summary.json).
+
+    ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
+    muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
+    (issue 12: `simulate` as fast as its engine; it agrees with the MuJoCo engines to
+    round-off, tests/test_batch.py), else :func:`~biobalance.sim.factory.resolve_engine`'s
+    choice (the compiled MuJoCo loop or the twin, else the Python loop)."""
+    if engine == Engine.auto and hw is None and _batch_can_run(p, rob):
+        from biobalance.sim.batch import simulate_fixed
+
+        return simulate_fixed(p, rob), "batch"
     if engine == Engine.batch:
         from biobalance.sim.batch import simulate_fixed, unsupported
 
@@ -368,6 +379,19 @@ def _run(
     plant = build_plant(p, rob, hw, servo_options)
     ran = resolve_engine(plant, p, engine.value)  # the same rule simulate() applies
     return run(p, plant, ran), ran
+
+
+def _batch_can_run(p: Any, rob: Any) -> bool:
+    """Whether the closed-form batch engine runs these parameters on this robot."""
+    from biobalance.sim.batch import Chain, unsupported
+
+    if unsupported(p):
+        return False
+    try:
+        Chain.from_model(rob.model)
+    except InputError:  # not a plain three-joint chain
+        return False
+    return True
 
 
 def print_summary(summary: dict[str, Any]) -> None:
