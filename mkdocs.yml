@@ -84,6 +84,7 @@ nav:
   - Tutorial: tutorial.ipynb
   - Guides:
       - The model: model.md
+      - Reproducing the paper: reproduce.md
       - Robot files: robot.md
       - Why the robot kicked (diagnose): diagnose.md
       - The actuator twin: twin.md

@@ -121,3 +121,17 @@ def test_section_follows_the_hardware_and_the_robot(nominal, tmp_path):
     assert f"m g h = {k_gravity:.3g} N m/rad" in text
     assert "m g h = 6.65 N m/rad" in text0 and "6.65 N m/rad" not in text
     assert "with pre2.toml" in text
+
+
+def test_the_section_flag_does_not_shadow_the_robot_file_option():
+    """``--robot FILE`` is the robot file in every command; the section's switch is
+    ``--on-robot/--no-on-robot`` (a ``--robot/--no-robot`` flag took ``--robot``)."""
+    import typer.main
+
+    from biobalance.cli.main import app
+
+    commands = typer.main.get_command(app).commands
+    for name in ("reproduce", "diagnose"):
+        opts = {o: p.name for p in commands[name].params for o in (*p.opts, *p.secondary_opts)}
+        assert opts["--robot"] == "robot" and opts["--no-on-robot"] == opts["--on-robot"]
+        assert opts["--on-robot"] != "robot"

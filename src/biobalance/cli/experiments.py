@@ -28,7 +28,7 @@ out = Console()
 RobotSectionOpt = Annotated[
     bool,
     typer.Option(
-        "--robot/--no-robot",
+        "--on-robot/--no-on-robot",
         help="End report.md with the section 'On the robot': the paper's torque realisation "
         "against the equilibrium one in the actuator twin with contact (8 twin runs of 5-20 s, "
         "on every core; on_robot.png, on_robot.csv).",
