@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -246,6 +247,26 @@ def equilibrium_report(
     }
 
 
+def _servo_table(
+    title: str,
+    columns: list[tuple[str, str]],
+    rows: list[dict[str, Any]],
+    cells: Callable[[dict[str, Any]], tuple[str, ...]],
+) -> Table:
+    """A table of the servos grouped by joint, a section per joint and the joint named once;
+    ``cells(row)`` gives each row's cells after the joint column."""
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
+    for name, justify in columns:
+        table.add_column(name, justify=justify, no_wrap=True)
+    for n, joint in enumerate(j for j in JOINT_ORDER if any(r["joint"] == j for r in rows)):
+        if n:
+            table.add_section()
+        group = [r for r in rows if r["joint"] == joint]
+        for k, r in enumerate(group):
+            table.add_row(joint if k == 0 else "", *cells(r))
+    return table
+
+
 def _equilibrium_table(report: dict[str, Any]) -> Table:
     u = report["command_rad"]
     what = (
@@ -262,7 +283,6 @@ def _equilibrium_table(report: dict[str, Any]) -> Table:
         + ", ".join(f"{j} {tau[j]:.4g}" for j in JOINT_ORDER)
         + " N m"
     )
-    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
     columns = [
         ("joint", "left"),
         ("servo", "left"),
@@ -279,35 +299,26 @@ def _equilibrium_table(report: dict[str, Any]) -> Table:
         ("address", "right"),
         ("value", "right"),
     ]
-    for name, justify in columns:
-        table.add_column(name, justify=justify, no_wrap=True)
-    rows = report["servos"]
-    first = True
-    for joint in JOINT_ORDER:
-        group = [r for r in rows if r["joint"] == joint]
-        if not group:
-            continue
-        if not first:
-            table.add_section()
-        first = False
-        for i, r in enumerate(group):
-            table.add_row(
-                joint if i == 0 else "",
-                r["name"],
-                r["side"],
-                f"{1e3 * r['moment_arm_m']:.2f}",
-                f"{r['command_rad']:+.4g}",
-                f"{1e3 * r['contraction_m']:.4f}",
-                f"{r['horn_angle_deg']:.3f}",
-                f"{r['servo_angle_deg']:.3f}",
-                f"{r['pulse_us']:.2f}",
-                "yes" if r["clamped"] else "",
-                f"{r['tension_N']:.4g}",
-                f"{r['board']}:{r['channel']}",
-                str(r["protocol_address"]),
-                str(r["protocol_value"]),
-            )
-    return table
+    return _servo_table(
+        title,
+        columns,
+        report["servos"],
+        lambda r: (
+            r["name"],
+            r["side"],
+            f"{1e3 * r['moment_arm_m']:.2f}",
+            f"{r['command_rad']:+.4g}",
+            f"{1e3 * r['contraction_m']:.4f}",
+            f"{r['horn_angle_deg']:.3f}",
+            f"{r['servo_angle_deg']:.3f}",
+            f"{r['pulse_us']:.2f}",
+            "yes" if r["clamped"] else "",
+            f"{r['tension_N']:.4g}",
+            f"{r['board']}:{r['channel']}",
+            str(r["protocol_address"]),
+            str(r["protocol_value"]),
+        ),
+    )
 
 
 def _table(report: dict[str, Any]) -> Table:
@@ -316,7 +327,6 @@ def _table(report: dict[str, Any]) -> Table:
         f"torque ankle {tau['ankle']:g}, knee {tau['knee']:g}, hip {tau['hip']:g} N m; "
         f"slack force F_s = {report['slack_force_N']:.4g} N"
     )
-    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
     columns = [
         ("joint", "left"),
         ("servo", "left"),
@@ -335,37 +345,28 @@ def _table(report: dict[str, Any]) -> Table:
         ("address", "right"),
         ("value", "right"),
     ]
-    for name, justify in columns:
-        table.add_column(name, justify=justify, no_wrap=True)
-    rows = report["servos"]
-    first = True
-    for joint in JOINT_ORDER:
-        group = [r for r in rows if r["joint"] == joint]
-        if not group:
-            continue
-        if not first:
-            table.add_section()
-        first = False
-        for k, r in enumerate(group):
-            table.add_row(
-                joint if k == 0 else "",
-                r["name"],
-                r["side"],
-                r["role"],
-                f"{1e3 * r['moment_arm_m']:.2f}",
-                f"{r['muscle_force_N']:.4g}",
-                f"{r['force_per_motor_N']:.4g}",
-                f"{r['force_after_slack_N']:+.4g}",
-                f"{1e3 * r['contraction_m']:.4f}",
-                f"{r['horn_angle_deg']:.3f}",
-                f"{r['servo_angle_deg']:.3f}",
-                f"{r['pulse_us']:.2f}",
-                "yes" if r["clamped"] else "",
-                f"{r['board']}:{r['channel']}",
-                str(r["protocol_address"]),
-                str(r["protocol_value"]),
-            )
-    return table
+    return _servo_table(
+        title,
+        columns,
+        report["servos"],
+        lambda r: (
+            r["name"],
+            r["side"],
+            r["role"],
+            f"{1e3 * r['moment_arm_m']:.2f}",
+            f"{r['muscle_force_N']:.4g}",
+            f"{r['force_per_motor_N']:.4g}",
+            f"{r['force_after_slack_N']:+.4g}",
+            f"{1e3 * r['contraction_m']:.4f}",
+            f"{r['horn_angle_deg']:.3f}",
+            f"{r['servo_angle_deg']:.3f}",
+            f"{r['pulse_us']:.2f}",
+            "yes" if r["clamped"] else "",
+            f"{r['board']}:{r['channel']}",
+            str(r["protocol_address"]),
+            str(r["protocol_value"]),
+        ),
+    )
 
 
 def pipeline(
