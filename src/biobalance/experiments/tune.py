@@ -474,6 +474,35 @@ def n_evaluations(budget: int, popsize: int | None = None, steps: int = MARGIN_S
     return 1 + pop * (budget // pop) + n_margin_evaluations(steps)
 
 
+def _cma_options(
+    seed: int,
+    pop: int,
+    bounds: Sequence[tuple[float, float]],
+    stds: Sequence[float],
+    budget: int,
+) -> dict[str, Any]:
+    """cma's options for both searches (the muscle model's and the twin's): quiet, bounded,
+    stopped by the budget only."""
+    return {
+        # cma's seed 0 means "from the clock": the user's seed S is passed on as S + 1.
+        "seed": seed + 1,
+        "popsize": pop,
+        "bounds": [[b[0] for b in bounds], [b[1] for b in bounds]],
+        "CMA_stds": list(stds),
+        "verbose": -9,
+        "verb_log": 0,
+        "verb_disp": 0,
+        "maxfevals": budget,
+        # Only the budget stops the search: failed gain sets can tie (a plateau), which
+        # cma's flat-fitness and function-value tolerances would take for convergence.
+        "tolfun": 0.0,
+        "tolfunhist": 0.0,
+        "tolflatfitness": budget,
+        "tolstagnation": budget,
+        "tolx": 1e-9,
+    }
+
+
 def tune(
     base: Params,
     robot: Robot,
@@ -565,24 +594,7 @@ def tune(
         done += n
         tick(n)
 
-    # cma's seed 0 means "from the clock": the user's seed S is passed on as S + 1.
-    opts = {
-        "seed": seed + 1,
-        "popsize": pop,
-        "bounds": [[b[0] for b in BOUNDS], [b[1] for b in BOUNDS]],
-        "CMA_stds": list(STDS),
-        "verbose": -9,
-        "verb_log": 0,
-        "verb_disp": 0,
-        "maxfevals": budget,
-        # Only the budget stops the search: failed gain sets can tie (a plateau), which
-        # cma's flat-fitness and function-value tolerances would take for convergence.
-        "tolfun": 0.0,
-        "tolfunhist": 0.0,
-        "tolflatfitness": budget,
-        "tolstagnation": budget,
-        "tolx": 1e-9,
-    }
+    opts = _cma_options(seed, pop, BOUNDS, STDS, budget)
     es = cma.CMAEvolutionStrategy(paper.x(), SIGMA0, opts)
     history: list[dict] = []
     best: dict | None = None
@@ -1048,21 +1060,7 @@ def tune_robot(
     tick(1)
     start_cost, start_met = robot_cost(start_runs, duration, limit_deg)
     pop = max(2, min(popsize or 6, budget))
-    opts = {
-        "seed": seed + 1,  # cma's 0 means "from the clock"
-        "popsize": pop,
-        "bounds": [[b[0] for b in ROBOT_BOUNDS], [b[1] for b in ROBOT_BOUNDS]],
-        "CMA_stds": list(ROBOT_STDS),
-        "verbose": -9,
-        "verb_log": 0,
-        "verb_disp": 0,
-        "maxfevals": budget,
-        "tolfun": 0.0,
-        "tolfunhist": 0.0,
-        "tolflatfitness": budget,
-        "tolstagnation": budget,
-        "tolx": 1e-9,
-    }
+    opts = _cma_options(seed, pop, ROBOT_BOUNDS, ROBOT_STDS, budget)
     es = cma.CMAEvolutionStrategy(start.x(), SIGMA0, opts)
     history: list[dict] = []
     best = {**asdict(start), "cost": start_cost, "n_met": start_met, "evaluation": 0}
