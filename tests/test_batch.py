@@ -1,4 +1,4 @@
-"""The batched engine (sim/batch.py) against MuJoCo (sim.loop.simulate + analysis.summarize).
+"""The batched engine (sim/batch/) against MuJoCo (sim.loop.simulate + analysis.summarize).
 
 What is compared and how closely. The batched engine integrates the same discrete equations
 as MuJoCo's ``implicitfast`` on this model: every force at the current state, the pulling
@@ -101,7 +101,7 @@ def base():
 
 
 def reference(base, robot, trial: dict) -> tuple[dict, Trajectory]:
-    """MuJoCo's summary of a trial, written out independently of batch.py: ``simulate``, or,
+    """MuJoCo's summary of a trial, written out independently of sim.batch: ``simulate``, or,
     for scaled links, the compiled model's body_mass / body_inertia scaled in a plant built
     here and run with sim.loop.run_python."""
     trial = dict(trial)

@@ -20,7 +20,8 @@ Device side (what the robot *is*; no port is opened, the simulated twin uses the
 Loop side (running on a real or emulated robot):
 
 - :mod:`.link`      glue: open the port, the servos on their bus, potentiometer readers
-- :mod:`.runner`    the fixed-rate loop with its safe stops and log
+- :mod:`.runner`    the fixed-rate loop with its safe stops; :mod:`.run_options` what a run
+  is given and gives back, :mod:`.run_log` its log
 - :mod:`.emulator`  a robot behind a pseudo-terminal that speaks the boards' protocol
 
 The commands are in :mod:`biobalance.cli.hardware` (``run``, ``emulate``, ``calibrate``) and

@@ -4,7 +4,7 @@ One call of :func:`sample_step` does what the runner's Python path does with man
 operations and a dict per command (issue 10, item 11: step p99 <= 100 us):
 
     joint-limit check -> controller_step (the simulator's own, control/controller.py)
-      -> every command: the realisation's pipeline (hardware/pipeline.py: "torque" = Fig. 5,
+      -> every command: the realisation's pipeline (hardware/pipeline/: "torque" = Fig. 5,
          "equilibrium" = s_f sets each spring's rest length) -> the runner's clamp count
          -> bumpless-start ramp and per-command step limit (hardware/safety.CommandShaper)
          -> the bytes of the servo controllers' frame (the vendor drivers' encoding)
@@ -288,7 +288,7 @@ def compiled_pulses(tau, stretch_filt, plan, scalars, out) -> bool:
             x = scalars[_BASE_C] + plan[_ARM, i] * u_f
             x = max(x, 0.0)
         else:
-            # pipeline._chain, Fig. 5 stages 1-5
+            # pipeline.torque._chain, Fig. 5 stages 1-5
             t = tau[int(plan[_JOINT, i])]
             s = 1.0 if t > 0 else (-1.0 if t < 0 else 0.0)
             f_muscle = abs(t) / plan[_ARM, i] if s == plan[_SIDE, i] else 0.0

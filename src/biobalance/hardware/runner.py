@@ -6,7 +6,7 @@ Each sample (default 1000 Hz, paper Section 3.1):
     safety: joint limits, sensor watchdog, stop requests
     controller_step(q, qd) -> tau           the SAME code as the simulation (controller.py)
     every command period: Signals -> servo pulses, by the hardware file's
-                          realisation (torque: Fig. 5; equilibrium: s_f)   pipeline.py
+                          realisation (torque: Fig. 5; equilibrium: s_f)   pipeline/
                           -> bytes on the serial line            link.py, bus.py, pololu/
     log the row (trajectory.log_row + pulses, timing); wait for the next sample
 
@@ -33,20 +33,22 @@ Joint limit, watchdog, Ctrl-C, SIGTERM, a serial error, a lost port, a log that 
 written (disk full) are all "faults" (non-zero exit). Rows already logged are on disk, whole:
 the log is written every ``flush_every`` rows, and a write that fails is cut back to the last
 complete row. A ``timing.json`` that cannot be written is said in the reason.
+
+What the loop is given and gives back (:class:`RunOptions`, :class:`RunReport`, the
+:class:`ServoOutput` protocol, :data:`SERVO_SETTLE_S`) is in
+:mod:`biobalance.hardware.run_options`; its log (:class:`CsvLog`, :class:`LogWriteError`) in
+:mod:`biobalance.hardware.run_log`; their names are importable from this module too.
 """
 
 from __future__ import annotations
 
-import errno
 import gc
 import math
-import os
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +60,8 @@ from biobalance.control.controller import (
     initial_state,
     new_signals,
 )
+from biobalance.hardware.run_log import CsvLog, LogWriteError
+from biobalance.hardware.run_options import SERVO_SETTLE_S, RunOptions, RunReport, ServoOutput
 from biobalance.hardware.safety import CommandShaper
 from biobalance.io.atomic import atomic_write
 from biobalance.trajectory import COLUMNS, log_row
@@ -76,11 +80,11 @@ __all__ = [
     "wait_until",
 ]
 
+
 #: [estimate] Idle-time work (formatting log rows, ~20 us each) stops this long before the
 #: next sample's deadline: wait_until's spin (0.3 ms) plus one row's worth of margin.
 IDLE_MARGIN_S = 4e-4
-SERVO_SETTLE_S = 0.3  # [estimate] time for a hobby servo to reach its slack position (~60 deg
-#                       at ~300 deg/s = 0.2 s, plus margin) before it is switched off
+
 
 try:  # a vanished pty or USB port can surface as termios.error, which is not an OSError
     import termios
@@ -90,266 +94,8 @@ except ImportError:  # not on POSIX
     _LINE_ERRORS = (OSError, ConnectionError)
 
 
-class ServoOutput(Protocol):
-    """Where servo pulses go: the robot's servos (:class:`biobalance.hardware.link.ServoLink`)
-    or a recorder in a test.
-
-    ``send(pulses_us)`` takes one pulse [us] per configured servo; ``slack_and_off()`` sends
-    every commanded servo to its slack pulse, waits :data:`SERVO_SETTLE_S`, then switches it
-    off, and may return a note for the stop's reason (servos it could not switch off).
-    """
-
-    def send(self, pulses_us: np.ndarray) -> None:
-        """Command the servos.
-
-        Parameters
-        ----------
-        pulses_us : numpy.ndarray
-            One pulse [us] per configured servo.
-        """
-        ...
-
-    def slack_and_off(self) -> str | None:
-        """Every commanded servo to its slack pulse, then off where it can be.
-
-        Returns
-        -------
-        str or None
-            A note for the stop's reason, or None.
-        """
-        ...
-
-
 class FaultError(Exception):
     """A reason to stop the run (the message is the one-line reason)."""
-
-
-class LogWriteError(Exception):
-    """The log could not be written (disk full, say); the message says how much is on disk."""
-
-
-@dataclass
-class RunOptions:
-    """How long, how fast and how safely to run.
-
-    Parameters
-    ----------
-    duration_s : float
-        Run length [s].
-    rate_hz : float
-        Sample rate [Hz] (the paper's 1000 Hz, Section 3.1).
-    command_rate_hz : float, optional
-        Servo command rate [Hz]; None: a command every sample.
-    joint_limit_deg : float
-        Stop when a joint passes this angle [deg].
-    watchdog_s : float
-        Stop after this long without a good sensor reading [s].
-    flush_every : int
-        Rows between log flushes.
-    max_step_us : float, optional
-        Per-command step limit [us] (the hardware file's ``safety.max_step_us``); None: none.
-    start_ramp_s : float
-        Bumpless start: ramp from the posture's pulses over this long [s]; 0: no ramp.
-    realtime : bool
-        Garbage collector off during the loop (``--realtime``; the objects that exist are
-        frozen in any case).
-    compiled : bool
-        Use the output's compiled step (``ServoLink.compiled_step``, hardware/fast_step.py)
-        where it gives the same pulses as ``to_pulses``; False: always the Python path.
-    """
-
-    duration_s: float
-    rate_hz: float = 1000.0
-    command_rate_hz: float | None = None  # None: a command every sample
-    joint_limit_deg: float = 30.0  # [estimate] well inside the 45 deg "fallen" angle
-    watchdog_s: float = 0.05  # [estimate] 50 samples without a good reading
-    flush_every: int = 100
-    max_step_us: float | None = None
-    start_ramp_s: float = 0.0
-    realtime: bool = False
-    compiled: bool = True
-
-    @property
-    def command_every(self) -> int:
-        """Samples per command: the smallest whole number that keeps the command rate at or
-        below ``command_rate_hz`` (rounding up, so a rate that fits the line still fits)."""
-        if self.command_rate_hz is None:
-            return 1
-        return max(1, math.ceil(self.rate_hz / self.command_rate_hz - 1e-9))
-
-
-@dataclass
-class RunReport:
-    """How a run went: why it stopped and the loop's timing (``timing.json``).
-
-    Parameters
-    ----------
-    reason : str
-        "completed" or why it stopped.
-    samples : int
-        Samples logged.
-    period_p50_ms, period_p99_ms, period_max_ms : float
-        Sample period statistics [ms].
-    overruns : int
-        Samples that started more than a period late.
-    step_p50_us, step_p99_us : float
-        Step time, sensors in to commands out [us].
-    clamped_pulses : int
-        Pulses the pipeline held at a limit (commands x servos).
-    step_limited_pulses : int
-        Pulses the per-command step limit held back.
-    extra : dict
-        More measurements (``stop_latency_ms``).
-    """
-
-    reason: str  # "completed" or why it stopped
-    samples: int
-    period_p50_ms: float
-    period_p99_ms: float
-    period_max_ms: float
-    overruns: int
-    step_p50_us: float
-    step_p99_us: float
-    clamped_pulses: int = 0
-    step_limited_pulses: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """Whether the run completed."""
-        return self.reason == "completed"
-
-
-class CsvLog:
-    """The run's CSV, appended as it goes: a stop never loses logged rows, nor cuts one.
-
-    Rows are queued and written in whole chunks straight to the file descriptor; a write that
-    fails (disk full) is cut back to the last complete row (``ftruncate``) and raises
-    :class:`LogWriteError`, so the file on disk always ends with a whole row.
-
-    Parameters
-    ----------
-    path : Path
-        The file, created with its folder.
-    columns : list of str
-        The header.
-
-    Attributes
-    ----------
-    written : int
-        Rows on disk.
-    lost : int
-        Rows that could not be written.
-    """
-
-    def __init__(self, path: Path, columns: list[str], capacity: int = 256) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-        self.good_bytes = 0  # file size after the last complete write
-        self.rows: list[str] = []  # formatted, not yet written
-        # Rows added but not yet formatted: copied here (no allocation), formatted in the
-        # loop's idle time (format_until) or at the latest by flush.
-        self._block = np.zeros((max(1, capacity), len(columns)))
-        self._added = self._done = 0
-        # One %-format for a whole row: the same text as f"{v:.10g}" per value, in half the
-        # time (Python's float formatting either way).
-        self._fmt = ",".join(["%.10g"] * len(columns))
-        self.written = 0
-        self.lost = 0
-        self.error: OSError | None = None
-        self._write((",".join(columns) + "\n").encode(), 0)
-
-    @property
-    def queued(self) -> int:
-        """Rows added and not yet written."""
-        return len(self.rows) + self._added - self._done
-
-    def add(self, row: np.ndarray) -> None:
-        """Queue one row (10 significant digits a value); formatted later.
-
-        Parameters
-        ----------
-        row : numpy.ndarray
-            One value per column (copied).
-        """
-        if self._added == self._block.shape[0]:  # idle time never came: format them now
-            self._format(self._added)
-        self._block[self._added] = row
-        self._added += 1
-
-    def format_until(self, until: float) -> None:
-        """Format queued rows while ``time.perf_counter()`` is before ``until`` [s].
-
-        Parameters
-        ----------
-        until : float
-            When to stop [s, perf_counter clock]; a row takes ~20 us.
-        """
-        while self._done < self._added and time.perf_counter() < until:
-            self._format(self._done + 1)
-
-    def _format(self, upto: int) -> None:
-        fmt, rows = self._fmt, self.rows
-        for values in self._block[self._done : upto].tolist():
-            rows.append(fmt % tuple(values))
-        self._done = upto
-        if self._done == self._added:
-            self._done = self._added = 0
-
-    def _write(self, data: bytes, n_rows: int) -> None:
-        if self.error is not None:  # the disk already refused: do not try again mid-stop
-            self.lost += n_rows
-            raise LogWriteError(self._say())
-        view = memoryview(data)
-        try:
-            while view:
-                view = view[os.write(self.fd, view) :]
-        except OSError as exc:
-            self.error = exc
-            self.lost += n_rows
-            try:  # keep whole rows only
-                os.ftruncate(self.fd, self.good_bytes)
-            except OSError:
-                pass
-            raise LogWriteError(self._say()) from None
-        self.good_bytes += len(data)
-        self.written += n_rows
-
-    def _say(self) -> str:
-        what = "disk full" if self.error and self.error.errno == errno.ENOSPC else "write failed"
-        return (
-            f"log: {what} ({self.error}): {self.written} rows on disk in {self.path.name}, "
-            f"{self.lost} lost"
-        )
-
-    def flush(self) -> None:
-        """Write the queued rows."""
-        self._format(self._added)
-        if self.rows:
-            rows, self.rows = self.rows, []
-            self._write(("\n".join(rows) + "\n").encode(), len(rows))
-
-    def close(self) -> str | None:
-        """Write what is queued and close; never raises.
-
-        Returns
-        -------
-        str or None
-            None if every row is on disk, else the one-line loss.
-        """
-        note = None
-        try:
-            self.flush()
-        except LogWriteError as exc:
-            note = str(exc)
-        if self.fd >= 0:
-            try:
-                os.close(self.fd)
-            except OSError as exc:
-                note = note or f"log: closing {self.path.name} failed ({exc})"
-            self.fd = -1
-        return note
 
 
 class Runner:
@@ -552,7 +298,7 @@ class Runner:
             st["k"] = k
             deadline = t0 + k * period
             # Idle time: format log rows until shortly before the deadline, so the write
-            # of a whole block never lands on one sample (hardware/runner.CsvLog).
+            # of a whole block never lands on one sample (hardware/run_log.CsvLog).
             log.format_until(deadline - IDLE_MARGIN_S)
             wait_until(deadline)
             t_now = perf()

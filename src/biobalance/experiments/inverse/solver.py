@@ -1,0 +1,144 @@
+"""The whole loop continuous, integrated by an adaptive solver: the paper's Simulink ode45.
+
+The paper ran Simulink, whose default solver is the variable-step ode45 (Dormand-Prince,
+relative tolerance 1e-3). :func:`continuous_run` integrates plant, Eq. 4-5 controller and
+Eqs. 1-3 muscles, all continuous (no 1 kHz sampling), with scipy's
+``solve_ivp(method="RK45")`` at those tolerances, the plant's accelerations from MuJoCo
+(``mj_forward``), to compare with the fixed-step, sampled loop the project runs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from biobalance.config.params import Params, moment_arms, muscle_gains
+from biobalance.config.robot import Robot
+from biobalance.control.gain_schedule import gain_multiplier_deg
+from biobalance.experiments.inverse.candidates import LINKS
+
+__all__ = [
+    "continuous_run",
+]
+
+
+# [estimate] Length of the solver comparison's runs [s]: the adaptive solver, driven from
+# Python with MuJoCo's accelerations, takes minutes per 20 s run on this stiff loop (hip
+# damping over trunk inertia ~ 8e3 1/s), so it compares the first 4 s: past the transient the
+# fixed-step runs have reached their outcome (report.md's trajectories).
+SOLVER_DURATION_S = 4.0
+
+
+# --- the continuous loop with an adaptive solver ------------------------------------------------
+
+
+def continuous_run(
+    p: Params,
+    robot: Robot,
+    ankle_rad: float,
+    scales: dict[str, float] | None = None,
+    rtol: float = 1e-3,
+    atol: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """The whole loop continuous, integrated by ``solve_ivp(method="RK45")`` (ode45's pair).
+
+    State: q, qd (MuJoCo's plant, accelerations from ``mj_forward`` with the muscle torques as
+    ``qfrc_applied``) and the two first-order stages of Eq. 5's filter per muscle. The neural
+    input u = G(e) (Kp e + Kd e_dot) (Eq. 4, SPEC 3) and the muscles (Eqs. 1-3, each
+    component clipped at zero) are evaluated at every solver stage, as in a Simulink model
+    without a sample time. The variant is the paper's (scheduled); a joint beyond
+    ``simulation.fall_angle_deg`` stops the run.
+
+    Parameters
+    ----------
+    p : Params
+        Gains, muscles, filter corner, duration, fall angle.
+    robot : Robot
+        The robot.
+    ankle_rad : float
+        Initial ankle angle [rad] (knee, hip and velocities zero [paper 3.3]).
+    scales : dict, optional
+        ``mass_scale.<link>`` / ``inertia_scale.<link>`` as the batch engine reads them.
+    rtol, atol : float
+        The solver's tolerances (default: Simulink's and scipy's default relative 1e-3).
+
+    Returns
+    -------
+    t : numpy.ndarray, shape (n,)
+        Output times [s] (every 1 ms).
+    q_deg : numpy.ndarray, shape (n, 3)
+        Joint angles [deg].
+    stop : str
+        ``"completed"`` or ``"fell"``.
+    """
+    from scipy.integrate import solve_ivp
+
+    model = _scaled_model(robot, scales or {})
+    data = mujoco.MjData(model)
+    qi, di = robot.qpos_index, robot.dof_index
+    R = moment_arms(p)
+    k_pass, b_pass, k_act, b_act = muscle_gains(p)
+    c = p.controller
+    kp, kd = np.array(c.kp), np.array(c.kp) * c.kd_over_kp
+    rho = c.rho_rad_s
+    fall = math.radians(p.simulation.fall_angle_deg)
+
+    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+        q, qd, f1, f2 = x[:3], x[3:6], x[6:12], x[12:18]
+        e, e_dot = np.array(c.reference_rad) - q, -qd
+        g = gain_multiplier_deg(np.degrees(e), c.schedule_slope_per_deg, c.schedule_half_width_deg)
+        u = g * (kp * e) + g * (kd * e_dot)
+        s = R @ u
+        dl, dl_dot = -R @ q, -R @ qd
+        f = np.maximum(0.0, k_pass * dl + b_pass * dl_dot) + np.maximum(
+            0.0, k_act * (dl + f2) + b_act * dl_dot
+        )
+        data.qpos[qi], data.qvel[di] = q, qd
+        data.qfrc_applied[di] = R.T @ f
+        mujoco.mj_forward(model, data)
+        return np.concatenate([qd, data.qacc[di], rho * (s - f1), rho * (f1 - f2)])
+
+    def fell(_t: float, x: np.ndarray) -> float:
+        return fall - float(np.max(np.abs(x[:3])))
+
+    fell.terminal = True  # type: ignore[attr-defined]
+    x0 = np.zeros(18)
+    x0[0] = ankle_rad
+    t_eval = np.arange(0.0, p.simulation.duration_s + 1e-12, 1.0 / c.rate_hz)
+    sol = solve_ivp(
+        rhs,
+        (0.0, p.simulation.duration_s),
+        x0,
+        method="RK45",
+        t_eval=t_eval,
+        rtol=rtol,
+        atol=atol,
+        events=fell,
+    )
+    return sol.t, np.degrees(sol.y[:3].T), ("fell" if sol.status == 1 else "completed")
+
+
+def _scaled_model(robot: Robot, scales: dict[str, float]) -> mujoco.MjModel:
+    """A copy of the robot's model with the batch engine's mass and inertia scales applied."""
+    model = mujoco.MjModel.from_xml_path(str(robot.path))
+    for k, name in enumerate(LINKS):
+        b = int(model.jnt_bodyid[model.joint(("ankle", "knee", "hip")[k]).id])
+        m = scales.get(f"mass_scale.{name}", 1.0)
+        model.body_mass[b] *= m
+        model.body_inertia[b] *= m * scales.get(f"inertia_scale.{name}", 1.0)
+    return model
+
+
+def _summaries_of(t: np.ndarray, q_deg: np.ndarray, stop: str, p: Params) -> dict[str, Any]:
+    """``summarize`` of a continuous run (its angles in a log of the project's layout)."""
+    from biobalance.analysis.outcome import summarize
+    from biobalance.trajectory import COLUMNS, Trajectory
+
+    log = np.zeros((t.size, len(COLUMNS)))
+    log[:, 0] = t
+    for j, name in enumerate(("q_ankle", "q_knee", "q_hip")):
+        log[:, COLUMNS.index(name)] = np.radians(q_deg[:, j])
+    return summarize(Trajectory(log, stop, 1.0 / p.controller.rate_hz, float(t[-1])), p)

@@ -1,0 +1,76 @@
+"""An emulated robot behind a pseudo-terminal: ``biobalance run`` can be tried with no hardware.
+
+The emulator opens a pty pair and makes ``link`` a symlink to its slave end, so a client opens
+``link`` exactly as it would open /dev/ttyACM0. It then runs in real time, every millisecond:
+
+1. reads the bytes that arrived and decodes them with the configured protocol's decoder,
+2. obeys them as the board would. A Maestro (:class:`MaestroState`) is emulated as its User's
+   Guide defines it [MAESTRO = Pololu Maestro Servo Controller User's Guide, sections 4.b, 4.e,
+   5.c, 5.e, 5.f]: targets clamped to each channel's min/max, Set Speed / Set Acceleration
+   ramps, Get Position answering the pulse being sent (or a potentiometer's 10-bit reading),
+   Get Moving State, Get Errors with the serial error bits (cleared on read), Go Home, Get
+   Script Status, the serial timeout, and on every error all servos to their home setting
+   (off unless configured),
+3. queues the replies and writes them when the line can take them (:class:`OutputFifo`):
+   a client that does not read its replies can never crash the emulator,
+4. advances the robot's physics by one tick: any object with the
+   :class:`~biobalance.sim.servo_robot.EmulatedRobot` interface (``command``, ``advance``,
+   ``q``, ``powered``), given by the caller, so that this module needs no simulator.
+
+Potentiometers read by "other A/D hardware" (``source = "adc"``, the paper's UEI board) are
+served on a second pty, ``<link>.adc`` (:func:`adc_link_path`), in the line protocol of
+:class:`AdcHandler`.
+
+Closing the emulator (duration over, Ctrl-C, SIGTERM) closes the master end: the client then
+sees its port fail, which is how the runner's lost-port handling is tested.
+
+Settings read from the hardware file where present (``getattr`` with the Maestro's factory
+default [MAESTRO 3 "Default Settings"] otherwise): board ``serial_timeout_s`` (0: off),
+``minissc_offset`` (0); servo ``home_us`` (None or 0: off), ``speed`` and ``acceleration``
+(the start-up limits, 0: none); potentiometer ``counts_max`` (the converter's largest reading).
+
+Modules: :mod:`~biobalance.hardware.emulator.maestro_board` (the emulated Maestro),
+:mod:`~biobalance.hardware.emulator.handler` (the servo line's bytes -> board and robot),
+:mod:`~biobalance.hardware.emulator.adc` (the A/D line) and
+:mod:`~biobalance.hardware.emulator.server` (the pty loop, :func:`serve`). Every name in
+``__all__`` is importable from ``biobalance.hardware.emulator`` itself.
+"""
+
+from __future__ import annotations
+
+from biobalance.hardware.emulator.adc import (
+    ADC_COUNTS_MAX,
+    ADC_LINE_MAX_BYTES,
+    AdcHandler,
+    adc_link_path,
+)
+from biobalance.hardware.emulator.handler import LineHandler
+from biobalance.hardware.emulator.maestro_board import (
+    MAESTRO_ACCEL_UPDATES,
+    MAESTRO_MAX_ACCELERATION,
+    MAESTRO_MAX_SPEED,
+    MAESTRO_MAX_US,
+    MAESTRO_MIN_US,
+    MAESTRO_UPDATE_S,
+    MaestroState,
+)
+from biobalance.hardware.emulator.server import OUTPUT_FIFO_BYTES, OutputFifo, open_link, serve
+
+__all__ = [
+    "ADC_COUNTS_MAX",
+    "ADC_LINE_MAX_BYTES",
+    "MAESTRO_ACCEL_UPDATES",
+    "MAESTRO_MAX_ACCELERATION",
+    "MAESTRO_MAX_SPEED",
+    "MAESTRO_MAX_US",
+    "MAESTRO_MIN_US",
+    "MAESTRO_UPDATE_S",
+    "OUTPUT_FIFO_BYTES",
+    "AdcHandler",
+    "LineHandler",
+    "MaestroState",
+    "OutputFifo",
+    "adc_link_path",
+    "open_link",
+    "serve",
+]

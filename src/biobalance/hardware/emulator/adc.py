@@ -1,0 +1,154 @@
+"""The emulated "other A/D hardware": ``source = "adc"`` potentiometers on a line of their own.
+
+The paper's potentiometers were read by a UEI board [paper 2.2]; the emulator serves such
+readings on a second pty, ``<link>.adc`` (:func:`adc_link_path`), in the ASCII line protocol
+of :class:`AdcHandler` (ours: the paper's board sits on a PCI bus, not a serial line).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from biobalance.config.params import JOINTS
+from biobalance.hardware.config import HardwareConfig
+from biobalance.hardware.emulator.handler import _Robot
+from biobalance.hardware.emulator.maestro_board import _calibration
+
+if TYPE_CHECKING:
+    from biobalance.sim.servo_robot import EmulatedRobot
+
+__all__ = [
+    "ADC_COUNTS_MAX",
+    "ADC_LINE_MAX_BYTES",
+    "AdcHandler",
+    "adc_link_path",
+]
+
+
+#: [estimate] The emulated A/D converter's largest reading when the hardware file gives none:
+#: the SSC profile's 14-bit converter (examples/hardware/pololu-ssc.toml), 0-16383.
+ADC_COUNTS_MAX = 16383
+#: [estimate] A request line longer than this is discarded (a request is ~10 bytes).
+ADC_LINE_MAX_BYTES = 64
+
+
+class AdcHandler:
+    """The "other A/D hardware" (``source = "adc"`` potentiometers) on a line of its own.
+
+    Protocol (ASCII lines; ours, the paper's UEI board sits on a PCI bus, not a serial line):
+
+    * request ``r`` followed by channel numbers, each after one space, ending in ``\\n``
+      (a ``\\r`` before it is ignored): ``r 0 1 2\\n``. A bare ``r\\n`` names every channel
+      from 0 to the highest configured one.
+    * reply: the named channels' raw readings, decimal, separated by single spaces, ending
+      in ``\\n``: ``11878 11902 11870\\n``. A channel with no potentiometer reads 0.
+    * anything else (unknown request, bad number, a line over :data:`ADC_LINE_MAX_BYTES`):
+      the reply ``?\\n``, counted in :attr:`errors`.
+
+    Parameters
+    ----------
+    hw : HardwareConfig
+        Its ``source = "adc"`` potentiometers: channel, calibration and ``counts_max``
+        (default :data:`ADC_COUNTS_MAX`); readings are clamped to 0..counts_max.
+    robot : EmulatedRobot
+        Gives the joint angles ``q`` [rad].
+
+    Attributes
+    ----------
+    errors : int
+        Malformed requests.
+    """
+
+    def __init__(self, hw: HardwareConfig, robot: EmulatedRobot | _Robot) -> None:
+        self.robot = robot
+        self.pots = {
+            p.channel: (
+                JOINTS.index(p.joint),
+                _calibration(p),
+                int(getattr(p, "counts_max", None) or ADC_COUNTS_MAX),
+            )
+            for p in hw.potentiometers
+            if p.source == "adc"
+        }
+        self.n_channels = max(self.pots, default=-1) + 1
+        self.errors = 0
+        self._line = bytearray()
+        self._overlong = False
+
+    def reading(self, channel: int) -> int:
+        """The raw reading of one channel now.
+
+        Parameters
+        ----------
+        channel : int
+            The converter's channel.
+
+        Returns
+        -------
+        int
+            Counts, 0..counts_max (0 for a channel with no potentiometer).
+        """
+        if channel not in self.pots:
+            return 0
+        joint, cal, top = self.pots[channel]
+        counts = cal.counts(math.degrees(self.robot.q[joint]))
+        return int(min(top, max(0, round(float(counts)))))
+
+    def feed_replies(self, data: bytes) -> list[bytes]:
+        """Answer every complete request line.
+
+        Parameters
+        ----------
+        data : bytes
+            What the client sent.
+
+        Returns
+        -------
+        list of bytes
+            One reply line per request.
+        """
+        out: list[bytes] = []
+        for b in data:
+            if b != 0x0A:
+                if len(self._line) >= ADC_LINE_MAX_BYTES:
+                    self._overlong = True
+                else:
+                    self._line.append(b)
+                continue
+            line, overlong = bytes(self._line).rstrip(b"\r"), self._overlong
+            self._line.clear()
+            self._overlong = False
+            out.append(b"?\n" if overlong else self._answer(line))
+        return out
+
+    def _answer(self, line: bytes) -> bytes:
+        parts = line.split(b" ")
+        if parts[0] != b"r":
+            self.errors += 1
+            return b"?\n"
+        if len(parts) == 1:
+            channels = list(range(self.n_channels))
+        else:
+            if not all(p.isdigit() and len(p) <= 3 for p in parts[1:]):
+                self.errors += 1
+                return b"?\n"
+            channels = [int(p) for p in parts[1:]]
+        return (" ".join(str(self.reading(c)) for c in channels) + "\n").encode()
+
+
+def adc_link_path(link: Path) -> Path:
+    """Where the emulator serves the "adc" potentiometers, beside the servo line's link.
+
+    Parameters
+    ----------
+    link : Path
+        The servo line's symlink (``--link``).
+
+    Returns
+    -------
+    Path
+        ``<link>.adc`` (``/tmp/robot.tty`` -> ``/tmp/robot.tty.adc``).
+    """
+    return link.with_name(link.name + ".adc")

@@ -1,0 +1,169 @@
+"""How the controller's output becomes servo angles: the realisations, and the equilibrium one.
+
+:data:`REALISATIONS` are the hardware file's choices: ``"torque"`` (the paper's Fig. 5,
+:mod:`~biobalance.hardware.pipeline.torque`) and ``"equilibrium"``, where the filtered
+stretch command s_f (Eq. 5) sets each spring's rest length (:func:`equilibrium_pulses`; the
+derivation is in :mod:`biobalance.hardware.pipeline`'s docstring). :func:`command_pulses` is
+the one call the twin and the robot share to pick between them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, get_args
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from biobalance.hardware.config import ControlConfig, HardwareConfig
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays
+from biobalance.hardware.pipeline.stages import horn_angle, servo_angle
+from biobalance.hardware.pipeline.torque import servo_pulses
+
+__all__ = [
+    "PRETENSION_M",
+    "REALISATIONS",
+    "check_realisation",
+    "command_pulses",
+    "equilibrium_contraction",
+    "equilibrium_pulses",
+]
+
+
+# How the controller's output becomes servo angles: "torque" is the paper's Fig. 5 (Section
+# 2.2); "equilibrium" lets s_f set each spring's rest length (module docstring; SPEC 6 allows
+# it). The key a hardware file's [control] section, the twin and the sweep spec validate.
+# The realisations and the equilibrium realisation's default pretension are the hardware
+# file's ([control], hardware.config.ControlConfig, where the estimate is reasoned): one
+# definition, read here.
+REALISATIONS: tuple[str, ...] = get_args(ControlConfig.model_fields["realisation"].annotation)
+PRETENSION_M: float = ControlConfig.model_fields["pretension_m"].default
+
+
+def check_realisation(name: str, where: str = "realisation") -> str:
+    """A realisation key, validated.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`REALISATIONS`.
+    where : str
+        What to name in the error (the key's place).
+
+    Returns
+    -------
+    str
+        ``name``.
+
+    Raises
+    ------
+    InputError
+        For an unknown key.
+    """
+    if name not in REALISATIONS:
+        from biobalance.config.errors import InputError
+
+        raise InputError(
+            f"{where}: unknown realisation {name!r} (one of: {', '.join(REALISATIONS)})"
+        )
+    return name
+
+
+def equilibrium_contraction(
+    cfg: HardwareConfig,
+    stretch_filt: ArrayLike,
+    moment_arms: ArrayLike,
+    pretension_m: float = PRETENSION_M,
+) -> np.ndarray:
+    """Each servo's wound contraction c_i [m] (>= 0) of the equilibrium realisation.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        The description.
+    stretch_filt : array_like, shape (6,)
+        The controller's s_f [m], muscle order of SPEC 2.
+    moment_arms : array_like, shape (6, 3)
+        The muscle model's R [m] that s_f was made with.
+    pretension_m : float
+        Extra winding into the stiff spring at rest [m] (:data:`PRETENSION_M`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``max(travel + pretension + a_j s_f / |R|, 0)`` per servo [m], ``cfg.servos`` order.
+    """
+    a = ServoArrays.of(cfg)
+    s_f = np.asarray(stretch_filt, dtype=float)
+    r_m = np.asarray(moment_arms, dtype=float)
+    if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
+        raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
+    arm = np.abs(r_m[a.muscle_index, a.joint_index])
+    u_f = np.divide(s_f[a.muscle_index], arm, out=np.zeros(arm.shape), where=arm > 0)
+    c = cfg.spring.soft_travel_m + pretension_m + a.moment_arm_m * u_f
+    return np.maximum(c, 0.0)  # unwinding past taut only loosens the wire
+
+
+def equilibrium_pulses(
+    cfg: HardwareConfig,
+    stretch_filt: ArrayLike,
+    moment_arms: ArrayLike,
+    pretension_m: float = PRETENSION_M,
+) -> np.ndarray:
+    """Equilibrium-point realisation: filtered muscle commands s_f [m] -> clamped pulses [us].
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        The description.
+    stretch_filt : array_like, shape (6,)
+        The controller's s_f [m].
+    moment_arms : array_like, shape (6, 3)
+        The muscle model's R [m].
+    pretension_m : float
+        Extra winding into the stiff spring at rest [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        One pulse per servo [us], ``cfg.servos`` order.
+    """
+    a = ServoArrays.of(cfg)
+    c = equilibrium_contraction(cfg, stretch_filt, moment_arms, pretension_m)
+    shaft = servo_angle(horn_angle(c, a.horn_radius_m, a.taut_angle_deg))
+    raw = a.neutral_us + a.direction * a.us_per_deg * shaft
+    return np.clip(raw, a.min_us, a.max_us)
+
+
+def command_pulses(
+    cfg: HardwareConfig,
+    realisation: str,
+    sig: Any,
+    moment_arms: ArrayLike,
+    q: ArrayLike | None = None,
+    pretension_m: float = PRETENSION_M,
+) -> np.ndarray:
+    """The pulses for one controller sample, by realisation: the one call twin and robot share.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        The description.
+    realisation : {"torque", "equilibrium"}
+        :data:`REALISATIONS`.
+    sig : Signals
+        The controller's sample: ``tau`` [N m] (torque) or ``stretch_filt`` [m] (equilibrium).
+    moment_arms : array_like, shape (6, 3)
+        The muscle model's R [m] (equilibrium only).
+    q : array_like, optional
+        Joint angles [rad] for the torque realisation's joint-angle correction.
+    pretension_m : float
+        Equilibrium only: winding into the stiff spring at rest [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        One pulse per servo [us], ``cfg.servos`` order.
+    """
+    if realisation == "equilibrium":
+        return equilibrium_pulses(cfg, sig.stretch_filt, moment_arms, pretension_m)
+    return servo_pulses(cfg, sig.tau, q)

@@ -1,0 +1,252 @@
+"""The stages of the paper's Fig. 5 (Section 2.2, SPEC 6), each on its own, and their inverse.
+
+Torque -> agonist side -> muscle force -> force per motor -> minus the slack -> the series
+elastic element's contraction -> horn angle -> servo angle -> pulse, clamped; and
+:func:`pulse_to_servo_angle`, the last stage backwards. Each works on one servo's numbers or
+on arrays of them; :mod:`biobalance.hardware.pipeline.torque` chains them for every servo.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from biobalance.hardware import spring
+from biobalance.hardware.config import HardwareConfig, ServoConfig
+
+__all__ = [
+    "GEAR_RATIO",
+    "agonist_side",
+    "clamp_pulse",
+    "effective_moment_arm",
+    "element_contraction",
+    "force_after_slack",
+    "force_per_motor",
+    "horn_angle",
+    "muscle_force",
+    "pulse_from_servo_angle",
+    "pulse_to_servo_angle",
+    "servo_angle",
+]
+
+
+GEAR_RATIO = 1.0  # servo output shaft turns per horn turn (the horn is on the shaft)
+
+
+# --- the stages, each on its own ------------------------------------------------------------
+
+
+def effective_moment_arm(attach_distance_m: float, wire_angle_deg: float) -> float:
+    """Stage 2's effective moment arm.
+
+    Parameters
+    ----------
+    attach_distance_m : float
+        Joint centre to the wire's attachment [m].
+    wire_angle_deg : float
+        Angle between the wire and that line [deg].
+
+    Returns
+    -------
+    float
+        The distance times the sine of the angle [m].
+    """
+    return attach_distance_m * math.sin(math.radians(wire_angle_deg))
+
+
+def agonist_side(tau_joint: float) -> str | None:
+    """Stage 1: which side of a joint pulls.
+
+    Parameters
+    ----------
+    tau_joint : float
+        The joint's torque [N m].
+
+    Returns
+    -------
+    str or None
+        "pos" for tau > 0, "neg" for tau < 0, None at 0 (neither side pulls).
+    """
+    if tau_joint > 0:
+        return "pos"
+    if tau_joint < 0:
+        return "neg"
+    return None
+
+
+def muscle_force(tau_joint: ArrayLike, arm_m: ArrayLike) -> np.ndarray:
+    """Stage 2: the total wire force one side must pull with.
+
+    Parameters
+    ----------
+    tau_joint : array_like
+        Joint torque [N m].
+    arm_m : array_like
+        Effective moment arm [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``|tau| / arm`` [N].
+    """
+    return (np.abs(np.asarray(tau_joint, dtype=float)) / arm_m)[()]
+
+
+def force_per_motor(muscle_force_N: ArrayLike, n_motors: ArrayLike) -> np.ndarray:
+    """Stage 3: the muscle force shared equally by the servos on that side (both legs).
+
+    Parameters
+    ----------
+    muscle_force_N : array_like
+        One side's wire force [N].
+    n_motors : array_like
+        Servos on that side.
+
+    Returns
+    -------
+    numpy.ndarray
+        Force per motor [N].
+    """
+    return (np.asarray(muscle_force_N, dtype=float) / n_motors)[()]
+
+
+def force_after_slack(force_per_motor_N: ArrayLike, slack_force_N: float) -> np.ndarray:
+    """Stage 4: the paper's force left for the stiff spring once the slack is taken up.
+
+    Parameters
+    ----------
+    force_per_motor_N : array_like
+        Stage 3's force [N].
+    slack_force_N : float
+        F_s [N].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``F_m - F_s`` [N]; negative inside the slack zone.
+    """
+    return (np.asarray(force_per_motor_N, dtype=float) - slack_force_N)[()]
+
+
+def element_contraction(cfg: HardwareConfig, force_per_motor_N: ArrayLike) -> np.ndarray:
+    """Stage 5: how far the series element must contract to carry a force.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        Gives the springs.
+    force_per_motor_N : array_like
+        Tension to carry [N], >= 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        Contraction from just taut [m] (:func:`biobalance.hardware.spring.contraction`).
+    """
+    sp = cfg.spring
+    return spring.contraction(
+        force_per_motor_N, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m
+    )
+
+
+def horn_angle(
+    contraction_m: ArrayLike, horn_radius_m: ArrayLike, taut_deg: ArrayLike
+) -> np.ndarray:
+    """Stage 6: the horn's rotation from rest.
+
+    Parameters
+    ----------
+    contraction_m : array_like
+        The element's contraction x [m].
+    horn_radius_m : array_like
+        Horn radius r [m].
+    taut_deg : array_like
+        theta_taut [deg].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``theta_taut + degrees(x / r)`` [deg].
+    """
+    x = np.asarray(contraction_m, dtype=float)
+    return (np.asarray(taut_deg, dtype=float) + np.degrees(x / horn_radius_m))[()]
+
+
+def servo_angle(horn_angle_deg: ArrayLike, gear_ratio: float = GEAR_RATIO) -> np.ndarray:
+    """Stage 7: the servo shaft's angle for a horn angle.
+
+    Parameters
+    ----------
+    horn_angle_deg : array_like
+        Horn rotation [deg].
+    gear_ratio : float
+        Shaft turns per horn turn (1: the horn is on the shaft).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shaft angle [deg].
+    """
+    return (np.asarray(horn_angle_deg, dtype=float) * gear_ratio)[()]
+
+
+def pulse_from_servo_angle(servo: ServoConfig, servo_angle_deg: ArrayLike) -> np.ndarray:
+    """Stage 8, before clamping: the pulse that commands a servo angle.
+
+    Parameters
+    ----------
+    servo : ServoConfig
+        Gives neutral_us, direction and us_per_deg.
+    servo_angle_deg : array_like
+        Shaft angle from rest [deg].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``neutral_us + direction * us_per_deg * angle`` [us].
+    """
+    a = np.asarray(servo_angle_deg, dtype=float)
+    return (servo.neutral_us + servo.direction * servo.us_per_deg * a)[()]
+
+
+def clamp_pulse(servo: ServoConfig, pulse_us: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 8: the pulse clamped into the servo's limits.
+
+    Parameters
+    ----------
+    servo : ServoConfig
+        Gives min_us and max_us.
+    pulse_us : array_like
+        The unclamped pulse [us].
+
+    Returns
+    -------
+    pulse_us : numpy.ndarray
+        Inside [min_us, max_us] [us].
+    clamped : numpy.ndarray
+        Whether it had to be moved (bool).
+    """
+    p = np.asarray(pulse_us, dtype=float)
+    out = np.clip(p, servo.min_us, servo.max_us)
+    return out[()], (out != p)[()]
+
+
+def pulse_to_servo_angle(servo: ServoConfig, pulse_us: ArrayLike) -> np.ndarray:
+    """The inverse of stage 8: the servo angle a pulse commands.
+
+    Parameters
+    ----------
+    servo : ServoConfig
+        The servo's pulse mapping.
+    pulse_us : array_like
+        Pulse [us].
+
+    Returns
+    -------
+    numpy.ndarray
+        Shaft angle from rest [deg].
+    """
+    p = np.asarray(pulse_us, dtype=float)
+    return ((p - servo.neutral_us) / (servo.direction * servo.us_per_deg))[()]

@@ -1,0 +1,150 @@
+"""What a hardware run is given and what it gives back: options, report, the servo output.
+
+:class:`RunOptions` (duration, the paper's 1000 Hz sample rate [paper 3.1], command rate,
+joint limit, watchdog, step limit, bumpless ramp), :class:`RunReport` (why it stopped, the
+loop's timing, written to ``timing.json``), and :class:`ServoOutput`, the protocol of where
+the pulses go (:class:`biobalance.hardware.link.ServoLink` or a test's recorder), with
+:data:`SERVO_SETTLE_S`, the time a servo gets to reach its slack position in a safe stop.
+The loop itself is :class:`biobalance.hardware.runner.Runner`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+__all__ = [
+    "SERVO_SETTLE_S",
+    "RunOptions",
+    "RunReport",
+    "ServoOutput",
+]
+
+
+SERVO_SETTLE_S = 0.3  # [estimate] time for a hobby servo to reach its slack position (~60 deg
+#                       at ~300 deg/s = 0.2 s, plus margin) before it is switched off
+
+
+class ServoOutput(Protocol):
+    """Where servo pulses go: the robot's servos (:class:`biobalance.hardware.link.ServoLink`)
+    or a recorder in a test.
+
+    ``send(pulses_us)`` takes one pulse [us] per configured servo; ``slack_and_off()`` sends
+    every commanded servo to its slack pulse, waits :data:`SERVO_SETTLE_S`, then switches it
+    off, and may return a note for the stop's reason (servos it could not switch off).
+    """
+
+    def send(self, pulses_us: np.ndarray) -> None:
+        """Command the servos.
+
+        Parameters
+        ----------
+        pulses_us : numpy.ndarray
+            One pulse [us] per configured servo.
+        """
+        ...
+
+    def slack_and_off(self) -> str | None:
+        """Every commanded servo to its slack pulse, then off where it can be.
+
+        Returns
+        -------
+        str or None
+            A note for the stop's reason, or None.
+        """
+        ...
+
+
+@dataclass
+class RunOptions:
+    """How long, how fast and how safely to run.
+
+    Parameters
+    ----------
+    duration_s : float
+        Run length [s].
+    rate_hz : float
+        Sample rate [Hz] (the paper's 1000 Hz, Section 3.1).
+    command_rate_hz : float, optional
+        Servo command rate [Hz]; None: a command every sample.
+    joint_limit_deg : float
+        Stop when a joint passes this angle [deg].
+    watchdog_s : float
+        Stop after this long without a good sensor reading [s].
+    flush_every : int
+        Rows between log flushes.
+    max_step_us : float, optional
+        Per-command step limit [us] (the hardware file's ``safety.max_step_us``); None: none.
+    start_ramp_s : float
+        Bumpless start: ramp from the posture's pulses over this long [s]; 0: no ramp.
+    realtime : bool
+        Garbage collector off during the loop (``--realtime``; the objects that exist are
+        frozen in any case).
+    compiled : bool
+        Use the output's compiled step (``ServoLink.compiled_step``, hardware/fast_step.py)
+        where it gives the same pulses as ``to_pulses``; False: always the Python path.
+    """
+
+    duration_s: float
+    rate_hz: float = 1000.0
+    command_rate_hz: float | None = None  # None: a command every sample
+    joint_limit_deg: float = 30.0  # [estimate] well inside the 45 deg "fallen" angle
+    watchdog_s: float = 0.05  # [estimate] 50 samples without a good reading
+    flush_every: int = 100
+    max_step_us: float | None = None
+    start_ramp_s: float = 0.0
+    realtime: bool = False
+    compiled: bool = True
+
+    @property
+    def command_every(self) -> int:
+        """Samples per command: the smallest whole number that keeps the command rate at or
+        below ``command_rate_hz`` (rounding up, so a rate that fits the line still fits)."""
+        if self.command_rate_hz is None:
+            return 1
+        return max(1, math.ceil(self.rate_hz / self.command_rate_hz - 1e-9))
+
+
+@dataclass
+class RunReport:
+    """How a run went: why it stopped and the loop's timing (``timing.json``).
+
+    Parameters
+    ----------
+    reason : str
+        "completed" or why it stopped.
+    samples : int
+        Samples logged.
+    period_p50_ms, period_p99_ms, period_max_ms : float
+        Sample period statistics [ms].
+    overruns : int
+        Samples that started more than a period late.
+    step_p50_us, step_p99_us : float
+        Step time, sensors in to commands out [us].
+    clamped_pulses : int
+        Pulses the pipeline held at a limit (commands x servos).
+    step_limited_pulses : int
+        Pulses the per-command step limit held back.
+    extra : dict
+        More measurements (``stop_latency_ms``).
+    """
+
+    reason: str  # "completed" or why it stopped
+    samples: int
+    period_p50_ms: float
+    period_p99_ms: float
+    period_max_ms: float
+    overruns: int
+    step_p50_us: float
+    step_p99_us: float
+    clamped_pulses: int = 0
+    step_limited_pulses: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """Whether the run completed."""
+        return self.reason == "completed"
