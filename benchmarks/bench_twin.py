@@ -95,6 +95,31 @@ def run(
     return wall, cpu, summary
 
 
+def run_sweep(n: int, duration: float, out: Path) -> tuple[float, float, float]:
+    """``biobalance sweep`` of the issue's Monte Carlo spec, cut to ``n`` trials of
+    ``duration`` [s], on one worker process: its wall and CPU seconds (start-up, the report,
+    the figures and the Parquet table included) and the seconds it simulated."""
+    spec = (ROOT / "examples" / "sweeps" / "robot-robust.toml").read_text()
+    spec = spec.replace('hardware = "../hardware/maestro.toml"', f'hardware = "{HW}"')
+    spec = spec.replace("n = 1000", f"n = {n}")
+    spec = spec.replace("simulation.duration_s = 20.0", f"simulation.duration_s = {duration}")
+    path = out.parent / f"{out.name}.toml"
+    path.write_text(spec)
+    cmd = [str(EXE), "sweep", "--spec", str(path), "--out", str(out), "--workers", "1"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    import pyarrow.parquet as pq
+
+    simulated = float(
+        sum(pq.read_table(out / "results.parquet", columns=["t_end_s"])[0].to_pylist())
+    )
+    return wall, cpu, simulated
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
@@ -103,6 +128,13 @@ def main() -> None:
     ap.add_argument(
         "--parquet", action="store_true", help="also time the compiled run with --format parquet"
     )
+    ap.add_argument(
+        "--sweep-trials",
+        type=int,
+        default=0,
+        help="also time `biobalance sweep --workers 1` over this many Monte Carlo trials",
+    )
+    ap.add_argument("--figure", type=Path, help="write a bar chart of the factors (PNG)")
     a = ap.parse_args()
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -136,7 +168,17 @@ def main() -> None:
                 "x_real_time_cpu": sim_s / loop_cpu,
                 "x_real_time_wall": sim_s / loop_wall,
             }
-    per = {k: r["loop_cpu_s"] / r["simulated_s"] for k, r in rows.items()}
+        if a.sweep_trials:
+            wall, cpu, simulated = run_sweep(a.sweep_trials, a.duration, Path(tmp) / "sweep")
+            rows["sweep"] = {
+                "trials": a.sweep_trials,
+                "wall_s": wall,
+                "cpu_s": cpu,
+                "simulated_s": simulated,
+                "x_real_time_cpu": simulated / cpu,
+                "x_real_time_wall": simulated / wall,
+            }
+    per = {k: r["loop_cpu_s"] / r["simulated_s"] for k, r in rows.items() if k in variants}
     rows["speedup_cpu"] = per["python"] / per["compiled"]
     rows["cpu"] = cpu_name()
     print(f"machine: {rows['cpu']}")
@@ -149,8 +191,56 @@ def main() -> None:
             f"start-up {r['startup_wall_s']:.2f} s wall, {r['startup_cpu_s']:.2f} s CPU)"
         )
     print(f"compiled / python: {rows['speedup_cpu']:.1f}x faster per simulated second (CPU)")
+    if "sweep" in rows:
+        r = rows["sweep"]
+        print(
+            f"sweep, {r['trials']} Monte Carlo trials on one worker, as typed (start-up, "
+            f"report and figures included): {r['simulated_s']:.0f} s simulated in "
+            f"{r['wall_s']:.1f} s wall ({r['x_real_time_wall']:.1f}x real time), "
+            f"{r['cpu_s']:.1f} s CPU ({r['x_real_time_cpu']:.1f}x)"
+        )
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
+    if a.figure:
+        figure(rows, a.figure)
+
+
+def figure(rows: dict, path: Path) -> None:
+    """Bars of real-time factor per engine, as typed and less start-up (CPU seconds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels, typed, loop = [], [], []
+    for name in ("python", "compiled", "compiled-parquet"):
+        if name in rows:
+            r = rows[name]
+            labels.append(
+                f"simulate\n--engine {name.split('-')[0]}"
+                + ("\nparquet" if "parquet" in name else "")
+            )
+            typed.append(r["simulated_s"] / r["cpu_s"])
+            loop.append(r["x_real_time_cpu"])
+    if "sweep" in rows:
+        r = rows["sweep"]
+        labels.append(f"sweep --workers 1\n{r['trials']} trials")
+        typed.append(r["x_real_time_cpu"])
+        loop.append(float("nan"))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = range(len(labels))
+    ax.bar([i - 0.2 for i in x], typed, 0.4, label="as typed (start-up and files included)")
+    ax.bar([i + 0.2 for i in x], loop, 0.4, label="less start-up (simulate only)")
+    ax.axhline(50, color="k", ls="--", lw=1, label="issue 9 target, 50x on one core")
+    ax.set_xticks(list(x), labels, fontsize=8)
+    ax.set_ylabel("simulated s per CPU s (x real time)")
+    ax.set_title(
+        f"20 s trials of the twin with contact feet, Maestro profile\n{rows['cpu']}", fontsize=9
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -280,3 +280,27 @@ def test_diagnose_writes_a_consistent_report(robot, tmp_path):
     assert "## The paper's explanations, against the model" in report
     assert (tmp_path / rows[0]["folder"] / "ground_reaction.csv").exists()
     assert sole_extent(robot) == pytest.approx((-0.05, 0.13))
+
+
+@pytest.mark.parametrize("realisation", ["equilibrium", "torque"])
+def test_the_twin_starts_and_steps_as_run_does(robot, hw, realisation):
+    """The runner's shaping (hardware.safety.CommandShaper) in the twin: no command moves a
+    servo by more than ``max_step_us`` (one protocol step of rounding aside), and the start
+    ramps from the measured posture, so at the first sample the springs push back far less
+    than with the pipeline's upright command sent at once (command_shaping off)."""
+    p = load_params().with_updates(
+        {"plant.feet": "contact", "initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": 1.0}
+    )
+    first = {}
+    for shaping in (True, False):
+        opts = dataclasses.replace(ServoOptions(), command_shaping=shaping)
+        twin = ServoTwinPlant.build(robot, p, hw, opts, realisation=realisation)
+        traj = simulate(p, twin)
+        pulses = np.column_stack([traj[f"pulse_{s.name}"] for s in hw.servos])
+        sent = pulses[:: twin.command_every]
+        if shaping:
+            step = np.abs(np.diff(sent, axis=0)).max()
+            assert step <= hw.safety.max_step_us + 0.5, step
+        first[shaping] = abs(traj["tau_springs_ankle"][0])
+    if realisation == "equilibrium":  # the torque realisation's start is just taut either way
+        assert first[True] < 0.1 * first[False], first

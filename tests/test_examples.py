@@ -8,6 +8,7 @@ and docs/sweep.md, so it is run here.
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 import sys
@@ -76,3 +77,83 @@ def test_robust_sweep_runs_and_draws_within_its_ranges(tmp_path):
         values = table[key]
         assert all(low <= v <= high for v in values), (key, values)
         assert len(set(values)) == 4, key  # drawn per trial, not one value for all
+
+
+def _run_spec_cut(spec_path: Path, tmp_path: Path, edits: dict[str, str]) -> dict:
+    """A spec run through the CLI with ``edits`` (exact text -> replacement) applied, from
+    a copy beside its hardware file's folder so that its relative paths still resolve."""
+    text = spec_path.read_text()
+    for old, new in edits.items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    spec = spec_path.parent / f".test-{tmp_path.name}-{spec_path.name}"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    try:
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "biobalance.cli",
+                "sweep",
+                "--spec",
+                str(spec),
+                "--out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        spec.unlink()
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in ("results.parquet", "heatmap.png", "summary.md"):
+        assert (out / name).stat().st_size > 0, name
+    return pq.read_table(out / "results.parquet").to_pydict()
+
+
+def test_robot_gains_spec_draws_the_gains_around_the_shipped_ones(tmp_path):
+    """robot-gains.toml (issue 9 item 7): the shipped Maestro gains lie inside the gain
+    region it draws, at least a fifth of each range (log scale) from either edge; three of its
+    trials (n and duration cut) run through the CLI with the gains drawn per trial."""
+    from biobalance.hardware.config import example_path, load_hardware
+
+    spec = EXAMPLES / "sweeps" / "robot-gains.toml"
+    ranges = tomllib.loads(spec.read_text())["random"]
+    control = load_hardware(example_path("maestro")).control
+    for key, shipped in (
+        ("kp_ankle", control.kp[0]),
+        ("controller.kd_over_kp", control.kd_over_kp),
+    ):
+        low, high = ranges[key]
+        # gains span decades: the distance to an edge on a log scale
+        low, high, shipped = math.log(low), math.log(high), math.log(shipped)
+        margin = min(shipped - low, high - shipped) / (high - low)
+        assert margin >= 0.2, (key, shipped, low, high)
+    table = _run_spec_cut(
+        spec,
+        tmp_path,
+        {"\nn = 800\n": "\nn = 3\n", "simulation.duration_s = 20.0": "simulation.duration_s = 0.5"},
+    )
+    assert len(set(table["kp_ankle"])) == 3 and len(set(table["controller.kd_over_kp"])) == 3
+    assert all(isinstance(s, bool) for s in table["stands"])
+
+
+def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
+    """robot-identified.toml (issue 11 item 5): its [grid] runs through the CLI (cut to one
+    initial angle, one noise draw, 0.5 s), every gain pair of the grid once."""
+    spec = EXAMPLES / "sweeps" / "robot-identified.toml"
+    grid = tomllib.loads(spec.read_text())["grid"]
+    table = _run_spec_cut(
+        spec,
+        tmp_path,
+        {
+            "ic = [0.01, -0.01, 0.02, -0.02]": "ic = [0.01]",
+            '"disturbances.noise_seed" = [1, 2, 3]': '"disturbances.noise_seed" = [1]',
+            "simulation.duration_s = 20.0": "simulation.duration_s = 0.5",
+        },
+    )
+    pairs = {(a, b) for a in grid["kp_ankle"] for b in grid["controller.kd_over_kp"]}
+    got = set(zip(table["kp_ankle"], table["controller.kd_over_kp"], strict=True))
+    assert got == pairs

@@ -37,9 +37,9 @@ def test_default_realisation_is_equilibrium_and_bad_values_are_one_line(tmp_path
     for profile in ("maestro", "pololu-ssc"):
         hw = load_hardware(example_path(profile))
         assert hw.control.realisation == "equilibrium"
-        # the gains the study chose (docs/realisations.md section 2), carried by the file
+        # the gains the study chose (docs/realisations.md section 3c), carried by the file
         assert hw.control.gain_updates() == {
-            "controller.kp": [0.05, 0.0, 0.0],
+            "controller.kp": [0.02, 0.0, 0.0],
             "controller.kd_over_kp": 1.0,
         }
         torque = with_realisation(hw, "torque")
@@ -122,7 +122,7 @@ def test_twin_sensing_quantises_like_the_pots():
     np.testing.assert_allclose(q / step, [0.5, 1.5, -2.5])
 
 
-# --- closed loop: contact feet, all nine imperfections, serial budget, sensing, noise -----
+# --- closed loop: contact feet, every imperfection, serial budget, sensing, noise ---------
 
 SHORT = 10.0  # [s] the tests' runs; the study (docs/realisations.md) uses 20 s
 
@@ -131,7 +131,9 @@ SHORT = 10.0  # [s] the tests' runs; the study (docs/realisations.md) uses 20 s
 @pytest.mark.parametrize("q0", ANGLES)
 def test_equilibrium_stands_with_feet_down(profile, q0):
     r = run_case(Case(realisation="equilibrium", profile=profile, q0=q0, duration_s=SHORT))
-    assert r["outcome"] in ("sway", "settled"), r
+    # standing outcomes: at the shipped gains (docs/realisations.md section 3c) the sway is
+    # sustained from most angles and dies out from some ("decaying"); never growing or fallen
+    assert r["outcome"] in ("sway", "settled", "decaying"), r
     assert not r["feet_lifted"] and not r["feet_slipped"], r
     assert max(abs(r["ankle_min_deg"]), abs(r["ankle_max_deg"])) < 3.0, r
 

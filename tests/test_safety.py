@@ -129,6 +129,31 @@ def test_posture_pulses_make_every_wire_just_taut():
         assert p == pytest.approx(min(s.max_us, max(s.min_us, want)), abs=1e-9), s.name
 
 
+def test_the_equilibrium_start_winds_every_wire_into_its_stiff_spring_at_the_posture():
+    """From the spring's own law (Fig. 6: soft k_s over the travel, then stiff k), not from
+    the pipeline: at the start pulses and the measured posture every wire carries
+    k_s travel + k pretension, so each joint's two sides cancel; the torque realisation starts
+    just taut (zero tension)."""
+    hw = load_hardware(MAESTRO)
+    q = np.radians([1.2, -0.8, 0.5])
+    sp = hw.spring
+    want = sp.soft_N_per_m * sp.soft_travel_m + sp.stiff_N_per_m * hw.control.pretension_m
+    for realisation, tension in (("equilibrium", want), ("torque", 0.0)):
+        pulses = safety.start_pulses(hw, q, realisation)
+        for s, p in zip(hw.servos, pulses, strict=True):
+            j = ("ankle", "knee", "hip").index(s.joint)
+            g = getattr(hw.joints, s.joint)
+            a = g.attach_distance_m * math.sin(math.radians(g.wire_angle_deg))
+            side = 1 if s.side == "pos" else -1
+            theta = math.radians((p - s.neutral_us) / (s.direction * s.us_per_deg))  # horn
+            taut = math.radians(s.slack_angle_deg) - sp.soft_travel_m / s.horn_radius_m
+            x = s.horn_radius_m * (theta - taut) - side * a * q[j]  # the wire's stretch [m]
+            f = sp.soft_N_per_m * min(max(x, 0.0), sp.soft_travel_m) + sp.stiff_N_per_m * max(
+                x - sp.soft_travel_m, 0.0
+            )
+            assert f == pytest.approx(tension, abs=1e-9), (realisation, s.name)
+
+
 # --- clamps ------------------------------------------------------------------------------------
 
 

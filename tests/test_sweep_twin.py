@@ -338,3 +338,178 @@ def test_cli_missing_hardware_exits_2_with_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "gone.toml" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+# --- the identified robot as the twin's physical robot (issue 11, item 2) ---------------------
+
+DEVIATION = """# a stand-in identified robot
+[deviation]
+stiff_scale = 1.1
+soft_scale = 0.9
+servo_speed_scale = 0.8
+mass_scale_trunk = 0.85
+com_scale_trunk = 1.1
+trunk_inertia_scale = 1.2
+sensor_offset_deg_ankle = -0.3
+slack_offset_deg_knee = 0.4
+"""
+
+
+def test_a_deviation_is_the_physical_robot_and_the_unknowns_compose_on_top(spec_dir, base, robot):
+    """Scales multiply, offsets add, the pipeline keeps the file: checked against maestro.toml's
+    own numbers and the unscaled MuJoCo model."""
+    from biobalance.experiments.identify.deviation import read_deviation
+
+    dev = read_deviation(write(spec_dir, DEVIATION, "identified.toml"))
+    hw = load_hardware(MAESTRO)
+    p = base.with_updates({"plant.feet": "contact"})
+    trial = runner.Trial(
+        {
+            "spring_scale": 1.1,
+            "servo_speed_scale": 1.2,
+            "mass_scale.trunk": 1.1,
+            "slack_error_deg.r_ankle_neg": 0.6,
+            "disturbances.sensor_bias_deg": [0.1, 0.0, 0.2],
+        },
+        hw,
+        deviation=dev,
+    )
+    tp = runner.trial_params(p, trial)
+    assert tp.disturbances.sensor_bias_deg == pytest.approx([0.1 - 0.3, 0.0, 0.2])
+    plant = runner.build_trial_plant(tp, robot, trial)
+    phys = plant.emu.hw
+    assert phys.spring.stiff_N_per_m == pytest.approx(6355.0 * 1.1 * 1.1)
+    assert phys.spring.soft_N_per_m == pytest.approx(191.0 * 0.9 * 1.1)
+    assert phys.servo_model.speed_deg_per_s == pytest.approx(316.0 * 0.8 * 1.2)
+    slack = {s.name: s.slack_angle_deg for s in phys.servos}
+    assert slack["r_ankle_neg"] == pytest.approx(31.0 + 0.6)  # the axis' error only
+    assert slack["r_knee_pos_2"] == pytest.approx(30.8 + 0.4)  # pos: + the knee's offset
+    assert slack["r_knee_neg_1"] == pytest.approx(32.1 - 0.4)  # neg: - it
+    assert slack["r_hip_pos_1"] == pytest.approx(31.5)
+    # the pipeline believes the file
+    assert plant.hw.spring.stiff_N_per_m == 6355.0 and plant.hw.servos[3].slack_angle_deg == 30.8
+    m0, m = robot.model, plant.model
+    i = m0.body("trunk").id
+    assert m.body_mass[i] == pytest.approx(m0.body_mass[i] * 0.85 * 1.1)
+    np.testing.assert_allclose(m.body_inertia[i], m0.body_inertia[i] * 0.85 * 1.1 * 1.2)
+    np.testing.assert_allclose(m.body_ipos[i], m0.body_ipos[i] * 1.1)
+    shanks = m0.body("shanks").id
+    assert m.body_mass[shanks] == m0.body_mass[shanks]
+
+
+def test_a_deviation_runs_the_same_robot_as_the_same_unknowns_given_as_axes(spec_dir, base, robot):
+    """The deviation path against the axes' path (the reference: issue 9's unknowns)."""
+    from biobalance.experiments.identify.deviation import read_deviation
+
+    text = (
+        "[deviation]\nstiff_scale = 1.15\nsoft_scale = 1.15\nservo_speed_scale = 0.8\n"
+        "mass_scale_trunk = 0.85\nsensor_offset_deg_ankle = -0.3\n"
+    )
+    dev = read_deviation(write(spec_dir, text, "dev.toml"))
+    hw = load_hardware(MAESTRO)
+    hw = hw.model_copy(
+        update={"control": hw.control.model_copy(update={"realisation": "equilibrium"})}
+    )
+    p = base.with_updates(
+        {
+            "plant.feet": "contact",
+            "simulation.duration_s": 0.3,
+            "controller.kp": [0.05, 0.0, 0.0],
+            "controller.kd_over_kp": 1.0,
+            "initial.q_rad": [0.02, 0.0, 0.0],
+        }
+    )
+    axes = {
+        "spring_scale": 1.15,
+        "servo_speed_scale": 0.8,
+        "mass_scale.trunk": 0.85,
+        "disturbances.sensor_bias_deg": [-0.3, 0.0, 0.0],
+    }
+    out = runner.robot_output()
+    as_axes, as_dev, nominal = runner.run_trials(
+        p,
+        robot,
+        [
+            runner.Trial(axes, hw, sensing=True),
+            runner.Trial({}, hw, sensing=True, deviation=dev),
+            runner.Trial({}, hw, sensing=True),
+        ],
+        out,
+    )
+    for k in ("ankle_abs_max_deg", "ankle_rms_late_deg", "ankle_mean_deg"):
+        assert as_dev[k] == pytest.approx(as_axes[k], rel=1e-9, abs=1e-12), k
+    assert as_dev["ankle_mean_deg"] != pytest.approx(nominal["ankle_mean_deg"], abs=1e-6)
+
+
+def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, base, robot):
+    write(spec_dir, DEVIATION, "identified.toml")
+    other = write(spec_dir, "[deviation]\nstiff_scale = 1.2\n", "other.toml")
+    text = (
+        'physical = "identified.toml"\n'
+        + TWIN_TOP.format(duration=0.2)
+        + "[random]\nn = 3\nseed = 0\nspring_scale = [0.9, 1.1]\n"
+    )
+    spec = write(spec_dir, text)
+    sweep = sw.load_spec(spec, base, robot)
+    assert sweep.twin.physical_path == spec_dir / "identified.toml"
+    assert sweep.twin.deviation.get("stiff_scale") == 1.1
+    t = sweep.runner_trial(0)
+    assert t.deviation is sweep.twin.deviation and "spring_scale" in t.updates
+    rec = sweep.twin.record()
+    assert rec["physical"] == str(spec_dir / "identified.toml")
+    assert rec["deviation"]["mass_scale_trunk"] == 0.85
+    over = sw.load_spec(spec, base, robot, {"physical": str(other)})
+    assert over.twin.physical_path == other and over.twin.deviation.values == {"stiff_scale": 1.2}
+    assert over.spec_hash != sweep.spec_hash
+    plain = sw.load_spec(write(spec_dir, text.split("\n", 1)[1], "plain.toml"), base, robot)
+    assert plain.twin.deviation is None and "physical" not in plain.twin.record()
+    # the hash follows the deviation file's bytes, not its place
+    h0 = sweep.spec_hash
+    (spec_dir / "identified.toml").write_text(DEVIATION.replace("1.1\n", "1.12\n", 1))
+    assert sw.load_spec(spec, base, robot).spec_hash != h0
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "'physical': no such file"),
+        ("[deviation]\nstiff = 1.1\n", "'deviation.stiff': unknown parameter"),
+        ("[deviation]\nstiff_scale = -1.0\n", "'deviation.stiff_scale': a scale must be > 0"),
+        ("[deviation]\nslack_error_deg = [0.1, 0.2]\n", "2 slack errors for 20 servos"),
+        ("stiff_scale = 1.1\n", "no \\[deviation\\] table"),
+        ("[deviation\n", "cannot read a deviation file"),
+    ],
+)
+def test_bad_physical_file_is_a_one_line_error_naming_it(spec_dir, base, content, message):
+    dev = spec_dir / "bad.toml"
+    if content is not None:
+        dev.write_text(content)
+    spec = write(
+        spec_dir,
+        'physical = "bad.toml"\n' + TWIN_TOP.format(duration=0.2) + "[grid]\nkp_ankle = [0.05]\n",
+    )
+    with pytest.raises(InputError, match=message) as exc:
+        sw.load_spec(spec, base)
+    assert "\n" not in str(exc.value) and str(dev) in str(exc.value)
+
+
+def test_physical_needs_the_twin(tmp_path, base):
+    (tmp_path / "d.toml").write_text(DEVIATION)
+    spec = write(tmp_path, 'physical = "d.toml"\n[grid]\nkp_ankle = [0.05]\n')
+    with pytest.raises(InputError, match="'physical': needs actuators"):
+        sw.load_spec(spec, base)
+
+
+def test_cli_sweep_physical_bad_file_exits_2_with_one_line(spec_dir):
+    spec = write(spec_dir, TWIN_TOP.format(duration=0.2) + "[grid]\nkp_ankle = [0.05]\n")
+    bad = write(spec_dir, "[deviation]\nmass_scale_arm = 1.0\n", "bad.toml")
+    r = subprocess.run(
+        [*CLI, "sweep", "--spec", str(spec), "--out", str(spec_dir / "o"), "--physical", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and str(bad) in lines[0]
+    assert not (spec_dir / "o").exists()

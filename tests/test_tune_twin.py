@@ -16,6 +16,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import load_params
 from biobalance.experiments import tune as tn
 from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
+from biobalance.hardware.config import load_hardware
 
 pytest.importorskip("cma")
 
@@ -126,3 +127,78 @@ def test_cli_tune_missing_hardware_exits_2_with_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "gone.toml" in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+# --- tune on an identified twin (issue 11, item 2) --------------------------------------------
+
+
+def test_cli_tune_physical_runs_on_the_deviated_twin_and_names_the_file(tmp_path):
+    """``tune --spec S --physical F``: the twin's physical robot is F (replacing the spec's own
+    ``physical``), its report and record say so; the search starts at the file's gains."""
+    import json
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        f'feet = "contact"\nactuators = "servo"\nhardware = "{MAESTRO}"\n'
+        'realisation = "equilibrium"\nphysical = "in_spec.toml"\n'
+        "[base]\nsimulation.duration_s = 0.3\n"
+    )
+    (tmp_path / "in_spec.toml").write_text("[deviation]\nstiff_scale = 0.9\n")
+    dev = tmp_path / "identified.toml"
+    dev.write_text("[deviation]\nstiff_scale = 1.15\nmass_scale_trunk = 0.85\n")
+    r = subprocess.run(
+        [*CLI, "tune", "--spec", str(spec), "--physical", str(dev), "--budget", "2",
+         "--popsize", "2", "--workers", "2", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert f"physical robot: {dev}" in r.stdout
+    rec = json.loads((tmp_path / "o" / "tune.json").read_text())
+    assert rec["twin"]["physical"] == str(dev)
+    assert rec["twin"]["deviation"] == {
+        "stiff_scale": 1.15,
+        "mass_scale_trunk": 0.85,
+        "slack_error_deg": [],
+    }
+    md = (tmp_path / "o" / "report.md").read_text()
+    assert f"Physical robot: {dev} (stiff_scale = 1.15, mass_scale_trunk = 0.85)" in md
+    assert rec["start"]["kp_ankle"] == load_hardware(MAESTRO).control.kp[0]  # its [control]
+
+
+def test_tune_physical_spec_key_changes_the_runs(tmp_path, robot):
+    """The same gains on the deviated twin and on the files' robot give different runs."""
+    spec = tmp_path / "s.toml"
+    (tmp_path / "d.toml").write_text(
+        "[deviation]\nstiff_scale = 1.2\nsoft_scale = 1.2\nmass_scale_trunk = 0.8\n"
+    )
+    spec.write_text(
+        f'feet = "contact"\nactuators = "servo"\nhardware = "{MAESTRO}"\n'
+        'realisation = "equilibrium"\nphysical = "d.toml"\n[base]\nsimulation.duration_s = 0.3\n'
+    )
+    p, twin = load_twin_spec(spec, load_params())
+    _, files_robot = load_twin_spec(spec, load_params(), {"physical": None})
+    assert twin.physical_path == tmp_path / "d.toml" and files_robot.deviation is None
+    g = tn.RobotGains(0.05, 1.0)
+    (dev_runs,), (nom_runs,) = (
+        tn.evaluate_robot(p, robot, t, [g], [0.02], workers=1) for t in (twin, files_robot)
+    )
+    assert dev_runs[0]["ankle_mean_deg"] != pytest.approx(nom_runs[0]["ankle_mean_deg"], abs=1e-6)
+
+
+def test_cli_tune_physical_without_the_twin_or_with_a_bad_file_exits_2(tmp_path):
+    dev = tmp_path / "d.toml"
+    dev.write_text("[deviation]\nservo_speed_scale = nan\n")
+    for extra, needle in (
+        ([], "needs actuators"),
+        (["--actuators", "servo", "--hardware", str(MAESTRO)], str(dev)),
+    ):
+        r = subprocess.run(
+            [*CLI, "tune", "--physical", str(dev), *extra, "--out", str(tmp_path / "o")],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0], lines
+        assert not (tmp_path / "o").exists()

@@ -247,9 +247,12 @@ def run(
             bus,
             log,
             opts,
-            # An excitation starts at its own pretensioned rest (hardware/excite.py): a ramp
-            # from just taut leaves the held robot on its soft springs, an inverted pendulum.
-            posture_pulses=(lambda q: safety.posture_pulses(hw, q))
+            # The bumpless start ramps from the measured posture (safety.start_pulses: just
+            # taut for the torque realisation, wound into the stiff springs for the
+            # equilibrium one). An excitation starts at its own pretensioned rest
+            # (hardware/excite.py): a ramp from just taut leaves the held robot on its soft
+            # springs, an inverted pendulum.
+            posture_pulses=(lambda q: safety.start_pulses(hw, q, hw.control.realisation))
             if excitation is None
             else (lambda q: excitation.pulses(hw, 0.0)),
             pulse_limits_us=(
@@ -424,7 +427,7 @@ def _physical_robot(hw, seed, only, path, truth):
     if (seed is None) == (path is None):
         raise InputError("emulate: give one of --perturb and --physical")
     if path is not None:
-        dev = dv.read_deviation(path)
+        dev = dv.load_physical(path, hw, "emulate --physical")
     else:
         names = None if only is None else tuple(n.strip() for n in only.split(","))
         bad = [n for n in names or () if n not in dv.PRIORS and n != "slack_error_deg"]

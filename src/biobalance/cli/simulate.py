@@ -1,4 +1,10 @@
-"""``biobalance simulate``: one closed-loop run into a run folder."""
+"""``biobalance simulate``: one closed-loop run into a run folder.
+
+With ``--actuators servo --excite KIND`` the actuator twin's servos follow the identification
+excitation (:mod:`biobalance.hardware.excite`) instead of the controller, as ``run --excite``
+drives the robot: the run folder is a log ``biobalance identify --log`` reads. ``--physical
+FILE`` gives the twin a known deviation (a deviation file, as ``emulate --physical``).
+"""
 
 from __future__ import annotations
 
@@ -24,7 +30,9 @@ from biobalance.cli.options import (
 from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
+    from biobalance.experiments.identify.deviation import Deviation
     from biobalance.hardware.config import HardwareConfig
+    from biobalance.hardware.excite import Excitation
     from biobalance.sim.twin import ServoOptions
 
 __all__ = ["print_summary", "register", "simulate"]
@@ -171,6 +179,51 @@ def _servo_twin(
     return hw, servo_options
 
 
+def _excitation(
+    excite: str | None,
+    actuators: Actuators,
+    engine: Engine,
+    ic: tuple[float | None, float | None, float | None],
+    duration: float | None,
+    feet: Feet | None,
+    updates: dict[str, Any],
+) -> Excitation | None:
+    """``--excite``'s schedule (None without it), its defaults put in ``updates``: feet fixed
+    (the excitation is for a held robot; ``--feet contact`` is honoured), the robot upright
+    (unless ``--ic-*``), the run as long as the schedule (unless ``--duration``)."""
+    if excite is None:
+        return None
+    if actuators != Actuators.servo:
+        raise InputError("--excite drives the servos: it needs --actuators servo --hardware FILE")
+    if engine == Engine.compiled:
+        raise InputError(
+            "--excite runs on the Python twin (the compiled twin takes the controller's "
+            "pulses): use --engine auto or python"
+        )
+    from biobalance.hardware.excite import Excitation
+
+    excitation = Excitation(excite)
+    if feet is None:
+        updates["plant.feet"] = "fixed"
+    if all(v is None for v in ic):
+        updates["initial.q_rad"] = [0.0, 0.0, 0.0]  # held upright, as the emulator starts
+        updates["initial.qd_rad_s"] = [0.0, 0.0, 0.0]
+    if duration is None:
+        updates["simulation.duration_s"] = excitation.duration_s
+    return excitation
+
+
+def _physical(path: Path | None, hw: HardwareConfig | None) -> Deviation | None:
+    """``--physical``'s deviation (None without it); it needs the servo twin."""
+    if path is None:
+        return None
+    if hw is None:
+        raise InputError("--physical needs --actuators servo --hardware FILE")
+    from biobalance.experiments.identify.deviation import load_physical
+
+    return load_physical(path, hw, "--physical")
+
+
 def simulate(
     out_dir: Annotated[
         Path,
@@ -271,10 +324,34 @@ def simulate(
         Path | None,
         typer.Option("--rerun-save", help="Also write the run as a Rerun recording (.rrd)."),
     ] = None,
+    excite: Annotated[
+        str | None,
+        typer.Option(
+            "--excite",
+            help="With --actuators servo: the servos follow the identification excitation "
+            "(steps, chirp or both; hardware/excite.py, as run --excite) instead of the "
+            "controller, on the Python twin; feet fixed (held) unless --feet, upright unless "
+            "--ic-*, as long as the schedule unless --duration. The folder is a log "
+            "`identify --log` reads.",
+        ),
+    ] = None,
+    physical: Annotated[
+        Path | None,
+        typer.Option(
+            "--physical",
+            help="With --actuators servo: the twin's robot deviates from the model as this "
+            "deviation file says (identify's output or emulate --truth; as emulate --physical).",
+        ),
+    ] = None,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
 ) -> None:
-    """Run one closed-loop simulation (feet fixed unless --feet contact)."""
+    """Run one closed-loop simulation (feet fixed unless --feet contact).
+
+    With --actuators servo --excite KIND the servos follow the identification excitation
+    instead of the controller (a log for `biobalance identify --log`); --physical FILE gives
+    the twin a known deviation from the model.
+    """
     from biobalance.config.gains import gain_updates
     from biobalance.io.out_path import check_out_dir, check_out_file, clear_run_folder
     from biobalance.io.run_folder import write_run
@@ -294,10 +371,18 @@ def simulate(
         sensor_bias,
         delay_ms,
     )
+    excitation = _excitation(
+        excite, actuators, engine, (ic_ankle, ic_knee, ic_hip), duration, feet, updates
+    )
     hw, servo_options = _servo_twin(
         actuators, hardware, ideal_servos, servo_imperfection or [], updates, gains is not None
     )
+    dev = _physical(physical, hw)
     p, rob = load_inputs(params, robot, updates)
+    if dev is not None:  # the real sensors read q + offset: a bias the controller sees
+        offsets = [dev.get(f"sensor_offset_deg_{j}") for j in ("ankle", "knee", "hip")]
+        bias = [b + o for b, o in zip(p.disturbances.sensor_bias_deg, offsets, strict=True)]
+        p = p.with_updates({"disturbances.sensor_bias_deg": bias})
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
     # Everything that can refuse the run does so before it runs (issue 12, items 8-10).
     check_memory(p)
@@ -312,8 +397,10 @@ def simulate(
         # said once the run is sure to start: bad input gets its one line only
         line = hw.control.gains_line(hardware.name) + " (--gains NAME for another set)"
         err.print(line, highlight=False, markup=False)
+    if excitation is not None:
+        err.print(excitation.describe(), highlight=False, markup=False)
     with err.status(f"simulating {p.simulation.duration_s:g} s ..."):
-        traj, ran = _run(p, rob, hw, servo_options, engine)
+        traj, ran = _run(p, rob, hw, servo_options, engine, excitation, dev)
     clear_run_folder(out_dir)
     summary = write_run(out_dir, traj, p, rob, ran, log_format.value)
     if rerun or rerun_save is not None:
@@ -354,8 +441,16 @@ def _run(
     hw: HardwareConfig | None,
     servo_options: ServoOptions | None,
     engine: Engine,
+    excitation: Excitation | None = None,
+    dev: Deviation | None = None,
 ) -> tuple[Any, str]:
     """The run and the engine that ran it (``auto`` resolved, for summary.json).
+
+    With ``excitation`` the twin's pulses come from its schedule (``ServoTwinPlant``'s
+    ``reference``), which only the Python twin takes: the engine reads
+    "python (--excite: ...)". ``dev`` deviates the twin's robot: its hardware
+    (``identify.deviation.physical_hardware``) and its masses, COM heights and inertia
+    (``apply_to_model``); its sensor offsets are already in the parameters' sensor bias.
 
     ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
     muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
@@ -376,9 +471,42 @@ def _run(
     from biobalance.sim.factory import build_plant, resolve_engine
     from biobalance.sim.loop import simulate as run
 
-    plant = build_plant(p, rob, hw, servo_options)
+    if hw is not None and (excitation is not None or dev is not None):
+        plant = _deviated_twin(p, rob, hw, servo_options, excitation, dev)
+    else:
+        plant = build_plant(p, rob, hw, servo_options)
     ran = resolve_engine(plant, p, engine.value)  # the same rule simulate() applies
-    return run(p, plant, ran), ran
+    traj = run(p, plant, ran)
+    if excitation is not None:
+        ran += " (--excite: the compiled twin takes the controller's pulses)"
+    return traj, ran
+
+
+def _deviated_twin(
+    p: Any,
+    rob: Any,
+    hw: HardwareConfig,
+    servo_options: ServoOptions | None,
+    excitation: Excitation | None,
+    dev: Deviation | None,
+) -> Any:
+    """The actuator twin driven by an excitation and/or with a deviated robot."""
+    from biobalance.sim.twin import ServoTwinPlant
+
+    physical = None
+    if dev is not None:
+        from biobalance.experiments.identify.deviation import physical_hardware
+
+        physical = physical_hardware(hw, dev)
+    reference = None
+    if excitation is not None:  # the schedule in the pulses of the hardware file (as run's)
+        reference = lambda t: excitation.pulses(hw, t)  # noqa: E731
+    plant = ServoTwinPlant.build(rob, p, hw, servo_options, physical=physical, reference=reference)
+    if dev is not None:
+        from biobalance.experiments.identify.deviation import apply_to_model
+
+        apply_to_model(plant.model, dev)
+    return plant
 
 
 def _batch_can_run(p: Any, rob: Any) -> bool:

@@ -32,6 +32,15 @@ __all__ = ["register", "sweep", "tune"]
 err = Console(stderr=True, soft_wrap=True)
 out = Console()
 
+PhysicalOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--physical",
+        help="The twin's physical robot: a deviation file (identify's identified.toml, "
+        "emulate --truth); replaces the spec's physical key.",
+    ),
+]
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``sweep`` and ``tune`` commands to ``app``.
@@ -111,6 +120,7 @@ def sweep(
         float,
         typer.Option("--connect-timeout", help="How long to wait for the scheduler to answer [s]."),
     ] = 10.0,
+    physical: PhysicalOpt = None,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
 ) -> None:
@@ -131,6 +141,9 @@ def sweep(
         Trials per chunk.
     connect_timeout : float
         Seconds to wait for the scheduler [s].
+    physical : Path, optional
+        A deviation file: the twin's physical robot (the spec's ``physical`` key replaced;
+        :mod:`biobalance.experiments.sweep.twin`).
     params, robot : Path, optional
         The parameter and robot files.
 
@@ -146,7 +159,8 @@ def sweep(
     if scheduler is not None:
         require("distributed", "sweep", "sweep --scheduler")
     p, rob = _load(params, robot)
-    spec_obj = sw.load_spec(spec, p, rob)
+    overrides = {} if physical is None else {"physical": str(physical)}
+    spec_obj = sw.load_spec(spec, p, rob, overrides)
     # The sweep manages its folder itself (resume, "holds another sweep"); here only what
     # would fail after the first chunk: a file in the way, no permission, no space.
     check_out_dir(out_dir, reuse=True)
@@ -260,6 +274,7 @@ def tune(
     realisation: Annotated[
         str | None, typer.Option("--realisation", help="torque or equilibrium (twin).")
     ] = None,
+    physical: PhysicalOpt = None,
     workers: Annotated[
         int | None, typer.Option("--workers", help="Robot tune: processes or threads.")
     ] = None,
@@ -288,8 +303,9 @@ def tune(
         A spec file whose twin keys and ``[base]`` the runs use
         (:func:`biobalance.experiments.sweep.twin.load_twin_spec`); then, or with
         ``--actuators servo``, the robot tune (:func:`biobalance.experiments.tune.tune_robot`).
-    actuators, hardware, feet, sensing, realisation : optional
-        The twin keys, replacing the spec's.
+    actuators, hardware, feet, sensing, realisation, physical : optional
+        The twin keys, replacing the spec's (``physical``: a deviation file, the twin's
+        physical robot).
     workers : int, optional
         Threads of the robot tune.
     duration : float, optional
@@ -306,7 +322,9 @@ def tune(
         k: v
         for k, v in (
             ("actuators", actuators),
-            ("hardware", None if hardware is None else str(hardware)),
+            # paths given here are the working folder's, not the spec's
+            ("hardware", None if hardware is None else str(hardware.absolute())),
+            ("physical", None if physical is None else str(physical.absolute())),
             ("feet", feet),
             ("sensing", sensing),
             ("realisation", realisation),
@@ -437,6 +455,8 @@ def _tune_robot(
         bar.stop()
     clear_run_folder(out_dir)
     tn.write_tune(out_dir, result)
+    if twin.physical_path is not None:
+        out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
     for which in ("start", "best"):
         g = result[which]
         outcomes = ", ".join(

@@ -1,6 +1,6 @@
 """Realisations of the paper's controller on the servo robot, compared in the actuator twin.
 
-Issue 9 ("make the robot stand"). One trial = one run of the twin (servos, springs, all nine
+Issue 9 ("make the robot stand"). One trial = one run of the twin (servos, springs, all the
 imperfections, commands at the serial budget's rate) with contact feet and, by default, the
 robot's sensing (potentiometer resolution of the hardware file, 0.1 deg rms noise, velocity
 by the hardware runner's filtered difference). Candidates (``Case.realisation``):
@@ -67,12 +67,24 @@ TORQUE_KP = (12.5, 185.0, 0.0)
 TORQUE_KD_OVER_KP = 0.2
 
 
+def _shipped_gains() -> dict[str, Any]:
+    """The equilibrium gains the shipped Maestro profile carries (its ``[control]``)."""
+    control = load_hardware(example_path("maestro")).control
+    kp = tuple(float(k) for k in control.kp)
+    return {"kp": kp, "kd_s": kp[0] * control.kd_over_kp}
+
+
+# The chosen gains of the equilibrium realisation: the shipped profile's (issue 9; why:
+# docs/realisations.md section 3c), marked on the maps.
+CHOSEN = _shipped_gains()
+
+
 @dataclass(frozen=True)
 class Case:
     realisation: str = "equilibrium"
     profile: str = "maestro"
-    kp: tuple[float, float, float] = (0.05, 0.0, 0.0)  # = CHOSEN (the map's middle)
-    kd_s: float = 0.05  # ankle Kd [s]; the others follow Kd = (kd_s / kp_ankle) Kp
+    kp: tuple[float, float, float] = CHOSEN["kp"]  # the shipped profile's
+    kd_s: float = CHOSEN["kd_s"]  # ankle Kd [s]; the others follow Kd = (kd_s / kp_ankle) Kp
     q0: float = 0.01
     duration_s: float = 20.0
     noise_deg: float = 0.1
@@ -359,10 +371,6 @@ def run_cases(
 
 # --- the three studies ----------------------------------------------------------------------
 
-# The chosen gains of the equilibrium realisation (issue 9; map: results/issue9/map_*.png).
-CHOSEN = {"kp": (0.05, 0.0, 0.0), "kd_s": 0.05}
-
-
 def compare_cases(duration: float) -> list[Case]:
     cases = []
     for prof in PROFILES:
@@ -519,8 +527,9 @@ def main(argv: list[str] | None = None) -> None:
         (a.out / "compare.md").write_text(_table(rows, keys) + "\n")
         print(_table(rows, keys))
     elif a.study == "map":
-        kps = (0.01, 0.025, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8)
-        kds = (0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+        # the shipped gains on the grid (CHOSEN: ankle Kp 0.02, Kd 0.02 s), then outwards
+        kps = (0.005, 0.01, 0.02, 0.035, 0.05, 0.1, 0.2, 0.5)
+        kds = (0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
         for prof in PROFILES:
             rows = run_cases(map_cases(kps, kds, (prof,), ANGLES, a.duration), a.processes)
             _write(a.out, f"map_{prof}", rows)

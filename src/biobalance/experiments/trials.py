@@ -28,6 +28,15 @@ trial's updates beside the parameters, for the ``"mujoco"`` engine:
   ``slack_error_deg.<servo>`` (the servo's real slack angle minus the file's): the emulated
   robot gets :func:`physical_hardware`, the pipeline keeps the file's values.
 
+A trial's ``deviation`` (an identified robot, ``identify``'s ``identified.toml``, or a truth
+file: :class:`~biobalance.experiments.identify.deviation.Deviation`) is the physical robot the
+updates' unknowns deviate *from*: its scales multiply the updates' (``mass_scale.<body>``,
+``com_scale.<body>``, ``inertia_scale.trunk`` by ``trunk_inertia_scale``, ``spring_scale``
+by ``soft_scale`` and ``stiff_scale``, ``servo_speed_scale``), its offsets add to theirs
+(slack angles: per-servo errors and ``slack_offset_deg_<joint>``; ``sensor_offset_deg_<joint>``
+to ``disturbances.sensor_bias_deg``). The pipeline still believes the hardware file
+(:func:`trial_params`, :func:`build_trial_plant`; docs/sim-to-real.md says why).
+
 Sensor bias (``disturbances.sensor_bias_deg``), friction (``plant.friction``) and noise are
 parameters. :func:`robot_summary` is the output a robot study needs: ``summarize`` plus what
 the feet did (:func:`~biobalance.analysis.ground.contact_summary`), the largest |ankle| of the
@@ -59,6 +68,7 @@ from biobalance.trajectory import Trajectory
 if TYPE_CHECKING:
     import mujoco
 
+    from biobalance.experiments.identify.deviation import Deviation
     from biobalance.hardware.config import HardwareConfig
     from biobalance.sim.plant import Plant
     from biobalance.sim.twin import ServoOptions
@@ -72,12 +82,14 @@ __all__ = [
     "STAND_ANKLE_DEG",
     "Trial",
     "build_trial_plant",
+    "deviation_bodies",
     "physical_hardware",
     "robot_output",
     "robot_summary",
     "run_trials",
     "scale_bodies",
     "split_updates",
+    "trial_params",
 ]
 
 ENGINES = ("mujoco", "batch")
@@ -107,12 +119,16 @@ class Trial:
     sensing : bool
         The twin's controller sees the hardware file's potentiometers (resolution, filtered
         difference velocity) instead of the true state.
+    deviation : Deviation, optional
+        The physical robot's deviations from the robot and hardware files (an identified
+        robot); the updates' unknowns compose on top (module docstring). Needs ``hardware``.
     """
 
     updates: Mapping[str, Any] = field(default_factory=dict)
     hardware: HardwareConfig | None = None
     servo_options: ServoOptions | None = None
     sensing: bool = False
+    deviation: Deviation | None = None
 
 
 Output = Callable[[int, Trajectory, Params], Any]
@@ -288,18 +304,91 @@ def physical_hardware(
     )
 
 
+def deviation_bodies(dev: Deviation, bodies: Mapping[str, float]) -> dict[str, float]:
+    """A deviation's body scales multiplied into a trial's (``mass_scale.<body>`` ...).
+
+    Parameters
+    ----------
+    dev : Deviation
+        ``mass_scale_<body>``, ``com_scale_<body>``, ``trunk_inertia_scale`` [-].
+    bodies : mapping of str to float
+        The trial's body scales (:func:`split_updates`).
+
+    Returns
+    -------
+    dict of str to float
+        :func:`scale_bodies` keys: each the product of the deviation's scale and the trial's
+        (a scale that is 1 on both sides is left out).
+    """
+    out = dict(bodies)
+    for b in MODEL_BODIES:
+        names = [(f"mass_scale.{b}", f"mass_scale_{b}")]
+        if b != "feet":  # the deviation never moves the feet's COM (deviation.PRIORS)
+            names.append((f"com_scale.{b}", f"com_scale_{b}"))
+        if b == "trunk":
+            names.append(("inertia_scale.trunk", "trunk_inertia_scale"))
+        for key, name in names:
+            scale = dev.get(name)
+            if scale != 1.0:
+                out[key] = out.get(key, 1.0) * scale
+    return out
+
+
+def trial_params(base: Params, trial: Trial) -> Params:
+    """A trial's parameters: its updates applied and, with a deviation, the physical robot's
+    sensor offsets added to ``disturbances.sensor_bias_deg``.
+
+    Parameters
+    ----------
+    base : Params
+        The parameters every trial starts from.
+    trial : Trial
+        The trial.
+
+    Returns
+    -------
+    Params
+        What :func:`build_trial_plant` and the closed loop get.
+
+    Notes
+    -----
+    In the twin the controller reads the angles through the *believed* potentiometers
+    (``ServoTwinPlant.digitise``), so a real potentiometer that reads q + b (the deviation's
+    ``sensor_offset_deg_<joint>``, :func:`~biobalance.experiments.identify.deviation.
+    physical_hardware`) is a sensor bias b before the rounding: the same counts.
+    """
+    params, _, _ = split_updates(trial.updates)
+    p = base.with_updates(params) if params else base
+    dev = trial.deviation
+    if dev is not None:
+        from biobalance.config.params import JOINTS
+
+        offsets = [dev.get(f"sensor_offset_deg_{j}") for j in JOINTS]
+        if any(offsets):
+            bias = p.disturbances.sensor_bias_deg
+            p = p.with_updates(
+                {
+                    "disturbances.sensor_bias_deg": [
+                        b + o for b, o in zip(bias, offsets, strict=True)
+                    ]
+                }
+            )
+    return p
+
+
 def build_trial_plant(p: Params, robot: Robot, trial: Trial) -> Plant:
     """The plant of one trial of the ``"mujoco"`` engine, not yet reset.
 
     Parameters
     ----------
     p : Params
-        The trial's parameters (its updates applied).
+        The trial's parameters (:func:`trial_params`: its updates and the deviation's sensor
+        offsets applied).
     robot : Robot
         The robot file.
     trial : Trial
         The hardware (belief), imperfections and sensing; its updates' body scales and
-        hardware unknowns (module docstring).
+        hardware unknowns, composed with its deviation (module docstring).
 
     Returns
     -------
@@ -313,17 +402,31 @@ def build_trial_plant(p: Params, robot: Robot, trial: Trial) -> Plant:
         For a hardware unknown without a twin, an unknown body or servo.
     """
     _, bodies, unknowns = split_updates(trial.updates)
+    dev = trial.deviation
     if trial.hardware is None:
-        if unknowns or trial.sensing:
-            what = ", ".join(unknowns) or "sensing"
+        if unknowns or trial.sensing or dev is not None:
+            what = ", ".join(unknowns) or ("sensing" if trial.sensing else "a deviation")
             raise InputError(f"{what}: needs the actuator twin (a hardware file)")
         plant = build_plant(p, robot)
-    elif not unknowns and not trial.sensing:
+    elif not unknowns and not trial.sensing and dev is None:
         plant = build_plant(p, robot, trial.hardware, trial.servo_options)
     else:
         from biobalance.sim.twin import ServoTwinPlant
 
-        physical = physical_hardware(trial.hardware, **unknowns) if unknowns else None
+        physical = None
+        if dev is not None:
+            from biobalance.experiments.identify.deviation import (
+                physical_hardware as deviated_hardware,
+            )
+
+            # the deviated robot first, the trial's unknowns on top (scales multiply, slack
+            # errors add); the pipeline keeps trial.hardware
+            physical = deviated_hardware(trial.hardware, dev)
+            bodies = deviation_bodies(dev, bodies)
+        if unknowns:
+            physical = physical_hardware(
+                trial.hardware if physical is None else physical, **unknowns
+            )
         plant = ServoTwinPlant.build(
             robot,
             p,
@@ -426,8 +529,7 @@ def robot_output(stand_ankle_deg: float = STAND_ANKLE_DEG) -> Output:
 
 
 def _one(base: Params, robot: Robot, trial: Trial, k: int, output: Output) -> Any:
-    params, _, _ = split_updates(trial.updates)
-    p = base.with_updates(params) if params else base
+    p = trial_params(base, trial)
     return output(k, simulate(p, build_trial_plant(p, robot, trial)), p)
 
 

@@ -1148,6 +1148,7 @@ def robot_report_markdown(r: dict[str, Any]) -> str:
         f"sensor noise {r['noise_deg']} deg rms; {r['duration_s']:g} s per run from "
         f"{n} initial ankle angles.",
         "",
+        *_physical_lines(tw),
         f"Search: CMA-ES over (ln Kp_ankle, ln Kd/Kp), knee and hip Kp 0; {r['evaluations']} gain "
         f"sets (budget {r['budget']}, population {r['popsize']}, seed {r['seed']}).",
         "",
@@ -1185,3 +1186,17 @@ def robot_report_markdown(r: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _physical_lines(tw: dict[str, Any]) -> list[str]:
+    """The report's line on the twin's physical robot (``physical``: a deviation file)."""
+    if "physical" not in tw:
+        return []
+    dev = {k: v for k, v in tw["deviation"].items() if k != "slack_error_deg"}
+    named = ", ".join(f"{k} = {v:.4g}" for k, v in dev.items()) or "none named"
+    slack = " and per-servo slack errors" if tw["deviation"].get("slack_error_deg") else ""
+    return [
+        f"Physical robot: {tw['physical']} ({named}{slack}); the pipeline believes "
+        f"{tw['hardware']}.",
+        "",
+    ]

@@ -4,7 +4,9 @@
   tension with the joint upright, computed from its ``slack_angle_deg`` through the
   pipeline's own stages (servo angle -> pulse); where the safe stop sends it
 - :func:`posture_pulses`  the pulses that match a measured posture: every wire just taut at
-  the joint angles the sensors read (zero tension), where a bumpless start ramps from
+  the joint angles the sensors read (zero tension), or wound a given stretch into its springs
+- :func:`start_pulses`    where a bumpless start ramps from: just taut for the torque
+  realisation, wound into the stiff springs around the posture for the equilibrium one
 - :class:`CommandShaper`  bumpless start (a ramp from :func:`posture_pulses` to the
   controller's command over ``safety.start_ramp_s``) and the per-command step limit
   (``safety.max_step_us``, LeRobot's ``max_relative_target``), counting what it held back
@@ -21,13 +23,12 @@ side: no port is opened, nothing of the loop is imported.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from biobalance.hardware import pipeline
-from biobalance.hardware.config import HardwareConfig, moment_arm, taut_angle_deg
+from biobalance.hardware.config import HardwareConfig, taut_angle_deg
 
 __all__ = [
     "CommandShaper",
@@ -35,6 +36,8 @@ __all__ = [
     "device_watchdog",
     "posture_pulses",
     "slack_pulses",
+    "start_pulses",
+    "start_stretch_m",
 ]
 
 
@@ -61,10 +64,15 @@ def slack_pulses(hw: HardwareConfig) -> np.ndarray:
     return np.array(out)
 
 
-def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray) -> np.ndarray:
-    """The pulses that match a posture: every wire just taut (zero tension) at ``q_rad``.
+def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray, stretch_m: float = 0.0) -> np.ndarray:
+    """The pulses that match a posture: every wire stretched ``stretch_m`` at ``q_rad``.
 
-    From x = r (theta - theta_taut) - s a q = 0: theta = theta_taut + degrees(s a q / r).
+    From x = r (theta - theta_taut) - s a q: theta = theta_taut + degrees((x + s a q) / r).
+    With x = 0 (the default) every wire is just taut, zero tension; with x = travel +
+    pretension every wire is wound into its stiff spring as at the equilibrium realisation's
+    rest (``pipeline.equilibrium_contraction`` with s_f = 0), but around the measured posture:
+    both sides of each joint pull equally there (no net spring torque at ``q_rad``), with the
+    springs' full stiffness (:func:`start_pulses`).
 
     Parameters
     ----------
@@ -72,25 +80,69 @@ def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray) -> np.ndarray:
         The description.
     q_rad : numpy.ndarray
         Measured joint angles (ankle, knee, hip) [rad].
+    stretch_m : float, optional
+        Each wire's stretch x beyond just taut [m] (default 0).
 
     Returns
     -------
     numpy.ndarray
         One pulse per servo, clamped to its limits [us], ``hw.servos`` order.
     """
+    a = pipeline.ServoArrays.of(hw)
     q = np.asarray(q_rad, dtype=float)
-    out = []
-    for s in hw.servos:
-        side = 1.0 if s.side == "pos" else -1.0
-        j = ("ankle", "knee", "hip").index(s.joint)
-        horn = taut_angle_deg(hw, s) + math.degrees(
-            side * moment_arm(hw, s.joint) * q[j] / s.horn_radius_m
-        )
-        pulse, _ = pipeline.clamp_pulse(
-            s, pipeline.pulse_from_servo_angle(s, pipeline.servo_angle(horn))
-        )
-        out.append(float(pulse))
-    return np.array(out)
+    # the same operations, in the same order, as sim.twin_engine's compiled start
+    wound = stretch_m + a.side_sign * a.moment_arm_m * q[a.joint_index]
+    shaft = pipeline.servo_angle(pipeline.horn_angle(wound, a.horn_radius_m, a.taut_angle_deg))
+    return np.clip(a.neutral_us + a.direction * a.us_per_deg * shaft, a.min_us, a.max_us)
+
+
+def start_stretch_m(hw: HardwareConfig, realisation: str) -> float:
+    """Each wire's stretch [m] at the posture a run's bumpless start ramps from.
+
+    The torque realisation (the paper's Fig. 5) starts from just taut (0): its muscles start
+    relaxed, and tau = 0 commands just taut. The equilibrium realisation starts wound into the
+    stiff springs (``soft_travel_m + control.pretension_m``) around the measured posture: its
+    springs are the muscles' stiffness, and a start from just taut leaves the robot on its
+    soft springs (~1 N m/rad at the ankle against gravity's ~6.7, docs/realisations.md) for the
+    whole ramp, so that it slumps while the springs stiffen; a start at the upright rest
+    instead would release the robot from a tilt q against the full stiffness at once (at
+    0.02 rad ~0.8 N m at the ankle, enough to lift a heel of a light robot).
+
+    Parameters
+    ----------
+    hw : HardwareConfig
+        The springs and ``control.pretension_m``.
+    realisation : {"torque", "equilibrium"}
+        How the controller's output becomes pulses.
+
+    Returns
+    -------
+    float
+        The stretch x [m] for :func:`posture_pulses`.
+    """
+    if pipeline.check_realisation(realisation) == "equilibrium":
+        return hw.spring.soft_travel_m + hw.control.pretension_m
+    return 0.0
+
+
+def start_pulses(hw: HardwareConfig, q_rad: np.ndarray, realisation: str) -> np.ndarray:
+    """The pulses a run's bumpless start ramps from, at the measured posture.
+
+    Parameters
+    ----------
+    hw : HardwareConfig
+        The description.
+    q_rad : numpy.ndarray
+        Measured joint angles (ankle, knee, hip) [rad].
+    realisation : {"torque", "equilibrium"}
+        How the controller's output becomes pulses (:func:`start_stretch_m`).
+
+    Returns
+    -------
+    numpy.ndarray
+        :func:`posture_pulses` at :func:`start_stretch_m` [us], ``hw.servos`` order.
+    """
+    return posture_pulses(hw, q_rad, start_stretch_m(hw, realisation))
 
 
 class CommandShaper:

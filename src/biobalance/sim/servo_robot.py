@@ -236,6 +236,17 @@ class EmulatedRobot:
             self.commanded_us[servo] = pulse_us
             self.held = False
 
+    def wind_to_commands(self) -> None:
+        """Every powered servo at the angle of its latest pulse, at once.
+
+        For a start with the robot held while its servos turn to their first pulses
+        (``sim.twin.ServoTwinPlant``); the dead band and speed limit apply from then on.
+        """
+        for i, s in enumerate(self.hw.servos):
+            if self.powered[i] and not math.isnan(self.commanded_us[i]):
+                angle = pipeline.pulse_to_servo_angle(s, self.commanded_us[i])
+                self.angle_deg[i] = self.target_deg[i] = angle
+
     def tensions(self) -> np.ndarray:
         """Each wire's tension now (``pipeline.spring_tension``, all servos at once).
 

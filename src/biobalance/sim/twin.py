@@ -5,7 +5,15 @@ command rate the serial line allows; each servo follows its pulse like a hobby s
 rate, speed limit, dead band, the protocol's pulse resolution, pulse limits), and pulls its
 wire through the series elastic element (Fig. 6, with its slack zone); the springs' tensions
 act on the joints through their moment arms. It is the emulator's physics
-(``hardware/emulator.py``) stepped in simulated time instead of behind a serial line.
+(``hardware/emulator/``) stepped in simulated time instead of behind a serial line.
+
+What is sent is what ``run`` sends: the pulses go through the runner's own
+:class:`~biobalance.hardware.safety.CommandShaper` (``ServoOptions.command_shaping``): a
+bumpless start ramp over ``safety.start_ramp_s`` from the posture the controller first reads
+(:func:`~biobalance.hardware.safety.start_pulses`: just taut for the torque realisation,
+wound into the stiff springs around that posture for the equilibrium one), then the
+per-command step limit ``safety.max_step_us``. The run starts with the servos at their first
+command, the robot held until they are there (:meth:`ServoTwinPlant._wind_to_first_command`).
 
 The realisation (:data:`~biobalance.hardware.pipeline.REALISATIONS`) decides how the
 controller's output becomes pulses: the paper's torque chain (Fig. 5, the default) or the
@@ -18,7 +26,7 @@ Two engines run it: ``engine="python"`` (:func:`biobalance.sim.loop.run_python` 
 plant) and ``engine="compiled"`` (:mod:`biobalance.sim.twin_engine`, the same model in one
 numba function, the same bytes).
 
-Two options, both off by default:
+Three options, all off by default:
 
 - ``sensing``: the controller sees the robot through the hardware file's potentiometers
   (each reading rounded to its ``deg_per_count`` around ``counts_at_zero``, after any sensor
@@ -27,6 +35,17 @@ Two options, both off by default:
   it sees the true angles and velocities.
 - ``physical``: the hardware the emulated robot really has (springs, servo model, slack
   angles) when it differs from what the pipeline believes (``hw``): miscalibration studies.
+- ``reference``: a pulse source, t [s] -> one pulse per servo [us], that replaces the
+  pipeline's pulses (``simulate --excite``: :class:`~biobalance.hardware.excite.Excitation`'s
+  schedule), as ``run --excite`` replaces them on the robot (``hardware.runner.Runner``): the
+  schedule on the run's clock (here exact, t = k T), starting from ``reference(0)`` (the
+  excitation's pretensioned rest) through the runner's own
+  :class:`~biobalance.hardware.safety.CommandShaper` (its start ramp and the hardware file's
+  ``max_step_us``), then the protocol's pulse grid. The controller still runs and is logged;
+  its output is not sent. The log gains ``t_sent_s`` (when the row's pulses were applied,
+  from the start [s]) and ``period_s`` (the time since the previous sample [s], 0 on the
+  first), the columns ``biobalance identify`` reads from a ``run`` log. Only the Python
+  engine runs it (``sim.twin_engine.can_run``).
 
 Every imperfection can be switched off on its own (:class:`ServoOptions`); with all of them
 off ("ideal servos") the springs deliver exactly the commanded torque at every sample, and the
@@ -36,6 +55,7 @@ twin follows the plain torque-driven plant (``simulation.muscles = "sampled"``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -46,6 +66,7 @@ from biobalance.control.controller import Signals
 from biobalance.hardware import boards, pipeline
 from biobalance.hardware.budget import budget
 from biobalance.hardware.config import HardwareConfig
+from biobalance.hardware.safety import CommandShaper, start_pulses
 from biobalance.hardware.sensors import VelocityFilter
 from biobalance.sim.servo_robot import JOINT_DAMPING_N_M_S, STALL_TORQUE_N_M, EmulatedRobot
 
@@ -80,6 +101,11 @@ class ServoOptions:
         Commands only as often as the serial line allows.
     stall : bool
         A wire's tension saturates at the servo's stall force (``servo_robot``).
+    command_shaping : bool
+        What ``run`` sends is shaped as the runner shapes it
+        (:class:`~biobalance.hardware.safety.CommandShaper`): a bumpless start ramp from the
+        posture the controller first reads (:func:`~biobalance.hardware.safety.start_pulses`)
+        over ``safety.start_ramp_s``, then the per-command step limit ``safety.max_step_us``.
     """
 
     update_rate: bool = True  # a servo takes a new pulse only every 1/update_rate_hz
@@ -92,6 +118,7 @@ class ServoOptions:
     joint_angle_error: bool = True  # Fig. 5 ignores the joints' rotation (see pipeline)
     command_rate: bool = True  # commands only as often as the serial budget allows
     stall: bool = True  # tension saturates at the servo's stall torque over its horn radius
+    command_shaping: bool = True  # the runner's start ramp and step limit (safety.CommandShaper)
 
     @classmethod
     def ideal(cls) -> ServoOptions:
@@ -188,15 +215,22 @@ class ServoTwinPlant:
         How the controller's output becomes pulses (:func:`pipeline.command_pulses`).
     moment_arms : numpy.ndarray, shape (6, 3), optional
         The muscle model's R [m] (the equilibrium realisation's s_f -> joint space).
+    sensing : bool, optional
+        The controller sees the potentiometers (:meth:`digitise`).
+    reference : callable, optional
+        t [s] -> one pulse per servo [us] (``hw.servos`` order): sent instead of the
+        pipeline's pulses, through the runner's start ramp and step limit (module docstring).
 
     Attributes
     ----------
     extra_columns : tuple of str
         The robot plant's columns, then ``pulse_<servo>`` [us] of each servo and
         ``tau_springs_<joint>`` [N m], the torque the springs deliver at the sample instant
-        (its mean over the sample is the log's ``tau_mean_<joint>``).
+        (its mean over the sample is the log's ``tau_mean_<joint>``); with a ``reference``
+        also ``t_sent_s`` and ``period_s`` [s].
     meta : dict
-        The robot plant's, plus ``actuators``, ``command_rate_hz``, ``servo_options``.
+        The robot plant's, plus ``actuators``, ``command_rate_hz``, ``servo_options`` (and
+        ``pulse_source``: "controller" or "reference").
     """
 
     def __init__(
@@ -209,8 +243,14 @@ class ServoTwinPlant:
         realisation: str = "torque",
         moment_arms: np.ndarray | None = None,
         sensing: bool = False,
+        *,
+        reference: Callable[[float], np.ndarray] | None = None,
     ) -> None:
         self.emu, self.hw, self.opts = emu, hw, opts
+        self.reference = reference  # t [s] -> pulses, instead of the pipeline's (excite)
+        self._shaper: CommandShaper | None = None  # made at the start, as the runner's is
+        self._q_read: np.ndarray | None = None  # the controller's latest reading [rad]
+        self._t_sent = self._t_sample = 0.0  # [s] the last command's and sample's time
         self.realisation = pipeline.check_realisation(realisation)
         self.moment_arms = np.zeros((6, 3)) if moment_arms is None else moment_arms
         self.sensing = sensing
@@ -236,6 +276,7 @@ class ServoTwinPlant:
             *emu.plant.extra_columns,
             *(f"pulse_{s.name}" for s in hw.servos),
             *(f"tau_springs_{j}" for j in JOINTS),
+            *(("t_sent_s", "period_s") if reference is not None else ()),
         )
         self.meta = {
             **emu.plant.meta,
@@ -244,6 +285,7 @@ class ServoTwinPlant:
             "sensing": sensing,
             "command_rate_hz": 1.0 / (command_every * period),
             "servo_options": {f.name: getattr(opts, f.name) for f in fields(opts)},
+            "pulse_source": "controller" if reference is None else "reference",
         }
 
     @classmethod
@@ -258,6 +300,7 @@ class ServoTwinPlant:
         physical: HardwareConfig | None = None,
         stall_torque_N_m: float = STALL_TORQUE_N_M,
         sensing: bool = False,
+        reference: Callable[[float], np.ndarray] | None = None,
     ) -> ServoTwinPlant:
         """The twin the parameters and hardware file describe.
 
@@ -279,6 +322,11 @@ class ServoTwinPlant:
             pipeline believes): miscalibrated slack angles, other springs or servos.
         stall_torque_N_m : float, optional
             Each servo's stall torque [N m] (:data:`~biobalance.sim.servo_robot.STALL_TORQUE_N_M`).
+        sensing : bool, optional
+            The controller sees the potentiometers (:meth:`digitise`).
+        reference : callable, optional
+            t [s] -> pulses [us] sent instead of the pipeline's (an excitation,
+            ``hardware.excite.Excitation.pulses``); the Python engine only.
 
         Returns
         -------
@@ -307,12 +355,22 @@ class ServoTwinPlant:
         else:
             every = 1
         arms = moment_arms(p)
-        return cls(emu, twin, opts, every, 1.0 / rate, realisation, arms, sensing)
+        return cls(
+            emu, twin, opts, every, 1.0 / rate, realisation, arms, sensing, reference=reference
+        )
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         """:meth:`~biobalance.sim.plant.Plant.reset` of the robot; commands start afresh."""
         self.plant.reset(q, qd)
         self._k = 0
+        self._t_sent = self._t_sample = 0.0
+        self._q_read = None  # the controller's first reading: the posture the start ramps from
+        self._shaper = None
+        if self.reference is not None:
+            # the runner's shaping (hardware.runner.Runner.configure): from the reference's
+            # t = 0 pulses (run --excite's posture_pulses), its start ramp, the step limit
+            start = np.asarray(self.reference(0.0), dtype=float)
+            self._shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
         if self.sensing:
             self._velocity = VelocityFilter(self.period, self.hw.control.velocity_filter_s)
 
@@ -337,10 +395,12 @@ class ServoTwinPlant:
             the filtered-difference velocity [rad/s]; else ``q`` and ``qd`` unchanged.
         """
         if not self.sensing:
+            self._q_read = q
             return q, qd
         # counts = round(counts_at_zero + q / step), step signed; angle = (counts - zero) * step
         counts = np.round(self._pot_zero + q / self._pot_step)
         qq = (counts - self._pot_zero) * self._pot_step
+        self._q_read = qq
         return qq, self._velocity.update(qq)
 
     def apply(self, sig: Signals) -> None:
@@ -350,19 +410,65 @@ class ServoTwinPlant:
         ----------
         sig : Signals
             ``sig.tau`` [N m] through Fig. 5, or ``sig.stretch_filt`` [m] through the
-            equilibrium chain (:func:`~biobalance.hardware.pipeline.command_pulses`).
+            equilibrium chain (:func:`~biobalance.hardware.pipeline.command_pulses`); with a
+            ``reference`` unused (its pulses are sent instead).
         """
+        self._t_sample = self._k * self.period
         if self._k % self.command_every == 0:
-            q = None if self.opts.joint_angle_error else self.emu.q
-            pulses = pipeline.command_pulses(
-                self.hw, self.realisation, sig, self.moment_arms, q, self.hw.control.pretension_m
-            )
+            if self.reference is None:
+                q = None if self.opts.joint_angle_error else self.emu.q
+                hw = self.hw
+                pulses = pipeline.command_pulses(
+                    hw, self.realisation, sig, self.moment_arms, q, hw.control.pretension_m
+                )
+                if self.opts.command_shaping:
+                    pulses = self._controller_shaper()(pulses)
+            else:
+                if self._shaper is None:
+                    raise RuntimeError("ServoTwinPlant: reset() before apply()")
+                pulses = self._shaper(np.asarray(self.reference(self._t_sample), dtype=float))
             if self.opts.quantization:
                 pulses = self._resolution.quantize(pulses)
             self._pulses = pulses
             for i, pulse in enumerate(pulses):
                 self.emu.command(i, float(pulse))
+            if self._k == 0:
+                self._wind_to_first_command()
+            self._t_sent = self._t_sample  # applied at the sample instant, before advance
         self._k += 1
+
+    def _wind_to_first_command(self) -> None:
+        """The run starts with every servo at its first command, the robot held until then.
+
+        A hobby servo reports no position; at power-up it sits wherever it was left and
+        turns to its first pulse at full speed (~0.1 s for the ~32 deg from neutral to the
+        equilibrium realisation's rest at 316 deg/s). Someone starting a balance run holds
+        the robot meanwhile, as the paper's initial conditions hold it at q0 [SPEC 5]; so the
+        twin's run begins once the wires are wound: from neutral with a free robot, the wires
+        would take up their tension unevenly ~0.1 s in and jolt it (docs/realisations.md).
+        """
+        self.emu.wind_to_commands()
+
+    def _controller_shaper(self) -> CommandShaper:
+        """The runner's shaper (``Runner.configure``), made at the run's first command from the
+        posture the controller read there (the true one where nothing was read)."""
+        if self._shaper is None:
+            q = self.emu.q if self._q_read is None else self._q_read
+            start = start_pulses(self.hw, q, self.realisation)
+            self._shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
+        return self._shaper
+
+    @property
+    def ramp_commands(self) -> int:
+        """Commands over which the start ramp runs (``Runner.configure``'s count).
+
+        Returns
+        -------
+        int
+            ``round(safety.start_ramp_s x command rate)``.
+        """
+        command_hz = 1.0 / (self.command_every * self.period)
+        return round(self.hw.safety.start_ramp_s * command_hz)
 
     def push(self, xfrc: np.ndarray) -> None:
         """:meth:`~biobalance.sim.plant.Plant.push` on the robot."""
@@ -389,11 +495,16 @@ class ServoTwinPlant:
         Parameters
         ----------
         out : numpy.ndarray, shape (len(extra_columns),)
-            Receives the robot plant's quantities, each servo's pulse [us] and the springs'
-            joint torques [N m].
+            Receives the robot plant's quantities, each servo's pulse [us], the springs'
+            joint torques [N m] and, with a ``reference``, the last command's time and the
+            sample period [s].
         """
         n = len(self.plant.extra_columns)
         if n:
             self.plant.measure(out[:n])
-        out[n : n + self._pulses.size] = self._pulses
-        out[n + self._pulses.size :] = pipeline.joint_torques(self.hw, self.emu.tensions())
+        m = n + self._pulses.size
+        out[n:m] = self._pulses
+        out[m : m + 3] = pipeline.joint_torques(self.hw, self.emu.tensions())
+        if self.reference is not None:
+            out[m + 3] = self._t_sent
+            out[m + 4] = self.period if self._t_sample > 0 else 0.0

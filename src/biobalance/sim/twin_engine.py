@@ -69,6 +69,7 @@ from biobalance.control.controller import (
 )
 from biobalance.hardware import boards
 from biobalance.hardware.pipeline import GEAR_RATIO, REALISATIONS, ServoArrays
+from biobalance.hardware.safety import CommandShaper, start_stretch_m
 from biobalance.sim.compiled import MJ_STEP as _MJ_STEP
 from biobalance.sim.compiled import void_pointer as _void_pointer
 from biobalance.sim.disturbances import Disturbances
@@ -342,6 +343,7 @@ def _loop(
     xfrc_samples: np.ndarray,
     pots: np.ndarray,
     vel: np.ndarray,
+    shape: np.ndarray,
     cfg: ControllerConfig,
     state: ControllerState,
     sig: Signals,
@@ -351,20 +353,23 @@ def _loop(
     # ints: substeps, command_every, realisation, correct_q, quantise, contact, pitch column
     #       (-1: none), cable tendon (-1: none), foot body, foot pitch qpos, delay samples,
     #       disturbance columns (0/1), pushes (0/1), first step's integrator (_FINISH),
-    #       sensing (0/1)
+    #       sensing (0/1), command shaping (0/1), its ramp's commands
     # reals: update rate [Hz], speed [deg/s], deadband [us], joint damping, cable stiffness,
-    #        cable rest length, dt, bias (3), velocity filter's a = exp(-T / tau), its T [s]
+    #        cable rest length, dt, bias (3), velocity filter's a = exp(-T / tau), its T [s],
+    #        the step limit [us] (nan: none), the start posture's wire stretch [m]
+    # shape (command shaping, updated in place): row 0 the start pulses, row 1 the last sent
     # pots (sensing): row 0 counts_at_zero [counts], row 1 signed rad per count
     # vel (sensing, updated in place): row 0 the filter's last angles [rad], row 1 its
     #     rate [rad/s], row 2 [0] 1 once it has a last sample
     substeps, every, realisation, correct, quantise = ints[0], ints[1], ints[2], ints[3], ints[4]
     contact, pitch_col, cable, foot_body, pitch_adr = ints[5], ints[6], ints[7], ints[8], ints[9]
     delay, with_dist, with_push, finish = ints[10], ints[11], ints[12], ints[13]
-    sensing = ints[14]
+    sensing, shaping, n_ramp = ints[14], ints[15], max(1, ints[16])
     rate, speed, deadband, damping = reals[0], reals[1], reals[2], reals[3]
     cable_k, cable_rest, dt = reals[4], reals[5], reals[6]
     bias = reals[7:10]
     vf_a, vf_period = reals[10], reals[11]
+    max_step, start_stretch = reals[12], reals[13]
     n_servo = c.shape[0]
     n_base = len(COLUMNS)
     q_true = np.empty(3)
@@ -425,6 +430,23 @@ def _loop(
                 _equilibrium_pulses(c, spring, sig.stretch_filt, arms, raw)
             else:
                 _torque_pulses(c, spring, sig.tau, q_true, correct == 1, raw)
+            if shaping:
+                if k == 0:
+                    # safety.start_pulses at the controller's first reading (the runner's start)
+                    for i in range(n_servo):
+                        j = int(c[i, _C_JOINT])
+                        _finish_pulse(
+                            c, i, start_stretch + c[i, _C_SIDE] * c[i, _C_ARM] * q[j], shape[0]
+                        )
+                        shape[1, i] = shape[0, i]
+                # safety.CommandShaper.__call__: the ramp, then the step limit, in its order
+                a = min(1.0, (k // every + 1) / n_ramp)
+                for i in range(n_servo):
+                    p = shape[0, i] + a * (raw[i] - shape[0, i])
+                    if not math.isnan(max_step):
+                        p = min(max(p, shape[1, i] - max_step), shape[1, i] + max_step)
+                    shape[1, i] = p
+                    raw[i] = p
             for i in range(n_servo):
                 p = raw[i]
                 if quantise:
@@ -432,6 +454,11 @@ def _loop(
                     p = o + np.rint((p - o) / c[i, _C_STEP]) * c[i, _C_STEP]
                 commanded[i] = p
                 powered[i] = True
+                if k == 0:  # ServoTwinPlant._wind_to_first_command
+                    cp = c_phys
+                    goal = (p - cp[i, _C_NEUTRAL]) / (cp[i, _C_DIR] * cp[i, _C_USPD])
+                    angle[i] = goal
+                    target[i] = goal
         row = log[k]
         col = n_base
         if with_push:
@@ -524,11 +551,13 @@ def can_run(plant: object, p: Params) -> bool:
     -------
     bool
         True for a :class:`~biobalance.sim.twin.ServoTwinPlant` whose servos are powered only
-        through the loop (not held) and whose realisation the kernel knows; ``sensing``
-        included (the same bytes as the Python twin, tests/test_twin_engine.py).
+        through the loop (not held), whose realisation the kernel knows and whose pulses come
+        from the controller (not a ``reference``: ``simulate --excite`` runs the Python twin);
+        ``sensing`` included (the same bytes as the Python twin, tests/test_twin_engine.py).
     """
     return (
         isinstance(plant, ServoTwinPlant)
+        and plant.reference is None
         and not plant.emu.held
         and plant.realisation in REALISATIONS
         and not np.any(plant.emu.powered)
@@ -648,6 +677,12 @@ def run_twin_compiled(
         if vf._last is not None:
             vel[0] = vf._last
             vel[2, 0] = 1.0
+    # The runner's shaping (ServoTwinPlant._controller_shaper): made at the first command.
+    safety = plant.hw.safety
+    shaping = plant.opts.command_shaping
+    if shaping and plant._shaper is not None:
+        raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
+    shape = np.zeros((2, c_pipe.shape[0]))
     if contact:
         layout, contact_base = _contact_layout(plant)
     else:
@@ -669,6 +704,8 @@ def run_twin_compiled(
             1 if with_push else 0,
             _FINISH.get(int(m.opt.integrator), 0),
             1 if plant.sensing else 0,
+            1 if shaping else 0,
+            plant.ramp_commands,
         ],
         dtype=np.int64,
     )
@@ -684,6 +721,8 @@ def run_twin_compiled(
             *bias,
             vf_a,
             vf_period,
+            math.nan if safety.max_step_us is None else safety.max_step_us,
+            start_stretch_m(plant.hw, plant.realisation),
         ]
     )
     clock = np.array([emu.t, emu._next_latch])
@@ -717,6 +756,7 @@ def run_twin_compiled(
         xfrc_samples,
         pots,
         vel,
+        shape,
         cfg,
         initial_state(),
         new_signals(),
@@ -729,5 +769,9 @@ def run_twin_compiled(
     if plant.sensing and vel[2, 0]:  # the filter where the Python loop leaves it
         plant._velocity._last = vel[0].copy()
         plant._velocity._rate = vel[1].copy()
+    if shaping and rows > 0:  # the shaper where the Python loop leaves it
+        plant._shaper = CommandShaper(shape[0].copy(), safety.max_step_us, plant.ramp_commands)
+        plant._shaper.last = shape[1].copy()
+        plant._shaper.k = (rows - 1) // plant.command_every + 1
     plant._k = rows
     return rows, code

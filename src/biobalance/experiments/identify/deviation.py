@@ -43,6 +43,7 @@ __all__ = [
     "deviation_toml",
     "draw",
     "equivalent_slack_offsets",
+    "load_physical",
     "physical_hardware",
     "read_deviation",
 ]
@@ -337,3 +338,40 @@ def read_deviation(path: Path) -> Deviation:
     ):
         raise InputError(f"{path}: 'deviation.slack_error_deg': must be a list of numbers")
     return Deviation(values, tuple(float(e) for e in slack))
+
+
+def load_physical(path: Path, hw: HardwareConfig, where: str = "physical") -> Deviation:
+    """Read a deviation file and check it against the hardware file (the one reader of
+    ``emulate``, ``simulate``, ``sweep`` and ``tune``).
+
+    Parameters
+    ----------
+    path : Path
+        The file (:func:`~biobalance.experiments.identify.deviation.read_deviation`: TOML
+        ``[deviation]`` or ``emulate --truth``'s JSON).
+    hw : HardwareConfig
+        The hardware file (its servo count must match a per-servo ``slack_error_deg``).
+    where : str
+        Where the file was named (a spec file, "tune", "--physical"), for messages.
+
+    Returns
+    -------
+    Deviation
+
+    Raises
+    ------
+    InputError
+        One line naming the file: missing, unreadable, unknown names, non-finite values,
+        the wrong number of slack errors, a scale <= 0.
+    """
+    if not path.is_file():
+        raise InputError(f"{where}: 'physical': no such file {path}")
+    dev = read_deviation(path)  # its errors name the file
+    bad = [n for n, v in dev.values.items() if PRIORS[n].unit == "" and not v > 0]
+    if bad:
+        raise InputError(f"{path}: 'deviation.{bad[0]}': a scale must be > 0")
+    try:
+        physical_hardware(hw, dev)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    return dev

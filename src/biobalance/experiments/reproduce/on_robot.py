@@ -9,7 +9,8 @@ with the robot, parameters and hardware the report itself uses:
 - ``"equilibrium"``: the filtered muscle command sets each spring's rest length, with the
   gains it was tuned with (:func:`equilibrium_gains`).
 
-Every run: contact feet (the report's friction), all nine imperfections of the twin, commands
+Every run: contact feet (the report's friction), every imperfection of the twin
+(``sim.twin.ServoOptions``), commands
 at the hardware's serial budget, the robot's sensing where the hardware file has a
 potentiometer on every joint (its resolution, :data:`SENSOR_NOISE_DEG` rms noise, the runner's
 velocity filter), from the paper's four initial ankle angles, for :func:`robot_duration` of
@@ -45,6 +46,7 @@ from biobalance.io.atomic import atomic_write
 from biobalance.report.figures import pyplot, save_png
 from biobalance.report.format import fmt
 from biobalance.report.tables import csv_text
+from biobalance.sim.twin import ServoOptions
 
 __all__ = [
     "EQUILIBRIUM_PROFILE",
@@ -469,7 +471,8 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         "The paper's realisation of the controller against the one that stands, in the actuator "
         f"twin (`experiments.realisations`, docs/realisations.md) with {runs.hardware_name}: "
         "contact feet (friction "
-        f"{runs.friction:g}), all nine imperfections of the twin, commands at the serial "
+        f"{runs.friction:g}), all {len(ServoOptions.names())} imperfections of the twin "
+        f"({', '.join(ServoOptions.names())}), commands at the serial "
         f"budget ({rate:.4g} Hz, every {t_h * 1e3:.3g} ms; servo frame {frame * 1e3:.3g} ms), "
         f"{sensing}, from the paper's four initial ankle angles, {runs.duration_s:g} s each "
         f"(this report's run length kept within {ROBOT_MIN_S:g}-{ROBOT_MAX_S:g} s). "

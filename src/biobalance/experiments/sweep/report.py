@@ -39,6 +39,7 @@ if TYPE_CHECKING:
 __all__ = ["map_grid", "plot_heatmap", "robot_markdown", "summary_markdown"]
 
 HEATMAP_DPI = 110
+HEATMAP_NAMED_AXES = 4  # [estimate] more names than this make the title wider than the map
 
 
 def _cells(sweep: Sweep, values: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -226,7 +227,9 @@ def plot_heatmap(results: Path, sweep: Sweep, path: Path) -> None:
     ax.set_ylabel(m.y)
     others = [k for k in sweep.trials.columns if k not in (m.x, m.y)]
     title = f"{label} over {len(sweep.trials)} trials"
-    if others:
+    if len(others) > HEATMAP_NAMED_AXES:  # a Monte Carlo's dozens of unknowns: count them
+        title += f"\n(aggregated over the {len(others)} other axes, listed in summary.md)"
+    elif others:
         title += f"\n(aggregated over {', '.join(others)})"
     ax.set_title(title, fontsize=10)
     save_png(fig, path, dpi=HEATMAP_DPI)
@@ -364,7 +367,13 @@ def robot_markdown(sweep: Sweep, results: Path, figure: Path) -> list[str]:
         f"Twin: {twin.hardware_path.name}, realisation `{twin.realisation}`, feet "
         f"{sweep.base.plant.feet}, sensing {'on' if twin.sensing else 'off'}, stall torque "
         f"{'on' if twin.stall else 'off'}. Stands = not fallen, no heel or toe lifted and no "
-        f"slide over 1 mm, |ankle| <= {twin.stand_ankle_deg:g} deg over the whole run.",
+        f"slide over 1 mm, |ankle| <= {twin.stand_ankle_deg:g} deg over the whole run."
+        + (
+            ""
+            if twin.physical_path is None
+            else f" Physical robot: {twin.physical_path} (its deviations, the drawn unknowns "
+            "on top); the pipeline believes the hardware file."
+        ),
         "",
         f"**Fraction that stands: {k / n if n else float('nan'):.3f} ({k} of {n}); "
         f"95 % Wilson interval [{lo:.3f}, {hi:.3f}].**",

@@ -573,12 +573,22 @@ def _hash_spec(
         "robot_sha256": robot.sha256 if robot is not None else None,
     }
     if twin is not None:  # absent otherwise: the hash of a sweep without a twin is unchanged
-        payload["twin"] = {**twin.record(), "hardware": None}
+        rec = twin.record()  # the files' bytes decide, not where they lie
+        payload["twin"] = {
+            **rec,
+            "hardware": None,
+            **({"physical": None} if "physical" in rec else {}),
+        }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def load_spec(path: str | Path, base: Params, robot: Robot | None = None) -> Sweep:
+def load_spec(
+    path: str | Path,
+    base: Params,
+    robot: Robot | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> Sweep:
     """Read and check a sweep spec.
 
     Every value is checked as ``biobalance simulate --params`` would check it; two axes may
@@ -593,6 +603,9 @@ def load_spec(path: str | Path, base: Params, robot: Robot | None = None) -> Swe
     robot : Robot, optional
         The robot file; its hash is part of the spec's hash (a folder of a sweep on another
         robot is refused).
+    overrides : mapping, optional
+        Twin keys given on the command line (``sweep --physical``); they replace the file's
+        (a relative path in them is read from the working folder, not the spec's).
 
     Returns
     -------
@@ -610,6 +623,9 @@ def load_spec(path: str | Path, base: Params, robot: Robot | None = None) -> Swe
     text = path.read_text()  # verbatim, for the folder's spec.toml
     where = str(path)
     spec, twin_keys = _raw_spec(data, where)
+    for key, value in (overrides or {}).items():
+        # a path given here is the working folder's: made absolute before the spec's folder
+        twin_keys[key] = str(Path(value).absolute()) if key in ("hardware", "physical") else value
     twin, feet = twin_setup(twin_keys, where, path.parent)
     if feet is not None:
         if "plant.feet" in spec.base and spec.base["plant.feet"] != feet:

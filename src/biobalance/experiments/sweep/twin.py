@@ -5,6 +5,10 @@ A spec file's top level, or its ``[base]``, may hold (docs/sweep.md):
 ``feet``             "fixed" or "contact" (the same as ``plant.feet``)
 ``actuators``        "muscles" (default: the muscle model) or "servo" (the actuator twin)
 ``hardware``         the hardware file (relative to the spec file), with ``actuators = "servo"``
+``physical``         a deviation file (``identify``'s ``identified.toml``, or ``emulate --truth``'s
+                     JSON; relative to the spec file): the physical robot the trials run is the
+                     deviated one, the random axes' unknowns compose on top of it; the
+                     pipeline keeps believing ``hardware`` (docs/sim-to-real.md)
 ``sensing``          true: the controller sees the file's potentiometers (resolution,
                      filtered-difference velocity), as on the robot (default false)
 ``realisation``      "torque" or "equilibrium": overrides the file's ``[control] realisation``
@@ -15,7 +19,8 @@ With the twin every trial runs on MuJoCo through
 :func:`biobalance.experiments.trials.run_trials` (its compiled twin engine where it applies),
 each trial's summary is :func:`~biobalance.experiments.trials.robot_summary`; the pipeline
 keeps the file's values, the emulated robot gets the drawn unknowns
-(:func:`~biobalance.experiments.trials.physical_hardware`).
+(:func:`~biobalance.experiments.trials.physical_hardware`), on top of ``physical``'s
+deviations where given (:func:`~biobalance.experiments.trials.build_trial_plant`).
 """
 
 from __future__ import annotations
@@ -30,12 +35,29 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
+from biobalance.experiments.identify.deviation import Deviation, load_physical
 from biobalance.experiments.trials import STAND_ANKLE_DEG, Trial
 from biobalance.hardware.config import HardwareConfig, load_hardware
 
-__all__ = ["TWIN_KEYS", "TwinKeys", "TwinSetup", "load_twin_spec", "pop_twin_keys", "twin_setup"]
+__all__ = [
+    "TWIN_KEYS",
+    "TwinKeys",
+    "TwinSetup",
+    "load_twin_spec",
+    "pop_twin_keys",
+    "twin_setup",
+]
 
-TWIN_KEYS = ("feet", "actuators", "hardware", "sensing", "realisation", "stall", "stand_ankle_deg")
+TWIN_KEYS = (
+    "feet",
+    "actuators",
+    "hardware",
+    "physical",
+    "sensing",
+    "realisation",
+    "stall",
+    "stand_ankle_deg",
+)
 
 
 class TwinKeys(BaseModel):
@@ -46,6 +68,7 @@ class TwinKeys(BaseModel):
     feet: Literal["fixed", "contact"] | None = None
     actuators: Literal["muscles", "servo"] = "muscles"
     hardware: str | None = None
+    physical: str | None = None
     sensing: bool = False
     realisation: Literal["torque", "equilibrium"] | None = None
     stall: bool = True
@@ -72,6 +95,12 @@ class TwinSetup:
         The realisation the twin runs.
     stand_ankle_deg : float
         The "stands" criterion's largest |ankle| [deg].
+    deviation : Deviation, optional
+        The physical robot's deviations from the files (``physical``); None: the files' robot.
+    physical_path : Path, optional
+        The deviation file.
+    physical_sha256 : str, optional
+        Its bytes' sha256 (part of the spec's hash).
     """
 
     hardware: HardwareConfig
@@ -81,6 +110,9 @@ class TwinSetup:
     stall: bool
     realisation: str
     stand_ankle_deg: float
+    deviation: Deviation | None = None
+    physical_path: Path | None = None
+    physical_sha256: str | None = None
 
     @property
     def servos(self) -> tuple[str, ...]:
@@ -119,7 +151,13 @@ class TwinSetup:
         """
         from biobalance.sim.twin import ServoOptions
 
-        return Trial(dict(updates), self.hardware, ServoOptions(stall=self.stall), self.sensing)
+        return Trial(
+            dict(updates),
+            self.hardware,
+            ServoOptions(stall=self.stall),
+            self.sensing,
+            self.deviation,
+        )
 
     def record(self) -> dict[str, Any]:
         """What decides the results, as JSON (the spec's hash, ``sweep.json``).
@@ -128,7 +166,7 @@ class TwinSetup:
         -------
         dict
         """
-        return {
+        rec: dict[str, Any] = {
             "hardware": str(self.hardware_path),
             "hardware_sha256": self.hardware_sha256,
             "sensing": self.sensing,
@@ -136,6 +174,14 @@ class TwinSetup:
             "realisation": self.realisation,
             "stand_ankle_deg": self.stand_ankle_deg,
         }
+        if self.deviation is not None:  # absent otherwise: earlier folders' hashes unchanged
+            rec["physical"] = str(self.physical_path)
+            rec["physical_sha256"] = self.physical_sha256
+            rec["deviation"] = {
+                **self.deviation.values,
+                "slack_error_deg": list(self.deviation.slack_error_deg),
+            }
+        return rec
 
 
 def pop_twin_keys(data: dict[str, Any], base: dict[str, Any], where: str) -> dict[str, Any]:
@@ -206,7 +252,7 @@ def twin_setup(
         key = ".".join(str(p) for p in err["loc"]) or "twin"
         raise InputError(f"{where}: '{key}': {err['msg'].removeprefix('Value error, ')}") from None
     if k.actuators == "muscles":
-        extra = [n for n in ("hardware", "realisation") if getattr(k, n) is not None]
+        extra = [n for n in ("hardware", "physical", "realisation") if getattr(k, n) is not None]
         extra += ["sensing"] if k.sensing else []
         if extra:
             raise InputError(f"{where}: '{extra[0]}': needs actuators = \"servo\"")
@@ -237,6 +283,13 @@ def twin_setup(
             raise InputError(
                 f"{where}: 'sensing': {path} has no potentiometer for {', '.join(missing)}"
             )
+    dev, dev_path, dev_sha = None, None, None
+    if k.physical is not None:
+        dev_path = Path(k.physical).expanduser()
+        if relative_to is not None and not dev_path.is_absolute():
+            dev_path = relative_to / dev_path
+        dev = load_physical(dev_path, hw, where)
+        dev_sha = hashlib.sha256(dev_path.read_bytes()).hexdigest()
     twin = TwinSetup(
         hardware=hw,
         hardware_path=path,
@@ -245,6 +298,9 @@ def twin_setup(
         stall=k.stall,
         realisation=hw.control.realisation,
         stand_ankle_deg=k.stand_ankle_deg,
+        deviation=dev,
+        physical_path=dev_path,
+        physical_sha256=dev_sha,
     )
     return twin, k.feet
 
