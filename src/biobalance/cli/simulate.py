@@ -380,9 +380,9 @@ def simulate(
     dev = _physical(physical, hw)
     p, rob = load_inputs(params, robot, updates)
     if dev is not None:  # the real sensors read q + offset: a bias the controller sees
-        offsets = [dev.get(f"sensor_offset_deg_{j}") for j in ("ankle", "knee", "hip")]
-        bias = [b + o for b, o in zip(p.disturbances.sensor_bias_deg, offsets, strict=True)]
-        p = p.with_updates({"disturbances.sensor_bias_deg": bias})
+        from biobalance.experiments.identify.deviation import with_sensor_offsets
+
+        p = with_sensor_offsets(p, dev)
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
     # Everything that can refuse the run does so before it runs (issue 12, items 8-10).
     check_memory(p)

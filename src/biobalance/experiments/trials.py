@@ -352,27 +352,15 @@ def trial_params(base: Params, trial: Trial) -> Params:
 
     Notes
     -----
-    In the twin the controller reads the angles through the *believed* potentiometers
-    (``ServoTwinPlant.digitise``), so a real potentiometer that reads q + b (the deviation's
-    ``sensor_offset_deg_<joint>``, :func:`~biobalance.experiments.identify.deviation.
-    physical_hardware`) is a sensor bias b before the rounding: the same counts.
+    A deviation's sensor offsets are sensor biases here
+    (:func:`~biobalance.experiments.identify.deviation.with_sensor_offsets`).
     """
     params, _, _ = split_updates(trial.updates)
     p = base.with_updates(params) if params else base
-    dev = trial.deviation
-    if dev is not None:
-        from biobalance.config.params import JOINTS
+    if trial.deviation is not None:
+        from biobalance.experiments.identify.deviation import with_sensor_offsets
 
-        offsets = [dev.get(f"sensor_offset_deg_{j}") for j in JOINTS]
-        if any(offsets):
-            bias = p.disturbances.sensor_bias_deg
-            p = p.with_updates(
-                {
-                    "disturbances.sensor_bias_deg": [
-                        b + o for b, o in zip(bias, offsets, strict=True)
-                    ]
-                }
-            )
+        p = with_sensor_offsets(p, trial.deviation)
     return p
 
 

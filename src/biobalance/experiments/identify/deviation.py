@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from biobalance.config.errors import InputError
-from biobalance.config.params import JOINTS
+from biobalance.config.params import JOINTS, Params
 from biobalance.hardware.config import HardwareConfig
 
 __all__ = [
@@ -46,6 +46,7 @@ __all__ = [
     "load_physical",
     "physical_hardware",
     "read_deviation",
+    "with_sensor_offsets",
 ]
 
 #: The robot file's bodies a mass or COM scale applies to (``data/robot.xml``).
@@ -375,3 +376,31 @@ def load_physical(path: Path, hw: HardwareConfig, where: str = "physical") -> De
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
     return dev
+
+
+def with_sensor_offsets(p: Params, dev: Deviation) -> Params:
+    """The parameters with a deviation's sensor offsets as sensor biases.
+
+    The twin's controller reads the angles through the *believed* potentiometers
+    (``ServoTwinPlant.digitise``), so a real potentiometer that reads q + b (the deviation's
+    ``sensor_offset_deg_<joint>``, as :func:`physical_hardware` puts it into the counts) is a
+    sensor bias b before the rounding: the same counts.
+
+    Parameters
+    ----------
+    p : Params
+        The run's parameters.
+    dev : Deviation
+        The robot's deviation.
+
+    Returns
+    -------
+    Params
+        ``p`` with ``disturbances.sensor_bias_deg`` + the offsets [deg] (``p`` itself where
+        every offset is 0).
+    """
+    offsets = [dev.get(f"sensor_offset_deg_{j}") for j in JOINTS]
+    if not any(offsets):
+        return p
+    bias = [b + o for b, o in zip(p.disturbances.sensor_bias_deg, offsets, strict=True)]
+    return p.with_updates({"disturbances.sensor_bias_deg": bias})
