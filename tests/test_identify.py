@@ -19,13 +19,25 @@ import pytest
 from test_run_emulate import CLI, MAESTRO, start_emulator, stop_emulator
 
 from biobalance.config.errors import InputError
-from biobalance.config.params import load_params
+from biobalance.config.params import JOINTS, load_params
 from biobalance.config.robot import load_robot
-from biobalance.experiments.identify.deviation import PRIORS, draw
-from biobalance.experiments.identify.fit import hac_covariance, identify, rounding_covariance
+from biobalance.experiments.identify.deviation import (
+    PRIORS,
+    deviation_toml,
+    draw,
+    read_deviation,
+)
+from biobalance.experiments.identify.fit import (
+    hac_covariance,
+    identify,
+    noise_floor,
+    rounding_covariance,
+)
 from biobalance.experiments.identify.replay import RunLog, load_log, replay
+from biobalance.hardware.boards import pulse_resolution
 from biobalance.hardware.config import load_hardware
 from biobalance.hardware.excite import Excitation
+from biobalance.io.trajectory_csv import read_trajectory_csv
 
 FIT = ("stiff_scale", "servo_speed_scale", "mass_scale_trunk", "sensor_offset_deg_knee")
 
@@ -194,3 +206,219 @@ def test_bad_logs_are_refused(tmp_path):
     )  # fmt: skip
     assert r.returncode == 2 and "missing column" in r.stderr
     assert not (tmp_path / "id.toml").exists()
+
+
+def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
+    """Issue 11 item 4's second test: ``simulate --excite both`` on the actuator twin with a
+    known deviation (``--physical``, drawn from a seed within the priors: independent of the
+    fit) and 0.1 deg rms sensor noise, then ``identify`` on its run folder: every parameter
+    identifiable, within 5 % (scales) or its own 95 % interval, that interval narrower than
+    the prior range. On the way, the folder is checked as a log: its pulses are the
+    schedule's (``hardware.excite``, on the pulse grid) at its ``t_sent_s``, and its true
+    angles are what the emulator's physics (identify's compiled replay) gives for those
+    pulses at those times with the truth."""
+    hw, p, rob = load_hardware(MAESTRO), load_params(), load_robot()
+    truth_file = tmp_path / "truth.toml"
+    # seed 7: the pty test's robot (emulate --perturb 7). Seeds 12 and 13 (stiff_scale 1.14,
+    # 1.19), where the fit from the nominal model stops in a local minimum:
+    # test_identify_recovers_a_far_twin_past_the_local_minimum.
+    truth_file.write_text(deviation_toml(draw(7, len(hw.servos), FIT).values))
+    truth = read_deviation(truth_file)  # what the twin has (the file's 6 digits)
+    run_dir = tmp_path / "sim"
+    r = subprocess.run(
+        [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--excite",
+         "both", "--physical", str(truth_file), "--sensor-noise-deg", "0.1,0.1,0.1",
+         "--out", str(run_dir)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "excitation both" in r.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["engine"].startswith("python (--excite")
+    assert summary["feet"] == "fixed" and summary["stop"] == "completed"
+    ex = Excitation("both")
+    assert summary["params"]["simulation"]["duration_s"] == pytest.approx(ex.duration_s)
+
+    log = load_log(run_dir, hw)
+    columns, data = read_trajectory_csv(run_dir / "trajectory.csv")
+    sent = data[:, columns.index("t_sent_s")]
+    expect = np.array([pulse_resolution(hw).quantize(ex.pulses(hw, t)) for t in sent])
+    np.testing.assert_array_equal(log.pulses_us, expect)
+    np.testing.assert_allclose(log.t_s, data[:, columns.index("t")], atol=1e-9)
+    q_true = np.degrees(data[:, [columns.index(f"q_true_{j}") for j in JOINTS]])
+    noise = log.q_deg - q_true - [0.0, truth.get("sensor_offset_deg_knee"), 0.0]
+    assert np.all(0.09 < noise.std(axis=0)) and np.all(noise.std(axis=0) < 0.11)
+    exact = RunLog(log.path, log.t_s, q_true, log.pulses_us, log.t_sent_s)
+    physics = truth.with_values({f"sensor_offset_deg_{j}": 0.0 for j in JOINTS})
+    np.testing.assert_allclose(replay(exact, hw, p, rob, physics), q_true, atol=1e-6)
+
+    out = tmp_path / "id" / "identified.toml"
+    r = subprocess.run(
+        [*CLI, "identify", "--log", str(run_dir), "--hardware", str(MAESTRO), "--out",
+         str(out), "--fit", ",".join(FIT)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    found = tomllib.loads(out.read_text())["deviation"]
+    report = (out.parent / "identified_report.md").read_text()
+    for name in FIT:
+        assert name in found, (name, report)  # every one identifiable from this log
+        line = next(ln for ln in report.splitlines() if ln.startswith(f"| {name} |"))
+        half = float(line.split("|")[3])
+        assert half < PRIORS[name].half_range
+        err = abs(found[name] - truth.get(name))
+        ok_rel = PRIORS[name].unit == "" and err < 0.05 * truth.get(name)
+        assert ok_rel or err < half, (name, found[name], truth.get(name), half)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--excite", "both"], "--excite drives the servos"),
+        (["--excite", "wobble", "--actuators", "servo", "--hardware", str(MAESTRO)],
+         "unknown kind 'wobble'"),
+        (["--excite", "both", "--actuators", "servo", "--hardware", str(MAESTRO), "--engine",
+          "compiled"], "--excite runs on the Python twin"),
+        (["--physical", "x.toml"], "--physical needs --actuators servo"),
+    ],
+)  # fmt: skip
+def test_simulate_excite_bad_input_is_one_line_exit_2(tmp_path, args, needle):
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [*CLI, "simulate", "--out", str(out), *args], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not out.exists()
+
+
+def test_simulate_physical_deviates_the_twin_the_same_on_both_engines(tmp_path):
+    """``simulate --physical`` (closed loop, no excitation) on the Python and the compiled twin:
+    the same bytes (tests/test_twin_engine.py's rule), and not the nominal robot's."""
+    dev = tmp_path / "dev.toml"
+    dev.write_text(deviation_toml({"stiff_scale": 1.1, "mass_scale_trunk": 0.9}))
+    base = [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--duration",
+            "0.5"]  # fmt: skip
+    logs = {}
+    for name, extra in (("python", ["--physical", str(dev), "--engine", "python"]),
+                        ("compiled", ["--physical", str(dev), "--engine", "compiled"]),
+                        ("nominal", ["--engine", "compiled"])):  # fmt: skip
+        r = subprocess.run(
+            [*base, *extra, "--out", str(tmp_path / name)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        logs[name] = (tmp_path / name / "trajectory.csv").read_bytes()
+    assert logs["python"] == logs["compiled"]
+    assert logs["compiled"] != logs["nominal"]
+
+
+def _simulate_excite(tmp_path: Path, values: dict[str, float], *extra: str) -> Path:
+    """``simulate --excite both`` on the actuator twin with the deviation ``values`` (written
+    as a deviation file, ``--physical``) and 0.1 deg rms sensor noise; returns its run folder."""
+    truth_file = tmp_path / "truth.toml"
+    truth_file.write_text(deviation_toml(values))
+    run_dir = tmp_path / "sim"
+    r = subprocess.run(
+        [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--excite",
+         "both", "--physical", str(truth_file), "--sensor-noise-deg", "0.1,0.1,0.1", *extra,
+         "--out", str(run_dir)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return run_dir
+
+
+def _identify_cli(run_dir: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*CLI, "identify", "--log", str(run_dir), "--hardware", str(MAESTRO), "--out",
+         str(out), "--fit", ",".join(FIT)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", [12, 13])
+def test_identify_recovers_a_far_twin_past_the_local_minimum(tmp_path, seed):
+    """Seeds 12 and 13 of ``draw(SEED, 20, FIT)``: springs 14 % and 19 % stiffer than the file.
+    The fit from the nominal model alone stopped in a local minimum there (rms 0.21 deg against
+    the noise's 0.10, stiff_scale 0.79, the trunk mass at its bound 0.70, and seed 12's
+    stiffness called identifiable, 0.79 +- 0.17). With the search past it (multi-start, line
+    scans: ``identify.fit``) every parameter must come within 5 % (scales) or its own 95 %
+    interval, that interval narrower than the prior range, and the residual at the noise."""
+    hw = load_hardware(MAESTRO)
+    values = draw(seed, len(hw.servos), FIT).values
+    assert values["stiff_scale"] > 1.14  # the far robots this test is about
+    run_dir = _simulate_excite(tmp_path, values)
+    truth = read_deviation(tmp_path / "truth.toml")  # what the twin has (the file's 6 digits)
+    out = tmp_path / "id" / "identified.toml"
+    r = _identify_cli(run_dir, out)
+    assert r.returncode == 0, r.stderr
+    found = tomllib.loads(out.read_text())["deviation"]
+    report = (out.parent / "identified_report.md").read_text()
+    for name in FIT:
+        assert name in found, (name, report)
+        line = next(ln for ln in report.splitlines() if ln.startswith(f"| {name} |"))
+        half = float(line.split("|")[3])
+        assert half < PRIORS[name].half_range
+        err = abs(found[name] - truth.get(name))
+        ok_rel = PRIORS[name].unit == "" and err < 0.05 * truth.get(name)
+        assert ok_rel or err < half, (name, found[name], truth.get(name), half)
+    # the residual against the log's own noise (independent of the fit: noisy minus true angles)
+    columns, data = read_trajectory_csv(run_dir / "trajectory.csv")
+    q = np.degrees(data[:, [columns.index(f"q_{j}") for j in ("knee", "hip")]])
+    q_true = np.degrees(data[:, [columns.index(f"q_true_{j}") for j in ("knee", "hip")]])
+    noise_rms = float(
+        np.sqrt(np.mean((q - q_true - [truth.get("sensor_offset_deg_knee"), 0]) ** 2))
+    )
+    rms = float(report.split("Residual rms ")[1].split(" deg")[0])
+    assert rms < 1.05 * noise_rms, (rms, noise_rms)
+
+
+def test_identify_refuses_a_log_its_model_cannot_explain(tmp_path):
+    """The goodness-of-fit check. Seed 7's robot (which the fit recovers from its clean log:
+    ``test_identify_recovers_a_deviated_twin_from_simulate_excite``), but its hip potentiometer
+    reads 1.5 deg off (``simulate --sensor-bias-deg``), an offset ``--fit`` leaves out: none
+    of the fitted parameters (spring and servo speed scales, trunk mass, the knee's offset) can
+    move the hip's reading by a constant, so no fit reaches the noise floor. ``identify`` must
+    not report parameters: one line naming the log and its residual, exit 2, nothing written."""
+    hw = load_hardware(MAESTRO)
+    run_dir = _simulate_excite(
+        tmp_path, draw(7, len(hw.servos), FIT).values, "--sensor-bias-deg", "0,0,1.5"
+    )
+    out = tmp_path / "id" / "identified.toml"
+    r = _identify_cli(run_dir, out)
+    assert r.returncode == 2, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: identify:") and "did not converge to the noise floor" in last
+    assert str(run_dir) in last
+    rms = float(last.split("rms ")[1].split(" deg")[0])
+    assert rms > 0.5  # the 1.5 deg hip offset over the knee and hip: ~1 deg rms
+    for name in ("identified.toml", "identified_report.md", "identified_overlay.png",
+                 "identified_residuals.csv"):  # fmt: skip
+        assert not (out.parent / name).exists()
+
+
+def test_noise_floor_is_white_noise_or_a_count_over_sqrt_12():
+    """``noise_floor`` against textbook variances: white noise of s.d. s on a smooth motion
+    gives s (second differences: variance 6 s^2); a noiseless reading rounded to counts of
+    step q gives q / sqrt(12) (uniform rounding); noise larger than a count dithers the
+    rounding, and the two add: sqrt(s^2 + q^2 / 12)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 10, 1e-3)
+    smooth = 5.0 * np.sin(2 * np.pi * 0.7 * t)[:, None] * np.ones(3)  # [deg]
+
+    def log(q):
+        return RunLog(Path("x"), t, q, np.zeros((t.size, 1)))
+
+    knee = ("knee",)
+    noisy = smooth + rng.normal(0.0, 0.1, smooth.shape)
+    assert noise_floor([log(noisy)], knee, np.array([0.0])) == pytest.approx(0.1, rel=0.03)
+    step = 0.264
+    rounded = np.round(smooth / step) * step
+    assert noise_floor([log(rounded)], knee, np.array([step])) == pytest.approx(
+        step / np.sqrt(12), rel=1e-9
+    )
+    dithered = np.round((smooth + rng.normal(0.0, 0.3, smooth.shape)) / step) * step
+    expect = np.sqrt(0.3**2 + step**2 / 12)
+    assert noise_floor([log(dithered)], knee, np.array([step])) == pytest.approx(expect, rel=0.03)

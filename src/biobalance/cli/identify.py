@@ -1,7 +1,8 @@
 """``biobalance identify``: fit the robot's deviations to excitation logs (issue 11).
 
 Exit codes: 0 written; 2 bad input (missing columns, too short a log, unknown parameters, a
-diverging fit), nothing written.
+diverging fit, or a fit whose residual stays above the log's noise floor: the model does not
+explain the log, ``experiments.identify.fit``), nothing written.
 """
 
 from __future__ import annotations

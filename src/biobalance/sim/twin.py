@@ -432,7 +432,8 @@ class ServoTwinPlant:
             self._pulses = pulses
             for i, pulse in enumerate(pulses):
                 self.emu.command(i, float(pulse))
-            if self._k == 0:
+            if self._k == 0 and self.reference is None:
+                # an excitation's robot is the emulator's, which identify replays from neutral
                 self._wind_to_first_command()
             self._t_sent = self._t_sample  # applied at the sample instant, before advance
         self._k += 1
@@ -446,6 +447,8 @@ class ServoTwinPlant:
         the robot meanwhile, as the paper's initial conditions hold it at q0 [SPEC 5]; so the
         twin's run begins once the wires are wound: from neutral with a free robot, the wires
         would take up their tension unevenly ~0.1 s in and jolt it (docs/realisations.md).
+        Not for a ``reference`` (an excitation): its servos start at neutral, as the emulator's
+        do, whose physics ``biobalance identify`` replays (experiments/identify/replay.py).
         """
         self.emu.wind_to_commands()
 

@@ -43,8 +43,40 @@ covariance and statsmodels, which has one, is not a dependency; the estimator is
 lines of :func:`hac_covariance`.)
 
 The servo frame's phase against each run (``latch_phase_s``, 0-20 ms of command latency) is
-a discrete effect a finite-difference Jacobian cannot see: it is found first by a grid search
-at the nominal parameters, per log, and held.
+a discrete effect a finite-difference Jacobian cannot see: it is found by a grid search, per
+log, alternated with the fit until it stays.
+
+Search. The residual is no bowl: where the model's modes ring out of step with the log's, it
+is a plateau (a wrong frequency leaves about the rings' rms whatever the parameters), and the
+truth sits in a narrow valley of it (stiffness and trunk mass together set the knee and hip
+modes; servo speed and the frame's phase together set when each step lands: on seed 12 of
+docs/sim-to-real.md, the other parameters at the truth, the rms goes from 0.100 deg at the
+true servo speed to 0.168 half a prior half-range off). So the fit runs in stages, each
+only while the rms is above what the measurement explains (:data:`FLOOR_RATIO` x
+:func:`noise_floor`):
+
+1. from the nominal model (as before: most robots stop here, at the cost of one fit);
+2. a multi-start: a scrambled Sobol set (``scipy.stats.qmc``, fixed seed, so every run tries
+   the same starts) of :data:`MULTI_STARTS` points over the prior box and the phase, each
+   screened by one replay per log with its sensor offsets profiled out (an offset adds to its
+   joint's reading: the residual's mean is its error), short fits (:data:`MULTI_NFEV`) from
+   the :data:`MULTI_KEEP` best;
+3. line scans: from the best so far, each parameter but the offsets over
+   :data:`SCAN_POINTS` values across the search box, the rest held (the servo speed's valley
+   is narrow in that one direction), a short fit from the best point if it is clearly lower
+   (:data:`SCAN_GAIN`), at most :data:`SCAN_ROUNDS` times;
+4. the full fit from the best short fit.
+
+Goodness of fit. The parameters are reported only if the final rms is at most
+:data:`FLOOR_RATIO` times the noise floor: the rms a perfect model would leave, from the
+potentiometers' rounding (step / sqrt(12)) and the log's own white noise (from its second
+differences, :func:`noise_floor`). Above it the model does not explain the log (a stuck fit,
+or an effect ``--fit`` leaves out), and the intervals, computed from the residuals as if the
+model were right, would be about the wrong minimum: ``identify`` raises instead (the CLI: one
+line naming the log and the residual, exit 2, nothing written), so that no script goes on to
+tune against a twin that was never identified. (A chi-square test on the whitened residuals
+would reject any fit of a real log, whose timing the model cannot follow to the millisecond;
+the ratio asks the practical question: is the unexplained part small beside the noise.)
 """
 
 from __future__ import annotations
@@ -55,25 +87,39 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import qmc
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.identify.deviation import PRIORS, Deviation
 from biobalance.experiments.identify.replay import RunLog, replay
+from biobalance.experiments.identify.residual_stats import (
+    hac_covariance,
+    noise_floor,
+    rounding_covariance,
+)
 from biobalance.hardware.config import HardwareConfig
 
 __all__ = [
     "BOUND_FACTOR",
-    "COARSE_NFEV",
     "DEFAULT_FIT",
     "DIVERGED_RMS_DEG",
     "FIT_JOINTS",
+    "FLOOR_RATIO",
+    "MULTI_KEEP",
+    "MULTI_NFEV",
+    "MULTI_STARTS",
     "PHASE_ROUNDS",
+    "SCAN_GAIN",
+    "SCAN_POINTS",
+    "SCAN_ROUNDS",
+    "STOP_TOL",
     "Estimate",
     "Identification",
     "hac_covariance",
     "identify",
+    "noise_floor",
     "rounding_covariance",
 ]
 
@@ -105,13 +151,36 @@ BOUND_FACTOR = 1.5  # the search box: 1.5 x the prior range, so a truth at its e
 #: robot at all (the potentiometers' step is 0.26 deg; a good fit is near it).
 DIVERGED_RMS_DEG = 5.0
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
-#: [estimate] The autocorrelation below which the residuals count as uncorrelated when
-#: choosing the HAC bandwidth: above the ~1/sqrt(n) ~ 0.01 noise of an estimate from 10^4
-#: samples, low enough that a ringing error's long tail is inside the window.
-ACF_CUTOFF = 0.1
-#: [estimate] Least-squares steps of each coarse fit of the phase search: enough to tell
-#: which phase leads to the lowest valley (a full fit follows from the best one).
-COARSE_NFEV = 1
+#: [estimate] Starts of the multi-start: 16 Sobol points in (parameters + phase) put one
+#: within ~0.3 of a prior half-range of any point in the 2-3 directions that matter (stiffness
+#: and trunk mass's valley, servo speed); each costs one replay per log.
+MULTI_STARTS = 16
+#: [estimate] Screened starts (lowest residual after profiling their sensor offsets) that get
+#: a short fit.
+MULTI_KEEP = 3
+#: [estimate] Residual evaluations of each short fit (each with n more for its Jacobian):
+#: from inside the truth's valley 6 reach the noise floor (seeds 12, 13 of the docs); from
+#: outside, the rms stays on the plateau, and a longer fit would not leave it.
+MULTI_NFEV = 6
+#: [estimate] Values per parameter of a line scan: 9 over 3 prior half-ranges (1.5 x the
+#: prior range), 0.375 apart, inside the servo speed's valley (~0.4 wide) at one of them.
+SCAN_POINTS = 9
+#: [estimate] A scan point must lower the cost (sum of squares) by 10 % to be fitted from:
+#: the plateau's own ripple is a few percent.
+SCAN_GAIN = 0.9
+#: [estimate] Rounds of line scans: seed 1 of the docs needed one.
+SCAN_ROUNDS = 2
+#: [estimate] scipy's ``xtol`` and ``ftol``: a step below 1e-4 of a prior half-range, or a
+#: cost change below 1e-4, is far inside every interval (the narrowest, 0.002 on servo speed,
+#: is 0.007 of its half-range).
+STOP_TOL = 1e-4
+#: [estimate] The most the final rms may exceed the noise floor by: 1.5, i.e. the part the
+#: floor does not explain, sqrt(rms^2 - floor^2), at most 1.1 x the floor. Measured
+#: (docs/sim-to-real.md): fits in the truth's basin 1.01 x on twin logs (timing exact) and
+#: 1.09-1.34 x over a pty (the scheduling's millisecond jitter, which the replay cannot
+#: follow); fits from the nominal model stuck in a local minimum 2.1-3.0 x (0.212-0.298 deg
+#: against 0.100), the best short fit of seed 12's multi-start 1.7 x.
+FLOOR_RATIO = 1.5
 #: [estimate] Rounds of phase search and refit after the first fit; in tests the phase
 #: settles after one or two.
 PHASE_ROUNDS = 3
@@ -170,6 +239,8 @@ class Identification:
         Residuals m over their integrated autocorrelation time.
     residuals : int
         Residuals m (samples x joints x logs).
+    noise_floor_deg : float
+        The rms the measurement alone explains (:func:`noise_floor`) [deg].
     """
 
     estimates: list[Estimate]
@@ -185,6 +256,7 @@ class Identification:
     hac_lag: int = 0
     effective_samples: float = math.nan
     residuals: int = 0
+    noise_floor_deg: float = math.nan
 
     def deviation(self) -> Deviation:
         """The identifiable estimates as a deviation (the rest nominal).
@@ -196,121 +268,49 @@ class Identification:
         return Deviation({e.name: e.value for e in self.estimates if e.identifiable})
 
 
-def hac_covariance(
-    jac: np.ndarray, res: np.ndarray, lengths: list[int], n_out: int = 3
-) -> tuple[np.ndarray, int, float]:
-    """Newey-West (HAC) covariance of least-squares estimates with serially correlated residuals.
-
-    Parameters
-    ----------
-    jac : numpy.ndarray, shape (m, n)
-        The residuals' Jacobian at the optimum (rows: log by log, sample by sample, the
-        ``n_out`` outputs of a sample together).
-    res : numpy.ndarray, shape (m,)
-        The residuals at the optimum.
-    lengths : list of int
-        Samples per log (sum(lengths) * n_out == m); logs are independent of each other.
-    n_out : int
-        Outputs per sample (3 joint angles).
-
-    Returns
-    -------
-    cov : numpy.ndarray, shape (n, n)
-        The covariance of the estimates (the Jacobian's units).
-    lag : int
-        The bandwidth L used [samples].
-    effective : float
-        m / tau, tau the residuals' integrated autocorrelation time with the same weights.
-    """
-    m, n = jac.shape
-    scores, acfs, start = [], [], 0
-    for length in lengths:
-        j = jac[start : start + n_out * length].reshape(length, n_out, n)
-        r = res[start : start + n_out * length].reshape(length, n_out)
-        start += n_out * length
-        scores.append(np.einsum("tjk,tj->tk", j, r))
-        # the residuals' autocorrelation, per output, through the FFT (zero-padded)
-        rc = r - r.mean(axis=0)
-        f = np.fft.rfft(rc, 2 * length, axis=0)
-        ac = np.fft.irfft(f * np.conj(f), axis=0)[:length]
-        acfs.append(ac / np.maximum(ac[:1], 1e-300))
-    shortest = min(lengths)
-    rho = np.mean([a[:shortest].mean(axis=1) for a in acfs], axis=0)
-    above = np.flatnonzero(np.abs(rho[: max(2, shortest // 4)]) >= ACF_CUTOFF)
-    # Twice the lag where it dies out: Bartlett's taper then weighs every lag that still
-    # correlates by at least one half (Bartlett's estimate is biased low by sum w_l rho_l
-    # short of the long-run sum; persistent errors need the wider window).
-    lag = min(2 * (int(above[-1]) + 1), max(2, shortest // 4)) if above.size else 1
-    w = 1.0 - np.arange(lag + 1) / (lag + 1)
-    meat = np.zeros((n, n))
-    for g in scores:
-        meat += g.T @ g
-        for ell in range(1, min(lag, g.shape[0] - 1) + 1):
-            gamma = g[ell:].T @ g[:-ell]
-            meat += w[ell] * (gamma + gamma.T)
-    bread = np.linalg.pinv(jac.T @ jac)
-    cov = bread @ meat @ bread * m / max(m - n, 1)
-    # a direction the residuals do not see has no information: infinite variance, not the
-    # zero pinv would give it
-    ev, vec = np.linalg.eigh(jac.T @ jac)
-    blind = ev <= 1e-9 * max(float(ev.max()), 1e-300)
-    for i in np.flatnonzero(np.any(np.abs(vec[:, blind]) > 1e-6, axis=1)):
-        cov[i, i] = math.inf
-    tau = max(1.0, 1.0 + 2.0 * float(np.sum(w[1:] * rho[1 : lag + 1])))
-    return cov, lag, m / tau
-
-
-def rounding_covariance(
-    jac: np.ndarray, readings: list[np.ndarray], steps_deg: np.ndarray
-) -> np.ndarray:
-    """The estimates' covariance from the potentiometers' rounding, constant while a reading holds.
-
-    The rounding error round(x) - x depends on the joint angle x alone, so while x moves by
-    less than a count it is nearly one error (uniform over a count: variance step^2 / 12),
-    whether the reading flickers between two counts or not; a stretch ends where the angle
-    has moved a whole count from the stretch's start, and stretches are taken as independent.
-    Through the least-squares map P = (J^T J)^-1 J^T that is
-    sum_stretches step^2 / 12 (sum_{t in stretch} P_t)(sum_{t in stretch} P_t)^T. A held
-    posture is one long stretch, which no window of residual autocorrelation can see.
-
-    Parameters
-    ----------
-    jac : numpy.ndarray, shape (m, n)
-        The Jacobian (rows log by log, sample by sample, the fitted joints together).
-    readings : list of numpy.ndarray
-        Per log, shape (samples, joints): the fitted joints' angles (the fitted model's,
-        which the readings round) [deg].
-    steps_deg : numpy.ndarray, shape (joints,)
-        Each fitted joint's potentiometer step [deg].
-
-    Returns
-    -------
-    numpy.ndarray, shape (n, n)
-        The covariance (the Jacobian's units).
-    """
-    pmap = np.linalg.pinv(jac)  # (n, m)
-    n = jac.shape[1]
-    cov = np.zeros((n, n))
-    start = 0
-    for q in readings:
-        length, n_out = q.shape
-        block = pmap[:, start : start + length * n_out].reshape(n, length, n_out)
-        start += length * n_out
-        for j in range(n_out):
-            starts, ref = [0], q[0, j]
-            for t in np.flatnonzero(np.abs(np.diff(q[:, j])) > 0) + 1:
-                if abs(q[t, j] - ref) >= steps_deg[j]:  # a whole count on: a new stretch
-                    starts.append(int(t))
-                    ref = q[t, j]
-            edges = np.array(starts[1:], dtype=int)
-            sums = np.add.reduceat(block[:, :, j], np.r_[0, edges], axis=1)  # (n, stretches)
-            cov += steps_deg[j] ** 2 / 12.0 * (sums @ sums.T)
-    return cov
-
-
 def _deviation(names: tuple[str, ...], x: np.ndarray) -> Deviation:
     pairs = zip(names, x, strict=True)
     return Deviation({n: PRIORS[n].nominal + float(v) * PRIORS[n].half_range for n, v in pairs})
+
+
+def _profile_offsets(
+    names: tuple[str, ...], joints: tuple[str, ...], x: np.ndarray, parts: list[np.ndarray]
+) -> tuple[np.ndarray, float]:
+    """A start with its fitted sensor offsets moved to zero their joints' mean residual.
+
+    A sensor offset adds to its joint's replayed reading (and moves the replay's initial
+    posture by as much, a transient), so the residual's mean over that joint is, nearly, the
+    offset's error: removing it ranks the starts by what the other parameters explain.
+
+    Parameters
+    ----------
+    names : tuple of str
+        The fitted parameters.
+    joints : tuple of str
+        The joints the residual compares (its columns).
+    x : numpy.ndarray
+        The start (scaled: (theta - nominal) / half_range).
+    parts : list of numpy.ndarray
+        Per log, (samples, joints): simulated minus measured at ``x`` [deg] (nan: diverged).
+
+    Returns
+    -------
+    x : numpy.ndarray
+        The start with those offsets moved (within the search box).
+    cost : float
+        Half the residuals' sum of squares after the move (least_squares' cost) [deg^2].
+    """
+    x = x.copy()
+    r = np.concatenate(parts)
+    r = np.where(np.isfinite(r), r, PENALTY_DEG)
+    for i, name in enumerate(names):
+        joint = name.removeprefix("sensor_offset_deg_")
+        if name.startswith("sensor_offset_deg_") and joint in joints:
+            c, half = joints.index(joint), PRIORS[name].half_range
+            moved = min(max(x[i] - float(np.mean(r[:, c])) / half, -BOUND_FACTOR), BOUND_FACTOR)
+            r[:, c] += (moved - x[i]) * half  # the reading moves with the offset
+            x[i] = moved
+    return x, 0.5 * float(np.sum(r**2))
 
 
 def _pot_step(hw: HardwareConfig, joint: str) -> float:
@@ -363,8 +363,9 @@ def identify(
     Raises
     ------
     InputError
-        Unknown names, or a fit that diverged (non-finite, or rms above
-        :data:`DIVERGED_RMS_DEG`).
+        Unknown names, a fit that diverged (non-finite, or rms above
+        :data:`DIVERGED_RMS_DEG`), or one that did not reach the noise floor (rms above
+        :data:`FLOOR_RATIO` x :func:`noise_floor`).
     """
     unknown = [n for n in names if n not in PRIORS]
     if unknown or not names:
@@ -389,11 +390,16 @@ def identify(
             errs = [np.nanmean((sim(dev, k, ph) - log.q_deg)[:, cols] ** 2) for ph in grid]
             phases[k] = float(grid[int(np.nanargmin(errs))])
 
-    def residual(x: np.ndarray) -> np.ndarray:
+    def blocks(x: np.ndarray) -> list[np.ndarray]:
         dev = _deviation(names, x)
-        r = [(sim(dev, k, phases[k]) - log.q_deg)[:, cols] for k, log in enumerate(logs)]
-        r = np.concatenate([e.ravel() for e in r])
+        return [(sim(dev, k, phases[k]) - log.q_deg)[:, cols] for k, log in enumerate(logs)]
+
+    def flat(parts: list[np.ndarray]) -> np.ndarray:
+        r = np.concatenate([e.ravel() for e in parts])
         return np.where(np.isfinite(r), r, PENALTY_DEG)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return flat(blocks(x))
 
     def solve(x0: np.ndarray, nfev: int):
         try:
@@ -404,38 +410,91 @@ def identify(
                 diff_step=5e-2,
                 x_scale=1.0,
                 max_nfev=nfev,
+                xtol=STOP_TOL,
+                ftol=STOP_TOL,
             )
         except (ValueError, np.linalg.LinAlgError) as exc:
             raise InputError(f"identify: the fit diverged ({exc})") from None
 
-    x = np.zeros(len(names))
-    rms0 = math.inf
-    # The phase and the parameters trade off (a later servo frame looks like a slower servo
-    # or a softer spring): a short fit from each phase of a coarse grid (all logs alike),
-    # the best one refined on a 1 ms grid per log, then the full fit.
-    best = None
-    for ph in np.arange(0.0, period, phase_step_s):
+    def rms_of(res) -> float:
+        return float(np.sqrt(np.mean(res.fun**2)))
+
+    def refine(x0: np.ndarray):
+        """The full fit from x0, alternating with each log's phase on a 1 ms grid (phase and
+        parameters trade off) until the phase stays (at most PHASE_ROUNDS)."""
+        find_phases(_deviation(names, x0), 0.001)
+        res = solve(x0, max_nfev)
+        for _ in range(PHASE_ROUNDS):
+            before = list(phases)
+            find_phases(_deviation(names, res.x), 0.001)
+            if phases == before:
+                break
+            res = solve(res.x, max_nfev)
+        return res, list(phases), True
+
+    def short_fit(x0: np.ndarray, ph: list[float]):
+        phases[:] = ph
+        return solve(x0, MULTI_NFEV), list(ph), False
+
+    def explained(fit) -> bool:
+        return rms_of(fit[0]) <= FLOOR_RATIO * floor
+
+    n = len(names)
+    steps = np.array([_pot_step(hw, JOINTS[c]) for c in cols])
+    floor = noise_floor(logs, joints, steps)
+    # 1. The nominal model at each phase of a coarse grid (all logs alike): the report's
+    #    nominal rms, and the phase the fit from the nominal model starts at.
+    grid = np.arange(0.0, period, phase_step_s)
+    costs = []
+    for ph in grid:
         phases[:] = [float(ph)] * len(logs)
-        rms0 = min(rms0, float(np.sqrt(np.mean(residual(np.zeros(len(names))) ** 2))))
-        res = solve(np.zeros(len(names)), COARSE_NFEV)
-        if best is None or res.cost < best[0]:
-            best = (res.cost, float(ph), res.x)
-    assert best is not None
-    phases[:] = [best[1]] * len(logs)
-    x = best[2]
-    say(f"nominal model: best rms {rms0:.3f} deg; coarse fits: phase {1e3 * best[1]:.0f} ms")
-    find_phases(_deviation(names, x), 0.001)
-    res = solve(x, max_nfev)
-    # Phase and parameters trade off, so alternate: the phase again at the fitted
-    # parameters, and the fit again from there, until the phase stays (at most PHASE_ROUNDS).
-    for _ in range(PHASE_ROUNDS):
-        before = list(phases)
-        find_phases(_deviation(names, res.x), 0.001)
-        if phases == before:
+        costs.append(float(np.mean(residual(np.zeros(n)) ** 2)))
+    rms0 = math.sqrt(min(costs))
+    phases[:] = [float(grid[int(np.argmin(costs))])] * len(logs)
+    best = refine(np.zeros(n))
+    say(f"nominal model: rms {rms0:.3f} deg; the fit from it: rms {rms_of(best[0]):.3f} deg "
+        f"(noise floor {floor:.3f} deg; {count['n']} replays)")  # fmt: skip
+    # 2. Not at the noise floor: a local minimum (module docstring, "Search"). Multi-start:
+    #    a Sobol set over the prior box and the phase, each start's sensor offsets profiled
+    #    out, short fits from the MULTI_KEEP best.
+    if not explained(best):
+        screened = []
+        for u in qmc.Sobol(n + 1, scramble=True, seed=0).random(MULTI_STARTS):
+            phases[:] = [1e-3 * math.floor(u[n] * period * 1e3)] * len(logs)
+            x0 = 2.0 * u[:n] - 1.0
+            screened.append((*_profile_offsets(names, joints, x0, blocks(x0)), list(phases)))
+        for x0, _, ph in sorted(screened, key=lambda s: s[1])[:MULTI_KEEP]:
+            best = min(best, short_fit(x0, ph), key=lambda f: f[0].cost)
+        say(f"multi-start: {MULTI_STARTS} starts, {MULTI_KEEP} short fits: rms "
+            f"{rms_of(best[0]):.3f} deg ({count['n']} replays)")  # fmt: skip
+    # 3. Still not: line scans. Each parameter but the profiled offsets over a grid across the
+    #    search box, the rest held; a short fit from the best point if clearly lower.
+    for _ in range(SCAN_ROUNDS):
+        if explained(best):
             break
-        res = solve(res.x, max_nfev)
+        phases[:] = best[1]
+        cost, y = SCAN_GAIN * float(best[0].cost), None
+        for i, name in enumerate(names):
+            if name.startswith("sensor_offset_deg_"):
+                continue
+            for v in np.linspace(-BOUND_FACTOR, BOUND_FACTOR, SCAN_POINTS):
+                trial = best[0].x.copy()
+                trial[i] = v
+                trial, c = _profile_offsets(names, joints, trial, blocks(trial))
+                if c < cost:
+                    cost, y = c, trial
+        if y is None:
+            break
+        best = min(best, short_fit(y, best[1]), key=lambda f: f[0].cost)
+        say(f"line scans: rms {rms_of(best[0]):.3f} deg ({count['n']} replays)")
+    # 4. The full fit from the best, if that is a short fit.
+    if not best[2]:
+        phases[:] = best[1]
+        best = refine(best[0].x)
+    res = best[0]
+    phases[:] = best[1]
     say(
-        f"fit: rms {np.sqrt(np.mean(res.fun**2)):.3f} deg, servo frame phase "
+        f"fit: rms {rms_of(res):.3f} deg, servo frame phase "
         f"{', '.join(f'{1e3 * ph:.0f}' for ph in phases)} ms"
     )
     rms = float(np.sqrt(np.mean(res.fun**2)))
@@ -444,13 +503,21 @@ def identify(
             f"identify: the fit diverged (rms {rms:.2f} deg after {count['n']} replays; the "
             "model does not follow the log: check the hardware file, --feet and the log)"
         )
+    if rms > FLOOR_RATIO * floor:
+        raise InputError(
+            f"identify: {', '.join(str(log.path) for log in logs)}: the fit did not converge to "
+            f"the noise floor: rms {rms:.3f} deg after {count['n']} replays is "
+            f"{rms / floor:.1f} x the {floor:.3f} deg the potentiometers' rounding and the log's "
+            f"own noise explain (at most {FLOOR_RATIO:g} x): the model cannot explain this log "
+            "(check the hardware file, --feet and what --fit leaves out) or the fit is in a "
+            "local minimum; nothing written"
+        )
     say(f"fitted: rms {rms:.3f} deg after {count['n']} replays ({res.message})")
     J = res.jac
     m, n = J.shape
     s2 = float(res.fun @ res.fun) / max(m - n, 1)
     naive = np.sqrt(np.maximum(np.diag(s2 * np.linalg.pinv(J.T @ J)), 0.0))
     cov, lag, n_eff = hac_covariance(J, res.fun, [log.t_s.size for log in logs], len(cols))
-    steps = np.array([_pot_step(hw, JOINTS[c]) for c in cols])
     fitted_dev = _deviation(names, res.x)
     fitted = [sim(fitted_dev, k, phases[k]) for k in range(len(logs))]
     cov = cov + rounding_covariance(J, [np.nan_to_num(f[:, cols]) for f in fitted], steps)
@@ -486,4 +553,5 @@ def identify(
         hac_lag=lag,
         effective_samples=n_eff,
         residuals=m,
+        noise_floor_deg=floor,
     )

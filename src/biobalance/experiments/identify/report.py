@@ -7,7 +7,7 @@ from pathlib import Path
 
 from biobalance.config.params import JOINTS
 from biobalance.experiments.identify.deviation import PRIORS, deviation_toml
-from biobalance.experiments.identify.fit import Identification
+from biobalance.experiments.identify.fit import FLOOR_RATIO, Identification
 from biobalance.io.atomic import atomic_write
 
 __all__ = ["write_outputs"]
@@ -60,7 +60,7 @@ def write_outputs(res: Identification, out: Path, logs: list[Path]) -> list[Path
     header = (
         "biobalance identify: the robot's deviations from its model, identifiable ones only\n"
         f"from {', '.join(str(p) for p in logs)}; rms {res.rms_deg:.3f} deg "
-        f"(nominal {res.rms_nominal_deg:.3f})\n"
+        f"(nominal {res.rms_nominal_deg:.3f}, noise floor {res.noise_floor_deg:.3f})\n"
         + (f"not identifiable (left nominal): {', '.join(not_id)}\n" if not_id else "")
         + "use: biobalance emulate --physical THIS_FILE ..."
     )
@@ -69,8 +69,11 @@ def write_outputs(res: Identification, out: Path, logs: list[Path]) -> list[Path
         "# Identification report",
         "",
         f"Logs: {', '.join(f'`{p}`' for p in logs)}. Residual rms {res.rms_deg:.3f} deg after "
-        f"the fit, {res.rms_nominal_deg:.3f} deg with the nominal model; {res.evaluations} "
-        f"replays. Servo frame phase per log: "
+        f"the fit, {res.rms_nominal_deg:.3f} deg with the nominal model, against a noise "
+        f"floor of {res.noise_floor_deg:.3f} deg (the potentiometers' rounding and the logs' "
+        f"own white noise: what a perfect model would leave; a fit above {FLOOR_RATIO:g} x it "
+        "is refused); "
+        f"{res.evaluations} replays. Servo frame phase per log: "
         f"{', '.join(f'{1e3 * ph:.0f} ms' for ph in res.latch_phase_s)}.",
         "",
         "| parameter | estimate | 95 % half-width | naive half-width | prior | identifiable |",
