@@ -513,3 +513,18 @@ def test_cli_sweep_physical_bad_file_exits_2_with_one_line(spec_dir):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and str(bad) in lines[0]
     assert not (spec_dir / "o").exists()
+
+
+def test_a_twin_sweeps_map_marks_its_hardware_files_gains_not_the_papers():
+    """The paper's gains are the muscle model's; on a twin sweep whose hardware file carries
+    its realisation's gains ([control]), the heat map marks those (robot-gains.toml)."""
+    from biobalance.experiments.sweep import report
+    from biobalance.hardware.config import example_path, load_hardware
+
+    root = Path(__file__).resolve().parents[1] / "examples" / "sweeps"
+    control = load_hardware(example_path("maestro")).control
+    twin_sweep = sw.load_spec(root / "robot-gains.toml", load_params())
+    marks = report._hardware_gains(twin_sweep)
+    assert marks["kp_ankle"] == control.kp[0]
+    assert marks["controller.kd_over_kp"] == control.kd_over_kp
+    assert report._hardware_gains(sw.load_spec(root / "robust.toml", load_params())) is None

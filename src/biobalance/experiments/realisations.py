@@ -371,6 +371,7 @@ def run_cases(
 
 # --- the three studies ----------------------------------------------------------------------
 
+
 def compare_cases(duration: float) -> list[Case]:
     cases = []
     for prof in PROFILES:
@@ -433,6 +434,46 @@ def robust_cases(n: int, profile: str, duration: float, seed: int = 1) -> list[C
     return out
 
 
+def long_cases(duration: float) -> list[Case]:
+    """Section 4 of docs/realisations.md: 60 s runs, pushes, hardware changes, at the chosen
+    gains on the Maestro profile (unless the tag says otherwise), from the four angles."""
+    variants: list[tuple[str, dict[str, Any]]] = [
+        ("60 s, maestro", {"duration_s": 60.0}),
+        ("60 s, pololu-ssc", {"duration_s": 60.0, "profile": "pololu-ssc"}),
+        ("push 2 N forward on the trunk, 0.1 s at 5 s", {"push_N": 2.0}),
+        ("push 2 N backward, same", {"push_N": -2.0}),
+        ("hardware: physical damper 0.3 N m s/rad per joint", {"joint_damping": 0.3}),
+        ("hardware: 12-bit pots (0.066 deg/count)", {"deg_per_count": 0.066}),
+        ("damper 0.3 and Kd 0.2 s", {"joint_damping": 0.3, "kd_s": 0.2}),
+    ]
+    base = {"kp": CHOSEN["kp"], "kd_s": CHOSEN["kd_s"], "duration_s": duration}
+    return [Case(q0=q0, tag=tag, **{**base, **kw}) for tag, kw in variants for q0 in ANGLES]
+
+
+def long_table(rows: list[dict]) -> str:
+    """One line per :func:`long_cases` variant: stands / feet down of its four runs, the
+    ankle's range, late rms and mean [deg]."""
+    lines = [
+        "| case | stands / feet down (of 4) | ankle range [deg] | late rms [deg] | mean [deg] |",
+        "|---|---|---|---|---|",
+    ]
+    for tag in dict.fromkeys(r["tag"] for r in rows):
+        rs = [r for r in rows if r["tag"] == tag]
+        stood = sum(r["stood"] for r in rs)
+        down = sum(r["stands_feet_down"] for r in rs)
+        lifts = [r["feet_lifted_at_s"] for r in rs if r["feet_lifted_at_s"] is not None]
+        note = f" (lift at {min(lifts):.2g}-{max(lifts):.2g} s)" if lifts else ""
+        lo = min(r["ankle_min_deg"] for r in rs)
+        hi = max(r["ankle_max_deg"] for r in rs)
+        rms = [r["ankle_rms_late_deg"] for r in rs]
+        mean = [r["ankle_mean_late_deg"] for r in rs]
+        lines.append(
+            f"| {tag} | {stood} / {down}{note} | {lo:+.2f}..{hi:+.2f} | "
+            f"{min(rms):.2f}-{max(rms):.2f} | {min(mean):+.2f}..{max(mean):+.2f} |"
+        )
+    return "\n".join(lines)
+
+
 def _write(out: Path, name: str, rows: list[dict]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
@@ -491,7 +532,7 @@ def plot_map(rows: list[dict], kps, kds, path: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m biobalance.experiments.realisations compare|map|robust|plot``.
+    """``python -m biobalance.experiments.realisations compare|map|robust|long|plot``.
 
     Parameters
     ----------
@@ -500,7 +541,7 @@ def main(argv: list[str] | None = None) -> None:
         ``--duration`` [s], ``--n`` trials, ``--profile``, ``--processes``.
     """
     ap = argparse.ArgumentParser(prog="python -m biobalance.experiments.realisations")
-    ap.add_argument("study", choices=("compare", "map", "robust", "plot"))
+    ap.add_argument("study", choices=("compare", "map", "robust", "long", "plot"))
     ap.add_argument("--out", type=Path, default=Path("results/issue9"))
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--n", type=int, default=200)
@@ -540,6 +581,11 @@ def main(argv: list[str] | None = None) -> None:
                 a.out / f"map_{prof}.png",
                 f"equilibrium realisation, {prof}, contact, {a.duration:g} s, 4 angles",
             )
+    elif a.study == "long":
+        rows = run_cases(long_cases(a.duration), a.processes)
+        _write(a.out, "long_and_hardware", rows)
+        (a.out / "long_and_hardware.md").write_text(long_table(rows) + "\n")
+        print(long_table(rows))
     elif a.study == "plot":  # redraw the maps from their JSON (any grid points present)
         for prof in PROFILES:
             rows = []

@@ -160,13 +160,36 @@ def _label_cells(ax: Any, value: np.ndarray, dark_text: bool) -> None:
             )
 
 
+def _hardware_gains(sweep: Sweep) -> dict[str, float] | None:
+    """A twin sweep's hardware-file gains by map key (its ``[control]`` kp, kd_over_kp), the
+    ones its realisation runs with; None without a twin or where the file carries none."""
+    twin = sweep.twin
+    if twin is None or not twin.hardware.control.gain_updates():
+        return None
+    c = twin.hardware.control
+    keys = {"kp0": c.kp[0], "kp1": c.kp[1], "kp2": c.kp[2], "kd": c.kd_over_kp}
+    return {k: keys[g] for k, g in _GAIN_OF.items()}
+
+
 def _mark_paper(ax: Any, sweep: Sweep, g: dict[str, Any]) -> None:
-    """The paper's gains on the map: a star where both axes are gains, a line where one is."""
+    """The reference gains on the map: a star where both axes are gains, a line where one is.
+
+    The paper's gains (Fig. 4's muscle model), or on a twin sweep whose hardware file carries
+    its realisation's gains those (the paper's mean something else in the equilibrium
+    realisation, docs/hardware.md "[control]").
+    """
     m = sweep.map
-    px, py = PAPER_GAINS.get(m.x), PAPER_GAINS.get(m.y)
+    shipped = _hardware_gains(sweep)
+    ref = PAPER_GAINS if shipped is None else shipped
+    px, py = ref.get(m.x), ref.get(m.y)
     pos_x = _paper_position(g["x"], px, g["categorical"]) if px is not None else None
     pos_y = _paper_position(g["y"], py, g["categorical"]) if py is not None else None
-    label = _paper_label(sweep)
+    if shipped is None:
+        label = _paper_label(sweep)
+    else:
+        name = sweep.twin.hardware_path.name
+        values = ", ".join(f"{k} {ref[k]:g}" for k in (m.x, m.y) if k in ref)
+        label = f"{name}'s [control] gains ({values})"
     if pos_x is not None and pos_y is not None:
         ax.plot([pos_x], [pos_y], marker="*", ms=18, mfc="red", mec="white", ls="", label=label)
     elif pos_x is not None:
