@@ -157,3 +157,38 @@ def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
     pairs = {(a, b) for a in grid["kp_ankle"] for b in grid["controller.kd_over_kp"]}
     got = set(zip(table["kp_ankle"], table["controller.kd_over_kp"], strict=True))
     assert got == pairs
+
+
+def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds():
+    """examples/deviations/stand-in.toml (docs/sim-to-real.md, "Closing the loop"): the robot
+    the shipped gains are checked on must lie beyond the ranges of issue 9's Monte Carlo on
+    which they were chosen (robot-robust.toml, read here, not the PRIORS table alone: its
+    spring_scale scales both springs, so a stiff spring beyond it is beyond the draws), and
+    inside identify's search box (1.5 x PRIORS' half ranges), or identify cannot find it."""
+    from biobalance.experiments.identify.deviation import PRIORS, load_physical
+    from biobalance.experiments.identify.fit import BOUND_FACTOR
+    from biobalance.hardware.config import example_path, load_hardware
+
+    path = EXAMPLES / "deviations" / "stand-in.toml"
+    dev = load_physical(path, load_hardware(example_path("maestro")))
+    values = dev.values
+    assert set(values) == {
+        "stiff_scale",
+        "mass_scale_trunk",
+        "servo_speed_scale",
+        "sensor_offset_deg_knee",
+    }
+    mc = tomllib.loads((EXAMPLES / "sweeps" / "robot-robust.toml").read_text())["random"]
+    beyond = {  # each scale's Monte Carlo range: the spec's axis that draws it
+        "stiff_scale": mc["spring_scale"],
+        "mass_scale_trunk": mc["mass_scale.trunk"],
+        "servo_speed_scale": mc["servo_speed_scale"],
+    }
+    for name, (low, high) in beyond.items():
+        assert not low <= values[name] <= high, (name, values[name], low, high)
+        pr = PRIORS[name]  # the prior identify uses is the Monte Carlo's range
+        assert math.isclose(pr.nominal - pr.half_range, low)
+        assert math.isclose(pr.nominal + pr.half_range, high)
+    for name, v in values.items():
+        pr = PRIORS[name]
+        assert abs(v - pr.nominal) < BOUND_FACTOR * pr.half_range, (name, v)

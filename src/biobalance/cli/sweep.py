@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -395,18 +395,18 @@ def tune(
 
 
 def _tune_robot(
-    spec,
-    keys,
-    out_dir,
-    extra_ics,
-    budget,
-    seed,
-    popsize,
-    workers,
-    duration,
-    overwrite,
-    params,
-    robot,
+    spec: Path | None,
+    keys: dict[str, Any],
+    out_dir: Path,
+    extra_ics: str | None,
+    budget: int,
+    seed: int,
+    popsize: int | None,
+    workers: int | None,
+    duration: float | None,
+    overwrite: bool,
+    params: Path | None,
+    robot: Path | None,
 ) -> None:
     """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`)."""
     from biobalance.config.extras import require
