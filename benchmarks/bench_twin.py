@@ -2,6 +2,7 @@
 one core for a 20 s trial of the twin with contact).
 
     .venv/bin/python benchmarks/bench_twin.py [--duration 20] [--repeat 3] [--parquet] [--json FILE]
+                                             [--sweep-trials N] [--figure PNG]
 
 Both engines are timed through the command a user types, in the same run, on the same
 machine, one core each (``taskset``-free: the loop is single-threaded):
@@ -19,30 +20,32 @@ the wall-time factor is printed beside it. The best of ``--repeat`` runs is repo
 first run after an edit of the package recompiles the kernels: rerun). ``--parquet`` times the
 compiled run once more writing ``trajectory.parquet``, which shows the CSV formatting's share.
 
-Measured (Intel Xeon, 2 cores shared with other jobs, load average 8-12, so every figure
-here is noisy by +-30 %; the issue 13 ``tau_mean_*`` columns included), 20 s simulated:
+``--sweep-trials N`` also times ``biobalance sweep --workers 1`` over the first N trials of
+``examples/sweeps/robot-robust.toml`` (the issue's Monte Carlo: 38 unknowns drawn, 10-bit pots,
+stall torque, 0.1 deg noise, 20 s each), as typed: start-up, the Parquet table, the report and
+its figures included; the simulated seconds over its wall and CPU seconds. ``--figure PNG``
+draws the factors.
 
-- compiled, before this change: 0.593 s loop (wall) -> 33.7x real time (the issue's figure);
-- compiled, now: 0.411 s loop (CPU) -> 48.6x real time in the best of four bench runs
-  (the others 38.2x, 36.1x, 29.3x, as the machine's load varied);
-- python, same run as the best: 3.97 s loop (CPU) -> 5.0x; the compiled twin 9.7x faster.
+Measured on the 2-core Intel Xeon development VM, load 1-2 (other sessions),
+``--duration 20 --repeat 3 --sweep-trials 150``:
 
-Where a compiled 20 s trial's time goes (in one process, CPU time, ``time.thread_time``):
-the kernel is all of ``simulate`` but the 0.3 s settle (10 ms); MuJoCo is ~90 % of the kernel
-(the contact columns' ``mj_forward`` at each sample plus two 0.5 ms plant steps: a replay of
-the same calls without the rest costs 0.34-0.40 s); the kernel's own arithmetic (controller,
-pipeline every 8th sample, 20 servos, springs, the row) a few per cent. Two changes that
-leave every number as it was (tests/test_twin_engine.py, and the golden twin cases run with
-the old torque profile give the baseline's bytes less the new columns): the first plant step
-of each sample skips the position and velocity stages the contact ``mj_forward`` has just
-computed (0.552 -> 0.440 s), and MuJoCo's island and midphase stages, which only organise work
-for larger models, are off (-> 0.393 s). The CLI adds writing ``trajectory.csv`` (1.5 million
-values: 0.11-0.19 s, ``io.fast_format``) and the summary (15 ms); Python start-up
-(imports: numba 0.5 s, scipy 0.4 s, ...) is 1.6-2.0 s CPU per command, not counted.
-So the engine itself runs at ~55x real time here (20 s in 0.35-0.39 s of CPU), and writing
-the CSV costs a quarter of the CLI's loop: through the CLI with CSV output the twin reaches
-the 50x target at best (48.6x) on this shared machine, not reliably; ``sweep`` and
-``tune`` trials, which write no per-trial CSV, run at the engine's speed.
+- ``sweep``, 150 trials of 20 s on one worker, as typed: 3000 s simulated in 54.0 s wall,
+  54.4 s CPU: **55x real time** (the issue's target: 50x on one core for a 20 s trial); the
+  whole 1000-trial spec on two workers: 20 000 s in 383 s of CPU, 52x (docs/realisations.md
+  3a). A sweep pays Python's start-up (~1-3 s) once per worker, not per trial.
+- ``simulate --engine compiled``, one 20 s trial: the loop and its 77-column CSV 0.42 s CPU
+  (48x real time) after 1.0-1.2 s of start-up (imports, numba's cache): as typed, a single
+  20 s run takes ~1.4 s wall (~15x). No single ``simulate`` can reach 50x as typed: the
+  start-up alone is 2.5x the 0.4 s a 20 s trial may take.
+- ``simulate --engine python``: 3.1 s CPU (6.4x); the compiled twin 7.5x faster.
+
+Where a compiled trial's time goes (``time.thread_time``, in one process): MuJoCo is ~90 % of
+the kernel (per sample the contact columns' ``mj_forward`` at the sample instant and two 0.5 ms
+plant steps; the first reuses that forward's position and velocity stages, and MuJoCo's island
+and midphase stages are off: both leave every number as it was, tests/test_twin_engine.py);
+the kernel's own arithmetic (controller, pipeline every 8th sample, 20 servos, springs, the
+run's command shaping, the row) a few per cent. Per sweep trial, building the plant (~8 ms) and
+its summary (~9 ms) add ~5 %.
 """
 
 from __future__ import annotations
