@@ -1,0 +1,334 @@
+"""The compiled twin from Python: :func:`can_run` (which cases it runs) and
+:func:`run_twin_compiled` (the plant's, the disturbances' and the controller's state as the
+kernel's arrays, the kernel, and the state written back), with the helpers that build those
+arrays: the per-servo tables (:func:`_table`, :func:`_spring`) and mjData's contact layout
+(:func:`_contact_layout`, :func:`_check_contact_base`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import mujoco
+import numpy as np
+
+from biobalance.config.errors import InputError
+from biobalance.config.params import Params
+from biobalance.control.controller import ControllerConfig, initial_state, new_signals
+from biobalance.hardware import boards
+from biobalance.hardware.pipeline import REALISATIONS, ServoArrays
+from biobalance.hardware.safety import CommandShaper, start_stretch_m
+from biobalance.sim.disturbances import Disturbances
+from biobalance.sim.twin import ServoTwinPlant
+from biobalance.sim.twin_engine.kernel import _loop
+from biobalance.sim.twin_engine.symbols import (
+    _C_ARM,
+    _C_DIR,
+    _C_JOINT,
+    _C_MAX,
+    _C_MIN,
+    _C_MUSCLE,
+    _C_N,
+    _C_NEUTRAL,
+    _C_ORIGIN,
+    _C_R,
+    _C_SIDE,
+    _C_STALL,
+    _C_STEP,
+    _C_TAUT,
+    _C_USPD,
+    _FINISH,
+    _NC,
+)
+
+__all__ = ["can_run", "run_twin_compiled"]
+
+
+def _contact_layout(plant: ServoTwinPlant) -> tuple[np.ndarray, np.ndarray]:
+    """Addresses of mjData's ``ncon`` and of the contact array, and mjContact's field offsets.
+
+    ``ncon`` sits 96 bytes before ``energy`` in mjData (mjdata.h of MuJoCo 4: 21 ints and 4
+    mjtBool flags, then ``time``), checked against the bindings' value. The contact array is
+    MuJoCo's: allocated at the start of the data's arena, so its address is the same at every
+    step of a run (checked after the run by :func:`_check_contact_base`); the kernel reads it
+    from a one-element array (the second array returned; keep it alive during the run).
+    A mismatch (another MuJoCo layout) raises RuntimeError (use ``--engine python``).
+    """
+    m, d = plant.plant.model, plant.plant.data
+    mujoco.mj_forward(m, d)
+    if d.ncon == 0:
+        raise RuntimeError("no contact to learn mjContact's layout from")
+    energy = d.energy.__array_interface__["data"][0]
+    ncon_at = energy - 96
+    if ctypes.c_int.from_address(ncon_at).value != d.ncon:
+        raise RuntimeError("mjData layout: ncon not where expected")
+    c = d.contact
+    base = c.dist.__array_interface__["data"][0]
+    holder = np.array([base], dtype=np.int64)
+    hits = [holder.__array_interface__["data"][0]]
+
+    def offset(name: str) -> int:
+        return getattr(c, name).__array_interface__["data"][0] - base
+
+    stride = c.dist.strides[0]
+    return np.array(
+        [
+            ncon_at,
+            hits[0],
+            stride,
+            offset("pos"),
+            offset("frame"),
+            offset("geom1"),
+            offset("geom2"),
+        ],
+        dtype=np.int64,
+    ), holder
+
+
+def _check_contact_base(plant: ServoTwinPlant, holder: np.ndarray) -> None:
+    """The contact array did not move during the run (the kernel read it at ``holder[0]``)."""
+    d = plant.plant.data
+    if d.ncon and d.contact.dist.__array_interface__["data"][0] != holder[0]:
+        raise RuntimeError("mjData layout: the contact array moved during the run")
+
+
+def can_run(plant: object, p: Params) -> bool:
+    """Whether the compiled twin can run this case.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to run.
+    p : Params
+        The parameters (unused: every disturbance is modelled; kept for symmetry with
+        :func:`~biobalance.sim.factory.can_compile`).
+
+    Returns
+    -------
+    bool
+        True for a :class:`~biobalance.sim.twin.ServoTwinPlant` whose servos are powered only
+        through the loop (not held), whose realisation the kernel knows and whose pulses come
+        from the controller (not a ``reference``: ``simulate --excite`` runs the Python twin);
+        ``sensing`` included (the same bytes as the Python twin, tests/test_twin_engine.py).
+    """
+    return (
+        isinstance(plant, ServoTwinPlant)
+        and plant.reference is None
+        and not plant.emu.held
+        and plant.realisation in REALISATIONS
+        and not np.any(plant.emu.powered)
+    )
+
+
+def _table(hw, res: boards.PulseResolution, stall_force_N: np.ndarray) -> np.ndarray:
+    """The per-servo constants of one hardware description, one row per servo."""
+    a = ServoArrays.of(hw)
+    c = np.zeros((a.joint_index.size, _NC))
+    c[:, _C_JOINT] = a.joint_index
+    c[:, _C_MUSCLE] = a.muscle_index
+    c[:, _C_SIDE] = a.side_sign
+    c[:, _C_N] = a.n_motors
+    c[:, _C_ARM] = a.moment_arm_m
+    c[:, _C_R] = a.horn_radius_m
+    c[:, _C_TAUT] = a.taut_angle_deg
+    c[:, _C_NEUTRAL] = a.neutral_us
+    c[:, _C_USPD] = a.us_per_deg
+    c[:, _C_DIR] = a.direction
+    c[:, _C_MIN] = a.min_us
+    c[:, _C_MAX] = a.max_us
+    c[:, _C_STEP] = res.step_us
+    c[:, _C_ORIGIN] = res.origin_us
+    c[:, _C_STALL] = stall_force_N
+    return c
+
+
+def _spring(hw) -> np.ndarray:
+    sp = hw.spring
+    # the equilibrium realisation's winding into the stiff spring [m]: the file's [control]
+    return np.array([sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m, hw.control.pretension_m])
+
+
+def run_twin_compiled(
+    plant: ServoTwinPlant,
+    cfg: ControllerConfig,
+    log: np.ndarray,
+    fall_rad: float,
+    dist: Disturbances | None = None,
+) -> tuple[int, int]:
+    """The actuator twin's closed loop in one compiled function.
+
+    Parameters
+    ----------
+    plant : ServoTwinPlant
+        Reset to the initial state already (:func:`can_run`).
+    cfg : ControllerConfig
+        From :func:`~biobalance.control.controller.configure`.
+    log : numpy.ndarray, shape (n_samples, n_columns)
+        As :func:`~biobalance.sim.loop.run_python` fills it: ``COLUMNS``, the plant's
+        ``extra_columns``, then (with ``dist``) the disturbance columns.
+    fall_rad : float
+        Fall angle [rad].
+    dist : Disturbances, optional
+        Sensor bias, noise and delay, pushes and floor motion.
+
+    Returns
+    -------
+    tuple of int
+        The rows filled and the stop code, as :func:`~biobalance.sim.loop.run_python`
+        returns them for this plant (the same bytes, tests/test_twin_engine.py).
+    """
+    emu, mp = plant.emu, plant.plant
+    m, d = mp.model, mp.data
+    # What the pipeline believes (plant.hw) and what the robot has (emu.hw): the pulses come
+    # from the first, the servos' and springs' response from the second.
+    a_b, a_r = ServoArrays.of(plant.hw), ServoArrays.of(emu.hw)
+    if not (
+        np.array_equal(a_b.joint_index, a_r.joint_index)
+        and np.array_equal(a_b.side_sign, a_r.side_sign)
+    ):
+        raise InputError("twin: the physical hardware must have the believed servos")
+    c_pipe = _table(plant.hw, plant._resolution, emu.stall_force_N)
+    c_phys = _table(emu.hw, plant._resolution, emu.stall_force_N)
+    n = log.shape[0]
+    contact = mp.feet == "contact"
+    extra = mp.extra_columns
+    pitch_col = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else -1
+    cable = int(mp.meta["cable"][0]) if "cable" in mp.meta else -1
+    cable_k = float(mp.meta["cable"][1]) if "cable" in mp.meta else 0.0
+    cable_rest = float(mp.meta["cable"][2]) if "cable" in mp.meta else 0.0
+    sm = emu.hw.servo_model
+    with_dist = dist is not None
+    noise = np.zeros((0, 3))
+    forces = np.zeros((0, 3))
+    xfrc_samples = np.zeros((0, m.nbody, 6))
+    with_push = False
+    bias = np.zeros(3)
+    delay = 0
+    if with_dist:
+        dp = dist.p.disturbances
+        bias = np.radians(dp.sensor_bias_deg)
+        if any(dp.sensor_noise_deg):
+            # the generator's draws in the Python loop's order: 3 per sample
+            noise = np.radians(dp.sensor_noise_deg) * dist._rng.standard_normal((n, 3))
+        delay = dist.delay_samples
+        forces = np.zeros((n, 3))
+        if dp.pushes or dp.floor_accel:
+            with_push = True
+            xfrc_samples = np.zeros((n, m.nbody, 6))
+            for k in range(n):
+                forces[k] = dist.forces(k * cfg.period, xfrc_samples[k])
+    # ServoTwinPlant.digitise's constants and its VelocityFilter's state (a fresh one after
+    # reset: no last sample yet).
+    pots = np.zeros((2, 3))
+    vel = np.zeros((3, 3))
+    vf_a = vf_period = 0.0
+    if plant.sensing:
+        vf = plant._velocity
+        pots[0] = plant._pot_zero
+        pots[1] = plant._pot_step
+        # VelocityFilter.update's coefficient, by its own expression (libm's exp, in Python)
+        vf_a = math.exp(-vf.period_s / vf.tau_s)
+        vf_period = vf.period_s
+        vel[1] = vf._rate
+        if vf._last is not None:
+            vel[0] = vf._last
+            vel[2, 0] = 1.0
+    # The runner's shaping (ServoTwinPlant._controller_shaper): made at the first command.
+    safety = plant.hw.safety
+    shaping = plant.opts.command_shaping
+    if shaping and plant._shaper is not None:
+        raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
+    shape = np.zeros((2, c_pipe.shape[0]))
+    if contact:
+        layout, contact_base = _contact_layout(plant)
+    else:
+        layout, contact_base = np.zeros(7, dtype=np.int64), None
+    ints = np.array(
+        [
+            mp.substeps,
+            plant.command_every,
+            REALISATIONS.index(plant.realisation),
+            0 if plant.opts.joint_angle_error else 1,
+            1 if plant.opts.quantization else 0,
+            1 if contact else 0,
+            pitch_col,
+            cable,
+            int(mp.meta["foot_body"]),
+            int(mp.meta["foot_qpos"][2]) if contact else 0,
+            delay,
+            1 if with_dist else 0,
+            1 if with_push else 0,
+            _FINISH.get(int(m.opt.integrator), 0),
+            1 if plant.sensing else 0,
+            1 if shaping else 0,
+            plant.ramp_commands,
+        ],
+        dtype=np.int64,
+    )
+    reals = np.array(
+        [
+            sm.update_rate_hz,
+            sm.speed_deg_per_s,
+            sm.deadband_us,
+            emu.joint_damping,
+            cable_k,
+            cable_rest,
+            plant.period,
+            *bias,
+            vf_a,
+            vf_period,
+            math.nan if safety.max_step_us is None else safety.max_step_us,
+            start_stretch_m(plant.hw, plant.realisation),
+        ]
+    )
+    clock = np.array([emu.t, emu._next_latch])
+    rows, code = _loop(
+        m._address,
+        d._address,
+        d.qpos,
+        d.qvel,
+        d.qfrc_applied,
+        d.xfrc_applied,
+        d.xpos,
+        d.ten_length,
+        mp.qpos_index,
+        mp.dof_index,
+        ints,
+        reals,
+        c_pipe,
+        c_phys,
+        _spring(plant.hw),
+        _spring(emu.hw),
+        plant.moment_arms,
+        mp.foot_geoms,
+        layout,
+        emu.angle_deg,
+        emu.target_deg,
+        emu.commanded_us,
+        emu.powered,
+        clock,
+        noise,
+        forces,
+        xfrc_samples,
+        pots,
+        vel,
+        shape,
+        cfg,
+        initial_state(),
+        new_signals(),
+        log,
+        fall_rad,
+    )
+    if contact_base is not None:
+        _check_contact_base(plant, contact_base)
+    emu.t, emu._next_latch = float(clock[0]), float(clock[1])
+    if plant.sensing and vel[2, 0]:  # the filter where the Python loop leaves it
+        plant._velocity._last = vel[0].copy()
+        plant._velocity._rate = vel[1].copy()
+    if shaping and rows > 0:  # the shaper where the Python loop leaves it
+        plant._shaper = CommandShaper(shape[0].copy(), safety.max_step_us, plant.ramp_commands)
+        plant._shaper.last = shape[1].copy()
+        plant._shaper.k = (rows - 1) // plant.command_every + 1
+    plant._k = rows
+    return rows, code
