@@ -192,3 +192,23 @@ def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds()
     for name, v in values.items():
         pr = PRIORS[name]
         assert abs(v - pr.nominal) < BOUND_FACTOR * pr.half_range, (name, v)
+
+
+def test_draw_119_deviation_is_a_whole_draw_inside_identify_bounds():
+    """examples/deviations/draw-119.toml (docs/sim-to-real.md, "Closing the loop", second
+    robot): every unknown of a Monte Carlo draw (all 14 scales and offsets the deviation
+    format has, and one slack error per servo), each inside identify's search box
+    (1.5 x PRIORS' half ranges; slack errors within 1.5 x the Monte Carlo's +-1 deg)."""
+    from biobalance.experiments.identify.deviation import PRIORS, load_physical
+    from biobalance.experiments.identify.fit import BOUND_FACTOR
+    from biobalance.hardware.config import example_path, load_hardware
+
+    hw = load_hardware(example_path("maestro"))
+    dev = load_physical(EXAMPLES / "deviations" / "draw-119.toml", hw)
+    wanted = {n for n in PRIORS if not n.startswith("slack_offset")}
+    assert set(dev.values) == wanted
+    for name, v in dev.values.items():
+        pr = PRIORS[name]
+        assert abs(v - pr.nominal) < BOUND_FACTOR * pr.half_range, (name, v)
+    assert len(dev.slack_error_deg) == len(hw.servos)
+    assert all(abs(e) <= BOUND_FACTOR * 1.0 for e in dev.slack_error_deg)
