@@ -18,7 +18,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import load_params
 from biobalance.experiments import sweep as sw
 from biobalance.experiments import trials as runner
-from biobalance.hardware.config import load_hardware
+from biobalance.hardware.config import load_hardware, with_realisation
 
 pq = pytest.importorskip("pyarrow.parquet")
 
@@ -137,13 +137,10 @@ def test_hardware_unknown_without_twin_is_input_error(base, robot):
 # --- the robot summary ------------------------------------------------------------------------
 
 
-def test_robot_summary_criterion_and_ankle_from_the_log(base, robot):
-    from biobalance.sim.loop import simulate
-
-    hw = load_hardware(MAESTRO)
-    hw = hw.model_copy(
-        update={"control": hw.control.model_copy(update={"realisation": "equilibrium"})}
-    )
+def _short_equilibrium_case(base):
+    """The Maestro profile's equilibrium chain and 0.3 s with contact feet from +0.02 rad, at
+    ankle Kp 0.05, Kd/Kp 1.0 s: a run short enough for the tests that need one."""
+    hw = with_realisation(load_hardware(MAESTRO), "equilibrium")
     p = base.with_updates(
         {
             "plant.feet": "contact",
@@ -153,6 +150,13 @@ def test_robot_summary_criterion_and_ankle_from_the_log(base, robot):
             "initial.q_rad": [0.02, 0.0, 0.0],
         }
     )
+    return hw, p
+
+
+def test_robot_summary_criterion_and_ankle_from_the_log(base, robot):
+    from biobalance.sim.loop import simulate
+
+    hw, p = _short_equilibrium_case(base)
     traj = simulate(p, runner.build_trial_plant(p, robot, runner.Trial({}, hw)))
     ankle = np.degrees(traj.true_state()[0][:, 0])
     s = runner.robot_summary(traj, p, stand_ankle_deg=5.0)
@@ -406,19 +410,7 @@ def test_a_deviation_runs_the_same_robot_as_the_same_unknowns_given_as_axes(spec
         "mass_scale_trunk = 0.85\nsensor_offset_deg_ankle = -0.3\n"
     )
     dev = read_deviation(write(spec_dir, text, "dev.toml"))
-    hw = load_hardware(MAESTRO)
-    hw = hw.model_copy(
-        update={"control": hw.control.model_copy(update={"realisation": "equilibrium"})}
-    )
-    p = base.with_updates(
-        {
-            "plant.feet": "contact",
-            "simulation.duration_s": 0.3,
-            "controller.kp": [0.05, 0.0, 0.0],
-            "controller.kd_over_kp": 1.0,
-            "initial.q_rad": [0.02, 0.0, 0.0],
-        }
-    )
+    hw, p = _short_equilibrium_case(base)
     axes = {
         "spring_scale": 1.15,
         "servo_speed_scale": 0.8,

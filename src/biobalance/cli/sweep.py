@@ -11,6 +11,7 @@ command again resumes (exit code 130 when interrupted).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -358,7 +359,7 @@ def tune(
     for ic in ics:
         p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
     from biobalance.config.extras import require
-    from biobalance.io.out_path import check_out_dir, clear_run_folder
+    from biobalance.io.out_path import check_out_dir
 
     require("cma", "sweep", "tune")
     # Before CMA-ES spends minutes: the folder tune.json and report.md will go to.
@@ -371,17 +372,12 @@ def tune(
         totals[0] = n
         bar.update(bar.bar.tasks[0].completed, n)
 
-    try:
+    def search() -> dict[str, Any]:
         result = tn.tune(p, rob, ics, budget, seed, popsize, progress=bar.advance, total=new_total)
         bar.update(totals[0], totals[0])
-    except KeyboardInterrupt:
-        bar.stop()
-        err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
-        raise typer.Exit(130) from None
-    finally:
-        bar.stop()
-    clear_run_folder(out_dir)
-    tn.write_tune(out_dir, result)
+        return result
+
+    result = _tune_into(out_dir, bar, search)
     b = result["best"]
     outcomes = ", ".join(r["outcome"] for r in result["runs"]["tuned"])
     out.print(
@@ -392,6 +388,27 @@ def tune(
     paper = ", ".join(r["outcome"] for r in result["runs"]["paper"])
     out.print(f"paper's gains: {paper}", highlight=False)
     out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
+
+
+def _tune_into(out_dir: Path, bar: _LazyBar, search: Callable[[], dict[str, Any]]) -> dict:
+    """Run a tune search under its progress bar, then write its folder (tune.json, report.md).
+
+    Ctrl-C: one line, nothing written, exit 130 (the folder is cleared only after a search).
+    """
+    from biobalance.experiments import tune as tn
+    from biobalance.io.out_path import clear_run_folder
+
+    try:
+        result = search()
+    except KeyboardInterrupt:
+        bar.stop()
+        err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
+        raise typer.Exit(130) from None
+    finally:
+        bar.stop()
+    clear_run_folder(out_dir)
+    tn.write_tune(out_dir, result)
+    return result
 
 
 def _tune_robot(
@@ -412,7 +429,7 @@ def _tune_robot(
     from biobalance.config.extras import require
     from biobalance.experiments import tune as tn
     from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
-    from biobalance.io.out_path import check_out_dir, clear_run_folder
+    from biobalance.io.out_path import check_out_dir
 
     ics = _floats(extra_ics, "--extra-ics")
     if budget < 2:
@@ -443,18 +460,13 @@ def _tune_robot(
     bar = _LazyBar("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
     bar.update(0, 1 + pop * (budget // pop))
-    try:
-        result = tn.tune_robot(
+    result = _tune_into(
+        out_dir,
+        bar,
+        lambda: tn.tune_robot(
             p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
-        )
-    except KeyboardInterrupt:
-        bar.stop()
-        err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
-        raise typer.Exit(130) from None
-    finally:
-        bar.stop()
-    clear_run_folder(out_dir)
-    tn.write_tune(out_dir, result)
+        ),
+    )
     if twin.physical_path is not None:
         out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
     for which in ("start", "best"):

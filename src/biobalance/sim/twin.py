@@ -365,12 +365,7 @@ class ServoTwinPlant:
         self._k = 0
         self._t_sent = self._t_sample = 0.0
         self._q_read = None  # the controller's first reading: the posture the start ramps from
-        self._shaper = None
-        if self.reference is not None:
-            # the runner's shaping (hardware.runner.Runner.configure): from the reference's
-            # t = 0 pulses (run --excite's posture_pulses), its start ramp, the step limit
-            start = np.asarray(self.reference(0.0), dtype=float)
-            self._shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
+        self._shaper = None  # made at the first command (_shaped)
         if self.sensing:
             self._velocity = VelocityFilter(self.period, self.hw.control.velocity_filter_s)
 
@@ -422,11 +417,9 @@ class ServoTwinPlant:
                     hw, self.realisation, sig, self.moment_arms, q, hw.control.pretension_m
                 )
                 if self.opts.command_shaping:
-                    pulses = self._controller_shaper()(pulses)
-            else:
-                if self._shaper is None:
-                    raise RuntimeError("ServoTwinPlant: reset() before apply()")
-                pulses = self._shaper(np.asarray(self.reference(self._t_sample), dtype=float))
+                    pulses = self._shaped(pulses)
+            else:  # run --excite shapes its reference always
+                pulses = self._shaped(np.asarray(self.reference(self._t_sample), dtype=float))
             if self.opts.quantization:
                 pulses = self._resolution.quantize(pulses)
             self._pulses = pulses
@@ -452,14 +445,19 @@ class ServoTwinPlant:
         """
         self.emu.wind_to_commands()
 
-    def _controller_shaper(self) -> CommandShaper:
-        """The runner's shaper (``Runner.configure``), made at the run's first command from the
-        posture the controller read there (the true one where nothing was read)."""
+    def _shaped(self, pulses: np.ndarray) -> np.ndarray:
+        """``pulses`` through the runner's shaper (``Runner.configure``), made at the run's
+        first command: from the reference's t = 0 pulses (``run --excite``'s start) or from
+        :func:`~biobalance.hardware.safety.start_pulses` at the posture the controller read
+        there (the true one where nothing was read)."""
         if self._shaper is None:
-            q = self.emu.q if self._q_read is None else self._q_read
-            start = start_pulses(self.hw, q, self.realisation)
+            if self.reference is not None:
+                start = np.asarray(self.reference(0.0), dtype=float)
+            else:
+                q = self.emu.q if self._q_read is None else self._q_read
+                start = start_pulses(self.hw, q, self.realisation)
             self._shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
-        return self._shaper
+        return self._shaper(pulses)
 
     @property
     def ramp_commands(self) -> int:

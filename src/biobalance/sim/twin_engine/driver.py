@@ -234,7 +234,7 @@ def run_twin_compiled(
         if vf._last is not None:
             vel[0] = vf._last
             vel[2, 0] = 1.0
-    # The runner's shaping (ServoTwinPlant._controller_shaper): made at the first command.
+    # The runner's shaping (ServoTwinPlant._shaped): made at the first command.
     safety = plant.hw.safety
     shaping = plant.opts.command_shaping
     if shaping and plant._shaper is not None:
