@@ -385,10 +385,17 @@ def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
     the floor, joint limits) through the Maestro profile at its serial budget, with the
     equilibrium-point realisation and the gains of its [control] section (the shipped
     default, nothing overridden): the robot stands 10 s with the ankle within 5 deg, where the
-    paper's torque realisation falls in the twin (tests/test_realisation.py)."""
+    paper's torque realisation falls in the twin (tests/test_realisation.py). The emulator
+    adds 0.1 deg rms of noise to every potentiometer reading, as the twin's studies do, and
+    records its truth (``--record-truth``): the robot stands by the twin's own verdict (feet
+    down), and the run's log (what came over the line) is the truth plus the pots' noise and
+    rounding, sqrt(0.1^2 + 0.264^2 / 12) = 0.125 deg rms."""
     hw = MAESTRO
     link = tmp_path / "robot.tty"
-    emu = start_emulator(link, "--ic-ankle", "0.01", hardware=hw)
+    emu = start_emulator(
+        link, "--ic-ankle", "0.01", "--sensor-noise-deg", "0.1,0.1,0.1", "--record-truth",
+        str(tmp_path / "truth"), hardware=hw,
+    )  # fmt: skip
     try:
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(hw), "--port", str(link), "--log",
@@ -396,7 +403,7 @@ def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
-        stop_emulator(emu)
+        emu_err = stop_emulator(emu)
     assert r.returncode == 0, r.stderr
     assert "gains from maestro.toml [control] (equilibrium realisation)" in " ".join(
         r.stderr.split()
@@ -405,3 +412,24 @@ def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
     assert data.shape[0] >= 9900  # the whole 10 s (a sample is skipped only on a timeout)
     ankle_deg = np.degrees(data[:, 1])
     assert np.abs(ankle_deg).max() <= 5.0, (ankle_deg.min(), ankle_deg.max())
+    verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
+    assert verdict["stands"] and not verdict["feet_lifted"], verdict
+    # From the first command to the stop's slack command: the whole run (longer by what the
+    # machine's stalls add to the runner's 10 s of samples), not the collapse after the off.
+    assert verdict["controlled_s"] >= 9.95, verdict
+    assert "the robot over the" in emu_err and "stands" in emu_err
+    header = (tmp_path / "truth" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    truth = np.loadtxt(tmp_path / "truth" / "trajectory.csv", delimiter=",", skiprows=1,
+                       usecols=(header.index("t"), header.index("q_ankle")))  # fmt: skip
+    # The log against the truth at the shift (whole ms) that aligns them best, on the
+    # runner's own clock (its log's t counts samples; a stall of the machine delays them).
+    period = data[:, -2]
+    t_log = np.cumsum(period) - period[0]
+    errs = {}
+    for shift in np.arange(-0.05, 0.0505, 0.001):
+        q_true = np.interp(t_log + shift, truth[:, 0], np.degrees(truth[:, 1]))
+        inside = (t_log + shift > 0.5) & (t_log + shift < truth[-1, 0] - 0.1)
+        errs[shift] = ankle_deg[inside] - q_true[inside]
+    e = min(errs.values(), key=lambda x: float(np.mean(x**2)))
+    assert abs(e.mean()) < 0.03, e.mean()  # no bias on the nominal robot
+    assert 0.125 * 0.85 < e.std() < 0.125 * 1.3, e.std()  # the pots' noise and rounding

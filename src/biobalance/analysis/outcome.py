@@ -221,7 +221,7 @@ def classify(
     return ("sway" if cycles >= MIN_CYCLES else "too_short"), rate
 
 
-def effort(traj: Trajectory, p: Params, window: np.ndarray) -> dict[str, float]:
+def effort(traj: Trajectory, p: Params, window: np.ndarray) -> dict[str, float | None]:
     """Effort spent by the muscles over the window.
 
     - ``active_positive_work_J``: integral of the active muscles' positive mechanical power,
@@ -242,7 +242,9 @@ def effort(traj: Trajectory, p: Params, window: np.ndarray) -> dict[str, float]:
     Returns
     -------
     dict
-        ``active_positive_work_J`` [J] and ``active_tension_time_Ns`` [N s].
+        ``active_positive_work_J`` [J] and ``active_tension_time_Ns`` [N s]; None where the
+        log has no muscle forces (NaN: the emulator's true-state log,
+        ``sim.emulator_truth``).
     """
     dt = traj.period
     R = moment_arms(p)
@@ -250,8 +252,8 @@ def effort(traj: Trajectory, p: Params, window: np.ndarray) -> dict[str, float]:
     v_short = traj.true_state()[1][window] @ R.T
     power = np.maximum(0.0, f_act * v_short)
     return {
-        "active_positive_work_J": float(power.sum() * dt),
-        "active_tension_time_Ns": float(f_act.sum() * dt),
+        "active_positive_work_J": _finite_or_none(power.sum() * dt),
+        "active_tension_time_Ns": _finite_or_none(f_act.sum() * dt),
     }
 
 

@@ -1,5 +1,6 @@
-"""``biobalance run``, ``emulate``, ``calibrate`` and ``maestro-settings``: the controller on a
-(real or emulated) robot, and the Maestro's own safety settings.
+"""``biobalance run``, ``calibrate`` and ``maestro-settings``: the controller on a (real or
+emulated) robot, and the Maestro's own safety settings; ``emulate`` is in
+:mod:`biobalance.cli.emulate`.
 
 Exit codes: 0 completed; 1 the run stopped early (joint limit, watchdog, Ctrl-C, SIGTERM,
 serial error, lost port, disk full: the one-line reason is printed); 2 bad input (file,
@@ -76,6 +77,8 @@ def _record_log(log: Path, save: Path | None, spawn: bool) -> None:
 
 
 def register(app: typer.Typer) -> None:
+    from biobalance.cli.emulate import emulate
+
     app.command("run")(run)
     app.command("emulate")(emulate)
     app.command("calibrate")(calibrate)
@@ -301,148 +304,6 @@ def run(
     if not report.ok:
         err.print(f"stopped: {report.reason}", markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-
-
-def emulate(
-    hardware: HardwareOpt,
-    link: Annotated[
-        Path,
-        typer.Option(
-            "--link", help="Path to create as a symlink to the emulator's pseudo-terminal."
-        ),
-    ],
-    duration: Annotated[
-        float | None,
-        typer.Option("--duration", help="Stop after this long [s] (default: until Ctrl-C)."),
-    ] = None,
-    ic_ankle: Annotated[float, typer.Option("--ic-ankle", help="Initial ankle angle [rad].")] = 0.0,
-    joint_damping: Annotated[
-        float, typer.Option("--joint-damping", help="Joint friction [N m s/rad] (estimate).")
-    ] = 0.05,
-    params: ParamsOpt = None,
-    robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
-    perturb: Annotated[
-        int | None,
-        typer.Option(
-            "--perturb",
-            help="Hidden deviations drawn with this seed within issue 9's Monte Carlo ranges.",
-        ),
-    ] = None,
-    perturb_only: Annotated[
-        str | None,
-        typer.Option("--perturb-only", help="With --perturb: draw only these (comma list)."),
-    ] = None,
-    physical: Annotated[
-        Path | None,
-        typer.Option("--physical", help="Deviations from a file (identify's output, --truth)."),
-    ] = None,
-    truth: Annotated[
-        Path | None, typer.Option("--truth", help="Write the robot's deviations here (JSON).")
-    ] = None,
-    feet: Annotated[
-        str, typer.Option("--feet", help="contact (on the floor) or fixed (clamped, held).")
-    ] = "contact",
-    rerun: Annotated[
-        bool,
-        typer.Option(
-            "--rerun", help="Stream the emulated robot to a Rerun viewer as it runs (needs [viz])."
-        ),
-    ] = False,
-    rerun_save: Annotated[
-        Path | None,
-        typer.Option(
-            "--rerun-save",
-            help="Record the emulated robot (true angles [rad], pulses received [us], "
-            "spring tensions [N], foot forces [N]) as a Rerun file (.rrd).",
-        ),
-    ] = None,
-) -> None:
-    """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
-    from biobalance.config.params import load_params
-    from biobalance.config.robot import load_robot
-    from biobalance.hardware.config import load_hardware
-    from biobalance.hardware.emulator import serve
-    from biobalance.sim.servo_robot import EmulatedRobot
-
-    hw = load_hardware(hardware)
-    p = load_params(params)
-    rob = load_robot(robot)
-    if feet not in ("contact", "fixed"):
-        raise InputError(f"emulate: --feet '{feet}' must be contact or fixed")
-    if rerun_save is not None:
-        from biobalance.io.out_path import check_out_file
-
-        check_out_file(rerun_save, option="--rerun-save")
-    if perturb is not None or physical is not None:
-        hw, dev = _physical_robot(hw, perturb, perturb_only, physical, truth)
-    emu = EmulatedRobot.build(hw, p, rob, np.array([ic_ankle, 0.0, 0.0]), joint_damping, feet=feet)
-    if perturb is not None or physical is not None:
-        from biobalance.experiments.identify.deviation import apply_to_model
-
-        apply_to_model(emu.plant.model, dev)
-    from biobalance.hardware.emulator import adc_link_path
-
-    where = str(link)
-    if any(pot.source == "adc" for pot in hw.potentiometers):
-        where += f", the A/D line on {adc_link_path(link)}"
-    stream = None
-    if rerun or rerun_save is not None:
-        from biobalance.report.rerun import EmulatorStream
-
-        stream = EmulatorStream(emu, rob, save=rerun_save, spawn=rerun)
-    try:
-        result = serve(
-            hw,
-            emu,
-            link,
-            duration,
-            on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
-            on_tick=None if stream is None else stream.sample,
-        )
-    except BaseException:
-        if stream is not None:
-            stream.recorder.abort()
-        raise
-    if stream is not None:
-        written = stream.close()
-        if written is not None:
-            err.print(f"wrote {written}", highlight=False)
-    err.print(
-        f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
-        f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
-        f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
-        f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
-        highlight=False,
-    )
-
-
-def _physical_robot(hw, seed, only, path, truth):
-    """The emulated robot's hidden hardware and deviations (``--perturb``/``--physical``),
-    the deviations written to ``truth`` (JSON) and nowhere else."""
-    import json
-
-    from biobalance.experiments.identify import deviation as dv
-    from biobalance.io.atomic import atomic_write
-
-    if (seed is None) == (path is None):
-        raise InputError("emulate: give one of --perturb and --physical")
-    if path is not None:
-        dev = dv.load_physical(path, hw, "emulate --physical")
-    else:
-        names = None if only is None else tuple(n.strip() for n in only.split(","))
-        bad = [n for n in names or () if n not in dv.PRIORS and n != "slack_error_deg"]
-        if bad:
-            raise InputError(f"emulate: --perturb-only: unknown {', '.join(bad)}")
-        dev = dv.draw(seed, len(hw.servos), names)
-    physical = dv.physical_hardware(hw, dev)
-    if truth is not None:
-        data = {
-            "deviation": {**dev.values, "slack_error_deg": list(dev.slack_error_deg)},
-            "equivalent": dv.equivalent_slack_offsets(hw, dev),
-            "seed": seed,
-        }
-        atomic_write(truth, json.dumps(data, indent=1) + "\n")
-    return physical, dev
 
 
 def calibrate(

@@ -24,7 +24,8 @@ Loop side (running on a real or emulated robot):
   is given and gives back, :mod:`.run_log` its log
 - :mod:`.emulator`  a robot behind a pseudo-terminal that speaks the boards' protocol
 
-The commands are in :mod:`biobalance.cli.hardware` (``run``, ``emulate``, ``calibrate``) and
+The commands are in :mod:`biobalance.cli.hardware` (``run``, ``calibrate``),
+:mod:`biobalance.cli.emulate` (``emulate``) and
 :mod:`biobalance.cli.pipeline` (``pipeline``). Submodules are imported on demand (``from
 biobalance.hardware import pipeline``), so that importing this package does not pull in numpy,
 pydantic or typer by itself.

@@ -8,6 +8,7 @@ layer's (:mod:`biobalance.report.plots`).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +94,7 @@ def write_run(
     robot: Robot,
     engine: str = "compiled",
     fmt: str = "csv",
+    extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write a run folder: ``trajectory.csv``, ``summary.json`` and the ground reaction.
 
@@ -116,6 +118,9 @@ def write_run(
     fmt : {"csv", "parquet"}, optional
         The log as ``trajectory.csv`` (default) or ``trajectory.parquet`` (same columns,
         :mod:`biobalance.io.trajectory_parquet`).
+    extra : mapping, optional
+        More keys for ``summary.json`` (JSON-serialisable), added last: e.g. the emulator's
+        verdict on what its robot did.
 
     Returns
     -------
@@ -138,6 +143,7 @@ def write_run(
         summary["suspension_tension_max_N"] = float(tension.max())
         summary["suspension_tension_mean_N"] = float(tension.mean())
     summary.update(floor)
+    summary.update(extra or {})
     if fmt == "parquet":
         from biobalance.io.trajectory_parquet import write_trajectory_parquet
 

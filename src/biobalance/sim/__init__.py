@@ -5,6 +5,8 @@
   muscles continuous or sampled, optionally the rig's cable
 - :mod:`~biobalance.sim.twin`           the actuator twin (servos and springs, Figs. 5-6);
   :mod:`~biobalance.sim.servo_robot` is its physics, shared with the pty emulator
+- :mod:`~biobalance.sim.emulator_truth` what the emulated robot really did under a
+  controller, as a run log (``emulate --record-truth``)
 - :mod:`~biobalance.sim.disturbances`   pushes, floor motion, sensor errors, feedback delay
 - :mod:`~biobalance.sim.factory`        parameters -> plant, and which engine can run it
 - :mod:`~biobalance.sim.loop`           :func:`simulate`, the Python engine
@@ -27,6 +29,7 @@ __getattr__, __dir__, __all__ = attach(
         "run_python": "loop",
         "simulate": "loop",
         "Disturbances": "disturbances",
+        "EmulatorTruth": "emulator_truth",
         "MujocoPlant": "mujoco_plant",
         "build_model": "mujoco_plant",
         "Plant": "plant",

@@ -130,6 +130,9 @@ class EmulatedRobot:
         Servos switched on.
     held : bool
         Held at the initial posture until the first servo command.
+    jig : bool
+        Held for good, as in a calibration jig: servo commands do not release it
+        (:meth:`hold_at` sets its posture).
     t : float
         Emulated time [s].
     springs_mean_N_m : numpy.ndarray, shape (3,)
@@ -147,6 +150,7 @@ class EmulatedRobot:
     commanded_us: np.ndarray = field(init=False)  # latest pulse on the line (nan: none yet)
     powered: np.ndarray = field(init=False)
     held: bool = True  # held at its initial posture until the first servo command
+    jig: bool = False  # held for good (a calibration jig): commands do not release it
     t: float = 0.0
     _next_latch: float = 0.0
     springs_mean_N_m: np.ndarray = field(  # noqa: N815 (unit in the name)
@@ -234,7 +238,19 @@ class EmulatedRobot:
         else:
             self.powered[servo] = True
             self.commanded_us[servo] = pulse_us
-            self.held = False
+            self.held = self.jig
+
+    def hold_at(self, q_rad: np.ndarray) -> None:
+        """Hold the robot still at a posture (a jig, or the experimenter's hands).
+
+        Parameters
+        ----------
+        q_rad : numpy.ndarray, shape (3,)
+            Joint angles (ankle, knee, hip) [rad]; velocities are set to zero (with contact
+            feet the plant's reset lets the feet settle onto the floor).
+        """
+        self.plant.reset(np.asarray(q_rad, dtype=float), np.zeros(3))
+        self.held = True
 
     def wind_to_commands(self) -> None:
         """Every powered servo at the angle of its latest pulse, at once.

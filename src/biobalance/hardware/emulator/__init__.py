@@ -31,7 +31,8 @@ default [MAESTRO 3 "Default Settings"] otherwise): board ``serial_timeout_s`` (0
 
 Modules: :mod:`~biobalance.hardware.emulator.maestro_board` (the emulated Maestro),
 :mod:`~biobalance.hardware.emulator.handler` (the servo line's bytes -> board and robot),
-:mod:`~biobalance.hardware.emulator.adc` (the A/D line) and
+:mod:`~biobalance.hardware.emulator.adc` (the A/D line),
+:mod:`~biobalance.hardware.emulator.pot_noise` (noise and bias on the readings) and
 :mod:`~biobalance.hardware.emulator.server` (the pty loop, :func:`serve`). Every name in
 ``__all__`` is importable from ``biobalance.hardware.emulator`` itself.
 """
@@ -54,6 +55,7 @@ from biobalance.hardware.emulator.maestro_board import (
     MAESTRO_UPDATE_S,
     MaestroState,
 )
+from biobalance.hardware.emulator.pot_noise import PotNoise
 from biobalance.hardware.emulator.server import OUTPUT_FIFO_BYTES, OutputFifo, open_link, serve
 
 __all__ = [
@@ -70,6 +72,7 @@ __all__ = [
     "LineHandler",
     "MaestroState",
     "OutputFifo",
+    "PotNoise",
     "adc_link_path",
     "open_link",
     "serve",

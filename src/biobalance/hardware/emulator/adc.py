@@ -15,6 +15,7 @@ from biobalance.config.params import JOINTS
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.emulator.handler import _Robot
 from biobalance.hardware.emulator.maestro_board import _calibration
+from biobalance.hardware.emulator.pot_noise import PotNoise
 
 if TYPE_CHECKING:
     from biobalance.sim.servo_robot import EmulatedRobot
@@ -54,6 +55,8 @@ class AdcHandler:
         (default :data:`ADC_COUNTS_MAX`); readings are clamped to 0..counts_max.
     robot : EmulatedRobot
         Gives the joint angles ``q`` [rad].
+    pot_noise : PotNoise, optional
+        Noise and bias added to each reading (default: exact readings).
 
     Attributes
     ----------
@@ -61,8 +64,11 @@ class AdcHandler:
         Malformed requests.
     """
 
-    def __init__(self, hw: HardwareConfig, robot: EmulatedRobot | _Robot) -> None:
+    def __init__(
+        self, hw: HardwareConfig, robot: EmulatedRobot | _Robot, pot_noise: PotNoise | None = None
+    ) -> None:
         self.robot = robot
+        self.pot_noise = pot_noise
         self.pots = {
             p.channel: (
                 JOINTS.index(p.joint),
@@ -93,7 +99,9 @@ class AdcHandler:
         if channel not in self.pots:
             return 0
         joint, cal, top = self.pots[channel]
-        counts = cal.counts(math.degrees(self.robot.q[joint]))
+        q = self.robot.q[joint]
+        deg = math.degrees(q) if self.pot_noise is None else self.pot_noise.angle_deg(joint, q)
+        counts = cal.counts(deg)
         return int(min(top, max(0, round(float(counts)))))
 
     def feed_replies(self, data: bytes) -> list[bytes]:

@@ -18,6 +18,7 @@ from biobalance.config.errors import InputError
 from biobalance.hardware import boards
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.emulator.maestro_board import MaestroState
+from biobalance.hardware.emulator.pot_noise import PotNoise
 from biobalance.hardware.pololu import maestro
 from biobalance.hardware.pololu.maestro import ADC_MAX, TARGET_UNITS_PER_US, MaestroErrorBits
 from biobalance.hardware.pololu.wire import Command
@@ -53,6 +54,8 @@ class LineHandler:
         The physics to command (``command``, ``q``, ``powered``).
     serial_timeout_s : float, optional
         Maestro only: override the board's serial timeout [s] (0: off).
+    pot_noise : PotNoise, optional
+        Noise and bias added to each potentiometer reading (default: exact readings).
 
     Attributes
     ----------
@@ -69,8 +72,10 @@ class LineHandler:
         hw: HardwareConfig,
         robot: EmulatedRobot | _Robot,
         serial_timeout_s: float | None = None,
+        pot_noise: PotNoise | None = None,
     ) -> None:
         self.hw, self.robot = hw, robot
+        self.pot_noise = pot_noise
         self.boards = {b.name: b for b in hw.boards}
         kinds = {b.kind for b in hw.boards}
         if len(kinds) != 1:
@@ -174,7 +179,9 @@ class LineHandler:
             self._sync_robot()
 
     def _read_input(self, joint: int, cal: Calibration) -> int:
-        counts = cal.counts(math.degrees(self.robot.q[joint]))
+        q = self.robot.q[joint]
+        deg = math.degrees(q) if self.pot_noise is None else self.pot_noise.angle_deg(joint, q)
+        counts = cal.counts(deg)
         return int(min(ADC_MAX, max(0, round(float(counts)))))
 
     def _sync_robot(self) -> None:

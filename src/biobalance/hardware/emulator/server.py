@@ -27,6 +27,7 @@ from biobalance.config.errors import InputError
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.emulator.adc import AdcHandler, adc_link_path
 from biobalance.hardware.emulator.handler import LineHandler
+from biobalance.hardware.emulator.pot_noise import PotNoise
 
 if TYPE_CHECKING:
     from biobalance.sim.servo_robot import EmulatedRobot
@@ -186,6 +187,7 @@ def serve(
     serial_timeout_s: float | None = None,
     stop_event: threading.Event | None = None,
     on_tick=None,
+    pot_noise: PotNoise | None = None,
 ) -> dict:
     """Run the emulator on ``link`` in real time.
 
@@ -214,6 +216,9 @@ def serve(
         Called with no arguments after each tick's physics (e.g. to record the robot's state:
         ``biobalance emulate --rerun``); it runs inside the real-time loop, so it should only
         copy numbers.
+    pot_noise : PotNoise, optional
+        Noise and bias on every potentiometer reading served, on either line (default: the
+        true angle, rounded by the converter).
 
     Returns
     -------
@@ -222,14 +227,16 @@ def serve(
         replies_dropped, error_bits (the Maestro's register at the end, 0 otherwise), adc_link
         (str or None), adc_errors.
     """
-    handler = LineHandler(hw, robot, serial_timeout_s)
+    handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
     if adc_link is None and any(p.source == "adc" for p in hw.potentiometers):
         adc_link = adc_link_path(link)
     # The A/D line first: a client waits for the servo line's link to appear (tests, `run`
     # after `emulate &`), so that link must mean both are ready.
     adc_lines = []
     if adc_link is not None:
-        adc_lines = [_Line(adc_link, *open_link(adc_link), AdcHandler(hw, robot), OutputFifo())]
+        adc_lines = [
+            _Line(adc_link, *open_link(adc_link), AdcHandler(hw, robot, pot_noise), OutputFifo())
+        ]
     try:
         lines = [_Line(link, *open_link(link), handler, OutputFifo()), *adc_lines]
     except BaseException:

@@ -1,0 +1,325 @@
+"""``biobalance emulate``: the robot behind a pseudo-terminal that speaks the hardware's
+protocol, with the options that make it a test bench: a physical robot that deviates from the
+files (``--perturb``, ``--physical``), noisy potentiometers (``--sensor-noise-deg``), a
+calibration jig (``--jig``) and the robot's truth with the twin's verdict (``--record-truth``).
+
+Exit codes: 0 stopped (duration over, Ctrl-C, SIGTERM); 2 bad input, before the pty is made.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from biobalance.cli.hardware import HardwareOpt, err
+from biobalance.cli.options import ParamsOpt
+from biobalance.config.errors import InputError
+
+__all__ = ["emulate"]
+
+
+def emulate(
+    hardware: HardwareOpt,
+    link: Annotated[
+        Path,
+        typer.Option(
+            "--link", help="Path to create as a symlink to the emulator's pseudo-terminal."
+        ),
+    ],
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", help="Stop after this long [s] (default: until Ctrl-C)."),
+    ] = None,
+    ic_ankle: Annotated[float, typer.Option("--ic-ankle", help="Initial ankle angle [rad].")] = 0.0,
+    joint_damping: Annotated[
+        float, typer.Option("--joint-damping", help="Joint friction [N m s/rad] (estimate).")
+    ] = 0.05,
+    params: ParamsOpt = None,
+    robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
+    perturb: Annotated[
+        int | None,
+        typer.Option(
+            "--perturb",
+            help="Hidden deviations drawn with this seed within issue 9's Monte Carlo ranges.",
+        ),
+    ] = None,
+    perturb_only: Annotated[
+        str | None,
+        typer.Option("--perturb-only", help="With --perturb: draw only these (comma list)."),
+    ] = None,
+    physical: Annotated[
+        Path | None,
+        typer.Option("--physical", help="Deviations from a file (identify's output, --truth)."),
+    ] = None,
+    truth: Annotated[
+        Path | None, typer.Option("--truth", help="Write the robot's deviations here (JSON).")
+    ] = None,
+    feet: Annotated[
+        str, typer.Option("--feet", help="contact (on the floor) or fixed (clamped, held).")
+    ] = "contact",
+    rerun: Annotated[
+        bool,
+        typer.Option(
+            "--rerun", help="Stream the emulated robot to a Rerun viewer as it runs (needs [viz])."
+        ),
+    ] = False,
+    rerun_save: Annotated[
+        Path | None,
+        typer.Option(
+            "--rerun-save",
+            help="Record the emulated robot (true angles [rad], pulses received [us], "
+            "spring tensions [N], foot forces [N]) as a Rerun file (.rrd).",
+        ),
+    ] = None,
+    sensor_noise: Annotated[
+        str | None,
+        typer.Option(
+            "--sensor-noise-deg",
+            help="ANKLE,KNEE,HIP noise std [deg] on every potentiometer reading "
+            "(default: the parameters' disturbances.sensor_noise_deg).",
+        ),
+    ] = None,
+    noise_seed: Annotated[
+        int | None,
+        typer.Option("--noise-seed", help="Seed of that noise (default: disturbances.noise_seed)."),
+    ] = None,
+    jig: Annotated[
+        bool,
+        typer.Option(
+            "--jig",
+            help="Hold the robot for good, as a calibration jig does, at the postures read "
+            "from standard input, one line each: ANKLE,KNEE,HIP [deg] (for `calibrate`).",
+        ),
+    ] = False,
+    record_truth: Annotated[
+        Path | None,
+        typer.Option(
+            "--record-truth",
+            help="Write what the robot really did while every servo was on (true angles, "
+            "feet) as a run folder, with the twin's verdict (stands, feet lifted).",
+        ),
+    ] = None,
+) -> None:
+    """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
+    from biobalance.config.params import load_params
+    from biobalance.config.robot import load_robot
+    from biobalance.hardware.config import load_hardware
+    from biobalance.hardware.emulator import serve
+    from biobalance.sim.servo_robot import EmulatedRobot
+
+    hw = load_hardware(hardware)
+    p = load_params(params)
+    rob = load_robot(robot)
+    if feet not in ("contact", "fixed"):
+        raise InputError(f"emulate: --feet '{feet}' must be contact or fixed")
+    if rerun_save is not None:
+        from biobalance.io.out_path import check_out_file
+
+        check_out_file(rerun_save, option="--rerun-save")
+    if record_truth is not None:
+        from biobalance.io.out_path import check_out_dir
+
+        check_out_dir(record_truth, option="--record-truth")
+    pot_noise = _pot_noise(p, sensor_noise, noise_seed)
+    if perturb is not None or physical is not None:
+        hw, dev = _physical_robot(hw, perturb, perturb_only, physical, truth)
+    emu = EmulatedRobot.build(hw, p, rob, np.array([ic_ankle, 0.0, 0.0]), joint_damping, feet=feet)
+    if perturb is not None or physical is not None:
+        from biobalance.experiments.identify.deviation import apply_to_model
+
+        apply_to_model(emu.plant.model, dev)
+    emu.jig = jig
+    recorder = None
+    if record_truth is not None:
+        from biobalance.sim.emulator_truth import EmulatorTruth
+
+        recorder = EmulatorTruth(emu, p.with_updates({"plant.feet": feet}))
+    from biobalance.hardware.emulator import adc_link_path
+
+    where = str(link)
+    if any(pot.source == "adc" for pot in hw.potentiometers):
+        where += f", the A/D line on {adc_link_path(link)}"
+    stream = None
+    if rerun or rerun_save is not None:
+        from biobalance.report.rerun import EmulatorStream
+
+        stream = EmulatorStream(emu, rob, save=rerun_save, spawn=rerun)
+    ticks = [f.sample for f in (stream, recorder) if f is not None]
+    if jig:
+        ticks.insert(0, _Jig(emu).apply)
+    try:
+        result = serve(
+            hw,
+            emu,
+            link,
+            duration,
+            on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
+            on_tick=_both(ticks) if ticks else None,
+            pot_noise=pot_noise,
+        )
+    except BaseException:
+        if stream is not None:
+            stream.recorder.abort()
+        raise
+    if stream is not None:
+        written = stream.close()
+        if written is not None:
+            err.print(f"wrote {written}", highlight=False)
+    err.print(
+        f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
+        f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
+        f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
+        f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
+        highlight=False,
+    )
+    if recorder is not None:
+        _write_truth(recorder, record_truth, rob)
+
+
+class _Jig:
+    """``emulate --jig``: postures typed on standard input, ``ANKLE,KNEE,HIP`` [deg], read by a
+    thread and applied at the next tick (the real-time loop never waits on the terminal)."""
+
+    def __init__(self, emu) -> None:
+        import threading
+
+        from biobalance.sim.servo_robot import JOINT_LIMITS_DEG
+
+        self.emu, self.limits = emu, JOINT_LIMITS_DEG
+        self._pending: list[float] | None = None
+        self._lock = threading.Lock()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for n, line in enumerate(sys.stdin, start=1):
+            text = line.strip()
+            if not text:
+                continue
+            try:
+                deg = [float(v) for v in text.split(",")]
+            except ValueError:
+                deg = []
+            inside = len(deg) == 3 and all(
+                np.isfinite(d) and lo <= d <= hi
+                for d, (lo, hi) in zip(deg, self.limits, strict=True)
+            )
+            if not inside:
+                err.print(
+                    f"emulate --jig: stdin line {n}: '{text}' is not ANKLE,KNEE,HIP in degrees "
+                    f"within {list(self.limits)}; ignored",
+                    highlight=False, markup=False,
+                )  # fmt: skip
+                continue
+            with self._lock:
+                self._pending = deg
+
+    def apply(self) -> None:
+        """Move the held robot to the latest posture typed (``serve``'s ``on_tick``), and only
+        then say so: a calibration must not read the posture before it (``calibrate`` waits
+        for the word)."""
+        with self._lock:
+            deg, self._pending = self._pending, None
+        if deg is not None:
+            self.emu.hold_at(np.radians(deg))
+            err.print(f"jig: holding the robot at {deg} deg", highlight=False)
+
+
+def _both(calls):
+    """One ``on_tick`` that makes each of ``calls`` in turn."""
+
+    def tick() -> None:
+        for call in calls:
+            call()
+
+    return tick
+
+
+def _pot_noise(p, text: str | None, seed: int | None):
+    """The emulator's potentiometer errors: ``--sensor-noise-deg``/``--noise-seed`` over the
+    parameters' ``[disturbances]`` (None when they add nothing)."""
+    from biobalance.hardware.emulator import PotNoise
+
+    d = p.disturbances
+    noise = d.sensor_noise_deg
+    if text is not None:
+        try:
+            noise = [float(v) for v in text.split(",")]
+        except ValueError:
+            noise = []
+        if len(noise) != 3 or not all(np.isfinite(noise)) or min(noise) < 0:
+            raise InputError(
+                f"emulate: --sensor-noise-deg '{text}' must be 3 comma-separated numbers >= 0"
+            )
+    pots = PotNoise(noise, d.sensor_bias_deg, d.noise_seed if seed is None else seed)
+    return pots if pots.active else None
+
+
+def _write_truth(recorder, out: Path, rob) -> None:
+    """``--record-truth``: the robot's true run as a run folder, judged as the twin's trials
+    are (``experiments.trials.robot_summary``), and its verdict in one line."""
+    from biobalance.experiments.trials import STAND_ANKLE_DEG, robot_summary
+    from biobalance.io.run_folder import write_run
+
+    traj = recorder.trajectory()
+    if traj.log.shape[0] == 0:
+        err.print(
+            f"--record-truth {out}: no servo command drove the robot with every servo on; "
+            "nothing written",
+            highlight=False,
+        )
+        return
+    s = robot_summary(traj, recorder.p, STAND_ANKLE_DEG)
+    keys = ("stands", "failure", "fell", "feet_lifted", "feet_lifted_at_s", "feet_slipped")
+    verdict = {k: s.get(k) for k in keys}
+    verdict |= {
+        "ankle_abs_max_deg": s["ankle_abs_max_deg"],
+        "ankle_rms_late_deg": s["ankle_rms_late_deg"],
+        "controlled_s": recorder.controlled_s,
+        "truncated": recorder.truncated,
+        "stand_ankle_deg": STAND_ANKLE_DEG,
+    }
+    write_run(out, traj, recorder.p, rob, engine="emulator truth", extra={"verdict": verdict})
+    how = (
+        f"stands (not fallen, feet down, |ankle| <= {s['ankle_abs_max_deg']:.2f} deg)"
+        if s["stands"]
+        else f"does not stand: {s['failure']}"
+        + (f" at {s['feet_lifted_at_s']:.2f} s" if s.get("feet_lifted_at_s") is not None else "")
+    )
+    err.print(
+        f"the robot over the {recorder.controlled_s:.2f} s it was driven: {how}, outcome "
+        f"{s['outcome']}; wrote {out}",
+        highlight=False,
+    )
+
+
+def _physical_robot(hw, seed, only, path, truth):
+    """The emulated robot's hidden hardware and deviations (``--perturb``/``--physical``),
+    the deviations written to ``truth`` (JSON) and nowhere else."""
+    import json
+
+    from biobalance.experiments.identify import deviation as dv
+    from biobalance.io.atomic import atomic_write
+
+    if (seed is None) == (path is None):
+        raise InputError("emulate: give one of --perturb and --physical")
+    if path is not None:
+        dev = dv.load_physical(path, hw, "emulate --physical")
+    else:
+        names = None if only is None else tuple(n.strip() for n in only.split(","))
+        bad = [n for n in names or () if n not in dv.PRIORS and n != "slack_error_deg"]
+        if bad:
+            raise InputError(f"emulate: --perturb-only: unknown {', '.join(bad)}")
+        dev = dv.draw(seed, len(hw.servos), names)
+    physical = dv.physical_hardware(hw, dev)
+    if truth is not None:
+        data = {
+            "deviation": {**dev.values, "slack_error_deg": list(dev.slack_error_deg)},
+            "equivalent": dv.equivalent_slack_offsets(hw, dev),
+            "seed": seed,
+        }
+        atomic_write(truth, json.dumps(data, indent=1) + "\n")
+    return physical, dev
