@@ -176,7 +176,7 @@ CLI = [sys.executable, "-m", "biobalance.cli"]
 @pytest.mark.parametrize(
     ("args", "says"),
     [
-        (["--sensor-noise-deg", "0.1,0.1"], "--sensor-noise-deg '0.1,0.1' must be 3"),
+        (["--sensor-noise-deg", "0.1,0.1"], "--sensor-noise-deg: '0.1,0.1' must be 3"),
         (["--sensor-noise-deg", "0.1,-1,0.1"], "must be 3 comma-separated numbers >= 0"),
         (["--record-truth", "{busy}"], "--record-truth"),
     ],

@@ -14,12 +14,14 @@ from typing import Annotated
 
 import numpy as np
 import typer
+from rich.console import Console
 
-from biobalance.cli.hardware import HardwareOpt, err
-from biobalance.cli.options import ParamsOpt
+from biobalance.cli.options import HardwareOpt, ParamsOpt
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
+
+err = Console(stderr=True, soft_wrap=True)
 
 
 def emulate(
@@ -241,18 +243,16 @@ def _both(calls):
 def _pot_noise(p, text: str | None, seed: int | None):
     """The emulator's potentiometer errors: ``--sensor-noise-deg``/``--noise-seed`` over the
     parameters' ``[disturbances]`` (None when they add nothing)."""
+    from biobalance.cli.simulate import _numbers
     from biobalance.hardware.emulator import PotNoise
 
     d = p.disturbances
     noise = d.sensor_noise_deg
     if text is not None:
-        try:
-            noise = [float(v) for v in text.split(",")]
-        except ValueError:
-            noise = []
-        if len(noise) != 3 or not all(np.isfinite(noise)) or min(noise) < 0:
+        noise = _numbers(text, 3, "emulate --sensor-noise-deg")
+        if min(noise) < 0:
             raise InputError(
-                f"emulate: --sensor-noise-deg '{text}' must be 3 comma-separated numbers >= 0"
+                f"emulate --sensor-noise-deg: '{text}' must be 3 comma-separated numbers >= 0"
             )
     pots = PotNoise(noise, d.sensor_bias_deg, d.noise_seed if seed is None else seed)
     return pots if pots.active else None

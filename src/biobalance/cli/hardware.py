@@ -20,7 +20,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from biobalance.cli.options import ParamsOpt
+from biobalance.cli.options import HardwareOpt, ParamsOpt
 from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
@@ -30,13 +30,6 @@ __all__ = ["register"]
 
 err = Console(stderr=True, soft_wrap=True)
 out = Console()
-
-HardwareOpt = Annotated[
-    Path,
-    typer.Option(
-        "--hardware", help="Hardware description (TOML), e.g. examples/hardware/maestro.toml."
-    ),
-]
 
 
 def _gain_updates(params, gain_scale: float) -> dict:

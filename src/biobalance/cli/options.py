@@ -17,6 +17,7 @@ __all__ = [
     "CSV_BYTES_PER_VALUE",
     "DurationOpt",
     "GainsOpt",
+    "HardwareOpt",
     "OverwriteOpt",
     "ParamsOpt",
     "RobotOpt",
@@ -45,6 +46,12 @@ OPTION_KEYS = {
 ParamsOpt = Annotated[
     Path | None,
     typer.Option("--params", help="TOML file overriding any subset of the default parameters."),
+]
+HardwareOpt = Annotated[
+    Path,
+    typer.Option(
+        "--hardware", help="Hardware description (TOML), e.g. examples/hardware/maestro.toml."
+    ),
 ]
 RobotOpt = Annotated[
     Path | None,

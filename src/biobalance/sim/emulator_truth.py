@@ -15,7 +15,8 @@ servo its slack pulse, waits :data:`~biobalance.hardware.run_options.SERVO_SETTL
 switches them off, and the robot sags and collapses: that is not the run. So when a servo
 goes off, the span ends before the last change of the pulses (the slack command), and at
 least ``SERVO_SETTLE_S`` before the off (a board that ramps its pulses to slack changes them
-during the wait). It stops at a fall as the twin does (``trajectory.stop_code``).
+during the wait). It stops at a fall as the twin does (``trajectory.stop_code``). It records
+one run: after the span ends, a second ``run`` against the same emulator is not recorded.
 
 Columns: :data:`~biobalance.trajectory.COLUMNS` with ``q_*``/``qd_*`` the true angles
 [rad] and velocities [rad/s] and ``tau_mean_*`` the springs' mean joint torque over the tick

@@ -7,7 +7,6 @@ of :class:`AdcHandler` (ours: the paper's board sits on a PCI bus, not a serial 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -68,7 +67,7 @@ class AdcHandler:
         self, hw: HardwareConfig, robot: EmulatedRobot | _Robot, pot_noise: PotNoise | None = None
     ) -> None:
         self.robot = robot
-        self.pot_noise = pot_noise
+        self.pot_noise = pot_noise or PotNoise((0.0, 0.0, 0.0))  # exact readings
         self.pots = {
             p.channel: (
                 JOINTS.index(p.joint),
@@ -99,9 +98,7 @@ class AdcHandler:
         if channel not in self.pots:
             return 0
         joint, cal, top = self.pots[channel]
-        q = self.robot.q[joint]
-        deg = math.degrees(q) if self.pot_noise is None else self.pot_noise.angle_deg(joint, q)
-        counts = cal.counts(deg)
+        counts = cal.counts(self.pot_noise.angle_deg(joint, self.robot.q[joint]))
         return int(min(top, max(0, round(float(counts)))))
 
     def feed_replies(self, data: bytes) -> list[bytes]:

@@ -9,7 +9,6 @@ directly. The robot is any object with the
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -75,7 +74,7 @@ class LineHandler:
         pot_noise: PotNoise | None = None,
     ) -> None:
         self.hw, self.robot = hw, robot
-        self.pot_noise = pot_noise
+        self.pot_noise = pot_noise or PotNoise((0.0, 0.0, 0.0))  # exact readings
         self.boards = {b.name: b for b in hw.boards}
         kinds = {b.kind for b in hw.boards}
         if len(kinds) != 1:
@@ -179,9 +178,7 @@ class LineHandler:
             self._sync_robot()
 
     def _read_input(self, joint: int, cal: Calibration) -> int:
-        q = self.robot.q[joint]
-        deg = math.degrees(q) if self.pot_noise is None else self.pot_noise.angle_deg(joint, q)
-        counts = cal.counts(deg)
+        counts = cal.counts(self.pot_noise.angle_deg(joint, self.robot.q[joint]))
         return int(min(ADC_MAX, max(0, round(float(counts)))))
 
     def _sync_robot(self) -> None:
