@@ -189,9 +189,11 @@ class _Jig:
     def __init__(self, emu) -> None:
         import threading
 
-        from biobalance.sim.servo_robot import JOINT_LIMITS_DEG
+        from biobalance.sim.servo_robot import apply_joint_limits
 
-        self.emu, self.limits = emu, JOINT_LIMITS_DEG
+        # The ranges in force (the robot file's, else JOINT_LIMITS_DEG); already applied by
+        # EmulatedRobot.build, so this only reads them.
+        self.emu, self.limits_rad = emu, apply_joint_limits(emu.plant.model, emu.plant)
         self._pending: list[float] | None = None
         self._lock = threading.Lock()
         threading.Thread(target=self._read, daemon=True).start()
@@ -205,14 +207,15 @@ class _Jig:
                 deg = [float(v) for v in text.split(",")]
             except ValueError:
                 deg = []
-            inside = len(deg) == 3 and all(
-                np.isfinite(d) and lo <= d <= hi
-                for d, (lo, hi) in zip(deg, self.limits, strict=True)
+            lo, hi = self.limits_rad.T
+            inside = len(deg) == 3 and bool(
+                np.all((lo <= np.radians(deg)) & (np.radians(deg) <= hi))
             )
             if not inside:
+                within = np.round(np.degrees(self.limits_rad), 3).tolist()
                 err.print(
                     f"emulate --jig: stdin line {n}: '{text}' is not ANKLE,KNEE,HIP in degrees "
-                    f"within {list(self.limits)}; ignored",
+                    f"within {within}; ignored",
                     highlight=False, markup=False,
                 )  # fmt: skip
                 continue
