@@ -13,6 +13,7 @@ itself here, in the order ``--help`` lists them.
 from __future__ import annotations
 
 import sys
+import warnings
 from typing import Annotated
 
 import typer
@@ -93,8 +94,25 @@ for _add in (
     _add(app)
 
 
+def _one_line_engine_notes() -> None:
+    """Show an :class:`~biobalance.sim.loop.EngineFallbackWarning` as one line on stderr.
+
+    Matched by name, so that the command line does not import the simulation to start.
+    """
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if category.__name__ == "EngineFallbackWarning":
+            err.print(f"note: {message}", markup=False, highlight=False, soft_wrap=True)
+            return
+        default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+
+
 def main() -> None:
     """Run the command line; an InputError ends it with one line on stderr and exit code 2."""
+    _one_line_engine_notes()
     try:
         app(prog_name=PROG)
     except InputError as exc:

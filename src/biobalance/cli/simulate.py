@@ -455,8 +455,9 @@ def _run(
     ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
     muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
     (issue 12: `simulate` as fast as its engine; it agrees with the MuJoCo engines to
-    round-off, tests/test_batch.py), else :func:`~biobalance.sim.factory.resolve_engine`'s
-    choice (the compiled MuJoCo loop or the twin, else the Python loop)."""
+    round-off, tests/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
+    choice (the compiled MuJoCo loop or the twin, else the Python loop; the Python loop, with
+    the reason in the label, where the compiled engine failed its start-up check)."""
     if engine == Engine.auto and hw is None and _batch_can_run(p, rob):
         from biobalance.sim.batch import simulate_fixed
 
@@ -468,15 +469,18 @@ def _run(
         if why:
             raise InputError(f"--engine batch cannot run this: {'; '.join(why)}")
         return simulate_fixed(p, rob), "batch"
-    from biobalance.sim.factory import build_plant, resolve_engine
+    from biobalance.sim.factory import build_plant
+    from biobalance.sim.loop import choose_engine
     from biobalance.sim.loop import simulate as run
 
     if hw is not None and (excitation is not None or dev is not None):
         plant = _deviated_twin(p, rob, hw, servo_options, excitation, dev)
     else:
         plant = build_plant(p, rob, hw, servo_options)
-    ran = resolve_engine(plant, p, engine.value)  # the same rule simulate() applies
+    ran, why = choose_engine(plant, p, engine.value)  # the same rule simulate() applies
     traj = run(p, plant, ran)
+    if why is not None:
+        ran += f" ({why})"
     if excitation is not None:
         ran += " (--excite: the compiled twin takes the controller's pulses)"
     return traj, ran

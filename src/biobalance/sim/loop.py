@@ -19,10 +19,20 @@ Two engines run the same controller code:
 - ``"python"``: a plain per-step loop over any :class:`~biobalance.sim.plant.Plant`
   (:func:`run_python`); the reference the compiled engine is tested against, and the shape the
   hardware loop has.
+
+The compiled engines call MuJoCo's documented C functions on the bindings' own ``mjModel`` and
+``mjData`` and read the bindings' arrays; what a kernel cannot prove is that the installed
+libraries behave as the ones it was tested with. So the first compiled run of a process is
+preceded by :func:`compiled_engine_problem`: a short case on each compiled engine against the
+reference, which must give the same bytes. Where it fails, ``auto`` runs the reference engine
+and says why in one line (:class:`EngineFallbackWarning`), and ``compiled`` is refused
+(:func:`choose_engine`).
 """
 
 from __future__ import annotations
 
+import functools
+import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,7 +60,16 @@ if TYPE_CHECKING:
     from biobalance.control.controller import ControllerConfig
     from biobalance.sim.plant import Plant
 
-__all__ = ["ENGINES", "advance", "n_samples", "run_python", "simulate"]
+__all__ = [
+    "ENGINES",
+    "EngineFallbackWarning",
+    "advance",
+    "choose_engine",
+    "compiled_engine_problem",
+    "n_samples",
+    "run_python",
+    "simulate",
+]
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -95,7 +114,11 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     """
     if isinstance(plant, Robot):
         plant = build_plant(p, plant)
-    engine = resolve_engine(plant, p, engine)
+    return _run(p, plant, choose_engine(plant, p, engine)[0])
+
+
+def _run(p: Params, plant: Plant, engine: str) -> Trajectory:
+    """:func:`simulate` on an engine already chosen (``"compiled"`` or ``"python"``)."""
     cfg = configure(p)
     plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
     sensing = bool(getattr(plant, "sensing", False))  # the twin's potentiometer model
@@ -117,6 +140,118 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
     return Trajectory(
         log[:rows], STOP_NAMES[code], cfg.period, p.simulation.duration_s, columns, dict(plant.meta)
     )
+
+
+class EngineFallbackWarning(RuntimeWarning):
+    """``--engine auto`` runs the reference engine: the compiled one failed its start-up check."""
+
+
+# The start-up check's cases: the shipped robot, 25 controller samples (0.024 s at 1 kHz), on
+# the twin with contact feet (the Maestro profile, every imperfection, sensor noise) and on the
+# fixed-feet muscle plant: between them every stage and MuJoCo call of both compiled kernels.
+_CHECK_DURATION_S = 0.024
+
+
+def _check_cases() -> list[tuple[Params, Plant, Plant]]:
+    """(parameters, plant for the reference, plant for the compiled engine) per case."""
+    from biobalance.config.params import load_params
+    from biobalance.config.robot import load_robot
+    from biobalance.hardware.config import example_path, load_hardware
+
+    robot, base = load_robot(), load_params()
+    sim = base.simulation.model_copy(update={"duration_s": _CHECK_DURATION_S})
+    fixed = base.model_copy(update={"simulation": sim})
+    twin = fixed.model_copy(
+        update={
+            "plant": base.plant.model_copy(update={"feet": "contact"}),
+            "disturbances": base.disturbances.model_copy(
+                update={"sensor_noise_deg": [0.1, 0.1, 0.1]}
+            ),
+        }
+    )
+    hw = load_hardware(example_path("maestro"))
+    return [
+        (twin, build_plant(twin, robot, hw), build_plant(twin, robot, hw)),
+        (fixed, build_plant(fixed, robot), build_plant(fixed, robot)),
+    ]
+
+
+@functools.cache
+def compiled_engine_problem() -> str | None:
+    """Why the compiled engines cannot run here, or None: checked once per process.
+
+    Each case of the check runs on the reference engine and on the compiled one, and the two
+    logs must be the same doubles (NaN where the reference has NaN), as the test suite demands
+    of every case. A compiled engine that cannot load (a missing MuJoCo symbol, numba unable
+    to compile) or that differs fails the check.
+
+    Returns
+    -------
+    str or None
+        One line saying what failed, or None when the compiled engines agree with the
+        reference on the installed libraries.
+    """
+    import mujoco
+
+    try:
+        for p, reference, compiled in _check_cases():
+            want = _run(p, reference, "python")
+            got = _run(p, compiled, "compiled")
+            if not np.array_equal(want.log, got.log, equal_nan=True):
+                return (
+                    "the compiled engine differs from the reference engine on MuJoCo "
+                    f"{mujoco.__version__}"
+                )
+    except Exception as exc:  # any failure to load or run means: do not use it
+        first = str(exc).strip().splitlines()
+        return (
+            f"the compiled engine does not run ({type(exc).__name__}: {first[0] if first else ''})"
+        )
+    return None
+
+
+def choose_engine(plant: Plant, p: Params, engine: str = "auto") -> tuple[str, str | None]:
+    """The engine that runs this case, after :func:`compiled_engine_problem`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to run.
+    p : Params
+        The parameters.
+    engine : {"auto", "compiled", "python"}
+        What was asked for.
+
+    Returns
+    -------
+    engine : str
+        ``"compiled"`` or ``"python"``: :func:`~biobalance.sim.factory.resolve_engine`'s
+        choice, except that ``auto`` takes ``"python"`` where the compiled engine failed its
+        start-up check (with an :class:`EngineFallbackWarning`).
+    why : str or None
+        The check's line when ``auto`` fell back to the reference engine, else None.
+
+    Raises
+    ------
+    InputError
+        ``compiled`` asked for a case it cannot run, or where it failed its start-up check.
+    """
+    ran = resolve_engine(plant, p, engine)
+    if ran != "compiled":
+        return ran, None
+    problem = compiled_engine_problem()
+    if problem is None:
+        return ran, None
+    if engine == "compiled":
+        from biobalance.config.errors import InputError
+
+        raise InputError(f"--engine compiled: {problem}; use --engine python (or auto)")
+    warnings.warn(
+        f"{problem}; running the reference engine (--engine python)",
+        EngineFallbackWarning,
+        stacklevel=2,
+    )
+    return "python", problem
 
 
 def advance(plant: Plant, tau_mean: np.ndarray) -> None:

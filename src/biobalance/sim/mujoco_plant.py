@@ -38,12 +38,19 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from biobalance.config import params
 from biobalance.config.robot import Robot
 from biobalance.control.controller import Signals
 
 __all__ = [
+    "CONTACT_FORCE",
+    "CONTACT_FOUND",
+    "CONTACT_NORMAL",
+    "CONTACT_POS",
+    "CONTACT_RECORD",
+    "CONTACT_TANGENT",
     "FOOT_JOINTS",
     "GRAVITY",
     "INTEGRATORS",
@@ -51,7 +58,9 @@ __all__ = [
     "SETTLE_S",
     "MujocoPlant",
     "build_model",
+    "colliding_foot_geoms",
     "foot_and_trunk_bodies",
+    "foot_forces",
     "link_bodies",
 ]
 
@@ -73,8 +82,9 @@ _DISABLED = (
     mujoco.mjtDisableBit.mjDSBL_SENSOR,
 )
 
-# With contact the solver is needed; only autoreset stays off.
-_DISABLED_CONTACT = (mujoco.mjtDisableBit.mjDSBL_AUTORESET, mujoco.mjtDisableBit.mjDSBL_SENSOR)
+# With contact the solver is needed, and the sensors: the foot columns are MuJoCo's contact
+# sensors (below). Only autoreset stays off.
+_DISABLED_CONTACT = (mujoco.mjtDisableBit.mjDSBL_AUTORESET,)
 
 PREFIX = "biobalance_"  # names of the tendons and actuators added here
 
@@ -107,6 +117,36 @@ def _add_muscles(spec: mujoco.MjSpec, p: params.Params) -> None:
 
 
 FOOT_JOINTS = ("foot_x", "foot_z", "foot_pitch")  # planar freedom of the feet (contact)
+
+# The foot columns come from MuJoCo's contact sensor (``<sensor><contact>``, MuJoCo >= 3.3.5),
+# one per colliding foot geom: for each contact of that geom (with anything), the contact
+# force in the contact frame, the contact's position and the frame's normal and tangent, in
+# ``MjData.sensordata``. It is the documented way to read contacts into an array, which the
+# compiled engines read as the Python one does; nothing walks mjData's contact array by address.
+# The sensor orients the frame from the sensor's geom (the foot) to the other geom and gives the
+# force on the other geom (MuJoCo's convention: on geom2), so the force on the foot is minus
+# normal * f[0] + tangent * f[1] + (normal x tangent) * f[2].
+_CONTACT_DATA = (  # the fields asked for, in MuJoCo's order within each contact's record
+    (mujoco.mjtConDataField.mjCONDATA_FOUND, 1),
+    (mujoco.mjtConDataField.mjCONDATA_FORCE, 3),
+    (mujoco.mjtConDataField.mjCONDATA_POS, 3),
+    (mujoco.mjtConDataField.mjCONDATA_NORMAL, 3),
+    (mujoco.mjtConDataField.mjCONDATA_TANGENT, 3),
+)
+CONTACT_RECORD = sum(n for _, n in _CONTACT_DATA)  # sensordata values per contact
+# Offsets within a record: the matching contacts' count, force (3), position (3), normal (3),
+# tangent (3).
+CONTACT_FOUND, CONTACT_FORCE, CONTACT_POS, CONTACT_NORMAL, CONTACT_TANGENT = 0, 1, 4, 7, 10
+# Contacts reported per foot geom: MuJoCo's primitive-on-plane colliders make at most 4 (a box's
+# corners), so 8 leaves room for a second partner; a mesh can make up to mjMAXCONPAIR.
+_PRIMITIVE_SLOTS = 8
+_PRIMITIVES = (
+    mujoco.mjtGeom.mjGEOM_SPHERE,
+    mujoco.mjtGeom.mjGEOM_CAPSULE,
+    mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    mujoco.mjtGeom.mjGEOM_CYLINDER,
+    mujoco.mjtGeom.mjGEOM_BOX,
+)
 GRAVITY = 9.81  # [m/s^2], as in robot.xml
 SETTLE_S = 0.3  # [estimate] 60 contact time constants: the soles come to rest
 
@@ -158,6 +198,55 @@ def _free_feet(spec: mujoco.MjSpec, foot: str) -> None:
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.worldbody.geoms):
         spec.worldbody.add_geom(
             name=PREFIX + "floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.01]
+        )
+
+
+def colliding_foot_geoms(model: mujoco.MjModel) -> list[int]:
+    """The feet's colliding geoms, in model order.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model of the robot (with or without the simulation's additions).
+
+    Returns
+    -------
+    list of int
+        The ids of the geoms of the feet's body that take part in collisions (``contype`` or
+        ``conaffinity`` set).
+    """
+    foot, _ = foot_and_trunk_bodies(model)
+    return [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == foot and (model.geom_contype[g] or model.geom_conaffinity[g])
+    ]
+
+
+def _foot_geom_name(model: mujoco.MjModel, g: int) -> str:
+    """The name a foot geom has in the model; an unnamed one is given ``PREFIX + geom<id>``."""
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"{PREFIX}geom{g}"
+
+
+def _add_contact_sensors(spec: mujoco.MjSpec, model: mujoco.MjModel) -> None:
+    """One contact sensor per colliding foot geom of ``model`` (``spec`` compiled as it is).
+
+    A sensor needs its geom's name: an unnamed foot geom is named here (see
+    :func:`_foot_geom_name`); the ids do not change, names only label.
+    """
+    foot, _ = foot_and_trunk_bodies(model)
+    body = spec.body(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, foot))
+    mask = sum(1 << int(field) for field, _ in _CONTACT_DATA)
+    for g in colliding_foot_geoms(model):
+        name = _foot_geom_name(model, g)
+        body.geoms[g - model.body_geomadr[foot]].name = name
+        slots = _PRIMITIVE_SLOTS if model.geom_type[g] in _PRIMITIVES else mujoco.mjMAXCONPAIR
+        spec.add_sensor(
+            name=f"{PREFIX}contact_{name}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=name,
+            intprm=[mask, 0, slots],  # fields, no reduction (every contact), contacts reported
         )
 
 
@@ -216,6 +305,7 @@ def build_model(robot: Robot, p: params.Params) -> mujoco.MjModel:
         _add_muscles(spec, p)
     if p.plant.feet == "contact":
         _free_feet(spec, foot)
+        _add_contact_sensors(spec, spec.compile())
     if p.suspension.enabled:
         data = mujoco.MjData(robot.model)
         mujoco.mj_kinematics(robot.model, data)
@@ -264,6 +354,9 @@ class MujocoPlant:
         The feet's colliding geoms (contact).
     foot_names : tuple of str
         Their names, as in the foot columns (contact).
+    contact_sensors : numpy.ndarray of int, shape (n_foot_geoms, 2)
+        Per foot geom, its contact sensor's address in ``sensordata`` and the contacts it
+        reports (:data:`CONTACT_RECORD` values each; contact).
     extra_columns : tuple of str
         What :meth:`measure` logs: per foot geom ``foot_<name>_normal_N``,
         ``_tangential_N``, ``_cop_x_m``, ``_contact``, then ``foot_x_m``, ``foot_z_m``,
@@ -282,6 +375,7 @@ class MujocoPlant:
     feet: str = "fixed"
     foot_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     foot_names: tuple[str, ...] = ()
+    contact_sensors: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     extra_columns: tuple[str, ...] = ()
     meta: dict = field(default_factory=dict)
 
@@ -331,17 +425,17 @@ class MujocoPlant:
         }
         cols: list[str] = []
         if self.feet == "contact":
-            geoms = [
-                g
-                for g in range(m.ngeom)
-                if m.geom_bodyid[g] == foot and (m.geom_contype[g] or m.geom_conaffinity[g])
-            ]
+            geoms = colliding_foot_geoms(m)
             self.foot_geoms = np.array(geoms, dtype=np.int64)
-            names = []
+            names, sensors = [], []
             for g in geoms:
-                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-                names.append(name.removeprefix("foot_"))
+                name = _foot_geom_name(m, g)
+                sensors.append(m.sensor(f"{PREFIX}contact_{name}").id)
+                names.append(name.removeprefix(PREFIX).removeprefix("foot_"))
             self.foot_names = tuple(names)
+            self.contact_sensors = np.array(
+                [[m.sensor_adr[i], m.sensor_intprm[i, 2]] for i in sensors], dtype=np.int64
+            ).reshape(-1, 2)
             for n in names:
                 cols += [
                     f"foot_{n}_normal_N",
@@ -452,24 +546,9 @@ class MujocoPlant:
         m, d = self.model, self.data
         k = 0
         if self.feet == "contact":
-            mujoco.mj_forward(m, d)  # contacts and their forces at this very state
-            force6 = np.zeros(6)
-            per = {g: [0.0, 0.0, 0.0] for g in self.foot_geoms}  # normal, tangential, sum x*n
-            for i in range(d.ncon):
-                c = d.contact[i]
-                g = c.geom1 if c.geom1 in per else c.geom2 if c.geom2 in per else None
-                if g is None:
-                    continue
-                mujoco.mj_contactForce(m, d, i, force6)
-                world = c.frame.reshape(3, 3).T @ force6[:3]  # force on geom2
-                if g == c.geom1:
-                    world = -world
-                per[g][0] += world[2]
-                per[g][1] += world[0]
-                per[g][2] += c.pos[0] * world[2]
-            for g in self.foot_geoms:
-                n, t, mx = per[g]
-                out[k : k + 4] = (n, t, mx / n if n > 0 else np.nan, float(n > 0))
+            mujoco.mj_forward(m, d)  # contacts, their forces and the sensors at this very state
+            for adr, slots in self.contact_sensors:
+                foot_forces(d.sensordata, adr, slots, out[k : k + 4])
                 k += 4
             # The foot body's origin in the world (x, z) and its pitch about +y.
             foot = self.meta["foot_body"]
@@ -494,6 +573,59 @@ class MujocoPlant:
             for k in ("passive", "active")
         ]
         return np.array([force[i] for i in ids])
+
+
+@njit(cache=True, nogil=True)
+def foot_forces(sensordata: np.ndarray, adr: int, slots: int, out: np.ndarray) -> None:
+    """One foot geom's four columns from its contact sensor's records (both engines).
+
+    Parameters
+    ----------
+    sensordata : numpy.ndarray
+        ``MjData.sensordata`` after ``mj_forward``.
+    adr : int
+        The sensor's address in it.
+    slots : int
+        The contacts it reports.
+    out : numpy.ndarray, shape (4,)
+        Receives the normal force [N] (world z, on the foot), the tangential force [N] (world
+        x), the centre of pressure x [m] (sum of x_i N_i over sum of N_i; nan without load)
+        and contact (1 if the normal force is positive, else 0).
+
+    Raises
+    ------
+    RuntimeError
+        More contacts than the sensor reports (a foot geom touching several things).
+    """
+    found = int(sensordata[adr + CONTACT_FOUND])
+    if found > slots:
+        raise RuntimeError("more contacts on a foot geom than its contact sensor reports")
+    n = 0.0
+    t = 0.0
+    mx = 0.0
+    for i in range(found):
+        r = adr + i * CONTACT_RECORD
+        f0 = sensordata[r + CONTACT_FORCE]
+        f1 = sensordata[r + CONTACT_FORCE + 1]
+        f2 = sensordata[r + CONTACT_FORCE + 2]
+        n0 = sensordata[r + CONTACT_NORMAL]
+        n1 = sensordata[r + CONTACT_NORMAL + 1]
+        n2 = sensordata[r + CONTACT_NORMAL + 2]
+        t0 = sensordata[r + CONTACT_TANGENT]
+        t1 = sensordata[r + CONTACT_TANGENT + 1]
+        t2 = sensordata[r + CONTACT_TANGENT + 2]
+        # the frame's third axis (normal x tangent), and minus the force on the other geom
+        bx = n1 * t2 - n2 * t1
+        bz = n0 * t1 - n1 * t0
+        wx = -(n0 * f0 + t0 * f1 + bx * f2)
+        wz = -(n2 * f0 + t2 * f1 + bz * f2)
+        n += wz
+        t += wx
+        mx += sensordata[r + CONTACT_POS] * wz
+    out[0] = n
+    out[1] = t
+    out[2] = mx / n if n > 0 else np.nan
+    out[3] = 1.0 if n > 0 else 0.0
 
 
 def _sole(model: mujoco.MjModel, geoms: list[int]) -> dict:

@@ -1,11 +1,10 @@
 """The compiled actuator twin: contact, servos, springs and the controller in one numba function.
 
 The loop :func:`biobalance.sim.loop.run_python` runs over a
-:class:`~biobalance.sim.twin.ServoTwinPlant`, with MuJoCo's C ``mj_step`` (and ``mj_forward``,
-``mj_contactForce`` for the contact columns) called through ctypes on the plant's own
-``MjData``, as :mod:`biobalance.sim.compiled` does for fixed feet. Every stage is the Python
-twin's, written again with the same operations in the same order so that the bytes agree
-(tests/test_twin_engine.py):
+:class:`~biobalance.sim.twin.ServoTwinPlant`, with MuJoCo's C ``mj_step`` (and ``mj_forward``
+for the contact columns) called on the plant's own ``MjData``, as :mod:`biobalance.sim.compiled`
+does for fixed feet. Every stage is the Python twin's, written again with the same operations
+in the same order so that the bytes agree (tests/test_twin_engine.py):
 
 - controller output -> pulses, one small function per realisation
   (:data:`~biobalance.hardware.pipeline.REALISATIONS`): :func:`_torque_pulses` (the paper's
@@ -43,16 +42,19 @@ which the kernel updates in place, so after a run the plant is where the Python 
 The kernel is cached (numba ``cache=True``): MuJoCo's functions are external symbols of the
 loaded libmujoco, not addresses.
 
-mjData's ``ncon`` and ``contact`` are not exposed as arrays by the Python bindings; their
-addresses are found once per plant (:func:`_contact_layout`) from fields that are, and checked
-against the bindings' own values before the kernel trusts them.
+The feet's forces come from MuJoCo's contact sensors (``mjSENS_CONTACT``, added to the model
+by :func:`~biobalance.sim.mujoco_plant.build_model`), read from ``mjData.sensordata`` by the
+same numba function the Python plant uses (:func:`~biobalance.sim.mujoco_plant.foot_forces`):
+the kernel reads no MuJoCo struct by offset, only the bindings' arrays. What it cannot prove,
+that the installed MuJoCo behaves as the tested one,
+:func:`biobalance.sim.loop.compiled_engine_problem` checks at start-up.
 
 Modules: :mod:`~biobalance.sim.twin_engine.symbols` (MuJoCo's C functions and the servo
 table's columns), :mod:`~biobalance.sim.twin_engine.stages` (the pulses, the springs, the
 contact columns: small numba functions), :mod:`~biobalance.sim.twin_engine.kernel` (the
 loop) and :mod:`~biobalance.sim.twin_engine.driver` (:func:`can_run`,
-:func:`run_twin_compiled`, the tables and the contact layout). Every name in ``__all__`` is
-importable from ``biobalance.sim.twin_engine`` itself.
+:func:`run_twin_compiled`, the tables and the contact sensors' addresses). Every name in ``__all__``
+is importable from ``biobalance.sim.twin_engine`` itself.
 """
 
 from __future__ import annotations

@@ -1,16 +1,13 @@
 """The compiled twin from Python: :func:`can_run` (which cases it runs) and
 :func:`run_twin_compiled` (the plant's, the disturbances' and the controller's state as the
 kernel's arrays, the kernel, and the state written back), with the helpers that build those
-arrays: the per-servo tables (:func:`_table`, :func:`_spring`) and mjData's contact layout
-(:func:`_contact_layout`, :func:`_check_contact_base`).
+arrays: the per-servo tables (:func:`_table`, :func:`_spring`).
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 
-import mujoco
 import numpy as np
 
 from biobalance.config.errors import InputError
@@ -43,54 +40,6 @@ from biobalance.sim.twin_engine.symbols import (
 )
 
 __all__ = ["can_run", "run_twin_compiled"]
-
-
-def _contact_layout(plant: ServoTwinPlant) -> tuple[np.ndarray, np.ndarray]:
-    """Addresses of mjData's ``ncon`` and of the contact array, and mjContact's field offsets.
-
-    ``ncon`` sits 96 bytes before ``energy`` in mjData (mjdata.h of MuJoCo 4: 21 ints and 4
-    mjtBool flags, then ``time``), checked against the bindings' value. The contact array is
-    MuJoCo's: allocated at the start of the data's arena, so its address is the same at every
-    step of a run (checked after the run by :func:`_check_contact_base`); the kernel reads it
-    from a one-element array (the second array returned; keep it alive during the run).
-    A mismatch (another MuJoCo layout) raises RuntimeError (use ``--engine python``).
-    """
-    m, d = plant.plant.model, plant.plant.data
-    mujoco.mj_forward(m, d)
-    if d.ncon == 0:
-        raise RuntimeError("no contact to learn mjContact's layout from")
-    energy = d.energy.__array_interface__["data"][0]
-    ncon_at = energy - 96
-    if ctypes.c_int.from_address(ncon_at).value != d.ncon:
-        raise RuntimeError("mjData layout: ncon not where expected")
-    c = d.contact
-    base = c.dist.__array_interface__["data"][0]
-    holder = np.array([base], dtype=np.int64)
-    hits = [holder.__array_interface__["data"][0]]
-
-    def offset(name: str) -> int:
-        return getattr(c, name).__array_interface__["data"][0] - base
-
-    stride = c.dist.strides[0]
-    return np.array(
-        [
-            ncon_at,
-            hits[0],
-            stride,
-            offset("pos"),
-            offset("frame"),
-            offset("geom1"),
-            offset("geom2"),
-        ],
-        dtype=np.int64,
-    ), holder
-
-
-def _check_contact_base(plant: ServoTwinPlant, holder: np.ndarray) -> None:
-    """The contact array did not move during the run (the kernel read it at ``holder[0]``)."""
-    d = plant.plant.data
-    if d.ncon and d.contact.dist.__array_interface__["data"][0] != holder[0]:
-        raise RuntimeError("mjData layout: the contact array moved during the run")
 
 
 def can_run(plant: object, p: Params) -> bool:
@@ -240,10 +189,6 @@ def run_twin_compiled(
     if shaping and plant._shaper is not None:
         raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
     shape = np.zeros((2, c_pipe.shape[0]))
-    if contact:
-        layout, contact_base = _contact_layout(plant)
-    else:
-        layout, contact_base = np.zeros(7, dtype=np.int64), None
     ints = np.array(
         [
             mp.substeps,
@@ -292,6 +237,7 @@ def run_twin_compiled(
         d.xfrc_applied,
         d.xpos,
         d.ten_length,
+        d.sensordata,
         mp.qpos_index,
         mp.dof_index,
         ints,
@@ -301,8 +247,7 @@ def run_twin_compiled(
         _spring(plant.hw),
         _spring(emu.hw),
         plant.moment_arms,
-        mp.foot_geoms,
-        layout,
+        mp.contact_sensors,
         emu.angle_deg,
         emu.target_deg,
         emu.commanded_us,
@@ -320,8 +265,6 @@ def run_twin_compiled(
         log,
         fall_rad,
     )
-    if contact_base is not None:
-        _check_contact_base(plant, contact_base)
     emu.t, emu._next_latch = float(clock[0]), float(clock[1])
     if plant.sensing and vel[2, 0]:  # the filter where the Python loop leaves it
         plant._velocity._last = vel[0].copy()

@@ -56,6 +56,7 @@ def _loop(
     xfrc_applied: np.ndarray,
     xpos: np.ndarray,
     ten_length: np.ndarray,
+    sensordata: np.ndarray,
     qpos_index: np.ndarray,
     dof_index: np.ndarray,
     ints: np.ndarray,
@@ -65,8 +66,7 @@ def _loop(
     spring: np.ndarray,
     spring_phys: np.ndarray,
     arms: np.ndarray,
-    foot_geoms: np.ndarray,
-    layout: np.ndarray,
+    contact_sensors: np.ndarray,
     angle: np.ndarray,
     target: np.ndarray,
     commanded: np.ndarray,
@@ -116,8 +116,6 @@ def _loop(
     total = np.empty(3)  # the springs' torque summed over the period's steps
     hist_q = np.zeros((delay + 1, 3))
     hist_qd = np.zeros((delay + 1, 3))
-    acc = np.zeros((max(foot_geoms.size, 1), 3))
-    force6 = np.zeros(6)
     nbody = xfrc_applied.shape[0]
     for k in range(log.shape[0]):
         for j in range(3):
@@ -203,14 +201,12 @@ def _loop(
             col += _measure_contact(
                 m_ptr,
                 d_ptr,
-                layout,
-                foot_geoms,
+                sensordata,
+                contact_sensors,
                 xpos,
                 qpos,
                 foot_body,
                 pitch_adr,
-                acc,
-                force6,
                 row[col:],
             )
         if cable >= 0:

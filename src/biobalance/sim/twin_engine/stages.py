@@ -8,10 +8,11 @@ through :func:`_finish_pulse`), the springs' tensions and joint torques
 from __future__ import annotations
 
 import numpy as np
-from numba import carray, njit
+from numba import njit
 
 from biobalance.hardware.pipeline import GEAR_RATIO
 from biobalance.sim.compiled import void_pointer as _void_pointer
+from biobalance.sim.mujoco_plant import foot_forces
 from biobalance.sim.twin_engine.symbols import (
     _C_ARM,
     _C_DIR,
@@ -26,7 +27,6 @@ from biobalance.sim.twin_engine.symbols import (
     _C_STALL,
     _C_TAUT,
     _C_USPD,
-    _MJ_CONTACT_FORCE,
     _MJ_FORWARD,
 )
 
@@ -117,67 +117,21 @@ def _springs_torque(
 def _measure_contact(
     m_ptr: int,
     d_ptr: int,
-    layout: np.ndarray,
-    foot_geoms: np.ndarray,
+    sensordata: np.ndarray,
+    sensors: np.ndarray,
     xpos: np.ndarray,
     qpos: np.ndarray,
     foot_body: int,
     foot_pitch_adr: int,
-    acc: np.ndarray,
-    force6: np.ndarray,
     out: np.ndarray,
 ) -> int:
-    """``MujocoPlant.measure`` with contact: per foot geom normal, tangential, COP x, flag;
-    then the foot's x, z and pitch. Returns the columns written."""
+    """``MujocoPlant.measure`` with contact: per foot geom normal, tangential, COP x, flag
+    (:func:`~biobalance.sim.mujoco_plant.foot_forces` on its contact sensor); then the foot's
+    x, z and pitch. Returns the columns written."""
     _MJ_FORWARD(_void_pointer(m_ptr), _void_pointer(d_ptr))
-    ncon = carray(_void_pointer(layout[0]), (1,), np.int32)[0]
-    base = carray(_void_pointer(layout[1]), (1,), np.int64)[0]
-    ng = foot_geoms.size
-    for g in range(ng):
-        acc[g, 0] = 0.0
-        acc[g, 1] = 0.0
-        acc[g, 2] = 0.0
-    for i in range(ncon):
-        rec = base + i * layout[2]
-        g1 = carray(_void_pointer(rec + layout[5]), (1,), np.int32)[0]
-        g2 = carray(_void_pointer(rec + layout[6]), (1,), np.int32)[0]
-        slot = -1
-        for g in range(ng):
-            if foot_geoms[g] == g1:
-                slot = g
-                break
-        first = slot >= 0
-        if not first:
-            for g in range(ng):
-                if foot_geoms[g] == g2:
-                    slot = g
-                    break
-        if slot < 0:
-            continue
-        _MJ_CONTACT_FORCE(
-            _void_pointer(m_ptr),
-            _void_pointer(d_ptr),
-            np.intc(i),
-            _void_pointer(force6.ctypes.data),
-        )
-        fr = carray(_void_pointer(rec + layout[4]), (9,), np.float64)
-        pos = carray(_void_pointer(rec + layout[3]), (3,), np.float64)
-        # frame.reshape(3, 3).T @ force6[:3], rows x and z (the force on geom2)
-        wx = fr[0] * force6[0] + fr[3] * force6[1] + fr[6] * force6[2]
-        wz = fr[2] * force6[0] + fr[5] * force6[1] + fr[8] * force6[2]
-        if first:
-            wx = -wx
-            wz = -wz
-        acc[slot, 0] += wz
-        acc[slot, 1] += wx
-        acc[slot, 2] += pos[0] * wz
     k = 0
-    for g in range(ng):
-        n = acc[g, 0]
-        out[k] = n
-        out[k + 1] = acc[g, 1]
-        out[k + 2] = acc[g, 2] / n if n > 0 else np.nan
-        out[k + 3] = 1.0 if n > 0 else 0.0
+    for g in range(sensors.shape[0]):
+        foot_forces(sensordata, sensors[g, 0], sensors[g, 1], out[k : k + 4])
         k += 4
     out[k] = xpos[foot_body, 0]
     out[k + 1] = xpos[foot_body, 2]

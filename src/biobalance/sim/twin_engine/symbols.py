@@ -16,9 +16,6 @@ __all__: list[str] = []
 # More of MuJoCo's C functions as external symbols (sim.compiled loads the library and
 # declares mj_step): the kernel is cached, not recompiled per process.
 _MJ_FORWARD = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
-_MJ_CONTACT_FORCE = types.ExternalFunction(
-    "mj_contactForce", types.void(types.voidptr, types.voidptr, types.intc, types.voidptr)
-)
 # mj_step is mj_forward then the integrator (after checks that, with autoreset off, only
 # warn). After the contact columns' mj_forward at the sample instant, the first step of the
 # period starts from the same qpos and qvel, so its position and velocity stages (kinematics,
