@@ -1,21 +1,41 @@
 # The two commands a user needs (README): `make reproduce` and `make test`.
-# Both bootstrap .venv from pyproject.toml on first use.
+# Both build .venv on first use from requirements.lock: the exact versions the suite passed
+# with (docs/environment.md says how it is refreshed). pyproject.toml keeps the ranges a
+# `pip install biobalance` accepts; `make test-latest` and `make test-lowest` test both ends.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+LOCK   := requirements.lock
+EXTRAS := all,docs,test
+# uv resolves the lock and the range-end environments and installs them; it lives in a
+# virtual environment of its own, pinned here so that a resolution is repeatable.
+UV_VERSION := 0.13.15
+TOOLS  := .tools
+UV     := $(TOOLS)/bin/uv
+export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: install test lint reproduce bench docs clean
+.PHONY: install test check lint reproduce bench docs lock test-latest test-lowest clean
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[all,docs,test]'
+$(UV):
+	test -x $(TOOLS)/bin/python || $(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/python -m pip install --quiet uv==$(UV_VERSION)
+
+# The locked set exactly (uv pip sync removes what the lock does not list), then the package
+# itself, editable, with no dependency of its own resolution.
+$(STAMP): pyproject.toml $(LOCK) | $(UV)
+	$(UV) venv --quiet --allow-existing --python $(PYTHON) $(VENV)
+	$(UV) pip sync --quiet --python $(BIN)/python $(LOCK)
+	$(UV) pip install --quiet --python $(BIN)/python --no-deps -e .
 	touch $(STAMP)
 
 install: $(STAMP)
 
 test: $(STAMP)
+	$(MAKE) --no-print-directory check BIN=$(BIN)
+
+# The suite on the environment in $(BIN) (make test, test-latest, test-lowest).
+check:
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
@@ -34,5 +54,28 @@ bench: $(STAMP)
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict --site-dir site
 
+# Resolve the newest versions the ranges allow today, for every platform and Python the
+# package supports, into the lock (then run `make test` before committing it).
+lock: | $(UV)
+	$(UV) pip compile --quiet --universal --all-extras --python-version 3.11 \
+		--custom-compile-command "make lock" pyproject.toml -o $(LOCK)
+
+# The suite on the newest versions the ranges allow (not the lock), in a fresh environment.
+test-latest: | $(UV)
+	rm -rf .venv-latest
+	$(UV) venv --quiet --python $(PYTHON) .venv-latest
+	$(UV) pip install --quiet --python .venv-latest/bin/python --upgrade -e '.[$(EXTRAS)]'
+	$(MAKE) --no-print-directory check BIN=.venv-latest/bin
+
+# The suite on the lowest versions the ranges allow for the direct dependencies.
+test-lowest: | $(UV)
+	rm -rf .venv-lowest
+	$(UV) venv --quiet --python $(PYTHON) .venv-lowest
+	$(UV) pip compile --quiet --resolution lowest-direct --all-extras \
+		--python .venv-lowest/bin/python pyproject.toml -o .venv-lowest/requirements.txt
+	$(UV) pip sync --quiet --python .venv-lowest/bin/python .venv-lowest/requirements.txt
+	$(UV) pip install --quiet --python .venv-lowest/bin/python --no-deps -e .
+	$(MAKE) --no-print-directory check BIN=.venv-lowest/bin
+
 clean:
-	rm -rf $(VENV) results build site src/*.egg-info
+	rm -rf $(VENV) .venv-latest .venv-lowest $(TOOLS) results build site src/*.egg-info

@@ -95,6 +95,7 @@ nav:
       - Rerun views: rerun.md
       - Gymnasium environments: gym.md
       - Architecture: architecture.md
+      - The environment (lock, versions): environment.md
   - API reference:
       - api/index.md
       - biobalance: api/biobalance.md

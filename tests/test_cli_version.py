@@ -113,7 +113,8 @@ def test_install_completion_writes_into_the_users_shell_files(tmp_path):
 
 # ---- units in --help -------------------------------------------------------------------------
 
-# A value an option takes is a physical quantity when it is a float (typer shows `<float>`) or
+# A value an option takes is a physical quantity when it is a float (typer shows `<float>`, and
+# releases before 0.27 `FLOAT`: both read as `<float>`) or
 # when the option's name carries a unit (`--delay-ms`, `--sensor-noise-deg`). Its help must name
 # the unit in brackets, as "[s]", "[N m]", "[rad]", "[Hz]".
 UNIT_SUFFIX = re.compile(r"-(deg|rad|ms|s|us|hz|n|m|nm|kg)$")
@@ -122,10 +123,10 @@ DIMENSIONLESS = {
     "--gain-scale": "a factor on Kp and Kd",
     "--speed": "a playback-speed factor",
 }
-# Help texts that still lack their unit, for their owners to fix (issue 12, item 7). strict:
+# Help texts that still lack their unit, for their owners to fix. strict:
 # a fixed one makes its command XPASS, which fails until it is taken off this list.
 PENDING: dict[str, str] = {}  # command -> options still without a unit (none now)
-OPTION_LINE = re.compile(r"^  (--[\w-]+)(?:, -\w)?(?: (<[^>]+>))?\s{2,}(.*)$")
+OPTION_LINE = re.compile(r"^  (--[\w-]+)(?:, -\w)?(?: (<[^>]+>|[A-Z]+))?\s{2,}(.*)$")
 BRACKETS = re.compile(r"\[([^\]]+)\]")
 
 
@@ -138,7 +139,9 @@ def option_helps(command: str) -> dict[str, tuple[str, str]]:
     for line in r.output.splitlines():
         m = OPTION_LINE.match(line)
         if m:
-            found[m.group(1)] = (m.group(2) or "", m.group(3))
+            metavar = m.group(2) or ""
+            shown = f"<{metavar.lower()}>" if metavar.isupper() else metavar
+            found[m.group(1)] = (shown, m.group(3))
     return found
 
 

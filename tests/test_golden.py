@@ -6,8 +6,14 @@ It was re-recorded once after issues 9, 10, 12 and 13 changed outputs on purpose
 gained the engine that ran (not ``auto``), ``amplitude_rate_per_s`` and
 ``peak_abs_muscle_strain``, and the sustained-sway labels; reproduce's and diagnose's prose is
 computed; the twin models the servos' stall torque (twin_ssc_fixed's trajectory). Every
-trajectory.csv of the other cases kept its bytes through that change. Re-record only for an
-intended change, and say which cases and why in the commit.
+trajectory.csv of the other cases kept its bytes through that change. It was re-recorded
+again when the environment became locked (requirements.lock, MuJoCo 4.2.0): the contact cases'
+trajectories moved with MuJoCo's contact solver (4.0.1 -> 4.2.0; the feet's columns, now read
+from contact sensors, kept their bytes on 4.0.1), and three fixed-feet summaries by round-off
+of numpy's sums on another processor. The cases now run on numpy's and OpenBLAS's AVX2 code
+(cases.PINNED_CPU_ENV), and the test runs only on the locked versions (elsewhere it is
+skipped, with the versions that differ). Re-record only for an intended change, and say which
+cases and why in the commit.
 
 Each case is a CLI command a user types (default ``reproduce`` at 3 s, each simulate mode,
 ``diagnose``, the example sweep); every file it writes must hash the same. Nothing is compared
@@ -24,11 +30,18 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from cases import CASES, run_case
+from cases import CASES, lock_mismatches, run_case
 
 BASELINE = json.loads((Path(__file__).parent / "golden" / "baseline.json").read_text())
 
 
+_OFF_LOCK = lock_mismatches()
+
+
+@pytest.mark.skipif(
+    bool(_OFF_LOCK),
+    reason="the baseline holds for requirements.lock's versions: " + "; ".join(_OFF_LOCK[:3]),
+)
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_same_bytes_as_before_the_restructuring(name, tmp_path):
     got = run_case(name, tmp_path / name)

@@ -580,9 +580,11 @@ def test_maestro_never_sends_outside_its_limits(limits, data, device):
 @given(
     st.dictionaries(
         st.integers(0, 15),
-        limit_pair.filter(lambda t: t[1] - t[0] > 10)
-        .map(lambda t: (max(t[0], 1000.0), min(t[1], 2000.0)))
-        .filter(lambda t: t[1] - t[0] > 8),
+        # limits inside the SSC protocol's 1000-2000 us, at least 8.5 us wide, built rather than
+        # filtered (a filter rejecting a quarter of the draws trips hypothesis's health check)
+        st.tuples(st.floats(1000.0, 1991.5), st.floats(8.5, 1000.0)).map(
+            lambda t: (t[0], min(2000.0, t[0] + t[1]))
+        ),
         min_size=1,
     ),
     st.data(),

@@ -309,6 +309,21 @@ PLANS: dict[str, Plan] = {
         NOT_RUN,
         "it runs this test suite: inside it, it would recurse (test_make_test_lints_and_tests)",
     ),
+    "make test-latest": Plan(
+        NOT_RUN,
+        "it builds another environment and runs this whole suite in it: inside the suite it "
+        "would recurse (test_the_range_end_targets_run_the_whole_suite)",
+    ),
+    "make test-lowest": Plan(
+        NOT_RUN,
+        "it builds another environment and runs this whole suite in it: inside the suite it "
+        "would recurse (test_the_range_end_targets_run_the_whole_suite)",
+    ),
+    "make lock": Plan(
+        NOT_RUN,
+        "it resolves today's newest versions from the package index and rewrites the lock the "
+        "suite runs on (test_make_lock_resolves_the_extras_the_environment_installs)",
+    ),
     ". .venv/bin/activate": Plan(
         STAND_IN,
         "the environment is the one running the tests (make's .venv when run by make)",
@@ -558,11 +573,40 @@ def test_plain_reproduce_is_reproduce_into_results_paper():
 
 def test_make_test_lints_and_tests():
     """What the README says `make test` does: lint and the whole test suite."""
-    recipe = make_recipe("test")
+    assert make_recipe("test") == ["$(MAKE) --no-print-directory check BIN=$(BIN)"]
+    recipe = make_recipe("check")
     assert any(ln.startswith("ruff check") for ln in recipe)
     assert "lint-imports" in recipe
     assert recipe[-1].startswith("python -m pytest")
     assert "--ignore" not in recipe[-1] and "-k" not in recipe[-1].split()  # the whole suite
+
+
+def test_the_range_end_targets_run_the_whole_suite():
+    """`make test-latest` and `make test-lowest`: a fresh environment, then `make check`."""
+    for target, venv in (("test-latest", ".venv-latest"), ("test-lowest", ".venv-lowest")):
+        recipe = make_recipe(target)
+        assert recipe[0] == f"rm -rf {venv}", recipe  # never a stale environment
+        assert recipe[-1] == f"$(MAKE) --no-print-directory check BIN={venv}/bin", recipe
+    assert any("--upgrade" in ln for ln in make_recipe("test-latest"))
+    assert any("--resolution lowest-direct" in ln for ln in make_recipe("test-lowest"))
+
+
+def test_make_lock_resolves_the_extras_the_environment_installs():
+    """The lock holds every extra the environment installs, pinned, and nothing unpinned."""
+    recipe = " ".join(make_recipe("lock"))
+    assert "--all-extras" in recipe and "--universal" in recipe
+    lines = [
+        ln.split(";")[0].strip()
+        for ln in (ROOT / "requirements.lock").read_text().splitlines()
+        if ln.strip() and not ln.lstrip().startswith("#")
+    ]
+    assert lines and all("==" in ln for ln in lines), lines
+    names = {ln.split("==")[0].lower() for ln in lines}
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    extras = pyproject["project"]["optional-dependencies"]
+    for req in pyproject["project"]["dependencies"] + extras["test"] + extras["docs"]:
+        name = re.split(r"[<>=\[; ]", req, maxsplit=1)[0].lower()
+        assert name in names, f"{name} is not in requirements.lock: run `make lock`"
 
 
 def test_make_bench_runs_bench_trial():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -175,11 +176,54 @@ def digest(folder: Path) -> dict[str, str]:
     return out
 
 
+# The last bits of a sum depend on the SIMD code numpy and OpenBLAS pick for the processor
+# (numpy's AVX-512 loops add in another order than its AVX2 ones): the cases run on the AVX2
+# code everywhere, so that a baseline recorded on one x86-64 machine holds on another.
+PINNED_CPU_ENV = {
+    "NPY_DISABLE_CPU_FEATURES": "AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL "
+    "AVX512_SPR",
+    "OPENBLAS_CORETYPE": "Haswell",
+}
+LOCK = ROOT / "requirements.lock"
+
+
+def lock_mismatches() -> list[str]:
+    """The locked packages whose installed version is not the lock's (``name lock != here``).
+
+    The baseline holds for the locked set only: another MuJoCo, numpy or numba may round
+    differently, which is not a change of this package's behaviour.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    from packaging.requirements import Requirement
+
+    out = []
+    for line in LOCK.read_text().splitlines():
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        req = Requirement(line.strip())
+        if req.marker is not None and not req.marker.evaluate():
+            continue
+        (pin,) = req.specifier
+        try:
+            here = version(req.name)
+        except PackageNotFoundError:
+            here = "missing"
+        if here != pin.version:
+            out.append(f"{req.name} {pin.version} != {here}")
+    return out
+
+
 def run_case(name: str, out: Path) -> dict[str, str]:
     exe = Path(sys.executable).parent / "biobalance"
     args = [a.replace("{out}", str(out)) for a in CASES[name]]
     r = subprocess.run(
-        [str(exe), *args], capture_output=True, text=True, timeout=900, cwd=out.parent
+        [str(exe), *args],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=out.parent,
+        env={**os.environ, **PINNED_CPU_ENV},
     )
     if r.returncode != 0:
         raise RuntimeError(f"{name}: exit {r.returncode}\n{r.stderr[-2000:]}")
