@@ -38,6 +38,7 @@ from biobalance.sim.twin_engine.symbols import (
     _MJ_EULER,
     _MJ_FORWARD_SKIP,
     _MJ_IMPLICIT,
+    _STAGE_NONE,
     _STAGE_VEL,
 )
 from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, log_row, stop_code
@@ -251,8 +252,13 @@ def _loop(
             for j in range(3):
                 total[j] += tau[j]
                 qfrc_applied[dof_index[j]] = tau[j] - damping * qvel[dof_index[j]]
-            if s == 0 and contact and finish > 0:  # the state _measure_contact forwarded
-                _MJ_FORWARD_SKIP(_void_pointer(m_ptr), _void_pointer(d_ptr), _STAGE_VEL, 1)
+            if contact and finish > 0:
+                # The first step starts from the state _measure_contact forwarded: its
+                # position and velocity stages are done. No step needs the feet's contact
+                # sensors, which only the sample's row reads (after _measure_contact's
+                # forward): every step skips them.
+                skip = _STAGE_VEL if s == 0 else _STAGE_NONE
+                _MJ_FORWARD_SKIP(_void_pointer(m_ptr), _void_pointer(d_ptr), skip, 1)
                 if finish == 1:
                     _MJ_EULER(_void_pointer(m_ptr), _void_pointer(d_ptr))
                 else:

@@ -28,6 +28,7 @@ _MJ_FORWARD_SKIP = types.ExternalFunction(
 _MJ_EULER = types.ExternalFunction("mj_Euler", types.void(types.voidptr, types.voidptr))
 _MJ_IMPLICIT = types.ExternalFunction("mj_implicit", types.void(types.voidptr, types.voidptr))
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)  # forward from the start: a full step
 _MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
 # The integrator the first step may finish with: 0 none (RK4 re-evaluates: plain mj_step).
 _FINISH = {
