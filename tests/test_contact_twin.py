@@ -37,7 +37,7 @@ def robot():
 @pytest.fixture(scope="module")
 def hw():
     # the paper's Fig. 5 chain: these tests are about the torque realisation and its
-    # imperfections, whatever the profile's default (equilibrium, issue 9)
+    # imperfections, whatever the profile's default (equilibrium, docs/realisations.md)
     return with_realisation(load_hardware(example_path("maestro")), "torque")
 
 
@@ -170,8 +170,9 @@ def twin_torque_now(twin: ServoTwinPlant, tau: np.ndarray) -> np.ndarray:
     sig.tau[:] = tau
     twin.apply(sig)
     twin.emu.held = True
+    tau_mean = np.zeros(3)
     for _ in range(400):
-        twin.advance()
+        twin.advance(tau_mean)
     return pipeline.joint_torques(twin.hw, twin.emu.tensions())
 
 

@@ -178,7 +178,7 @@ def log_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signa
     The one definition of the row layout, used by the simulators and the hardware runner.
     ``tau_mean_*`` gets ``tau``, the mean of a torque held over the period (the robot's
     commands, sampled muscles); a simulator overwrites it with the mean of what its plant
-    applied once it has integrated the period (:func:`biobalance.sim.loop.advance`).
+    applied once it has integrated the period (:meth:`biobalance.sim.plant.Plant.advance`).
 
     Parameters
     ----------

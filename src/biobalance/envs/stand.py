@@ -51,7 +51,7 @@ from biobalance.control.controller import (
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.factory import build_plant
-from biobalance.sim.loop import advance, n_samples
+from biobalance.sim.loop import n_samples
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
@@ -304,7 +304,7 @@ class StandEnv(gym.Env):
             self.plant.measure(log[k, n_base : n_base + n_extra])
             if self._pitch is not None and abs(log[k, n_base + self._pitch]) > self.fall_rad:
                 code = FELL  # the whole robot tipped over its feet
-        advance(self.plant, log[k, SLICES["tau_mean"]])  # and the torque it applied
+        self.plant.advance(log[k, SLICES["tau_mean"]])  # and the torque it applied
         self._k = k + 1
         q_true, qd_true = self.plant.sense()
         if code == RUNNING:

@@ -1,6 +1,6 @@
 """Realisations of the paper's controller on the servo robot, compared in the actuator twin.
 
-Issue 9 ("make the robot stand"). One trial = one run of the twin (servos, springs, all the
+The study of docs/realisations.md. One trial = one run of the twin (servos, springs, all the
 imperfections, commands at the serial budget's rate) with contact feet and, by default, the
 robot's sensing (potentiometer resolution of the hardware file, 0.1 deg rms noise, velocity
 by the hardware runner's filtered difference). Candidates (``Case.realisation``):
@@ -16,16 +16,16 @@ by the hardware runner's filtered difference). Candidates (``Case.realisation``)
   of its series elastic muscle, pipeline.equilibrium_pulses); the springs are the stiffness.
 - ``"servo_damped"``: equilibrium with no derivative gain; the only damping is what the
   servo's motion adds when its speed is limited (``servo_speed_scale``, a Maestro speed
-  limit) -- candidate (c) of the issue.
+  limit) -- candidate (c) of docs/realisations.md section 1.
 
 Each case can also change the *physical* robot against what the pipeline believes: masses,
 COM heights, spring stiffness, servo speed, slack angles, sensor bias, friction, pot
 resolution, joint damping (a physical damper). ``run_case`` returns one flat dict;
 ``run_cases`` runs many on every core (multiprocessing).
 
-    python -m biobalance.experiments.realisations compare --out results/issue9
-    python -m biobalance.experiments.realisations map --out results/issue9
-    python -m biobalance.experiments.realisations robust --out results/issue9 --n 200
+    python -m biobalance.experiments.realisations compare --out results/realisations
+    python -m biobalance.experiments.realisations map --out results/realisations
+    python -m biobalance.experiments.realisations robust --out results/realisations --n 200
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -53,7 +53,11 @@ from biobalance.hardware.config import (
     with_realisation,
 )
 from biobalance.sim.loop import simulate
+from biobalance.sim.plant import Plant
 from biobalance.sim.twin import ServoTwinPlant
+
+if TYPE_CHECKING:
+    from biobalance.control.controller import Signals
 
 __all__ = ["REALISATIONS", "Case", "main", "run_case", "run_cases"]
 
@@ -62,7 +66,8 @@ PROFILES = ("maestro", "pololu-ssc")
 ANGLES = (0.01, -0.01, 0.02, -0.02)  # the paper's four initial ankle angles [rad] [SPEC 5]
 BODIES = ("feet", "shanks", "thighs", "trunk")
 
-# The searched gains of the torque realisation (issue 9): Kp = diag(12.5, 185, 0), Kd = 0.2 Kp.
+# The searched gains of the torque realisation (docs/realisations.md section 1):
+# Kp = diag(12.5, 185, 0), Kd = 0.2 Kp.
 TORQUE_KP = (12.5, 185.0, 0.0)
 TORQUE_KD_OVER_KP = 0.2
 
@@ -74,7 +79,7 @@ def _shipped_gains() -> dict[str, Any]:
     return {"kp": kp, "kd_s": kp[0] * control.kd_over_kp}
 
 
-# The chosen gains of the equilibrium realisation: the shipped profile's (issue 9; why:
+# The chosen gains of the equilibrium realisation: the shipped profile's (why:
 # docs/realisations.md section 3c), marked on the maps.
 CHOSEN = _shipped_gains()
 
@@ -183,7 +188,7 @@ def case_hardware(c: Case) -> tuple[HardwareConfig, HardwareConfig]:
     return belief, physical
 
 
-class DiscreteDampingTwin:
+class DiscreteDampingTwin(Plant):
     """The twin with the torque realisation fed a discretisation-aware muscle (candidate b).
 
     Wraps a :class:`ServoTwinPlant`: before each command, the controller's torque is
@@ -219,20 +224,20 @@ class DiscreteDampingTwin:
         self.meta["discrete_damping_N_m_s"] = b_d.tolist()
         self.meta["model_damping_N_m_s"] = b_joint.tolist()
 
-    def reset(self, q, qd):
+    def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         self.twin.reset(q, qd)
 
-    def sense(self):
+    def sense(self) -> tuple[np.ndarray, np.ndarray]:
         return self.twin.sense()
 
     @property
-    def sensing(self):
+    def sensing(self) -> bool:
         return self.twin.sensing
 
-    def digitise(self, q, qd):
+    def digitise(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.twin.digitise(q, qd)
 
-    def apply(self, sig):
+    def apply(self, sig: Signals) -> None:
         dl, dld, sf = sig.stretch, sig.stretch_rate, sig.stretch_filt
         f = np.maximum(0.0, self.k_pass * dl + self.b_pass * dld) + np.maximum(
             0.0, self.k_act * (dl + sf) + self.b_act * dld
@@ -240,13 +245,13 @@ class DiscreteDampingTwin:
         sig.tau[:] = self.r.T @ f
         self.twin.apply(sig)
 
-    def push(self, xfrc):
+    def push(self, xfrc: np.ndarray) -> None:
         self.twin.push(xfrc)
 
-    def advance(self):
-        self.twin.advance()
+    def advance(self, tau_mean: np.ndarray) -> None:
+        self.twin.advance(tau_mean)  # the springs' torque, as for the plain twin
 
-    def measure(self, out):
+    def measure(self, out: np.ndarray) -> None:
         self.twin.measure(out)
 
 
@@ -542,7 +547,7 @@ def main(argv: list[str] | None = None) -> None:
     """
     ap = argparse.ArgumentParser(prog="python -m biobalance.experiments.realisations")
     ap.add_argument("study", choices=("compare", "map", "robust", "long", "plot"))
-    ap.add_argument("--out", type=Path, default=Path("results/issue9"))
+    ap.add_argument("--out", type=Path, default=Path("results/realisations"))
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--profile", default="pololu-ssc")

@@ -107,7 +107,7 @@ def _loop(
         else:
             for j in range(3):
                 qfrc_applied[dof_index[j]] = sig.tau[j]
-        # sim.loop.advance: every row's period (the last one's too) and its mean torque
+        # Plant.advance: every row's period (the last one's too) and its mean torque
         for j in range(3):
             total[j] = 0.0
         for _ in range(substeps):

@@ -3,7 +3,8 @@
 At each sample k (t = k T): the plant is sensed, :func:`controller_step` computes the torque,
 the row (what the controller saw and commanded) is logged, the torque is applied and held
 while the plant integrates to t + T, and the row gets the mean of the torque the actuators
-applied over that period (``tau_mean_*``, :func:`advance`; the run integrates one period past
+applied over that period (``tau_mean_*``, :meth:`Plant.advance
+<biobalance.sim.plant.Plant.advance>`; the run integrates one period past
 its last row for it). The run stops early when a joint passes the fall angle (``fell``) or
 the state stops being finite (``diverged``); the log up to then is kept.
 
@@ -43,7 +44,6 @@ from biobalance.control.controller import configure, controller_step, initial_st
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.factory import build_plant, can_compile, resolve_engine
-from biobalance.sim.mujoco_plant import MujocoPlant
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
@@ -63,7 +63,6 @@ if TYPE_CHECKING:
 __all__ = [
     "ENGINES",
     "EngineFallbackWarning",
-    "advance",
     "choose_engine",
     "compiled_engine_problem",
     "n_samples",
@@ -121,9 +120,9 @@ def _run(p: Params, plant: Plant, engine: str) -> Trajectory:
     """:func:`simulate` on an engine already chosen (``"compiled"`` or ``"python"``)."""
     cfg = configure(p)
     plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
-    sensing = bool(getattr(plant, "sensing", False))  # the twin's potentiometer model
     # With sensing the log's q, qd are the sensors'; the true ones are logged beside them.
-    dist = Disturbances(plant.model, p, cfg.period) if p.disturbances.active() or sensing else None
+    active = p.disturbances.active() or plant.sensing
+    dist = Disturbances(plant.model, p, cfg.period) if active else None
     columns = (*COLUMNS, *plant.extra_columns, *(DISTURBANCE_COLUMNS if dist else ()))
     log = np.zeros((n_samples(p), len(columns)))
     fall_rad = np.radians(p.simulation.fall_angle_deg)
@@ -254,27 +253,6 @@ def choose_engine(plant: Plant, p: Params, engine: str = "auto") -> tuple[str, s
     return "python", problem
 
 
-def advance(plant: Plant, tau_mean: np.ndarray) -> None:
-    """Integrate one controller period and say what torque the actuators applied during it.
-
-    Parameters
-    ----------
-    plant : Plant
-        Advanced by one period: a :class:`~biobalance.sim.mujoco_plant.MujocoPlant` with its
-        ``advance(tau_mean)``, any other plant with its own ``advance`` and, if it has one,
-        its ``applied_torque_mean()`` (the actuator twin's springs).
-    tau_mean : numpy.ndarray, shape (3,)
-        Receives the mean over the period's plant steps of the torque applied to each joint
-        [N m]: for MuJoCo, :meth:`MujocoPlant.advance`'s; NaN for a plant that cannot tell.
-    """
-    if isinstance(plant, MujocoPlant):
-        plant.advance(tau_mean)  # the sum taken between its steps
-        return
-    plant.advance()
-    mean = getattr(plant, "applied_torque_mean", None)
-    tau_mean[:] = mean() if mean is not None else np.nan
-
-
 def run_python(
     plant: Plant,
     cfg: ControllerConfig,
@@ -315,7 +293,6 @@ def run_python(
     extra = plant.extra_columns
     n_extra = len(extra)
     pitch = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else None
-    digitise = getattr(plant, "digitise", None)  # optional sensor model (the twin's)
     xfrc = np.zeros((plant.model.nbody, 6)) if dist is not None else None
     for k in range(log.shape[0]):
         t = k * cfg.period
@@ -324,8 +301,7 @@ def run_python(
         if code == DIVERGED:
             return k, code
         q, qd = dist.measured(q_true, qd_true) if dist is not None else (q_true, qd_true)
-        if digitise is not None:
-            q, qd = digitise(q, qd)
+        q, qd = plant.digitise(q, qd)  # the potentiometers, where the plant models them
         controller_step(cfg, state, q, qd, sig)
         log_row(log[k], t, q, qd, sig)
         plant.apply(sig)
@@ -338,7 +314,7 @@ def run_python(
             if pitch is not None and abs(log[k, n_base + pitch]) > fall_rad:
                 code = FELL  # the whole robot tipped over its feet
         # Every row's period is integrated, the last one's too, so that each row has its mean.
-        advance(plant, log[k, mean])
+        plant.advance(log[k, mean])
         if code == FELL:
             return k + 1, code
     return log.shape[0], COMPLETED

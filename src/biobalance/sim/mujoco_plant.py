@@ -43,6 +43,7 @@ from numba import njit
 from biobalance.config import params
 from biobalance.config.robot import Robot
 from biobalance.control.controller import Signals
+from biobalance.sim.plant import Plant
 
 __all__ = [
     "CONTACT_FORCE",
@@ -329,7 +330,7 @@ def _index(model: mujoco.MjModel, names: tuple[str, ...], attr: str) -> np.ndarr
 
 
 @dataclass
-class MujocoPlant:
+class MujocoPlant(Plant):
     """The robot in MuJoCo, a :class:`~biobalance.sim.plant.Plant`.
 
     Feet fixed (the paper's assumption, Section 2.1.1) or on the floor with contact,

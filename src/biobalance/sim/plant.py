@@ -3,9 +3,12 @@
 A plant is the robot's physics at the controller's sample rate. The loop (``sim.loop``) senses
 it, runs one controller sample (paper Fig. 4), applies the result, pushes it (disturbances) and
 advances it by one sample period, holding the controller's output (zero-order hold, paper 3.1).
-Every plant in the package satisfies :class:`Plant`:
+Every plant in the package derives from :class:`Plant`:
 :class:`~biobalance.sim.mujoco_plant.MujocoPlant` (feet fixed or on the floor, optional rig
-cable) and :class:`~biobalance.sim.twin.ServoTwinPlant` (servos and springs). The hardware
+cable) and :class:`~biobalance.sim.twin.ServoTwinPlant` (servos and springs). Every member is
+explicit (a plant without a sensor model inherits :meth:`Plant.digitise`, which passes the
+joints through), so the loop calls each of them on every plant and never asks what a plant
+can do; each plant fills every column of the log, the mean applied torque included. The hardware
 loop has the same shape, with the robot itself behind a serial line. dm_control separates
 ``Physics`` from ``Task`` the same way: a run is ``simulate(params, plant)``.
 """
@@ -37,11 +40,15 @@ class Plant(Protocol):
         (foot forces, cable tension, servo pulses); empty when there are none.
     meta : dict
         What analysis needs to know about the plant (feet, sole, weight [N], ...).
+    sensing : bool
+        The plant models its sensors (:meth:`digitise` changes the readings): the loop then
+        logs the true joints beside the sensed ones. False unless a plant says otherwise.
     """
 
     model: mujoco.MjModel
     extra_columns: tuple[str, ...]
     meta: dict[str, Any]
+    sensing: bool = False
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Start a run at a state.
@@ -65,6 +72,25 @@ class Plant(Protocol):
             True joint velocities [rad/s] (a copy).
         """
 
+    def digitise(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the controller reads from the joints (after sensor errors): by default the
+        joints themselves.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, shape (3,)
+            Joint angles [rad].
+        qd : numpy.ndarray, shape (3,)
+            Joint velocities [rad/s].
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            The readings [rad], [rad/s]; a plant that models its sensors (``sensing``)
+            overrides this.
+        """
+        return q, qd
+
     def apply(self, sig: Signals) -> None:
         """Take one controller sample's output; it is held until the next :meth:`apply`.
 
@@ -84,8 +110,15 @@ class Plant(Protocol):
             Force [N] and torque [N m] on each body's centre of mass, world frame.
         """
 
-    def advance(self) -> None:
-        """Integrate one controller period with the held output."""
+    def advance(self, tau_mean: np.ndarray) -> None:
+        """Integrate one controller period with the held output.
+
+        Parameters
+        ----------
+        tau_mean : numpy.ndarray, shape (3,)
+            Receives the torque the actuators applied to each joint [N m], averaged over the
+            period's plant steps (the log's ``tau_mean_*``).
+        """
 
     def measure(self, out: np.ndarray) -> None:
         """Write the :attr:`extra_columns` quantities of this instant.

@@ -68,6 +68,7 @@ from biobalance.hardware.budget import budget
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.safety import CommandShaper, start_pulses
 from biobalance.hardware.sensors import VelocityFilter
+from biobalance.sim.plant import Plant
 from biobalance.sim.servo_robot import JOINT_DAMPING_N_M_S, STALL_TORQUE_N_M, EmulatedRobot
 
 __all__ = ["ServoOptions", "ServoTwinPlant", "twin_hardware"]
@@ -191,7 +192,7 @@ def twin_hardware(hw: HardwareConfig, opts: ServoOptions) -> HardwareConfig:
     return hw.model_copy(update={"servo_model": model, "spring": spring, "servos": servos})
 
 
-class ServoTwinPlant:
+class ServoTwinPlant(Plant):
     """The actuator twin as a :class:`~biobalance.sim.plant.Plant`.
 
     The controller's torque goes through Fig. 5's pipeline to servo pulses every
@@ -475,20 +476,18 @@ class ServoTwinPlant:
         """:meth:`~biobalance.sim.plant.Plant.push` on the robot."""
         self.plant.push(xfrc)
 
-    def advance(self) -> None:
-        """Move the servos and integrate the robot for one controller period."""
-        self.emu.advance(self.period)
+    def advance(self, tau_mean: np.ndarray) -> None:
+        """Move the servos and integrate the robot for one controller period.
 
-    def applied_torque_mean(self) -> np.ndarray:
-        """The torque the springs applied to the joints, averaged over the last period.
-
-        Returns
-        -------
-        numpy.ndarray, shape (3,)
-            [N m], the mean over the period's plant steps of ``tau_springs`` as each step
-            applied it (the log's ``tau_mean_*``; the joint friction is not included).
+        Parameters
+        ----------
+        tau_mean : numpy.ndarray, shape (3,)
+            Receives the torque the springs applied to the joints [N m], the mean over the
+            period's plant steps of ``tau_springs`` as each step applied it (the joint
+            friction is not included).
         """
-        return self.emu.springs_mean_N_m
+        self.emu.advance(self.period)
+        tau_mean[:] = self.emu.springs_mean_N_m
 
     def measure(self, out: np.ndarray) -> None:
         """Write the :attr:`extra_columns` quantities of this instant.

@@ -277,7 +277,7 @@ def _trial(
             _write_true(log[k], q, v)
         for i in range(sf.shape[0]):
             sf[i] = sig.stretch_filt[i]
-        # Every row's period (the last one's too), for its tau_mean (sim.loop.advance).
+        # Every row's period (the last one's too), for its tau_mean (Plant.advance).
         for j in range(3):
             work[_T + j] = 0.0
         for _ in range(substeps):

@@ -1,0 +1,89 @@
+"""The Plant protocol: every plant says everything the loop asks, and fills every column.
+
+The loop (``sim.loop.run_python``) calls each member of :class:`~biobalance.sim.plant.Plant`
+on every plant; it does not ask a plant what it can do. So each plant derives from the
+protocol, and each writes every column of the log: the mean applied torque (``tau_mean_*``) of
+every row included, which a plant that could not tell used to leave NaN.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+
+from biobalance.config.params import load_params
+from biobalance.config.robot import load_robot
+from biobalance.experiments.realisations import Case, build_case_plant, case_params
+from biobalance.hardware.config import example_path, load_hardware
+from biobalance.sim import loop
+from biobalance.sim.factory import build_plant
+from biobalance.sim.plant import Plant
+from biobalance.trajectory import SLICES
+
+ROBOT = load_robot()
+SHORT = {"simulation.duration_s": 0.05}
+
+
+def _plants():
+    fixed = load_params().with_updates(SHORT)
+    contact = fixed.with_updates({"plant.feet": "contact"})
+    hw = load_hardware(example_path("maestro"))
+    discrete = Case(realisation="torque_discrete", duration_s=0.05)
+    return {  # (parameters, plant) per kind
+        "fixed feet": (fixed, build_plant(fixed, ROBOT)),
+        "contact feet": (contact, build_plant(contact, ROBOT)),
+        "servo twin": (contact, build_plant(contact, ROBOT, hw)),
+        "discrete-damping twin": (
+            case_params(discrete),
+            build_case_plant(discrete, case_params(discrete)),
+        ),
+    }
+
+
+PLANTS = _plants()
+
+
+@pytest.mark.parametrize("name", list(PLANTS))
+def test_every_plant_derives_from_the_protocol(name):
+    _, plant = PLANTS[name]
+    assert isinstance(plant, Plant) and Plant in type(plant).__mro__
+    assert isinstance(plant.sensing, bool)
+    # advance says the torque it applied: the one argument of the protocol's signature
+    assert list(inspect.signature(plant.advance).parameters) == ["tau_mean"]
+
+
+@pytest.mark.parametrize("name", list(PLANTS))
+def test_every_plant_fills_the_mean_applied_torque(name):
+    p, plant = PLANTS[name]
+    traj = loop.simulate(p, plant, engine="python")
+    mean = traj.log[:, SLICES["tau_mean"]]
+    assert len(traj.log) > 10 and np.isfinite(mean).all(), name
+    assert np.abs(mean).max() > 0.0  # a torque was applied: not a column left at zero
+
+
+def test_the_discrete_damping_twin_reports_its_springs_torque():
+    # It wraps the servo twin: the torque on the joints is the springs', as for the plain twin.
+    case = Case(realisation="torque_discrete", duration_s=0.05)
+    p = case_params(case)
+    plant = build_case_plant(case, p)
+    plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
+    tau_mean = np.full(3, np.nan)
+    plant.advance(tau_mean)
+    assert np.isfinite(tau_mean).all()
+    assert np.array_equal(tau_mean, plant.twin.emu.springs_mean_N_m)
+
+
+def test_a_plant_without_a_sensor_model_passes_the_joints_through():
+    _, plant = PLANTS["fixed feet"]
+    q, qd = np.array([0.01, -0.02, 0.03]), np.array([0.1, 0.2, 0.3])
+    assert plant.sensing is False
+    got = plant.digitise(q, qd)
+    assert got[0] is q and got[1] is qd
+
+
+def test_the_loop_asks_no_plant_what_it_can_do():
+    # No probing for optional members, no special case for one kind of plant.
+    source = inspect.getsource(loop)
+    assert "getattr(plant" not in source and "isinstance(plant, MujocoPlant)" not in source
