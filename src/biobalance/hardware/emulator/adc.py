@@ -8,16 +8,12 @@ of :class:`AdcHandler` (ours: the paper's board sits on a PCI bus, not a serial 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from biobalance.config.params import JOINTS
 from biobalance.hardware.config import HardwareConfig
-from biobalance.hardware.emulator.handler import _Robot
+from biobalance.hardware.emulator.handler import RobotPhysics
 from biobalance.hardware.emulator.maestro_board import _calibration
 from biobalance.hardware.emulator.pot_noise import PotNoise
-
-if TYPE_CHECKING:
-    from biobalance.sim.servo_robot import EmulatedRobot
 
 __all__ = [
     "ADC_COUNTS_MAX",
@@ -52,7 +48,7 @@ class AdcHandler:
     hw : HardwareConfig
         Its ``source = "adc"`` potentiometers: channel, calibration and ``counts_max``
         (default :data:`ADC_COUNTS_MAX`); readings are clamped to 0..counts_max.
-    robot : EmulatedRobot
+    robot : RobotPhysics
         Gives the joint angles ``q`` [rad].
     pot_noise : PotNoise, optional
         Noise and bias added to each reading (default: exact readings).
@@ -64,7 +60,7 @@ class AdcHandler:
     """
 
     def __init__(
-        self, hw: HardwareConfig, robot: EmulatedRobot | _Robot, pot_noise: PotNoise | None = None
+        self, hw: HardwareConfig, robot: RobotPhysics, pot_noise: PotNoise | None = None
     ) -> None:
         self.robot = robot
         self.pot_noise = pot_noise or PotNoise((0.0, 0.0, 0.0))  # exact readings

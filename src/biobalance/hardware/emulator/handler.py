@@ -9,7 +9,7 @@ directly. The robot is any object with the
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -23,23 +23,51 @@ from biobalance.hardware.pololu.maestro import ADC_MAX, TARGET_UNITS_PER_US, Mae
 from biobalance.hardware.pololu.wire import Command
 from biobalance.hardware.sensors import Calibration
 
-if TYPE_CHECKING:
-    from biobalance.sim.servo_robot import EmulatedRobot
-
 __all__ = [
     "LineHandler",
+    "RobotPhysics",
 ]
 
 
-class _Robot(Protocol):
-    """What the emulator needs of the physics (``EmulatedRobot`` has it)."""
+class RobotPhysics(Protocol):
+    """What the emulator needs of the robot's physics.
+
+    :class:`~biobalance.sim.servo_robot.EmulatedRobot` is one (the twin's servos, springs and
+    MuJoCo body); the emulator names only this interface, so that the hardware side imports
+    no simulator (the import contracts in pyproject.toml, type-only imports included).
+
+    Attributes
+    ----------
+    q : numpy.ndarray, shape (3,)
+        The joints' angles [rad] (ankle, knee, hip), which the potentiometers read.
+    powered : numpy.ndarray of bool
+        Per servo: it holds its pulse (False: limp, no pulse).
+    """
 
     q: np.ndarray
     powered: np.ndarray
 
-    def command(self, servo: int, pulse_us: float | None) -> None: ...
+    def command(self, servo: int, pulse_us: float | None) -> None:
+        """Command one servo.
 
-    def advance(self, dt: float) -> None: ...
+        Parameters
+        ----------
+        servo : int
+            Its index in the hardware file's ``servos``.
+        pulse_us : float or None
+            The pulse [us] it is to hold; None turns it off (limp).
+        """
+        ...
+
+    def advance(self, dt: float) -> None:
+        """Move the servos and the body on in time.
+
+        Parameters
+        ----------
+        dt : float
+            The time step [s].
+        """
+        ...
 
 
 class LineHandler:
@@ -49,7 +77,7 @@ class LineHandler:
     ----------
     hw : HardwareConfig
         The hardware description (boards of one kind).
-    robot : EmulatedRobot
+    robot : RobotPhysics
         The physics to command (``command``, ``q``, ``powered``).
     serial_timeout_s : float, optional
         Maestro only: override the board's serial timeout [s] (0: off).
@@ -69,7 +97,7 @@ class LineHandler:
     def __init__(
         self,
         hw: HardwareConfig,
-        robot: EmulatedRobot | _Robot,
+        robot: RobotPhysics,
         serial_timeout_s: float | None = None,
         pot_noise: PotNoise | None = None,
     ) -> None:

@@ -19,18 +19,14 @@ import time
 import tty
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from biobalance.config.errors import InputError
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.emulator.adc import AdcHandler, adc_link_path
-from biobalance.hardware.emulator.handler import LineHandler
+from biobalance.hardware.emulator.handler import LineHandler, RobotPhysics
 from biobalance.hardware.emulator.pot_noise import PotNoise
-
-if TYPE_CHECKING:
-    from biobalance.sim.servo_robot import EmulatedRobot
 
 __all__ = [
     "OUTPUT_FIFO_BYTES",
@@ -177,7 +173,7 @@ def _read(line: _Line, left_s: float) -> None:
 
 def serve(
     hw: HardwareConfig,
-    robot: EmulatedRobot,
+    robot: RobotPhysics,
     link: Path,
     duration_s: float | None,
     period_s: float = 1e-3,
@@ -195,7 +191,7 @@ def serve(
     ----------
     hw : HardwareConfig
         The hardware description.
-    robot : EmulatedRobot
+    robot : RobotPhysics
         The physics, advanced by ``period_s`` each tick.
     link : Path
         Where to put the symlink to the pty.
