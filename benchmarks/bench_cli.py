@@ -1,5 +1,5 @@
 """Speed of ``biobalance simulate`` as a user feels it: the command typed, files written
-(issue 12 item 4: fixed feet >= 300x real time including writing its files, aim ~1000x;
+(targets: fixed feet >= 300x real time including writing its files, aim ~1000x;
 ``biobalance --help`` < 0.6 s; a 1 s ``simulate`` < 1.5 s wall on this machine).
 
     .venv/bin/python benchmarks/bench_cli.py [--repeats N] [--json FILE]
@@ -28,7 +28,7 @@ invalidated numba's cache mid-run; ``--repeats 5``). Wall x; CPU x per run:
     load     --help  1 s sim   compiled    batch       batch+parquet  CSV vs savetxt  GRF vs RNE
     3.6-4.6  0.51 s  2.99 s    136x; 124x  333x; 201x  118x; 212x     5.9x            22x
     4.3-4.9  0.62 s  3.44 s     83x;  70x  212x; 181x  222x; 345x     8.7x            27x
-    (before: compiled 17x, batch 19x wall at load ~1.2, --repeats 1; issue 12: 49-67x)
+    (before: compiled 17x, batch 19x wall at load ~1.2, --repeats 1; first reported: 49-67x)
 
 In-process, best of 7, ms per simulated second (same machine, load 4-7): batch engine
 1.1-1.4; trajectory.csv formatting 1.7-2.2 (2 threads); ground reaction 0.33-0.6 in closed

@@ -1,4 +1,4 @@
-"""The hardware loop against the emulator (issue 10's targets: the runner's period p99 over a
+"""The hardware loop against the emulator (targets: the runner's period p99 over a
 bare fixed-rate loop's p99, same machine, same run, <= 1.1; one controller step, controller +
 pipeline + encode, p99 <= 100 us).
 
@@ -29,7 +29,7 @@ Numbers (``--seconds 5 --repeats 3``, examples/hardware/maestro.toml, equilibriu
   1.119, 1.688; the loop with only the sensor read: p99 8.90, 5.51, 10.73 ms (runner over
   it 1.26, 1.63, 1.18); the emulator was late on most of its ticks and the robot fell
   (joint limit) in two of the three runs.
-- before this work (the issue's numbers): ratio 1.61 (1.71 with --realtime), step p99 176 us.
+- before this work (as first reported): ratio 1.61 (1.71 with --realtime), step p99 176 us.
 
 The step target is met; the period ratio is met in one pair of six, on this loaded machine,
 where the emulator's round trip, not the runner's work, sets the p99. No quiet machine was

@@ -1,4 +1,4 @@
-"""Wall time of one identification, through the command a user types (issue 11).
+"""Wall time of one identification, through the command a user types (docs/sim-to-real.md).
 
 A synthetic excitation log (the Excitation's pulses replayed through a deviated robot, the
 angles rounded to a Maestro's 0.264 deg potentiometer counts) is identified with

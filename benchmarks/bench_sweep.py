@@ -11,7 +11,7 @@ The trials (seeded): gains drawn uniformly within +-20 % of the swaying set Kp =
 (+-0.01, +-0.02 rad) in turn; the paper's rates (1 kHz controller, 0.5 ms plant step). A
 controller step is one logged sample (fell runs stop early and count what they ran).
 
-Issue 5 targets: >= 1 million controller steps per second in total and >= 10x the one-by-one
+Targets: >= 1 million controller steps per second in total and >= 10x the one-by-one
 throughput, memory < 2 GB (peak resident set size of this process, which also holds the
 one-by-one sample). The one-by-one rate is that of ``simulate`` alone on the first ``sample``
 trials (the compiled MuJoCo loop, one core; its ``summarize`` is timed apart and not charged

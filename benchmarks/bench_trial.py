@@ -1,4 +1,4 @@
-"""Speed of one 20 s trial of the paper's experiment (issue 2's target: >= 100x real time on
+"""Speed of one 20 s trial of the paper's experiment (target: >= 100x real time on
 one core of the 2-core CI machine, aim 300x), compiled engine beside the plain per-step
 Python loop, both measured in this run on this machine.
 

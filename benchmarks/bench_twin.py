@@ -1,5 +1,5 @@
-"""The compiled actuator twin against today's Python loop (issue 9 item 2: >= 50x real time on
-one core for a 20 s trial of the twin with contact).
+"""The compiled actuator twin against today's Python loop (target: >= 50x real time on one core
+for a 20 s trial of the twin with contact).
 
     .venv/bin/python benchmarks/bench_twin.py [--duration 20] [--repeat 3] [--parquet] [--json FILE]
                                              [--sweep-trials N] [--figure PNG]
@@ -10,27 +10,28 @@ machine, one core each (``taskset``-free: the loop is single-threaded):
     biobalance simulate --feet contact --actuators servo --hardware examples/hardware/maestro.toml
                         --duration 20 --engine compiled|python [--format parquet]
 
-The shipped profile uses the equilibrium realisation and carries its gains (issue 9), so
-both engines simulate the whole run (its summary's ``stop`` is printed to show it). Each
-engine's time is the subprocess's, less that of ``biobalance simulate --duration 0.001``
-(start-up, imports, loading the numba cache, writing a 2-row log): the loop plus the
-duration-dependent part of writing the files. It is measured as CPU time (user + system of
-the subprocess), which other processes on a shared machine inflate far less than wall time;
-the wall-time factor is printed beside it. The best of ``--repeat`` runs is reported (the
-first run after an edit of the package recompiles the kernels: rerun). ``--parquet`` times the
-compiled run once more writing ``trajectory.parquet``, which shows the CSV formatting's share.
+The shipped profile uses the equilibrium realisation and carries its gains
+(docs/realisations.md), so both engines simulate the whole run (its summary's ``stop`` is
+printed to show it). Each engine's time is the subprocess's, less that of
+``biobalance simulate --duration 0.001`` (start-up, imports, loading the numba cache, writing
+a 2-row log): the loop plus the duration-dependent part of writing the files. It is measured
+as CPU time (user + system of the subprocess), which other processes on a shared machine
+inflate far less than wall time; the wall-time factor is printed beside it. The best of
+``--repeat`` runs is reported (the first run after an edit of the package recompiles the
+kernels: rerun). ``--parquet`` times the compiled run once more writing
+``trajectory.parquet``, which shows the CSV formatting's share.
 
 ``--sweep-trials N`` also times ``biobalance sweep --workers 1`` over the first N trials of
-``examples/sweeps/robot-robust.toml`` (the issue's Monte Carlo: 38 unknowns drawn, 10-bit pots,
+``examples/sweeps/robot-robust.toml`` (the robustness Monte Carlo: 38 unknowns drawn, 10-bit pots,
 stall torque, 0.1 deg noise, 20 s each), as typed: start-up, the Parquet table, the report and
 its figures included; the simulated seconds over its wall and CPU seconds. ``--figure PNG``
-draws the factors.
+draws the factors (docs/figures/twin_speed.png).
 
 Measured on the 2-core Intel Xeon development VM, load 1-2 (other sessions),
 ``--duration 20 --repeat 3 --sweep-trials 150``:
 
 - ``sweep``, 150 trials of 20 s on one worker, as typed: 3000 s simulated in 54.0 s wall,
-  54.4 s CPU: **55x real time** (the issue's target: 50x on one core for a 20 s trial); the
+  54.4 s CPU: **55x real time** (the target: 50x on one core for a 20 s trial); the
   whole 1000-trial spec on two workers: 20 000 s in 383 s of CPU, 52x (docs/realisations.md
   3a). A sweep pays Python's start-up (~1-3 s) once per worker, not per trial.
 - ``simulate --engine compiled``, one 20 s trial: the loop and its 77-column CSV 0.42 s CPU
@@ -99,7 +100,7 @@ def run(
 
 
 def run_sweep(n: int, duration: float, out: Path) -> tuple[float, float, float]:
-    """``biobalance sweep`` of the issue's Monte Carlo spec, cut to ``n`` trials of
+    """``biobalance sweep`` of the robustness Monte Carlo spec, cut to ``n`` trials of
     ``duration`` [s], on one worker process: its wall and CPU seconds (start-up, the report,
     the figures and the Parquet table included) and the seconds it simulated."""
     spec = (ROOT / "examples" / "sweeps" / "robot-robust.toml").read_text()
@@ -234,7 +235,7 @@ def figure(rows: dict, path: Path) -> None:
     x = range(len(labels))
     ax.bar([i - 0.2 for i in x], typed, 0.4, label="as typed (start-up and files included)")
     ax.bar([i + 0.2 for i in x], loop, 0.4, label="less start-up (simulate only)")
-    ax.axhline(50, color="k", ls="--", lw=1, label="issue 9 target, 50x on one core")
+    ax.axhline(50, color="k", ls="--", lw=1, label="target, 50x on one core")
     ax.set_xticks(list(x), labels, fontsize=8)
     ax.set_ylabel("simulated s per CPU s (x real time)")
     ax.set_title(

@@ -1,9 +1,11 @@
-"""Calibrate the emulated robot's potentiometers over the pty (issue 11 item 5, step 1), as a
-user at two terminals would: ``emulate --jig`` holds the robot at the posture typed on its
-standard input, ``calibrate`` asks for each joint at each angle in turn.
+"""Calibrate the emulated robot's potentiometers over the pty (docs/sim-to-real.md,
+"Calibrating over the pty first"), as a user at two terminals would: ``emulate --jig`` holds
+the robot at the posture typed on its standard input, ``calibrate`` asks for each joint at
+each angle in turn.
 
-    .venv/bin/python benchmarks/calibrate_over_pty.py --physical examples/deviations/draw-119.toml \
-        --out results/closing-the-loop-119/calibrated [--angles -8,0,8] [--samples 200]
+    .venv/bin/python benchmarks/calibrate_over_pty.py \
+        --physical examples/deviations/ankle-bias.toml \
+        --out results/closing-the-loop-ankle-bias/calibrated [--angles -8,0,8] [--samples 200]
 
 It answers each of ``calibrate``'s prompts ("Hold the knee at +8 deg (others upright)") by
 typing that posture into the emulator, waiting for its "jig: holding" and pressing Enter, and

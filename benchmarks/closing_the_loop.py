@@ -1,9 +1,10 @@
-"""Closing the loop (issue 11 item 5): the gain sets on the stand-in robot, as a table and a figure.
+"""Closing the loop (docs/sim-to-real.md): the gain sets on the stand-in robot, as a table and
+a figure.
 
     .venv/bin/python benchmarks/closing_the_loop.py \
         [--results results/closing-the-loop/check-on-truth] \
         [--spec examples/sweeps/robot-identified.toml] [--ic -0.02] [--noise-seed 1] \
-        [--out docs/figures/issue11_closing_the_loop.png]
+        [--out docs/figures/closing_the_loop.png]
 
 It reads the folder of
 
@@ -234,7 +235,7 @@ def main() -> None:
     ap.add_argument("--spec", type=Path, default=Path("examples/sweeps/robot-identified.toml"))
     ap.add_argument("--ic", type=float, default=-0.02, help="traces' initial ankle angle [rad]")
     ap.add_argument("--noise-seed", type=int, default=1)
-    ap.add_argument("--out", type=Path, default=Path("docs/figures/issue11_closing_the_loop.png"))
+    ap.add_argument("--out", type=Path, default=Path("docs/figures/closing_the_loop.png"))
     args = ap.parse_args()
     rows = _rows(args.results)
     lines, runs = table(rows)

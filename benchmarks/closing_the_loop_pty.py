@@ -1,12 +1,13 @@
-"""Closing the loop over a pty (issue 11 item 5): gain sets run by ``biobalance run`` on the
-emulated robot, judged from the emulator's own truth.
+"""Closing the loop over a pty (docs/sim-to-real.md, "The second robot, end to end over the
+pty"): gain sets run by ``biobalance run`` on the emulated robot, judged from the emulator's
+own truth.
 
     .venv/bin/python benchmarks/closing_the_loop_pty.py \
-        --physical examples/deviations/draw-119.toml --friction 0.7616 \
+        --physical examples/deviations/ankle-bias.toml --friction 0.7616 \
         --set "shipped=0.02,1.0" --set "default twin=0.02962,0.2158" \
         --set "identified twin=0.04785,0.6834" \
         [--ic 0.01,-0.01,0.02,-0.02] [--noise-seeds 1] [--duration 20] \
-        --out results/closing-the-loop-119/pty [--figure docs/figures/issue11_pty_loop.png]
+        --out results/closing-the-loop-ankle-bias/pty [--figure docs/figures/pty_loop.png]
 
 For every set, initial ankle angle and noise seed, one run as a user types it:
 

@@ -1,7 +1,8 @@
-"""``biobalance calibrate`` over the pty against ``emulate --jig`` (issue 11 item 5, step 1),
-driven by benchmarks/calibrate_over_pty.py as a user at two terminals would: the calibration
-recovers the potentiometers the deviated robot really has (``physical_hardware``: each one's
-zero moved by its sensor offset), not the ones the hardware file believes."""
+"""``biobalance calibrate`` over the pty against ``emulate --jig`` (docs/sim-to-real.md,
+"Calibrating over the pty first"), driven by benchmarks/calibrate_over_pty.py as a user at
+two terminals would: the calibration recovers the potentiometers the deviated robot really
+has (``physical_hardware``: each one's zero moved by its sensor offset), not the ones the
+hardware file believes."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from biobalance.experiments.identify.deviation import physical_hardware, read_de
 from biobalance.hardware.config import load_hardware
 
 ROOT = Path(__file__).resolve().parents[1]
-TRUTH = ROOT / "examples" / "deviations" / "draw-119.toml"
+TRUTH = ROOT / "examples" / "deviations" / "ankle-bias.toml"
 
 
 def test_calibrate_over_the_pty_recovers_the_deviated_robots_pots(tmp_path):

@@ -1,7 +1,7 @@
-"""The command line at its edges, tried as a new user would (issue 12, items 3 and 8-11):
-output paths, reused folders, values that must be refused, missing extras, what summary.json
-and the reports say. Each case runs the command in a subprocess and checks the exit code, the
-one line on stderr and that nothing was written."""
+"""The command line at its edges, tried as a new user would: output paths, reused folders,
+values that must be refused, missing extras, what summary.json and the reports say. Each case
+runs the command in a subprocess and checks the exit code, the one line on stderr and that
+nothing was written."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def one_error_line(r: subprocess.CompletedProcess, needle: str) -> str:
     return lines[0]
 
 
-# --- item 8: output paths, checked before computing ------------------------------------------
+# --- output paths, checked before computing --------------------------------------------------
 
 
 def test_out_is_an_existing_file(tmp_path):
@@ -125,7 +125,7 @@ def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-# --- item 9: reused run folders ----------------------------------------------------------------
+# --- reused run folders ------------------------------------------------------------------------
 
 
 def test_a_folder_with_another_run_needs_overwrite_then_is_replaced_whole(tmp_path):
@@ -147,7 +147,7 @@ def test_a_non_empty_folder_without_a_run_is_refused(tmp_path):
     assert (tmp_path / "thesis.tex").read_text() == "keep me"
 
 
-# --- item 10: values that must be refused ------------------------------------------------------
+# --- values that must be refused ---------------------------------------------------------------
 
 
 @pytest.mark.parametrize("kp", ["[true, 185.0, 0.0]", '["185", 185.0, 0.0]'])
@@ -209,7 +209,7 @@ def test_robot_xml_errors_are_one_readable_line(tmp_path, xml, where):
     assert "XML_ERROR" not in line and "ErrorID" not in line and str(f) in line
 
 
-# --- item 11: first contact ----------------------------------------------------------------------
+# --- first contact -------------------------------------------------------------------------------
 
 
 def test_summary_records_the_engine_that_ran_and_gains_by_name(tmp_path):
@@ -274,7 +274,7 @@ def test_report_cells_are_readable():
     assert sig(0.012345) == "0.01235" and sig(1234.5) == "1234"
 
 
-# --- item 3: a missing optional package is one line, exit 2 --------------------------------------
+# --- a missing optional package is one line, exit 2 ----------------------------------------------
 
 BLOCK = """
 import sys

@@ -2,7 +2,7 @@
 floods of requests whose replies are never read; afterwards it must still answer correctly.
 
 Before the fix the loop wrote replies with a bare ``os.write`` on the non-blocking pty and died
-with BlockingIOError as soon as the client's input buffer filled (issue 10, item 2).
+with BlockingIOError as soon as the client's input buffer filled.
 """
 
 from __future__ import annotations

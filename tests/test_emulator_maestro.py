@@ -398,7 +398,7 @@ while True:
 
 
 def test_serial_timeout_sends_servos_off_when_the_host_is_killed(hw, tmp_path):
-    """Item 7: kill -9 the host; the Maestro's serial timeout switches the servos off."""
+    """The host killed with kill -9: the Maestro's serial timeout switches the servos off."""
     timeout_s = 0.25
     robot = FakeRobot(len(hw.servos))
     channels = ",".join(str(s.channel) for s in hw.servos)
@@ -435,7 +435,7 @@ def test_serial_timeout_sends_servos_off_when_the_host_is_killed(hw, tmp_path):
 
 
 def test_adc_line_serves_the_ssc_profiles_potentiometers(tmp_path):
-    """Item 1: the 8-servo SSC profile reads its pots from other A/D hardware ("adc")."""
+    """The 8-servo SSC profile reads its pots from other A/D hardware ("adc")."""
     hw = load_hardware(EXAMPLES / "pololu-ssc.toml")
     robot = FakeRobot(len(hw.servos), q=(0.02, -0.01, 0.03))
     with serving(hw, robot, tmp_path) as (link, result):

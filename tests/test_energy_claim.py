@@ -1,4 +1,4 @@
-"""Issue "Energy claim": ``reproduce`` compares the controller variants with the same gains.
+"""The energy claim: ``reproduce`` compares the controller variants with the same gains.
 
 The paper says the scheduled gains (Eq. 4) save energy against constant gains (abstract,
 Sections 2.1.2, 5) and that an integral term would move the sway's equilibrium to zero

@@ -1,4 +1,4 @@
-"""The closed loop: both engines agree, the log has the issue's columns and is self-consistent,
+"""The closed loop: both engines agree, the log has its documented columns and is self-consistent,
 and runs that must stop early do."""
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ EXPECTED_COLUMNS = (
     + [f"force_passive_{m}" for m in MUSCLE_NAMES]
     + [f"force_active_{m}" for m in MUSCLE_NAMES]
     + ["tau_ankle", "tau_knee", "tau_hip"]
-    + ["tau_mean_ankle", "tau_mean_knee", "tau_mean_hip"]  # issue 13 item 5
+    + ["tau_mean_ankle", "tau_mean_knee", "tau_mean_hip"]  # tests/test_torque_average.py
 )
 
 

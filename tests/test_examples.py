@@ -114,9 +114,10 @@ def _run_spec_cut(spec_path: Path, tmp_path: Path, edits: dict[str, str]) -> dic
 
 
 def test_robot_gains_spec_draws_the_gains_around_the_shipped_ones(tmp_path):
-    """robot-gains.toml (issue 9 item 7): the shipped Maestro gains lie inside the gain
-    region it draws, at least a fifth of each range (log scale) from either edge; three of its
-    trials (n and duration cut) run through the CLI with the gains drawn per trial."""
+    """robot-gains.toml (docs/realisations.md section 3c): the shipped Maestro gains lie
+    inside the gain region it draws, at least a fifth of each range (log scale) from either
+    edge; three of its trials (n and duration cut) run through the CLI with the gains drawn
+    per trial."""
     from biobalance.hardware.config import example_path, load_hardware
 
     spec = EXAMPLES / "sweeps" / "robot-gains.toml"
@@ -141,8 +142,9 @@ def test_robot_gains_spec_draws_the_gains_around_the_shipped_ones(tmp_path):
 
 
 def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
-    """robot-identified.toml (issue 11 item 5): its [grid] runs through the CLI (cut to one
-    initial angle, one noise draw, 0.5 s), every gain pair of the grid once."""
+    """robot-identified.toml (docs/sim-to-real.md, "Closing the loop"): its [grid] runs
+    through the CLI (cut to one initial angle, one noise draw, 0.5 s), every gain pair of the
+    grid once."""
     spec = EXAMPLES / "sweeps" / "robot-identified.toml"
     grid = tomllib.loads(spec.read_text())["grid"]
     table = _run_spec_cut(
@@ -161,8 +163,8 @@ def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
 
 def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds():
     """examples/deviations/stand-in.toml (docs/sim-to-real.md, "Closing the loop"): the robot
-    the shipped gains are checked on must lie beyond the ranges of issue 9's Monte Carlo on
-    which they were chosen (robot-robust.toml, read here, not the PRIORS table alone: its
+    the shipped gains are checked on must lie beyond the ranges of the Monte Carlo on which
+    they were chosen (robot-robust.toml, read here, not the PRIORS table alone: its
     spring_scale scales both springs, so a stiff spring beyond it is beyond the draws), and
     inside identify's search box (1.5 x PRIORS' half ranges), or identify cannot find it."""
     from biobalance.experiments.identify.deviation import PRIORS, load_physical
@@ -194,8 +196,8 @@ def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds()
         assert abs(v - pr.nominal) < BOUND_FACTOR * pr.half_range, (name, v)
 
 
-def test_draw_119_deviation_is_a_whole_draw_inside_identify_bounds():
-    """examples/deviations/draw-119.toml (docs/sim-to-real.md, "Closing the loop", second
+def test_ankle_bias_deviation_is_a_whole_draw_inside_identify_bounds():
+    """examples/deviations/ankle-bias.toml (docs/sim-to-real.md, "Closing the loop", second
     robot): every unknown of a Monte Carlo draw (all 14 scales and offsets the deviation
     format has, and one slack error per servo), each inside identify's search box
     (1.5 x PRIORS' half ranges; slack errors within 1.5 x the Monte Carlo's +-1 deg)."""
@@ -204,7 +206,7 @@ def test_draw_119_deviation_is_a_whole_draw_inside_identify_bounds():
     from biobalance.hardware.config import example_path, load_hardware
 
     hw = load_hardware(example_path("maestro"))
-    dev = load_physical(EXAMPLES / "deviations" / "draw-119.toml", hw)
+    dev = load_physical(EXAMPLES / "deviations" / "ankle-bias.toml", hw)
     wanted = {n for n in PRIORS if not n.startswith("slack_offset")}
     assert set(dev.values) == wanted
     for name, v in dev.values.items():

@@ -1,8 +1,8 @@
 """Refactors change no output: every file a user's command writes, byte for byte.
 
 ``tests/golden/baseline.json`` was first recorded by ``tests/golden/record.py`` on commit
-284afc4, before issue 8 moved any module, and the restructured package passed it unchanged.
-It was re-recorded once after issues 9, 10, 12 and 13 changed outputs on purpose: summary.json
+284afc4, before the package's modules were moved, and the restructured package passed it
+unchanged. It was re-recorded once after intended changes of the outputs: summary.json
 gained the engine that ran (not ``auto``), ``amplitude_rate_per_s`` and
 ``peak_abs_muscle_strain``, and the sustained-sway labels; reproduce's and diagnose's prose is
 computed; the twin models the servos' stall torque (twin_ssc_fixed's trajectory). Every

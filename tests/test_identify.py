@@ -1,4 +1,4 @@
-"""Issue 11: identify a perturbed emulated robot from an excitation run over a pty.
+"""Identify a perturbed emulated robot from an excitation run over a pty.
 
 The emulator's robot has hidden deviations (``emulate --perturb``), recorded only in its own
 ``--truth`` file; ``run --excite both`` drives it through the runner (safety layers on), and
@@ -209,7 +209,7 @@ def test_bad_logs_are_refused(tmp_path):
 
 
 def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
-    """Issue 11 item 4's second test: ``simulate --excite both`` on the actuator twin with a
+    """``simulate --excite both`` on the actuator twin with a
     known deviation (``--physical``, drawn from a seed within the priors: independent of the
     fit) and 0.1 deg rms sensor noise, then ``identify`` on its run folder: every parameter
     identifiable, within 5 % (scales) or its own 95 % interval, that interval narrower than

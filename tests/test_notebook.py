@@ -56,7 +56,7 @@ def test_every_cell_runs_without_error(executed):
 def test_every_figure_is_shown(executed):
     # A cell that draws a figure must leave it in its outputs: that is what the docs show.
     # (biobalance's PNG writers switch matplotlib to a file-only backend, on which plt.show()
-    # displays nothing; the notebook's show() helper displays the figure object instead.)
+    # displays nothing; the notebook's show() function displays the figure object instead.)
     draws = ("show(fig)", "four_ics(", "display(Image(")  # the notebook's ways to show one
     drawing = [
         c

@@ -1,5 +1,5 @@
-"""Issue 9 item 6: the reports' section "On the robot" is computed from its runs, the robot and
-the hardware file actually used (experiments.reproduce.on_robot)."""
+"""The reports' section "On the robot" is computed from its runs, the robot and the hardware
+file actually used (experiments.reproduce.on_robot)."""
 
 from __future__ import annotations
 

@@ -45,7 +45,7 @@ def test_sustained_sine_is_sway():
 
 @pytest.mark.parametrize("tau_s", [4.0, 5.0, 15.0])
 def test_decaying_sine_is_decaying_and_its_rate_is_the_envelope(tau_s):
-    """exp(-t/tau) sin: the log-decrement fit recovers -1/tau; the issue's 5 s example."""
+    """exp(-t/tau) sin: the log-decrement fit recovers -1/tau (tau = 5 s among them)."""
     t = _t()
     s = _outcome(0.6 + 2.0 * np.exp(-t / tau_s) * np.sin(2 * np.pi * t / 0.7))
     assert s["outcome"] == "decaying"
@@ -87,7 +87,7 @@ def test_a_steady_creep_without_oscillation_is_not_sway():
 
 @pytest.mark.parametrize("n", [1, 2, 100])
 def test_a_run_too_short_to_judge_is_labelled_too_short(n):
-    """Issue 12: a one-sample run was labelled settled."""
+    """A one-sample run was once labelled settled."""
     s = _outcome(np.full(n, 0.3))
     assert s["outcome"] == "too_short"
 

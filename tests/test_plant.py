@@ -322,7 +322,7 @@ def test_loader_accepts_urdf(tmp_path) -> None:
     assert model.body("shank").mass[0] == pytest.approx(0.4)
 
 
-# --- MuJoCo's warnings (issue 8) ---------------------------------------------------------------
+# --- MuJoCo's warnings -------------------------------------------------------------------------
 
 # An ankle speed beyond MuJoCo's mjMAXVAL (1e10): its first step warns "Nan, Inf or huge value
 # in QVEL ... The simulation is unstable", and the next sample is past the fall angle.

@@ -1,4 +1,4 @@
-"""The public API (issue 8): the top-level names, cheap subpackage imports, numpydoc
+"""The public API: the top-level names, cheap subpackage imports, numpydoc
 docstrings on the core layers, and ``__all__`` in every module."""
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Issue 9: the equilibrium-point realisation beside the paper's torque realisation."""
+"""The equilibrium-point realisation beside the paper's torque realisation
+(docs/realisations.md)."""
 
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ def _hw(profile: str = "maestro", **control):
 
 
 def test_default_realisation_is_equilibrium_and_bad_values_are_one_line(tmp_path):
-    """The realisation shown to stand is the default (issue 9), in the shipped profiles and
+    """The realisation shown to stand is the default (SPEC 6), in the shipped profiles and
     for a file without [control]; the paper's torque chain stays selectable."""
     import tomllib
 

@@ -62,7 +62,7 @@ def test_reproduce_cli_short(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (out / "report.md").exists()
     assert "wrote" in r.stdout
-    # the section "On the robot" (issue 9): its figure, its table, prose from its runs
+    # the section "On the robot": its figure, its table, prose from its runs
     report = (out / "report.md").read_text()
     assert "## On the robot" in report and (out / "on_robot.png").exists()
     rows = list(csv.DictReader((out / "on_robot.csv").open()))
@@ -138,7 +138,7 @@ def _scaled_robot(tmp_path, factor):
 
 
 def test_report_numbers_come_from_the_robot_used(tmp_path):
-    """Issue 13 item 2: with 1.5x the masses, report.md quotes the new mass and gravity
+    """With 1.5x the masses, report.md quotes the new mass and gravity
     stiffness, none of the default robot's."""
     from biobalance.config.robot import load_robot as load
 

@@ -85,7 +85,7 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     try:
         # Limit at the project's fall angle (45 deg, params simulation.fall_angle_deg): with
         # the paper's gains the emulated robot shakes by about +-15 deg (the servo path's
-        # slack zone and lag; see the issue notes), and a scheduler stall of this machine
+        # slack zone and lag; docs/hardware.md), and a scheduler stall of this machine
         # can add to that. "Staying up" means not falling.
         r = subprocess.run(
             run_args(link, tmp_path / "log", "--duration", "3", "--joint-limit-deg", "45"),
@@ -354,7 +354,7 @@ def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
 
 
 def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(tmp_path):
-    """The device-side watchdog (issue 10): ``run`` is killed with SIGKILL mid-run, so no
+    """The device-side watchdog: ``run`` is killed with SIGKILL mid-run, so no
     safe stop of ours runs; the Maestro's serial timeout (maestro.toml: 0.5 s) must switch
     every servo off by itself."""
     link = tmp_path / "robot.tty"
@@ -381,7 +381,7 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
 
 
 def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
-    """Hardware in the loop (issue 9): ``run`` drives ``emulate`` (the twin's physics, feet on
+    """Hardware in the loop: ``run`` drives ``emulate`` (the twin's physics, feet on
     the floor, joint limits) through the Maestro profile at its serial budget, with the
     equilibrium-point realisation and the gains of its [control] section (the shipped
     default, nothing overridden): the robot stands 10 s with the ankle within 5 deg, where the

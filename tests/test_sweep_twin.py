@@ -1,5 +1,5 @@
 """Sweeps of the actuator twin: the spec's twin keys, the robot's unknowns as axes, the
-physical-vs-belief split, the robot summary and the standing report (issue 9, items 2 and 4).
+physical-vs-belief split, the robot summary and the standing report (docs/sweep.md).
 
 Runs are 0.2-0.4 s of simulated time on a handful of trials, so each test takes seconds.
 """
@@ -344,7 +344,7 @@ def test_cli_missing_hardware_exits_2_with_one_line(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-# --- the identified robot as the twin's physical robot (issue 11, item 2) ---------------------
+# --- the identified robot as the twin's physical robot ----------------------------------------
 
 DEVIATION = """# a stand-in identified robot
 [deviation]
@@ -402,7 +402,7 @@ def test_a_deviation_is_the_physical_robot_and_the_unknowns_compose_on_top(spec_
 
 
 def test_a_deviation_runs_the_same_robot_as_the_same_unknowns_given_as_axes(spec_dir, base, robot):
-    """The deviation path against the axes' path (the reference: issue 9's unknowns)."""
+    """The deviation path against the axes' path (the reference: robot-robust.toml's unknowns)."""
     from biobalance.experiments.identify.deviation import read_deviation
 
     text = (

@@ -1,4 +1,4 @@
-"""The log's ``tau_mean_*`` (issue 13 item 5): the torque applied over each sample, beside the
+"""The log's ``tau_mean_*``: the torque applied over each sample, beside the
 snapshot ``tau_*``, against references that do not use the engines' code.
 
 - continuous muscles: a pure-Python loop over MuJoCo that holds the logged s_f, recomputes

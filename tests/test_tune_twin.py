@@ -1,5 +1,5 @@
-"""``tune`` on the actuator twin (issue 9, item 3): the robot cost's grading, a tiny search
-from the shipped gains, the report, and the command's flags and bad input.
+"""``tune`` on the actuator twin (docs/sweep.md, "On the robot"): the robot cost's grading, a
+tiny search from the shipped gains, the report, and the command's flags and bad input.
 
 Runs are 0.3 s of simulated time with a budget of 2 gain sets, so each test takes seconds.
 """
@@ -129,7 +129,7 @@ def test_cli_tune_missing_hardware_exits_2_with_one_line(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-# --- tune on an identified twin (issue 11, item 2) --------------------------------------------
+# --- tune on an identified twin ----------------------------------------------------------------
 
 
 def test_cli_tune_physical_runs_on_the_deviated_twin_and_names_the_file(tmp_path):

@@ -46,7 +46,8 @@ def emulate(
         int | None,
         typer.Option(
             "--perturb",
-            help="Hidden deviations drawn with this seed within issue 9's Monte Carlo ranges.",
+            help="Hidden deviations drawn with this seed within the Monte Carlo ranges of "
+            "examples/sweeps/robot-robust.toml.",
         ),
     ] = None,
     perturb_only: Annotated[

@@ -1,4 +1,4 @@
-"""``biobalance identify``: fit the robot's deviations to excitation logs (issue 11).
+"""``biobalance identify``: fit the robot's deviations to excitation logs (docs/sim-to-real.md).
 
 Exit codes: 0 written; 2 bad input (missing columns, too short a log, unknown parameters, a
 diverging fit, or a fit whose residual stays above the log's noise floor: the model does not

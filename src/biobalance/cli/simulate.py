@@ -384,7 +384,7 @@ def simulate(
 
         p = with_sensor_offsets(p, dev)
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
-    # Everything that can refuse the run does so before it runs (issue 12, items 8-10).
+    # Everything that can refuse the run does so before it runs (tests/test_cli_edges.py).
     check_memory(p)
     check_out_dir(out_dir, overwrite=overwrite, need_bytes=log_bytes(p))
     if rerun_save is not None:
@@ -454,8 +454,8 @@ def _run(
 
     ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
     muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
-    (issue 12: `simulate` as fast as its engine; it agrees with the MuJoCo engines to
-    round-off, tests/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
+    (`simulate` as fast as its engine; it agrees with the MuJoCo engines to round-off,
+    tests/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
     choice (the compiled MuJoCo loop or the twin, else the Python loop; the Python loop, with
     the reason in the label, where the compiled engine failed its start-up check)."""
     if engine == Engine.auto and hw is None and _batch_can_run(p, rob):

@@ -187,7 +187,7 @@ class SimulationParams(_Section):
     @field_validator("plant_timestep_s")
     @classmethod
     def _step_at_most_1ms(cls, v: float) -> float:
-        # Issue 2 item 6: the plant is integrated with a step of at most 1 ms.
+        # The plant is integrated with a step of at most 1 ms.
         if v > 1e-3:
             raise ValueError("must be at most 0.001 s")
         return v

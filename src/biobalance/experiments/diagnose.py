@@ -195,7 +195,7 @@ def diagnose(
         to ``out``).
     """
     # diagnose studies why the paper's robot kicked: the paper's Fig. 5 torque chain, whatever
-    # realisation the hardware file defaults to (the equilibrium one, issue 9).
+    # realisation the hardware file defaults to (the equilibrium one, docs/realisations.md).
     file_hw = hw  # as the file has it: the section "On the robot" runs both realisations
     hw = with_realisation(hw, "torque")
     out.mkdir(parents=True, exist_ok=True)

@@ -97,7 +97,7 @@ BODY_SCALES = ("mass_scale", "inertia_scale", "com_scale")
 MODEL_BODIES = ("feet", "shanks", "thighs", "trunk")  # the robot's four bodies (robot.xml)
 HARDWARE_SCALES = ("spring_scale", "servo_speed_scale")
 SLACK_KEY = "slack_error_deg"
-# [issue 9, item 4] "stand" = not fallen, feet down, ankle within +-5 deg over the whole run.
+# "stand" [SPEC 7] = not fallen, feet down, ankle within +-5 deg over the whole run.
 STAND_ANKLE_DEG = 5.0
 
 

@@ -8,7 +8,7 @@ Device side (what the robot *is*; no port is opened, the simulated twin uses the
 - :mod:`.pipeline`  joint torques -> servo pulses and protocol values (Fig. 5), and the
   inverse pieces an emulator needs
 - :mod:`.bus`       :class:`~biobalance.hardware.bus.ServoBus`, the interface every servo
-  controller driver implements, and the limit-keeping helpers they share
+  controller driver implements, and the limit-keeping functions they share
 - :mod:`.pololu`    the Pololu controllers, one module each (:mod:`.pololu.maestro`,
   :mod:`.pololu.ssc`; :mod:`.pololu.minissc` the Mini SSC command both speak): constants,
   encoders, decoders, drivers

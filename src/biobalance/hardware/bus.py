@@ -19,7 +19,7 @@ The contract every driver keeps (tested per vendor in tests/test_pololu.py):
 * switching a servo off (no pulses) is the one command outside the limits, and exists only
   where the protocol has it (:meth:`ServoBus.can_switch_off`).
 
-Also here: the helpers the drivers share to keep that contract (:class:`GridLimits`,
+Also here: the functions the drivers share to keep that contract (:class:`GridLimits`,
 :func:`clamp_target`, ...) and the UART arithmetic (:func:`serial_load`).
 """
 

@@ -250,7 +250,7 @@ class ControlConfig(_Section):
       stiffness, continuously, so no sampled torque has to be held (SPEC 6 allows this).
     """
 
-    # The default is the realisation shown to stand (SPEC 6; docs/realisations.md, issue 9):
+    # The default is the realisation shown to stand (SPEC 6; docs/realisations.md):
     # the paper's Fig. 5 torque chain falls in the twin at every gain tried.
     realisation: Literal["torque", "equilibrium"] = "equilibrium"
     # [estimate] Equilibrium realisation only: every wire is wound this far [m] past the point
@@ -557,7 +557,7 @@ def load_hardware(path: str | Path) -> HardwareConfig:
     return validate_hardware(read_toml(path, "hardware file"), str(path))
 
 
-# --- helpers --------------------------------------------------------------------------------
+# --- working with a loaded hardware file ----------------------------------------------------
 
 
 def servos_on(cfg: HardwareConfig, joint: str, side: str) -> list[ServoConfig]:

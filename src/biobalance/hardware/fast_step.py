@@ -1,7 +1,8 @@
 """The hardware loop's step, compiled: one numba call per sample, nothing allocated.
 
 One call of :func:`sample_step` does what the runner's Python path does with many small numpy
-operations and a dict per command (issue 10, item 11: step p99 <= 100 us):
+operations and a dict per command (target: step p99 <= 100 us,
+benchmarks/bench_hardware_loop.py):
 
     joint-limit check -> controller_step (the simulator's own, control/controller.py)
       -> every command: the realisation's pipeline (hardware/pipeline/: "torque" = Fig. 5,

@@ -1,4 +1,4 @@
-"""Sim-to-real identification (issue 11): deviations, replay, fit, report.
+"""Sim-to-real identification (docs/sim-to-real.md): deviations, replay, fit, report.
 
 Submodules: :mod:`.deviation` (what differs, the prior ranges, the file), :mod:`.replay`
 (logged pulses through the physics), :mod:`.kernel` (its compiled loop), :mod:`.fit`

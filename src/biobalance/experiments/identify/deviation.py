@@ -4,9 +4,10 @@ and what ``biobalance identify`` fits.
 A :class:`Deviation` is a set of named scalars (scales of masses, centre-of-mass heights,
 trunk inertia, springs and servo speed; offsets of sensors and slack angles) plus, optionally,
 one slack-angle error per servo. :data:`PRIORS` gives each scalar's nominal value and its prior
-range: the Monte Carlo ranges of issue 9 (``experiments.realisations.robust_cases``; masses and
-COM heights +-20 %, spring stiffnesses +-20 %, servo speed +-30 %, sensor bias +-0.5 deg,
-slack miscalibration +-1 deg) and trunk inertia +-30 % (issue 11).
+range: the Monte Carlo ranges of the realisations study
+(``experiments.realisations.robust_cases``; masses and COM heights +-20 %, spring stiffnesses
++-20 %, servo speed +-30 %, sensor bias +-0.5 deg, slack miscalibration +-1 deg) and trunk
+inertia +-30 % (``examples/sweeps/robot-robust.toml``).
 
 Per-joint slack offsets. In the stiff spring, a wire's tension is linear in its contraction, so
 a joint's torque depends on its servos' slack errors e_i only through sum_i s_i e_i (s_i = +1
@@ -75,18 +76,19 @@ class Prior:
     source: str
 
 
-_MC9 = "issue 9 Monte Carlo (experiments.realisations.robust_cases)"
+_MC = "realisations study Monte Carlo (experiments.realisations.robust_cases)"
 PRIORS: dict[str, Prior] = {
-    **{f"mass_scale_{b}": Prior(1.0, 0.2, "", _MC9 + ": masses +-20 %") for b in BODIES},
-    # the feet's COM is not moved (issue 9: moving it makes contact feet sink at the settle)
-    **{f"com_scale_{b}": Prior(1.0, 0.2, "", _MC9 + ": COM heights +-20 %") for b in BODIES[1:]},
-    "trunk_inertia_scale": Prior(1.0, 0.3, "", "issue 11: trunk inertia +-30 %"),
-    "soft_scale": Prior(1.0, 0.2, "", _MC9 + ": spring stiffness +-20 %"),
-    "stiff_scale": Prior(1.0, 0.2, "", _MC9 + ": spring stiffness +-20 %"),
-    "servo_speed_scale": Prior(1.0, 0.3, "", _MC9 + ": servo speed +-30 %"),
-    **{f"sensor_offset_deg_{j}": Prior(0.0, 0.5, "deg", _MC9 + ": sensor bias") for j in JOINTS},
+    **{f"mass_scale_{b}": Prior(1.0, 0.2, "", _MC + ": masses +-20 %") for b in BODIES},
+    # the feet's COM is not moved (moving it makes contact feet sink at the settle,
+    # docs/realisations.md section 5)
+    **{f"com_scale_{b}": Prior(1.0, 0.2, "", _MC + ": COM heights +-20 %") for b in BODIES[1:]},
+    "trunk_inertia_scale": Prior(1.0, 0.3, "", "robot-robust.toml: trunk inertia +-30 %"),
+    "soft_scale": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
+    "stiff_scale": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
+    "servo_speed_scale": Prior(1.0, 0.3, "", _MC + ": servo speed +-30 %"),
+    **{f"sensor_offset_deg_{j}": Prior(0.0, 0.5, "deg", _MC + ": sensor bias") for j in JOINTS},
     **{
-        f"slack_offset_deg_{j}": Prior(0.0, 1.0, "deg", _MC9 + ": slack error +-1 deg a servo")
+        f"slack_offset_deg_{j}": Prior(0.0, 1.0, "deg", _MC + ": slack error +-1 deg a servo")
         for j in JOINTS
     },
 }

@@ -9,7 +9,7 @@ Time base: the log's rows are the runner's samples. ``t`` is nominal (k / rate) 
 from the wall clock whenever the runner overruns (it re-anchors its schedule rather than burst),
 so the replay never uses it: a row's potentiometer reading is placed at its measured time, the
 cumulative ``period_s``, and the row's pulses at the moment their bytes were written,
-``t_sent_s`` (the runner's log since issue 11; a log without it falls back to the sample's time,
+``t_sent_s`` (a column of the runner's log; a log without it falls back to the sample's time,
 up to a sample period plus the read and step early). On a loaded machine the two differ by
 milliseconds to tens of milliseconds (docs/sim-to-real.md). The replay runs in 1 ms ticks as the
 emulator does. The servo's update instants have an unknown phase against the run

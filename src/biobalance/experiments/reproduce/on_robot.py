@@ -1,6 +1,6 @@
 """The reports' section "On the robot": the paper's realisation against the one that stands.
 
-``reproduce`` and ``diagnose`` each end with it (issue 9 item 6). Both realisations run in the
+``reproduce`` and ``diagnose`` each end with it. Both realisations run in the
 actuator twin (:mod:`biobalance.experiments.realisations`, the study of docs/realisations.md)
 with the robot, parameters and hardware the report itself uses:
 
@@ -73,7 +73,7 @@ __all__ = [
 #   (docs/realisations.md section 4), so a 60 s report would pay for nothing.
 ROBOT_MIN_S = 5.0
 ROBOT_MAX_S = 20.0
-# Sensor noise on every angle [deg rms] (issue 9 item 3; the realisations study's setting).
+# Sensor noise on every angle [deg rms] (the realisations study's setting, docs/realisations.md).
 SENSOR_NOISE_DEG = 0.1
 # [estimate] The paper's robot kicked as soon as the controller ran (Section 4): feet that
 # lift or slip within the first second count as the kick. diagnose uses the same.

@@ -62,7 +62,7 @@ def population(budget: int, popsize: int | None = None) -> int:
 
 
 def n_evaluations(budget: int, popsize: int | None = None, steps: int = MARGIN_STEPS) -> int:
-    """The most gain sets :func:`tune` evaluates: the progress bar's total (issue 12).
+    """The most gain sets :func:`tune` evaluates: the progress bar's total.
 
     CMA-ES runs whole generations only, so a budget that is not a multiple of the population
     leaves its remainder unevaluated; counting it (``1 + budget + ...``) left the bar short.
@@ -126,7 +126,7 @@ def tune(
         ``total(n)`` whenever the number of gain sets the run will evaluate changes (it
         starts at :func:`n_evaluations`; the margins are skipped where the best set does not
         sway from every IC, and end early once every search has converged), so a progress bar
-        never counts evaluations that are skipped (issue 12).
+        never counts evaluations that are skipped.
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""The CMA-ES search on the actuator twin (``mode`` "robot", issue 9 item 3): the
+"""The CMA-ES search on the actuator twin (``mode`` "robot", docs/sweep.md): the
 equilibrium realisation's gains (:class:`RobotGains`), their cost against the robot's target
 (:func:`robot_ic_cost`, :func:`robot_cost`, defined in the comment above
 :data:`ROBOT_ANKLE_DEG`), their runs on the twin (:func:`evaluate_robot`) and the search
@@ -36,13 +36,14 @@ __all__ = [
 ]
 
 
-# --- tuning on the actuator twin (issue 9, item 3) -------------------------------------------
+# --- tuning on the actuator twin -------------------------------------------------------------
 #
-# The robot's target [issue 9]: from +-0.01 and +-0.02 rad the robot stays up for the whole
-# run, its feet never lift or slip, its ankle stays within +-ROBOT_ANKLE_DEG. Search space:
-# x = (ln Kp_ankle, ln Kd/Kp) of the equilibrium realisation (knee and hip left to the
-# springs, docs/realisations.md), starting at the gains the run starts from (the shipped
-# ones). Cost over the initial conditions, failures graded so that CMA-ES sees a slope:
+# The robot's target (docs/sweep.md, "On the robot"): from +-0.01 and +-0.02 rad the robot
+# stays up for the whole run, its feet never lift or slip, its ankle stays within
+# +-ROBOT_ANKLE_DEG. Search space: x = (ln Kp_ankle, ln Kd/Kp) of the equilibrium realisation
+# (knee and hip left to the springs, docs/realisations.md), starting at the gains the run
+# starts from (the shipped ones). Cost over the initial conditions, failures graded so that
+# CMA-ES sees a slope:
 #
 #     cost = sum_(ICs failed) miss + mean_(ICs feet down) (max|ankle| + rms_late) / limit
 #     miss = 20 + 10 (1 - t_end / T)            fell (earlier is worse)
@@ -52,7 +53,7 @@ __all__ = [
 # one whose ankle passes the limit with the feet down costs more, continuously; any lift or
 # slip costs >= 10, any fall >= 20.
 
-ROBOT_ANKLE_DEG = 2.0  # [issue 9, item 3] ankle within +-2 deg
+ROBOT_ANKLE_DEG = 2.0  # the target's ankle bound: within +-2 deg
 ROBOT_BOUNDS = ((math.log(0.005), math.log(1.0)), (math.log(0.05), math.log(10.0)))
 ROBOT_STDS = (1.0, 1.0)  # x SIGMA0: a factor e^0.5 on each gain
 ROBOT_GAIN_NAMES = ("kp_ankle", "kd_over_kp")

@@ -50,7 +50,7 @@ servos are at theta_taut), and the torque the springs deliver is tau itself (che
 THE EQUILIBRIUM-POINT REALISATION (:data:`REALISATIONS`, selected by :func:`command_pulses`;
 the torque realisation above stays the default). The servo angle sets the rest length of its
 series elastic muscle, from the controller's *filtered stretch command* s_f (Eq. 5) instead of
-its torque (after helper E's implementation, issue 9):
+its torque (docs/realisations.md):
 
     u_f,i   = s_f[m_i] / |R[m_i, j]|           the muscle's command in joint space [rad]
                                                (m_i = the model muscle "<joint>_<side>")

@@ -80,11 +80,8 @@ __all__ = [
     "ssc_minissc_pulse",
     "ssc_minissc_value",
     "ssc_pololu_set_absolute",
-    "ssc_pololu_set_neutral",
     "ssc_pololu_set_parameters",
-    "ssc_pololu_set_position_7bit",
     "ssc_pololu_set_position_8bit",
-    "ssc_pololu_set_speed",
 ]
 
 # --- constants ------------------------------------------------------------------------------
@@ -236,44 +233,6 @@ def ssc_pololu_set_parameters(
     return _frame(device, SSC_CMD_SET_PARAMETERS, servo, (data,))
 
 
-def ssc_pololu_set_speed(device: int, servo: int, speed: int) -> bytes:
-    """Pololu-mode Command 1, Set Speed [SSC "Command 1"].
-
-    Parameters
-    ----------
-    device, servo : int
-        Device ID and servo number, as for :func:`ssc_pololu_set_absolute`.
-    speed : int
-        0-127 (0: no limit).
-
-    Returns
-    -------
-    bytes
-        ``0x80, device, 0x01, servo, speed``.
-    """
-    return _frame(device, SSC_CMD_SET_SPEED, servo, (checked_int("speed", speed, 0, 127),))
-
-
-def ssc_pololu_set_position_7bit(device: int, servo: int, position: int) -> bytes:
-    """Pololu-mode Command 2, Set Position 7-bit, scaled by the range, direction and neutral
-    settings [SSC "Command 2"; FORUM].
-
-    Parameters
-    ----------
-    device, servo : int
-        Which board (device ID 0x01) and which of its servos (0-127).
-    position : int
-        0-127.
-
-    Returns
-    -------
-    bytes
-        ``0x80, device, 0x02, servo, position``.
-    """
-    p = checked_int("position", position, 0, 127)
-    return _frame(device, SSC_CMD_SET_POSITION_7BIT, servo, (p,))
-
-
 def ssc_pololu_set_position_8bit(device: int, servo: int, position: int) -> bytes:
     """Pololu-mode Command 3, Set Position 8-bit, scaled like command 2 [SSC "Command 3"].
 
@@ -291,25 +250,6 @@ def ssc_pololu_set_position_8bit(device: int, servo: int, position: int) -> byte
     """
     p = checked_int("position", position, 0, 255)
     return _frame(device, SSC_CMD_SET_POSITION_8BIT, servo, hi_lo7(p))
-
-
-def ssc_pololu_set_neutral(device: int, servo: int, pulse_us: float) -> bytes:
-    """Pololu-mode Command 5, Set Neutral: the neutral of commands 2-3 [SSC "Command 5"].
-
-    Parameters
-    ----------
-    device, servo : int
-        Device ID byte, and the servo (0-127) whose neutral is set.
-    pulse_us : float
-        Neutral pulse [us], 250-2750, in 0.5 us units.
-
-    Returns
-    -------
-    bytes
-        ``0x80, device, 0x05, servo, data 1, data 2``, byte order as command 4.
-    """
-    value = ssc_absolute_units(pulse_us)
-    return _frame(device, SSC_CMD_SET_NEUTRAL, servo, hi_lo7(value))
 
 
 # --- decoder --------------------------------------------------------------------------------

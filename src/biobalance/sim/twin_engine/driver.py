@@ -1,6 +1,6 @@
 """The compiled twin from Python: :func:`can_run` (which cases it runs) and
 :func:`run_twin_compiled` (the plant's, the disturbances' and the controller's state as the
-kernel's arrays, the kernel, and the state written back), with the helpers that build those
+kernel's arrays, the kernel, and the state written back), with the functions that build those
 arrays: the per-servo tables (:func:`_table`, :func:`_spring`).
 """
 

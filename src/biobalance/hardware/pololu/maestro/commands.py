@@ -2,9 +2,9 @@
 
 The command bytes of the compact protocol (a Pololu-protocol packet is ``0xAA, device,
 command & 0x7F, data...``), the data bytes each takes, target units (quarter-microseconds),
-the analog inputs' range, the error register's bits [MAESTRO 4.e], and one encoder per
-command (Set Target, Set Multiple Targets, Set Speed, Set Acceleration, Get Position, Get
-Errors, Go Home) with the decoders of its two-byte replies.
+the analog inputs' range, the error register's bits [MAESTRO 4.e], and the encoders of
+Set Target, Set Multiple Targets, Set Speed, Get Position and Get Errors with the decoders of
+their two-byte replies.
 """
 
 from __future__ import annotations
@@ -46,10 +46,8 @@ __all__ = [
     "maestro_error_names",
     "maestro_get_errors",
     "maestro_get_position",
-    "maestro_go_home",
     "maestro_off",
     "maestro_reply",
-    "maestro_set_acceleration",
     "maestro_set_multiple_targets",
     "maestro_set_speed",
     "maestro_set_target",
@@ -273,27 +271,6 @@ def maestro_set_speed(channel: int, speed: int, device: int | None = None) -> by
     return _frame(MAESTRO_SET_SPEED, (_channel(channel), *speed_bytes), device)
 
 
-def maestro_set_acceleration(channel: int, acceleration: int, device: int | None = None) -> bytes:
-    """Set Acceleration [MAESTRO 5.e "Set Acceleration"].
-
-    Parameters
-    ----------
-    channel : int
-        Which channel (0-127).
-    acceleration : int
-        0-255; 0 = unlimited.
-    device : int, optional
-        The device number, or None for the compact protocol.
-
-    Returns
-    -------
-    bytes
-        ``0x89, channel, low 7 bits, bits 7-13``.
-    """
-    a = checked_int("acceleration", acceleration, 0, 255)
-    return _frame(MAESTRO_SET_ACCELERATION, (_channel(channel), *lo7_hi7(a)), device)
-
-
 def maestro_get_position(channel: int, device: int | None = None) -> bytes:
     """Get Position [MAESTRO 5.e "Get Position"].
 
@@ -329,22 +306,6 @@ def maestro_get_errors(device: int | None = None) -> bytes:
         ``0xA1`` (compact) or ``0xAA, device, 0x21``.
     """
     return _frame(MAESTRO_GET_ERRORS, (), device)
-
-
-def maestro_go_home(device: int | None = None) -> bytes:
-    """Go Home: every channel to its home setting (or off) [MAESTRO 5.e "Go Home"].
-
-    Parameters
-    ----------
-    device : int, optional
-        Pololu protocol: which Maestro; compact protocol: None.
-
-    Returns
-    -------
-    bytes
-        ``0xA2`` or ``0xAA, device, 0x22``.
-    """
-    return _frame(MAESTRO_GO_HOME, (), device)
 
 
 def _decode_reply(two_bytes: bytes | bytearray | Sequence[int], what: str) -> int:
