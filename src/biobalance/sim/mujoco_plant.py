@@ -437,6 +437,10 @@ class MujocoPlant(Plant):
             self.contact_sensors = np.array(
                 [[m.sensor_adr[i], m.sensor_intprm[i, 2]] for i in sensors], dtype=np.int64
             ).reshape(-1, 2)
+            # Load the compiled reader now: its first call in a process costs ~1 s (numba's
+            # start), which must not fall inside a run (the emulator's robot serves a line
+            # whose watchdog is shorter than that).
+            foot_forces(np.zeros(CONTACT_RECORD), 0, 0, np.zeros(4))
             for n in names:
                 cols += [
                     f"foot_{n}_normal_N",
