@@ -34,11 +34,14 @@ install: $(STAMP)
 test: $(STAMP)
 	$(MAKE) --no-print-directory check BIN=$(BIN)
 
-# The suite on the environment in $(BIN) (make test, test-latest, test-lowest).
+# The suite on the environment in $(BIN) (make test, test-latest, test-lowest): on two
+# processes, each test file on one of them; then the realtime tests (a runner and an emulator
+# keeping wall-clock deadlines over a pseudo-terminal) alone, with the cores to themselves.
 check:
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

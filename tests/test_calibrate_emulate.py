@@ -17,6 +17,9 @@ from test_run_emulate import CLI, MAESTRO
 from biobalance.experiments.identify.deviation import physical_hardware, read_deviation
 from biobalance.hardware.config import load_hardware
 
+# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[1]
 TRUTH = ROOT / "examples" / "deviations" / "ankle-bias.toml"
 

@@ -16,12 +16,16 @@ import tty
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
 from biobalance.hardware.config import load_hardware
 from biobalance.hardware.emulator import serve
 from biobalance.sim.servo_robot import EmulatedRobot
+
+# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
+pytestmark = pytest.mark.realtime
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "hardware"
 FUZZ_S = 10.5

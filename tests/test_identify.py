@@ -42,6 +42,7 @@ from biobalance.io.trajectory_csv import read_trajectory_csv
 FIT = ("stiff_scale", "servo_speed_scale", "mass_scale_trunk", "sensor_offset_deg_knee")
 
 
+@pytest.mark.realtime  # a wall-clock loop over a pseudo-terminal
 def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
     link = tmp_path / "robot.tty"
     truth_path = tmp_path / "truth.json"

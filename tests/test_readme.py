@@ -577,8 +577,12 @@ def test_make_test_lints_and_tests():
     recipe = make_recipe("check")
     assert any(ln.startswith("ruff check") for ln in recipe)
     assert "lint-imports" in recipe
-    assert recipe[-1].startswith("python -m pytest")
-    assert "--ignore" not in recipe[-1] and "-k" not in recipe[-1].split()  # the whole suite
+    runs = [ln for ln in recipe if ln.startswith("python -m pytest")]
+    # the whole suite: the tests not marked realtime on two processes, then the realtime ones
+    assert len(runs) == 2 and runs == recipe[-2:], recipe
+    assert runs[0].endswith('-m "not realtime"') and "-n 2" in runs[0], runs
+    assert runs[1].endswith("-m realtime") and "-n" not in runs[1].split(), runs
+    assert not any("--ignore" in r or "-k" in r.split() for r in runs)
 
 
 def test_the_range_end_targets_run_the_whole_suite():
@@ -626,6 +630,7 @@ def test_the_sweep_extra_is_installed():
     import pyarrow  # noqa: F401  (make installs every extra; the parquet run needs it)
 
 
+@pytest.mark.realtime  # a wall-clock loop over a pseudo-terminal
 def test_calibrate_reaches_its_prompts_on_the_emulator(tmp_path):
     """The README's calibrate with its stand-ins (the shipped Maestro profile for
     my_robot.toml, the emulator's link for /dev/ttyACM0), Enter at every prompt: it asks

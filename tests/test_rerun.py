@@ -247,6 +247,7 @@ def test_run_rerun_save_records_the_hardware_log(tmp_path):
         np.testing.assert_allclose(v, data[:, header.index(column)], rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.realtime  # a wall-clock loop over a pseudo-terminal
 def test_emulate_rerun_save_streams_the_emulated_robot(tmp_path):
     """``emulate --rerun-save``: the robot behind the pty, tick by tick. A client sets two
     servos' targets over the line (Maestro compact protocol, written here by hand); the

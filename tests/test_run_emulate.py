@@ -21,6 +21,9 @@ import pytest
 
 from biobalance.trajectory import COLUMNS
 
+# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[1]
 MAESTRO = ROOT / "examples" / "hardware" / "maestro.toml"
 SSC = ROOT / "examples" / "hardware" / "pololu-ssc.toml"
