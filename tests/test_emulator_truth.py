@@ -207,3 +207,19 @@ def test_emulate_with_no_commands_records_nothing_and_says_so(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "nothing written" in r.stderr and not (out / "summary.json").exists()
+
+
+def test_a_stop_request_while_the_run_files_are_written_is_dropped():
+    # After serving, emulate writes its recording and truth: a SIGTERM or Ctrl-C then (the
+    # usual way to end an emulator) must not cut them short, and the handlers come back after.
+    import os
+    import signal
+
+    from biobalance.cli.emulate import _stop_requests_ignored
+
+    before = signal.getsignal(signal.SIGTERM)
+    with _stop_requests_ignored():
+        os.kill(os.getpid(), signal.SIGTERM)  # would end this process with default handling
+        os.kill(os.getpid(), signal.SIGINT)  # would raise KeyboardInterrupt here
+        written = True
+    assert written and signal.getsignal(signal.SIGTERM) == before

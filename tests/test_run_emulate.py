@@ -46,8 +46,10 @@ def start_emulator(link: Path, *args: str, hardware: Path = MAESTRO) -> subproce
     return proc
 
 
-def stop_emulator(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
+def stop_emulator(proc: subprocess.Popen, *, ends_itself: bool = False) -> str:
+    """Stop the emulator with SIGTERM, or (``ends_itself``: it has a ``--duration``) wait for
+    it: a signal sent while it exits on its own would race its exit."""
+    if proc.poll() is None and not ends_itself:
         proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == 0, stderr
@@ -114,7 +116,9 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
 
 def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     link = tmp_path / "robot.tty"
-    emu = start_emulator(link, "--duration", "4")
+    # the emulator's 8 s count from its own start: the runner's start-up (2-3 s, more on a
+    # loaded machine) must leave it samples to run before the line goes
+    emu = start_emulator(link, "--duration", "8")
     r = subprocess.run(
         # a wide joint limit: the runner must still be running when it is killed
         run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
@@ -122,7 +126,7 @@ def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
         text=True,
         timeout=120,
     )
-    stop_emulator(emu)
+    stop_emulator(emu, ends_itself=True)
     assert r.returncode == 1
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("stopped: serial error")
@@ -130,7 +134,7 @@ def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     assert timing["extra"]["stop_latency_ms"] < 100.0
     data = read_log(tmp_path / "log" / "trajectory.csv")
     assert data.shape[0] == timing["samples"] > 100  # every sample run is on disk
-    assert data[-1, 0] < 4.0  # it stopped when the emulator went, not at 30 s
+    assert data[-1, 0] < 8.0  # it stopped when the emulator went, not at 30 s
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,10 @@ Exit codes: 0 stopped (duration over, Ctrl-C, SIGTERM); 2 bad input, before the 
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Annotated
 
@@ -168,19 +171,40 @@ def emulate(
         if stream is not None:
             stream.recorder.abort()
         raise
-    if stream is not None:
-        written = stream.close()
-        if written is not None:
-            err.print(f"wrote {written}", highlight=False)
-    err.print(
-        f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
-        f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
-        f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
-        f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
-        highlight=False,
-    )
-    if recorder is not None:
-        _write_truth(recorder, record_truth, rob)
+    with _stop_requests_ignored():
+        if stream is not None:
+            written = stream.close()
+            if written is not None:
+                err.print(f"wrote {written}", highlight=False)
+        err.print(
+            f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
+            f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
+            f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
+            f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
+            highlight=False,
+        )
+        if recorder is not None:
+            _write_truth(recorder, record_truth, rob)
+
+
+@contextlib.contextmanager
+def _stop_requests_ignored():
+    """Ctrl-C and SIGTERM are ignored while the served run's files are written.
+
+    The run is over (its ``--duration`` ran out, or a stop request ended it); a stop request
+    now, the usual way to end an emulator, would cut the recording or the truth short. It is
+    dropped instead: the process ends as soon as they are written, with exit code 0. The
+    handlers are restored afterwards (the command may run inside another program).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 class _Jig:
