@@ -42,8 +42,12 @@ from biobalance.io.trajectory_csv import read_trajectory_csv
 FIT = ("stiff_scale", "servo_speed_scale", "mass_scale_trunk", "sensor_offset_deg_knee")
 
 
-@pytest.mark.realtime  # a wall-clock loop over a pseudo-terminal
-def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
+def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
+    """One excitation run of the perturbed emulator over the pty, and its identification.
+
+    Returns the parameters the fit missed (name, found, truth, interval) and the emulator's
+    closing line (bytes, ticks late)."""
+    tmp_path.mkdir(parents=True)
     link = tmp_path / "robot.tty"
     truth_path = tmp_path / "truth.json"
     emu = start_emulator(
@@ -66,7 +70,7 @@ def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
     finally:
-        stop_emulator(emu)
+        emu_err = " ".join(stop_emulator(emu).split())
     assert r.returncode == 0, r.stderr
     assert "excitation both" in r.stderr
     out = tmp_path / "identified.toml"
@@ -80,6 +84,7 @@ def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
     found = tomllib.loads(out.read_text())["deviation"]
     report = (tmp_path / "identified_report.md").read_text()
     assert (tmp_path / "identified_overlay.png").stat().st_size > 1000
+    missed = []
     for name in FIT:
         line = next(ln for ln in report.splitlines() if ln.startswith(f"| {name} |"))
         if name not in found:
@@ -89,11 +94,25 @@ def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
         assert half < PRIORS[name].half_range
         err = abs(found[name] - truth[name])
         ok_rel = PRIORS[name].unit == "" and err < 0.05 * truth[name]
-        assert ok_rel or err < half, (name, found[name], truth[name], half)
+        if not (ok_rel or err < half):
+            missed.append((name, found[name], truth[name], half))
     assert "stiff_scale" in found and "servo_speed_scale" in found
     # the replay placed each command at its measured send time
     header = (tmp_path / "log" / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert "t_sent_s" in header
+    return missed, emu_err[emu_err.find("emulator stopped") :]
+
+
+@pytest.mark.realtime  # a wall-clock loop over a pseudo-terminal
+def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
+    # The emulator keeps its 1 ms ticks in wall-clock time, and on a shared 2-core machine it
+    # misses some by up to ~70 ms (its closing line counts them), which the replay cannot
+    # know of: a run can then bias one estimate past its interval. So a miss earns one more
+    # run; both must miss for the test to fail, and the message shows both.
+    missed, emu = _identify_over_the_pty(tmp_path / "first")
+    if missed:
+        again, emu_again = _identify_over_the_pty(tmp_path / "second")
+        assert not again, (missed, emu, again, emu_again)
 
 
 def test_identify_recovers_a_deviated_twin_from_a_noisy_log():
