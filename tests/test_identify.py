@@ -45,8 +45,8 @@ FIT = ("stiff_scale", "servo_speed_scale", "mass_scale_trunk", "sensor_offset_de
 def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
     """One excitation run of the perturbed emulator over the pty, and its identification.
 
-    Returns the parameters the fit missed (name, found, truth, interval) and the emulator's
-    closing line (bytes, ticks late)."""
+    Returns the parameters the fit missed (name, found, truth, interval), or identify's
+    refusal of the log, and the emulator's closing line (bytes, ticks late)."""
     tmp_path.mkdir(parents=True)
     link = tmp_path / "robot.tty"
     truth_path = tmp_path / "truth.json"
@@ -79,6 +79,10 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
          "--out", str(out), "--fit", ",".join(FIT)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
+    if r.returncode == 2 and "did not converge to the noise floor" in r.stderr:
+        # identify refused the log (its model cannot explain it): the same symptom of missed
+        # ticks as a biased estimate, and said as such
+        return [("refused", r.stderr.strip().splitlines()[-1])], emu_err
     assert r.returncode == 0, r.stderr
     truth = json.loads(truth_path.read_text())["deviation"]
     found = tomllib.loads(out.read_text())["deviation"]
@@ -107,8 +111,9 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
 def test_identify_recovers_a_perturbed_emulated_robot(tmp_path):
     # The emulator keeps its 1 ms ticks in wall-clock time, and on a shared 2-core machine it
     # misses some by up to ~70 ms (its closing line counts them), which the replay cannot
-    # know of: a run can then bias one estimate past its interval. So a miss earns one more
-    # run; both must miss for the test to fail, and the message shows both.
+    # know of: a run can then bias one estimate past its interval, or leave a log identify
+    # refuses as unexplained. So a miss earns one more run; both must miss for the test to
+    # fail, and the message shows both.
     missed, emu = _identify_over_the_pty(tmp_path / "first")
     if missed:
         again, emu_again = _identify_over_the_pty(tmp_path / "second")
