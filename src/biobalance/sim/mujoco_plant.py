@@ -35,6 +35,7 @@ while the feet are fixed), are set here from the parameters, so a user's robot f
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import accumulate
 
 import mujoco
 import numpy as np
@@ -135,9 +136,11 @@ _CONTACT_DATA = (  # the fields asked for, in MuJoCo's order within each contact
     (mujoco.mjtConDataField.mjCONDATA_TANGENT, 3),
 )
 CONTACT_RECORD = sum(n for _, n in _CONTACT_DATA)  # sensordata values per contact
-# Offsets within a record: the matching contacts' count, force (3), position (3), normal (3),
-# tangent (3).
-CONTACT_FOUND, CONTACT_FORCE, CONTACT_POS, CONTACT_NORMAL, CONTACT_TANGENT = 0, 1, 4, 7, 10
+# Offsets within a record, from the sizes above: the matching contacts' count, force (3),
+# position (3), normal (3), tangent (3).
+CONTACT_FOUND, CONTACT_FORCE, CONTACT_POS, CONTACT_NORMAL, CONTACT_TANGENT = accumulate(
+    (n for _, n in _CONTACT_DATA[:-1]), initial=0
+)
 # Contacts reported per foot geom: MuJoCo's primitive-on-plane colliders make at most 4 (a box's
 # corners), so 8 leaves room for a second partner; a mesh can make up to mjMAXCONPAIR.
 _PRIMITIVE_SLOTS = 8
