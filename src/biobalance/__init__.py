@@ -87,7 +87,7 @@ _API = {
     "ServoOptions": "biobalance.sim.twin",
     "build_plant": "biobalance.sim.factory",
     "simulate": "biobalance.sim.loop",
-    "run_trials": "biobalance.sim.batch",
+    "run_trials": "biobalance.experiments.trials",
     "summarize": "biobalance.analysis.outcome",
     "write_run": "biobalance.io.run_folder",
     "read_trajectory_csv": "biobalance.io.trajectory_csv",
@@ -126,10 +126,10 @@ if TYPE_CHECKING:
     from biobalance.config.params import JOINTS, MUSCLES, Params, load_params
     from biobalance.config.robot import Robot, load_robot
     from biobalance.control.controller import configure, controller_step
+    from biobalance.experiments.trials import run_trials
     from biobalance.hardware.config import load_hardware
     from biobalance.io.run_folder import write_run
     from biobalance.io.trajectory_csv import read_trajectory_csv
-    from biobalance.sim.batch import run_trials
     from biobalance.sim.factory import build_plant
     from biobalance.sim.loop import simulate
     from biobalance.sim.mujoco_plant import MujocoPlant

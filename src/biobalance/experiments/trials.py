@@ -13,7 +13,7 @@ Two engines:
   contact, twin, disturbances, any robot), any ``output``; one after another, or on
   ``threads`` threads (the compiled engines release the GIL) or ``processes`` processes
   (what the Python loop needs to use more than one core).
-- ``"batch"``: summaries only, through :func:`biobalance.sim.batch.run_trials` (the compiled
+- ``"batch"``: summaries only, through :func:`biobalance.sim.batch.run_batch` (the compiled
   closed-form fixed-feet engine on every core, MuJoCo in the same pool for what it does not
   model); also understands ``mass_scale.<body>`` and ``inertia_scale.<body>`` updates.
   It agrees with ``"mujoco"`` to round-off (tests/test_batch.py), not to the bit.
@@ -572,10 +572,10 @@ def run_trials(
     if engine == "batch":
         if output is not None or any(t.hardware is not None or t.sensing for t in items):
             raise ValueError("the batch engine returns summaries only, without the twin")
-        from biobalance.sim.batch import run_trials as batch_run_trials
+        from biobalance.sim.batch import run_batch
 
         updates = [t.updates for t in items]
-        return batch_run_trials(base, robot, updates, summarize, progress, threads)
+        return run_batch(base, robot, updates, summarize, progress, threads)
     if engine != "mujoco":
         raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
     if threads and processes:

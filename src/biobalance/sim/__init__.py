@@ -11,7 +11,7 @@
 - :mod:`~biobalance.sim.factory`        parameters -> plant, and which engine can run it
 - :mod:`~biobalance.sim.loop`           :func:`simulate`, the Python engine
 - :mod:`~biobalance.sim.compiled`       the compiled engine (numba around ``mj_step``)
-- :mod:`~biobalance.sim.batch`          many fixed-feet trials at once (:func:`run_trials`)
+- :mod:`~biobalance.sim.batch`          many fixed-feet trials at once (``run_batch``)
 
 The names below are imported on first use, so ``import biobalance.sim`` loads neither MuJoCo
 nor numba.
@@ -37,7 +37,7 @@ __getattr__, __dir__, __all__ = attach(
         "ServoTwinPlant": "twin",
         "build_plant": "factory",
         "can_compile": "factory",
-        "run_trials": "batch",
+        "run_batch": "batch",
         "simulate_fixed": "batch",
     },
 )

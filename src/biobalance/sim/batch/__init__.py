@@ -1,6 +1,6 @@
 """Many fixed-feet trials at once: a compiled three-link plant, the paper's controller, threads.
 
-:func:`run_trials` runs a sweep (gains, initial conditions, variants, body masses, sensor
+:func:`run_batch` runs a sweep (gains, initial conditions, variants, body masses, sensor
 noise) and returns one ``reduce(trajectory, params)`` per trial, in order (for example
 :func:`biobalance.analysis.outcome.summarize`). It is the engine for gain searches and
 robustness sweeps; :func:`biobalance.sim.loop.simulate` stays the reference (MuJoCo) and the
@@ -53,7 +53,7 @@ The engine in four modules: :mod:`~biobalance.sim.batch.chain` (the robot file r
 closed-form chain), :mod:`~biobalance.sim.batch.kernel` (the compiled plant step and trial
 loop), :mod:`~biobalance.sim.batch.trial` (one trial from its parameters: what it can run,
 the perturbations, :func:`simulate_fixed`, :func:`mujoco_trial`) and
-:mod:`~biobalance.sim.batch.pool` (:func:`run_trials` on the worker threads). Every name
+:mod:`~biobalance.sim.batch.pool` (:func:`run_batch` on the worker threads). Every name
 in ``__all__`` is importable from ``biobalance.sim.batch`` itself.
 """
 
@@ -61,7 +61,7 @@ from __future__ import annotations
 
 from biobalance.sim.batch.chain import LINKS, Chain
 from biobalance.sim.batch.kernel import SCRATCH_SIZE, WORK_SIZE, plant_step
-from biobalance.sim.batch.pool import default_threads, run_trials
+from biobalance.sim.batch.pool import default_threads, run_batch
 from biobalance.sim.batch.trial import (
     NOISE_KEY,
     PERTURBATIONS,
@@ -83,7 +83,7 @@ __all__ = [
     "default_threads",
     "mujoco_trial",
     "plant_step",
-    "run_trials",
+    "run_batch",
     "simulate_fixed",
     "split_trial",
     "unsupported",

@@ -1,4 +1,4 @@
-"""The batched engine's thread pool: :func:`run_trials` runs a sweep's trials on every core.
+"""The batched engine's thread pool: :func:`run_batch` runs a sweep's trials on every core.
 
 Each worker thread calls the compiled kernel (numba, ``nogil``) on one trial at a time into
 its own log buffer and workspace, reduces the log (e.g. to
@@ -31,7 +31,7 @@ from biobalance.trajectory import Trajectory
 
 __all__ = [
     "default_threads",
-    "run_trials",
+    "run_batch",
 ]
 
 
@@ -48,7 +48,7 @@ def default_threads() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def run_trials(
+def run_batch(
     base: Params,
     robot: Robot,
     trials: Sequence[Mapping[str, Any]],

@@ -313,7 +313,7 @@ def simulate_fixed(p: Params, robot: Robot, trial: Mapping[str, Any] | None = No
     robot : Robot
         The robot; it must be a plain chain (:meth:`Chain.from_model`).
     trial : mapping, optional
-        Updates and perturbations, as one trial of :func:`run_trials`.
+        Updates and perturbations, as one trial of :func:`~biobalance.sim.batch.pool.run_batch`.
 
     Returns
     -------
