@@ -237,7 +237,11 @@ class PotentiometerConfig(_Section):
         return self.sign * (counts - self.counts_at_zero) * self.deg_per_count
 
 
-REALISATIONS = ("torque", "equilibrium")
+# How the controller's output becomes servo angles, the device's vocabulary (ControlConfig):
+# "torque" is the paper's Fig. 5 (Section 2.2); "equilibrium" lets s_f set each spring's rest
+# length (SPEC 6 allows it). The key a hardware file's [control], the twin, the pipeline and
+# the sweep spec validate.
+REALISATIONS: tuple[str, ...] = ("torque", "equilibrium")
 
 
 class ControlConfig(_Section):
@@ -252,7 +256,7 @@ class ControlConfig(_Section):
 
     # The default is the realisation shown to stand (SPEC 6; docs/realisations.md):
     # the paper's Fig. 5 torque chain falls in the twin at every gain tried.
-    realisation: Literal["torque", "equilibrium"] = "equilibrium"
+    realisation: Literal[REALISATIONS] = "equilibrium"  # type: ignore[valid-type]
     # [estimate] Equilibrium realisation only: every wire is wound this far [m] past the point
     # where its soft spring bottoms out, so that at upright both sides of a joint sit in the
     # stiff spring (the slack zone is not crossed while |a (u_f - q)| < pretension: 1 mm on

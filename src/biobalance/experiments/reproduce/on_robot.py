@@ -36,6 +36,7 @@ from biobalance.experiments.paper import PAPER_ICS_RAD
 from biobalance.experiments.reproduce.physics import loop_numbers, robot_numbers
 from biobalance.experiments.reproduce.runs import FAILED
 from biobalance.hardware.config import (
+    REALISATIONS,
     HardwareConfig,
     example_path,
     load_hardware,
@@ -81,7 +82,6 @@ KICK_S = 1.0
 # The equilibrium realisation's tuned gains when the hardware file's [control] gives none:
 # those of the shipped profile (docs/realisations.md section 2), which carries them.
 EQUILIBRIUM_PROFILE = "maestro"
-_REALISATIONS = ("torque", "equilibrium")
 
 
 def robot_duration(duration_s: float) -> float:
@@ -108,7 +108,7 @@ def n_robot_runs() -> int:
     int
         Two realisations x the paper's four initial angles.
     """
-    return len(_REALISATIONS) * len(PAPER_ICS_RAD)
+    return len(REALISATIONS) * len(PAPER_ICS_RAD)
 
 
 def equilibrium_gains(hw: HardwareConfig) -> tuple[list[float], float, str]:
@@ -251,7 +251,7 @@ def run_on_robot(
             keep_trace=True,
             tag=f"on_robot_{real}",
         )
-        for real in _REALISATIONS
+        for real in REALISATIONS
         for ic in PAPER_ICS_RAD
     ]
     rows = run_cases(cases, progress=progress)
@@ -347,7 +347,7 @@ def write_on_robot(runs: OnRobot, out: Path) -> None:
     atomic_write(out / "on_robot.csv", csv_text(table, _CSV_COLUMNS))
     fig, axes = pyplot().subplots(2, 1, figsize=(9, 6.5), sharex=True)
     rate = runs.rows[0]["command_rate_hz"]
-    for ax, real in zip(axes, _REALISATIONS, strict=True):
+    for ax, real in zip(axes, REALISATIONS, strict=True):
         kp, kdr = runs.gains[real]
         for r in runs.of(real):
             t, a = np.asarray(r["t_s"]), np.asarray(r["ankle_deg"])

@@ -9,12 +9,12 @@ the one call the twin and the robot share to pick between them.
 
 from __future__ import annotations
 
-from typing import Any, get_args
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from biobalance.hardware.config import ControlConfig, HardwareConfig
+from biobalance.hardware.config import REALISATIONS, ControlConfig, HardwareConfig
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays
 from biobalance.hardware.pipeline.stages import horn_angle, servo_angle
 from biobalance.hardware.pipeline.torque import servo_pulses
@@ -29,13 +29,9 @@ __all__ = [
 ]
 
 
-# How the controller's output becomes servo angles: "torque" is the paper's Fig. 5 (Section
-# 2.2); "equilibrium" lets s_f set each spring's rest length (module docstring; SPEC 6 allows
-# it). The key a hardware file's [control] section, the twin and the sweep spec validate.
-# The realisations and the equilibrium realisation's default pretension are the hardware
-# file's ([control], hardware.config.ControlConfig, where the estimate is reasoned): one
-# definition, read here.
-REALISATIONS: tuple[str, ...] = get_args(ControlConfig.model_fields["realisation"].annotation)
+# The realisations (hardware.config.REALISATIONS, the device's vocabulary) and the equilibrium
+# realisation's default pretension are the hardware file's ([control],
+# hardware.config.ControlConfig, where the estimate is reasoned): one definition, read here.
 PRETENSION_M: float = ControlConfig.model_fields["pretension_m"].default
 
 
