@@ -4,6 +4,7 @@ gravity's toppling stiffness against a finite difference of MuJoCo's gravity tor
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -124,3 +125,22 @@ def test_maestro_is_held_by_its_springs(robot):
     assert f"{b.ratio['ankle']:.2f} times" in text and "held by the springs" in text
     d = b.as_dict()
     assert d["joints"]["ankle"]["ratio"] == pytest.approx(b.ratio["ankle"])
+
+
+def test_pipeline_prints_the_budget_and_its_json_holds_it(robot):
+    from typer.testing import CliRunner
+
+    from biobalance.cli.main import app
+
+    f = str(ROOT / "examples" / "hardware" / "maestro.toml")
+    b = stiffness_budget(load_hardware(f), robot)
+    out = CliRunner().invoke(app, ["pipeline", "--hardware", f])
+    assert out.exit_code == 0, out.output
+    assert "stiffness budget" in out.output and f"{b.ratio['ankle']:.3g}" in out.output
+    out = CliRunner().invoke(app, ["pipeline", "--hardware", f, "--json"])
+    doc = json.loads(out.output)["stiffness_budget"]
+    assert doc["joints"]["ankle"]["ratio"] == pytest.approx(b.ratio["ankle"])
+    torque = json.loads(
+        CliRunner().invoke(app, ["pipeline", "--hardware", f, "--torque", "0,0,0", "--json"]).output
+    )["stiffness_budget"]
+    assert torque["realisation"] == "torque" and torque["joints"]["ankle"]["ratio"] < 1

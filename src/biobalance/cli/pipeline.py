@@ -3,7 +3,7 @@
     biobalance pipeline --hardware FILE --torque ANKLE,KNEE,HIP [--json]
     biobalance pipeline --hardware FILE --command ANKLE,KNEE,HIP [--json]
     biobalance pipeline --hardware FILE --muscle-command S1,...,S6 [--json]
-    biobalance pipeline --hardware FILE [--realisation torque|equilibrium]
+    biobalance pipeline --hardware FILE [--realisation torque|equilibrium] [--robot FILE]
 
 The torque realisation (the paper's Fig. 5) takes a joint torque [N m] and prints a table
 (grouped by joint) of every servo's role, forces, contraction, angles, pulse and protocol
@@ -13,7 +13,11 @@ command s_f [m] itself (``--muscle-command``, the six muscles in SPEC 2 order), 
 servo's command, wound contraction, angles, pulse, protocol value and its wire's tension at
 upright, with the joint torques the springs give there. The chain is the one ``--realisation``
 names, else the one the input belongs to, else (no input: the rest command, all zeros) the
-hardware file's ``[control] realisation``. ``--json`` prints the same on stdout as JSON. Bad
+hardware file's ``[control] realisation``. Below the table, the stiffness budget of that
+realisation on the robot file (``--robot``, else the default robot; SPEC 7,
+:mod:`biobalance.hardware.stiffness`): per joint the springs' passive stiffness at rest,
+gravity's toppling stiffness m g h and their ratio, and whether the springs hold the robot up
+alone. ``--json`` prints the same on stdout as JSON (the budget as ``stiffness_budget``). Bad
 input (an unreadable or invalid hardware file, a command that is not finite numbers, an input
 of the other realisation) raises InputError, which the main CLI prints as one line
 ``error: ...`` with exit code 2; :func:`run_cli` does the same on its own (for tests and for
@@ -409,6 +413,12 @@ def pipeline(
         Path | None,
         typer.Option("--params", help="Parameter file whose moment arms R map u_f to s_f."),
     ] = None,
+    robot: Annotated[
+        Path | None,
+        typer.Option(
+            "--robot", help="Robot file for the stiffness budget (default: the shipped robot)."
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
 ) -> None:
     """Show every stage of the chain from the controller's output to servo commands."""
@@ -434,6 +444,7 @@ def pipeline(
         if u is None and s_f is None:
             u = [0.0, 0.0, 0.0]  # the rest command
         report = equilibrium_report(hardware, moment_arms(load_params(params)), u, s_f)
+    report["stiffness_budget"] = budget_report(hardware, robot, chain)
     if as_json:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
         return
@@ -441,6 +452,59 @@ def pipeline(
     # Never truncate cells: a narrower terminal wraps the lines instead.
     console = Console(width=max(Console().width, TABLE_WIDTH))
     console.print(table)
+    budget, sentence = _budget_table(report["stiffness_budget"])
+    console.print(budget)
+    console.print(sentence)
+
+
+def budget_report(hardware: Path, robot: Path | None, realisation: str) -> dict[str, Any]:
+    """The stiffness budget of a hardware file's realisation on a robot file, as JSON.
+
+    Parameters
+    ----------
+    hardware : Path
+        The hardware file.
+    robot : Path or None
+        The robot file (None: the default robot).
+    realisation : str
+        The realisation whose rest command is the budget's.
+
+    Returns
+    -------
+    dict
+        :meth:`biobalance.hardware.stiffness.StiffnessBudget.as_dict` plus ``robot``.
+    """
+    from biobalance.config.robot import load_robot
+    from biobalance.hardware.config import load_hardware
+    from biobalance.hardware.stiffness import stiffness_budget
+
+    r = load_robot(robot)
+    b = stiffness_budget(load_hardware(hardware), r, realisation)
+    return {"robot": str(r.path), **b.as_dict()}
+
+
+def _budget_table(budget: dict[str, Any]) -> tuple[Table, str]:
+    """The budget's table and its sentence (both computed from its numbers)."""
+    from biobalance.hardware.stiffness import verdict
+
+    table = Table(
+        title=f"stiffness budget at rest: {budget['realisation']}, {Path(budget['robot']).name}",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    for name in ("joint", "springs\nN m/rad", "m g h\nN m/rad", "ratio"):
+        table.add_column(name, justify="left" if name == "joint" else "right", no_wrap=True)
+    for j in JOINT_ORDER:
+        row = budget["joints"][j]
+        ratio = row["ratio"]
+        table.add_row(
+            j,
+            f"{row['passive_N_m_per_rad']:.4g}",
+            f"{row['toppling_N_m_per_rad']:.4g}",
+            f"{ratio:.3g}" if ratio is not None else "inf",
+        )
+    ankle = budget["joints"]["ankle"]["ratio"]
+    return table, verdict(ankle if ankle is not None else math.inf)
 
 
 def register(app: typer.Typer) -> None:

@@ -49,6 +49,7 @@ __all__ = [
     "rest_stretch",
     "stiffness_budget",
     "toppling_stiffness",
+    "verdict",
 ]
 
 
@@ -252,16 +253,30 @@ def budget_lines(budget: StiffnessBudget) -> list[str]:
             f"| {j} | {budget.passive_N_m_per_rad[j]:.3g} | "
             f"{budget.toppling_N_m_per_rad[j]:.3g} | {ratio[j]:.3g} |"
         )
-    a = ratio["ankle"]
-    if a > 1.0:
-        verdict = (
-            f"The ankle's springs are {a:.2f} times as stiff as gravity's toppling: they hold "
-            "the robot up by themselves, with no control at all (held by the springs)."
-        )
-    else:
-        verdict = (
-            f"The ankle's springs give {a:.2f} of gravity's toppling stiffness: without the "
-            "controller the robot falls; standing is the controller's work."
-        )
-    lines += ["", verdict]
+    lines += ["", verdict(ratio["ankle"])]
     return lines
+
+
+def verdict(ankle_ratio: float) -> str:
+    """One sentence on what an ankle stiffness ratio means, computed from it.
+
+    Parameters
+    ----------
+    ankle_ratio : float
+        The ankle's passive / toppling stiffness.
+
+    Returns
+    -------
+    str
+        Held by the springs (ratio > 1) or left to the controller (ratio <= 1).
+    """
+    if ankle_ratio > 1.0:
+        return (
+            f"The ankle's springs are {ankle_ratio:.2f} times as stiff as gravity's toppling: "
+            "they hold the robot up by themselves, with no control at all (held by the "
+            "springs)."
+        )
+    return (
+        f"The ankle's springs give {ankle_ratio:.2f} of gravity's toppling stiffness: without "
+        "the controller the robot falls; standing is the controller's work."
+    )
