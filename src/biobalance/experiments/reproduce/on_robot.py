@@ -1,8 +1,9 @@
 """The reports' section "On the robot": the paper's realisation against the one that stands.
 
 ``reproduce`` and ``diagnose`` each end with it. Both realisations run in the
-actuator twin (:mod:`biobalance.experiments.realisations`, the study of docs/realisations.md)
-with the robot, parameters and hardware the report itself uses:
+actuator twin (through the trial runner, :func:`biobalance.experiments.trials.run_trials`; the
+study of docs/realisations.md compares more) with the robot, parameters and hardware the
+report itself uses:
 
 - ``"torque"``: the paper's Fig. 5 with the report's own gains (the paper's, unless a
   parameter file says otherwise);
@@ -14,7 +15,8 @@ Every run: contact feet (the report's friction), every imperfection of the twin
 at the hardware's serial budget, the robot's sensing where the hardware file has a
 potentiometer on every joint (its resolution, :data:`SENSOR_NOISE_DEG` rms noise, the runner's
 velocity filter), from the paper's four initial ankle angles, for :func:`robot_duration` of
-the report's run length. :func:`run_on_robot` runs them on every core;
+the report's run length. :func:`run_on_robot` runs them on every core (:func:`run_row` is
+what it keeps of each);
 :func:`write_on_robot` writes ``on_robot.png`` and ``on_robot.csv``; :func:`on_robot_section`
 writes the Markdown, whose every number is computed from the runs, the robot (MuJoCo), the
 parameters and the hardware file.
@@ -30,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from biobalance.analysis.ground import contact_summary
+from biobalance.analysis.outcome import summarize
 from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
@@ -48,6 +52,7 @@ from biobalance.report.figures import pyplot, save_png
 from biobalance.report.format import fmt
 from biobalance.report.tables import csv_text
 from biobalance.sim.twin import ServoOptions
+from biobalance.trajectory import Trajectory
 
 __all__ = [
     "EQUILIBRIUM_PROFILE",
@@ -61,6 +66,7 @@ __all__ = [
     "on_robot_section",
     "robot_duration",
     "run_on_robot",
+    "run_row",
     "write_on_robot",
 ]
 
@@ -82,6 +88,15 @@ KICK_S = 1.0
 # The equilibrium realisation's tuned gains when the hardware file's [control] gives none:
 # those of the shipped profile (docs/realisations.md section 2), which carries them.
 EQUILIBRIUM_PROFILE = "maestro"
+# What the section keeps of the feet (analysis.ground.contact_summary's keys).
+_CONTACT_KEYS = (
+    "feet_lifted",
+    "feet_lifted_at_s",
+    "feet_lifted_how",
+    "feet_slipped",
+    "feet_slipped_at_s",
+    "friction_ratio_max",
+)
 
 
 def robot_duration(duration_s: float) -> float:
@@ -167,8 +182,9 @@ class OnRobot:
     equilibrium_source : str
         Where the equilibrium gains were read (:func:`equilibrium_gains`).
     rows : list of dict
-        :func:`biobalance.experiments.realisations.run_case` of each run with its trace
-        (``t_s`` [s], ``ankle_deg`` [deg]), torque first, each in :data:`PAPER_ICS_RAD` order.
+        :func:`run_row` of each run (its trace ``t_s`` [s], ``ankle_deg`` [deg] too) with its
+        ``realisation``, ``q0`` [rad], ``duration_s`` [s], ``kp_used`` and
+        ``kd_over_kp_used`` [s]; torque first, each in :data:`PAPER_ICS_RAD` order.
     """
 
     hardware_name: str
@@ -195,6 +211,61 @@ class OnRobot:
             Its rows.
         """
         return [r for r in self.rows if r["realisation"] == realisation]
+
+
+def _ticks(progress: Callable[[], None]) -> Callable[[int], None]:
+    """``run_trials``' ``progress(n)`` as one call of ``progress()`` per finished run."""
+    done = [0]
+
+    def tick(n: int) -> None:
+        for _ in range(n - done[0]):
+            progress()
+        done[0] = n
+
+    return tick
+
+
+def run_row(k: int, traj: Trajectory, p: Params) -> dict[str, Any]:
+    """What the section keeps of one run (a :func:`~biobalance.experiments.trials.run_trials`
+    output).
+
+    Parameters
+    ----------
+    k : int
+        The run's index.
+    traj : Trajectory
+        The run (true angles where it sensed through the pots).
+    p : Params
+        Its parameters (the feet's friction).
+
+    Returns
+    -------
+    dict
+        ``command_rate_hz``, ``outcome``, ``t_end_s`` [s]; the ankle's ``ankle_min_deg``,
+        ``ankle_max_deg``, ``ankle_mean_late_deg`` and ``ankle_rms_late_deg`` (about its
+        mean over the second half) [deg]; what the feet did
+        (:func:`~biobalance.analysis.ground.contact_summary`'s ``feet_*`` and
+        ``friction_ratio_max``); ``pulse_range_us`` (None without pulse columns) and the
+        trace ``t_s`` [s], ``ankle_deg`` [deg].
+    """
+    s = summarize(traj, p)
+    g = contact_summary(traj, p.plant.friction)
+    ankle = np.degrees(traj.true_state()[0][:, 0])
+    late = ankle[len(ankle) // 2 :]
+    pulses = [traj.columns.index(c) for c in traj.columns if c.startswith("pulse_")]
+    return {
+        "command_rate_hz": traj.meta.get("command_rate_hz"),
+        "outcome": s["outcome"],
+        "t_end_s": s["t_end_s"],
+        "ankle_min_deg": float(ankle.min()),
+        "ankle_max_deg": float(ankle.max()),
+        "ankle_mean_late_deg": s.get("ankle_mean_deg"),
+        "ankle_rms_late_deg": float(np.sqrt(np.mean((late - late.mean()) ** 2))),
+        **{k: g[k] for k in _CONTACT_KEYS},
+        "pulse_range_us": float(np.ptp(traj.log[:, pulses])) if pulses else None,
+        "t_s": traj.t.copy(),
+        "ankle_deg": ankle,
+    }
 
 
 def run_on_robot(
@@ -228,7 +299,9 @@ def run_on_robot(
     OnRobot
         The runs and what they ran with.
     """
-    from biobalance.experiments.realisations import Case, run_cases
+    from biobalance.experiments.trials import Trial, run_trials
+    from biobalance.hardware.config import with_realisation
+    from biobalance.sim.batch import default_threads
 
     eq_kp, eq_kdr, source = equilibrium_gains(hw)
     gains = {
@@ -236,25 +309,42 @@ def run_on_robot(
         "equilibrium": (eq_kp, eq_kdr),
     }
     sensing = _has_sensing(hw)
-    cases = [
-        Case(
-            realisation=real,
-            q0=ic,
-            duration_s=duration_s,
-            noise_deg=SENSOR_NOISE_DEG,
+    runs = [(real, ic) for real in REALISATIONS for ic in PAPER_ICS_RAD]
+    trials = [
+        Trial(
+            {
+                "controller.kp": gains[real][0],
+                "controller.kd_over_kp": gains[real][1],
+                "initial.q_rad": [ic, 0.0, 0.0],
+                "plant.feet": "contact",
+                "plant.friction": p.plant.friction,
+                "simulation.duration_s": duration_s,
+                "disturbances.sensor_noise_deg": [SENSOR_NOISE_DEG] * 3,
+                "disturbances.sensor_bias_deg": [0.0, 0.0, 0.0],
+                "disturbances.noise_seed": 0,
+                "disturbances.pushes": [],
+            },
+            # each run's realisation explicitly; with_realisation drops a file's [control]
+            # gains tuned for the other one (the run's gains are its updates')
+            hardware=with_realisation(hw, real),
             sensing=sensing,
-            friction=p.plant.friction,
-            gains=(tuple(gains[real][0]), gains[real][1]),
-            base=p,
-            robot=robot,
-            hardware=hw,
-            keep_trace=True,
-            tag=f"on_robot_{real}",
         )
-        for real in REALISATIONS
-        for ic in PAPER_ICS_RAD
+        for real, ic in runs
     ]
-    rows = run_cases(cases, progress=progress)
+    tick = None if progress is None else _ticks(progress)
+    # the twin's compiled loop releases the GIL: the runs share the cores on threads
+    results = run_trials(p, robot, trials, run_row, progress=tick, threads=default_threads())
+    rows = [
+        {
+            "realisation": real,
+            "q0": ic,
+            "duration_s": duration_s,
+            "kp_used": gains[real][0],
+            "kd_over_kp_used": gains[real][1],
+            **r,
+        }
+        for (real, ic), r in zip(runs, results, strict=True)
+    ]
     return OnRobot(
         hardware_name,
         hw,
@@ -469,7 +559,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         f"{heading} On the robot",
         "",
         "The paper's realisation of the controller against the one that stands, in the actuator "
-        f"twin (`experiments.realisations`, docs/realisations.md) with {runs.hardware_name}: "
+        f"twin (the study of docs/realisations.md) with {runs.hardware_name}: "
         "contact feet (friction "
         f"{runs.friction:g}), all {len(ServoOptions.names())} imperfections of the twin "
         f"({', '.join(ServoOptions.names())}), commands at the serial "
