@@ -38,14 +38,14 @@ test: $(STAMP)
 # processes, each test file on one of them; then the realtime tests (a runner and an emulator
 # keeping wall-clock deadlines over a pseudo-terminal) alone, with the cores to themselves.
 check:
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks studies
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks studies
+	$(BIN)/ruff format --check src tests benchmarks studies
 
 reproduce: $(STAMP)
 	$(BIN)/biobalance reproduce --out results/paper

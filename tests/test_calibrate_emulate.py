@@ -1,5 +1,5 @@
 """``biobalance calibrate`` over the pty against ``emulate --jig`` (docs/sim-to-real.md,
-"Calibrating over the pty first"), driven by benchmarks/calibrate_over_pty.py as a user at
+"Calibrating over the pty first"), driven by studies/calibrate_over_pty.py as a user at
 two terminals would: the calibration recovers the potentiometers the deviated robot really
 has (``physical_hardware``: each one's zero moved by its sensor offset), not the ones the
 hardware file believes."""
@@ -26,7 +26,7 @@ TRUTH = ROOT / "examples" / "deviations" / "ankle-bias.toml"
 
 def test_calibrate_over_the_pty_recovers_the_deviated_robots_pots(tmp_path):
     r = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "calibrate_over_pty.py"), "--physical",
+        [sys.executable, str(ROOT / "studies" / "calibrate_over_pty.py"), "--physical",
          str(TRUTH), "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip

@@ -15,12 +15,12 @@ import pytest
 
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
-from biobalance.experiments.realisations import Case, build_case_plant, case_params
 from biobalance.hardware.config import example_path, load_hardware
 from biobalance.sim import loop
 from biobalance.sim.factory import build_plant
 from biobalance.sim.plant import Plant
 from biobalance.trajectory import SLICES
+from studies.realisations import Case, build_case_plant, case_params
 
 ROBOT = load_robot()
 SHORT = {"simulation.duration_s": 0.05}

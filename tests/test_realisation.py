@@ -11,7 +11,6 @@ import pytest
 from biobalance.config.errors import InputError
 from biobalance.config.params import load_params, moment_arms
 from biobalance.control.controller import new_signals
-from biobalance.experiments.realisations import ANGLES, Case, run_case
 from biobalance.hardware import link, pipeline
 from biobalance.hardware.config import (
     example_path,
@@ -121,28 +120,6 @@ def test_twin_sensing_quantises_like_the_pots():
     q, _ = twin.digitise(np.array([0.3 * step, 1.2 * step, -2.6 * step]), np.zeros(3))
     # counts_at_zero = 511.5: readings fall half a count either side of zero
     np.testing.assert_allclose(q / step, [0.5, 1.5, -2.5])
-
-
-# --- closed loop: contact feet, every imperfection, serial budget, sensing, noise ---------
-
-SHORT = 10.0  # [s] the tests' runs; the study (docs/realisations.md) uses 20 s
-
-
-@pytest.mark.parametrize("profile", ["maestro", "pololu-ssc"])
-@pytest.mark.parametrize("q0", ANGLES)
-def test_equilibrium_stands_with_feet_down(profile, q0):
-    r = run_case(Case(realisation="equilibrium", profile=profile, q0=q0, duration_s=SHORT))
-    # standing outcomes: at the shipped gains (docs/realisations.md section 3c) the sway is
-    # sustained from most angles and dies out from some ("decaying"); never growing or fallen
-    assert r["outcome"] in ("sway", "settled", "decaying"), r
-    assert not r["feet_lifted"] and not r["feet_slipped"], r
-    assert max(abs(r["ankle_min_deg"]), abs(r["ankle_max_deg"])) < 3.0, r
-
-
-@pytest.mark.parametrize("profile", ["maestro", "pololu-ssc"])
-def test_torque_realisation_falls_under_the_same_conditions(profile):
-    r = run_case(Case(realisation="torque", profile=profile, q0=0.01, duration_s=SHORT))
-    assert r["outcome"] == "fell" and r["feet_lifted"], r
 
 
 # --- `biobalance pipeline` shows the equilibrium chain ---------------------------------------

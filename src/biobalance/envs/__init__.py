@@ -15,7 +15,8 @@ Importing this package registers (the ``gym`` extra, ``pip install 'biobalance[g
     env = gym.make("biobalance/Stand-v0", updates={"simulation.duration_s": 2.0})
 
 (or ``gym.make("biobalance.envs:biobalance/Stand-v0")``, which imports this package itself).
-Action, observation, reward and episode end: :mod:`biobalance.envs.stand`.
+Action, observation, reward, episode end, seeding, ``frame_skip`` and ``render_mode``:
+:mod:`biobalance.envs.stand`; per-episode randomisation: :mod:`biobalance.envs.randomize`.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ A :class:`Deviation` is a set of named scalars (scales of masses, centre-of-mass
 trunk inertia, springs and servo speed; offsets of sensors and slack angles) plus, optionally,
 one slack-angle error per servo. :data:`PRIORS` gives each scalar's nominal value and its prior
 range: the Monte Carlo ranges of the realisations study
-(``experiments.realisations.robust_cases``; masses and COM heights +-20 %, spring stiffnesses
+(``studies/realisations.py``, ``robust_cases``; masses and COM heights +-20 %, spring stiffnesses
 +-20 %, servo speed +-30 %, sensor bias +-0.5 deg, slack miscalibration +-1 deg) and trunk
 inertia +-30 % (``examples/sweeps/robot-robust.toml``).
 
@@ -76,7 +76,7 @@ class Prior:
     source: str
 
 
-_MC = "realisations study Monte Carlo (experiments.realisations.robust_cases)"
+_MC = "realisations study Monte Carlo (studies/realisations.py robust_cases)"
 PRIORS: dict[str, Prior] = {
     **{f"mass_scale_{b}": Prior(1.0, 0.2, "", _MC + ": masses +-20 %") for b in BODIES},
     # the feet's COM is not moved (moving it makes contact feet sink at the settle,

@@ -1,7 +1,7 @@
 """Closing the loop (docs/sim-to-real.md): the gain sets on the stand-in robot, as a table and
 a figure.
 
-    .venv/bin/python benchmarks/closing_the_loop.py \
+    .venv/bin/python studies/closing_the_loop.py \
         [--results results/closing-the-loop/check-on-truth] \
         [--spec examples/sweeps/robot-identified.toml] [--ic -0.02] [--noise-seed 1] \
         [--out docs/figures/closing_the_loop.png]

@@ -2,7 +2,7 @@
 pty"): gain sets run by ``biobalance run`` on the emulated robot, judged from the emulator's
 own truth.
 
-    .venv/bin/python benchmarks/closing_the_loop_pty.py \
+    .venv/bin/python studies/closing_the_loop_pty.py \
         --physical examples/deviations/ankle-bias.toml --friction 0.7616 \
         --set "shipped=0.02,1.0" --set "default twin=0.02962,0.2158" \
         --set "identified twin=0.04785,0.6834" \
@@ -17,7 +17,7 @@ For every set, initial ankle angle and noise seed, one run as a user types it:
 
 The emulator's ``HW`` is ``--hardware`` (examples/hardware/maestro.toml), what the deviation
 ``TRUTH`` deviates from; ``run``'s ``RUN_HW`` is ``--run-hardware`` (default the same; a
-calibrated copy, benchmarks/calibrate_over_pty.py) with its ``[control]`` gains replaced by
+calibrated copy, studies/calibrate_over_pty.py) with its ``[control]`` gains replaced by
 the set's (``run`` takes its gains from there). ``P`` sets the foot friction. ``run`` sees
 only the Maestro's pots (10 bits, the emulator's 0.1 deg rms noise on every reading); the
 verdict is the emulator's truth judged by the twin's own summary

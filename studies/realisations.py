@@ -21,11 +21,19 @@ by the hardware runner's filtered difference). Candidates (``Case.realisation``)
 Each case can also change the *physical* robot against what the pipeline believes: masses,
 COM heights, spring stiffness, servo speed, slack angles, sensor bias, friction, pot
 resolution, joint damping (a physical damper). ``run_case`` returns one flat dict;
-``run_cases`` runs many on every core (multiprocessing).
+``run_cases`` runs many on every core (multiprocessing). The report's section "On the robot"
+(``biobalance reproduce``, ``diagnose``) runs the two realisations a hardware file can name
+through the trial runner instead; this study compares the four candidates.
 
-    python -m biobalance.experiments.realisations compare --out results/realisations
-    python -m biobalance.experiments.realisations map --out results/realisations
-    python -m biobalance.experiments.realisations robust --out results/realisations --n 200
+From the repository's root:
+
+    python -m studies.realisations compare --out results/realisations
+    python -m studies.realisations map --out results/realisations
+    python -m studies.realisations robust --out results/realisations --n 200
+    python -m studies.realisations long --out results/realisations
+
+``long`` prints the table of docs/realisations.md section 4 (tests/test_study_realisations.py
+checks that the page quotes it).
 """
 
 from __future__ import annotations
@@ -45,7 +53,8 @@ from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params, load_params, muscle_gains
 from biobalance.config.robot import Robot, load_robot
-from biobalance.experiments.trials import physical_hardware
+from biobalance.experiments.trials import MODEL_BODIES as BODIES
+from biobalance.experiments.trials import physical_hardware, scale_bodies
 from biobalance.hardware.config import (
     HardwareConfig,
     example_path,
@@ -59,12 +68,13 @@ from biobalance.sim.twin import ServoTwinPlant
 if TYPE_CHECKING:
     from biobalance.control.controller import Signals
 
-__all__ = ["REALISATIONS", "Case", "main", "run_case", "run_cases"]
+__all__ = ["CANDIDATES", "Case", "main", "run_case", "run_cases"]
 
-REALISATIONS = ("torque", "torque_discrete", "equilibrium", "servo_damped")
+# The candidate realisations compared (module docstring); a hardware file names the first and
+# the third (hardware.config.REALISATIONS).
+CANDIDATES = ("torque", "torque_discrete", "equilibrium", "servo_damped")
 PROFILES = ("maestro", "pololu-ssc")
 ANGLES = (0.01, -0.01, 0.02, -0.02)  # the paper's four initial ankle angles [rad] [SPEC 5]
-BODIES = ("feet", "shanks", "thighs", "trunk")
 
 # The searched gains of the torque realisation (docs/realisations.md section 1):
 # Kp = diag(12.5, 185, 0), Kd = 0.2 Kp.
@@ -261,12 +271,9 @@ def build_case_plant(c: Case, p: Params):
     twin = ServoTwinPlant.build(robot, p, belief, sensing=c.sensing, physical=physical)
     if c.joint_damping is not None:
         twin.emu.joint_damping = c.joint_damping
-    m = twin.model
-    for b, ms, cs in zip(BODIES, c.mass_scale, c.com_scale, strict=True):
-        i = m.body(b).id
-        m.body_mass[i] *= ms
-        m.body_inertia[i] *= ms
-        m.body_ipos[i] *= cs
+    scales = {f"mass_scale.{b}": s for b, s in zip(BODIES, c.mass_scale, strict=True) if s != 1}
+    scales |= {f"com_scale.{b}": s for b, s in zip(BODIES, c.com_scale, strict=True) if s != 1}
+    scale_bodies(twin.model, scales)
     if c.realisation == "torque_discrete":
         return DiscreteDampingTwin(twin, p)
     return twin
@@ -381,7 +388,7 @@ def compare_cases(duration: float) -> list[Case]:
     cases = []
     for prof in PROFILES:
         for q0 in ANGLES:
-            for real in REALISATIONS:
+            for real in CANDIDATES:
                 kw: dict[str, Any] = {}
                 if real == "servo_damped":
                     kw["servo_speed_scale"] = 0.3  # a Maestro speed limit of ~95 deg/s
@@ -537,7 +544,7 @@ def plot_map(rows: list[dict], kps, kds, path: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m biobalance.experiments.realisations compare|map|robust|long|plot``.
+    """``python -m studies.realisations compare|map|robust|long|plot``.
 
     Parameters
     ----------
@@ -545,7 +552,7 @@ def main(argv: list[str] | None = None) -> None:
         The command line (default: ``sys.argv[1:]``); ``--out`` the results folder,
         ``--duration`` [s], ``--n`` trials, ``--profile``, ``--processes``.
     """
-    ap = argparse.ArgumentParser(prog="python -m biobalance.experiments.realisations")
+    ap = argparse.ArgumentParser(prog="python -m studies.realisations")
     ap.add_argument("study", choices=("compare", "map", "robust", "long", "plot"))
     ap.add_argument("--out", type=Path, default=Path("results/realisations"))
     ap.add_argument("--duration", type=float, default=20.0)

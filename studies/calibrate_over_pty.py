@@ -3,7 +3,7 @@
 the robot at the posture typed on its standard input, ``calibrate`` asks for each joint at
 each angle in turn.
 
-    .venv/bin/python benchmarks/calibrate_over_pty.py \
+    .venv/bin/python studies/calibrate_over_pty.py \
         --physical examples/deviations/ankle-bias.toml \
         --out results/closing-the-loop-ankle-bias/calibrated [--angles -8,0,8] [--samples 200]
 
@@ -107,7 +107,7 @@ def main() -> None:
     text = args.hardware.read_text()
     head = text[: text.index("[[potentiometers]]")]
     (args.out / "hardware.toml").write_text(
-        head + f"# calibrated over the pty (benchmarks/calibrate_over_pty.py)\n{tables}"
+        head + f"# calibrated over the pty (studies/calibrate_over_pty.py)\n{tables}"
     )
     print(f"wrote {args.out / 'pots.toml'}, {args.out / 'hardware.toml'}")
 
