@@ -144,3 +144,19 @@ def test_pipeline_prints_the_budget_and_its_json_holds_it(robot):
         CliRunner().invoke(app, ["pipeline", "--hardware", f, "--torque", "0,0,0", "--json"]).output
     )["stiffness_budget"]
     assert torque["realisation"] == "torque" and torque["joints"]["ankle"]["ratio"] < 1
+
+
+def test_a_twin_runs_summary_holds_the_budget(tmp_path, robot):
+    from typer.testing import CliRunner
+
+    from biobalance.cli.main import app
+
+    f = ROOT / "examples" / "hardware" / "maestro-compliant.toml"
+    out = tmp_path / "run"
+    args = ["simulate", "--out", str(out), "--duration", "0.1", "--actuators", "servo"]
+    r = CliRunner().invoke(app, [*args, "--hardware", str(f)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((out / "summary.json").read_text())["stiffness_budget"]
+    want = stiffness_budget(load_hardware(f), robot)
+    assert doc == json.loads(json.dumps(want.as_dict()))
+    assert doc["joints"]["ankle"]["ratio"] <= 0.9  # the compliant profile: below m g h

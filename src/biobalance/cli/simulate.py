@@ -402,7 +402,15 @@ def simulate(
     with err.status(f"simulating {p.simulation.duration_s:g} s ..."):
         traj, ran = _run(p, rob, hw, servo_options, engine, excitation, dev)
     clear_run_folder(out_dir)
-    summary = write_run(out_dir, traj, p, rob, ran, log_format.value)
+    extra = None
+    if hw is not None:
+        from biobalance.hardware.stiffness import stiffness_budget, verdict
+
+        # SPEC 7: whether the springs alone would hold this robot up, beside every twin run
+        budget = stiffness_budget(hw, rob)
+        extra = {"stiffness_budget": budget.as_dict()}
+        err.print(verdict(budget.ratio["ankle"]), highlight=False, markup=False)
+    summary = write_run(out_dir, traj, p, rob, ran, log_format.value, extra=extra)
     if rerun or rerun_save is not None:
         from biobalance.report.rerun import record_run
 
@@ -532,6 +540,15 @@ def print_summary(summary: dict[str, Any]) -> None:
     table.add_column("value", justify="right")
     for key, value in summary.items():
         if key in ("params", "robot", "outcome"):
+            continue
+        if key == "stiffness_budget":  # one row per joint: passive / toppling = ratio
+            for j, b in value["joints"].items():
+                ratio = "inf" if b["ratio"] is None else f"{b['ratio']:.3g}"
+                table.add_row(
+                    f"stiffness ratio {j}",
+                    f"{b['passive_N_m_per_rad']:.4g} / {b['toppling_N_m_per_rad']:.4g} N m/rad"
+                    f" = {ratio}",
+                )
             continue
         table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     out.print(table)
