@@ -126,7 +126,6 @@ if TYPE_CHECKING:
     from biobalance.config.params import JOINTS, MUSCLES, Params, load_params
     from biobalance.config.robot import Robot, load_robot
     from biobalance.control.controller import configure, controller_step
-    from biobalance.experiments.trials import run_trials
     from biobalance.hardware.config import load_hardware
     from biobalance.io.run_folder import write_run
     from biobalance.io.trajectory_csv import read_trajectory_csv

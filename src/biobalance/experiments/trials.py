@@ -88,6 +88,7 @@ __all__ = [
     "STAND_ANKLE_DEG",
     "Trial",
     "build_trial_plant",
+    "default_threads",
     "deviation_bodies",
     "physical_hardware",
     "robot_output",
@@ -397,6 +398,19 @@ def robot_output(stand_ankle_deg: float = STAND_ANKLE_DEG) -> Output:
         ``output(k, traj, p)``.
     """
     return functools.partial(_robot_output, stand_ankle_deg)
+
+
+def default_threads() -> int:
+    """The worker threads a set of trials uses when it should use every core.
+
+    Returns
+    -------
+    int
+        The cores this process may run on (:func:`biobalance.sim.batch.default_threads`).
+    """
+    from biobalance.sim.batch import default_threads as cores
+
+    return cores()
 
 
 def _one(base: Params, robot: Robot, trial: Trial, k: int, output: Output) -> Any:

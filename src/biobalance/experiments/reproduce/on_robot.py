@@ -299,9 +299,8 @@ def run_on_robot(
     OnRobot
         The runs and what they ran with.
     """
-    from biobalance.experiments.trials import Trial, run_trials
+    from biobalance.experiments.trials import Trial, default_threads, run_trials
     from biobalance.hardware.config import with_realisation
-    from biobalance.sim.batch import default_threads
 
     eq_kp, eq_kdr, source = equilibrium_gains(hw)
     gains = {

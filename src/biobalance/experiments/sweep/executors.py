@@ -129,7 +129,7 @@ def default_workers() -> int:
     int
         The cores this process may run on.
     """
-    from biobalance.sim.batch import default_threads
+    from biobalance.experiments.trials import default_threads
 
     return default_threads()
 

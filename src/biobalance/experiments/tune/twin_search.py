@@ -207,8 +207,7 @@ def evaluate_robot(
     list of list of dict
         Per point, its :func:`~biobalance.experiments.trials.robot_summary` per IC.
     """
-    from biobalance.experiments.trials import robot_output
-    from biobalance.sim.batch import default_threads
+    from biobalance.experiments.trials import default_threads, robot_output
 
     trials = [twin.trial({**g.updates(), **ic_updates(ic)}) for g in points for ic in ics]
     n = workers or default_threads()
