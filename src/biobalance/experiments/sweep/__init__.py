@@ -235,10 +235,12 @@ def run_sweep(
     results = out / "results.parquet"
     if pending or not is_complete(results, sweep.spec_hash, total):
         merge_parts(out, sweep.spec_hash)
-    return _finish(out, sweep, n_run=len(pending), n_resumed=total - len(pending))
+    return _finish(out, sweep, n_run=len(pending), n_resumed=total - len(pending), robot=robot)
 
 
-def _finish(out: Path, sweep: Sweep, n_run: int, n_resumed: int) -> SweepResult:
+def _finish(
+    out: Path, sweep: Sweep, n_run: int, n_resumed: int, robot: Robot | None = None
+) -> SweepResult:
     """Count the outcomes, draw the heat map, write summary.md."""
     path = out / "results.parquet"
     outcome = read_table(path, ["outcome"])["outcome"].to_pylist()
@@ -252,5 +254,5 @@ def _finish(out: Path, sweep: Sweep, n_run: int, n_resumed: int) -> SweepResult:
         stands = sum(bool(v) for v in read_table(path, ["stands"])["stands"].to_pylist())
         result.stands = stands
         result.stands_interval = wilson_interval(stands, len(outcome)) if outcome else (0.0, 1.0)
-    atomic_write(out / "summary.md", summary_markdown(sweep, result, path))
+    atomic_write(out / "summary.md", summary_markdown(sweep, result, path, robot))
     return result

@@ -47,6 +47,13 @@ ROBOT_COLUMNS = {
     "fell": "bool",
     "friction_ratio_max": "float64",
     "stands": "bool",
+    # the same trial with the controller off (twin key controller_off, SPEC 7)
+    "stands_off": "bool",
+    "failure_off": "string",
+    "t_end_off_s": "float64",
+    "balanced": "bool",
+    "held": "bool",
+    "verdict": "string",
 }
 
 

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_CHUNK_MAX",
+    "VERDICTS",
     "chunks",
     "connect",
     "dask_workers",
@@ -33,6 +34,7 @@ __all__ = [
     "default_workers",
     "execute",
     "on_dask",
+    "paired_verdict",
     "process_pool",
     "run_chunk",
     "serial",
@@ -50,6 +52,7 @@ def run_chunk(
     threads: int | None = 1,
     engine: str = "batch",
     stand_ankle_deg: float = runner.STAND_ANKLE_DEG,
+    controller_off: bool = False,
 ) -> list[dict]:
     """One chunk of trials: the unit a worker process or a Dask worker runs.
 
@@ -68,6 +71,10 @@ def run_chunk(
         :func:`~biobalance.experiments.trials.robot_summary`.
     stand_ankle_deg : float
         Its "stands" criterion [deg].
+    controller_off : bool
+        ``"mujoco"`` only: run every trial a second time with the controller off (the same
+        draw and noise seed, ``controller.variant = "off"``) and add
+        :func:`paired_verdict`'s keys to its summary (SPEC 7).
 
     Returns
     -------
@@ -82,14 +89,62 @@ def run_chunk(
     if engine == "mujoco":
         n = threads if threads is not None else default_workers()
         out = runner.robot_output(stand_ankle_deg)
-        return runner.run_trials(base, robot, trials, out, engine="mujoco", threads=n)
+        on = runner.run_trials(base, robot, trials, out, engine="mujoco", threads=n)
+        if not controller_off:
+            return on
+        off = runner.run_trials(
+            base, robot, [_controller_off(t) for t in trials], out, engine="mujoco", threads=n
+        )
+        return [{**a, **paired_verdict(a, b)} for a, b in zip(on, off, strict=True)]
     return runner.run_trials(base, robot, trials, engine="batch", threads=threads)
 
 
-def _chunk_args(sweep: Sweep) -> tuple[str, float]:
-    """run_chunk's engine and criterion for a sweep."""
+VERDICTS = ("balanced by the controller", "held by the springs", "does not stand")
+
+
+def _controller_off(trial: Mapping[str, Any] | runner.Trial) -> Mapping[str, Any] | runner.Trial:
+    """The same trial (draw, noise seed, twin) with the controller off."""
+    import dataclasses
+
+    if isinstance(trial, runner.Trial):
+        return dataclasses.replace(trial, updates={**trial.updates, "controller.variant": "off"})
+    return {**trial, "controller.variant": "off"}
+
+
+def paired_verdict(on: Mapping[str, Any], off: Mapping[str, Any]) -> dict[str, Any]:
+    """What a trial's stand means, from it and the same trial with the controller off (SPEC 7).
+
+    Parameters
+    ----------
+    on, off : mapping
+        :func:`~biobalance.experiments.trials.robot_summary` of the trial and of the same
+        trial with the controller off.
+
+    Returns
+    -------
+    dict
+        ``stands_off``, ``failure_off``, ``t_end_off_s`` (the controller-off run's), and
+        ``balanced`` (it stands, and falls with the controller off), ``held`` (it stands
+        either way) and ``verdict``, one of :data:`VERDICTS`.
+    """
+    stands, stands_off = bool(on["stands"]), bool(off["stands"])
+    balanced, held = stands and not stands_off, stands and stands_off
+    return {
+        "stands_off": stands_off,
+        "failure_off": off["failure"],
+        "t_end_off_s": off["t_end_s"],
+        "balanced": balanced,
+        "held": held,
+        "verdict": VERDICTS[0] if balanced else VERDICTS[1] if held else VERDICTS[2],
+    }
+
+
+def _chunk_args(sweep: Sweep) -> tuple[str, float, bool]:
+    """run_chunk's engine, criterion and controller-off pairing for a sweep."""
     twin = sweep.twin
-    return sweep.engine, twin.stand_ankle_deg if twin is not None else runner.STAND_ANKLE_DEG
+    if twin is None:
+        return sweep.engine, runner.STAND_ANKLE_DEG, False
+    return sweep.engine, twin.stand_ankle_deg, twin.controller_off
 
 
 def chunks(pending: Sequence[int], size: int) -> list[list[int]]:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from biobalance.experiments.paper import PAPER_GAINS
+from biobalance.experiments.sweep.columns import arrow
 from biobalance.experiments.sweep.failures import (
     MIN_FAILURES,
     RIDGE,
@@ -33,6 +34,7 @@ from biobalance.report.figures import pyplot, save_png
 from biobalance.report.format import fmt
 
 if TYPE_CHECKING:
+    from biobalance.config.robot import Robot
     from biobalance.experiments.sweep.result import SweepResult
     from biobalance.experiments.sweep.spec import Sweep
 
@@ -279,7 +281,9 @@ def _groups(sweep: Sweep, key: str, values: list[Any]) -> list[tuple[str, list[i
     return groups
 
 
-def summary_markdown(sweep: Sweep, r: SweepResult, results: Path) -> str:
+def summary_markdown(
+    sweep: Sweep, r: SweepResult, results: Path, robot: Robot | None = None
+) -> str:
     """The text of ``summary.md``.
 
     Parameters
@@ -290,6 +294,8 @@ def summary_markdown(sweep: Sweep, r: SweepResult, results: Path) -> str:
         The sweep's counts and interval.
     results : Path
         Its ``results.parquet`` (for the per-axis breakdown).
+    robot : Robot, optional
+        The sweep's robot (a twin sweep's stiffness budget).
 
     Returns
     -------
@@ -347,7 +353,7 @@ def summary_markdown(sweep: Sweep, r: SweepResult, results: Path) -> str:
             )
         lines.append("")
     if sweep.twin is not None:
-        lines += robot_markdown(sweep, results, results.parent / "stands.png")
+        lines += robot_markdown(sweep, results, results.parent / "stands.png", robot)
     if r.heatmap is not None:
         lines += ["## Heat map", "", f"![heat map]({r.heatmap.name})", ""]
     return "\n".join(lines)
@@ -358,7 +364,54 @@ def _unknowns(sweep: Sweep) -> list[str]:
     return [k for k in sweep.trials.columns if k != "disturbances.noise_seed"]
 
 
-def robot_markdown(sweep: Sweep, results: Path, figure: Path) -> list[str]:
+def _paired_lines(results: Path, stands: np.ndarray) -> list[str]:
+    """The controller-off pairing's counts with their Wilson intervals (SPEC 7), or, for a
+    sweep run without it, a line saying that its stands are not labelled."""
+    _, pq = arrow()
+    if "stands_off" not in pq.read_schema(results).names:
+        return [
+            "",
+            "Not paired with the controller off (twin key `controller_off = false`): these "
+            "stands do not say whether the controller or the springs held the robot up.",
+        ]
+    t = read_table(results, ["stands_off", "balanced", "held"])
+    n = len(stands)
+    rows = [
+        ("balanced by the controller (stands; falls with it off)", t["balanced"]),
+        ("held by the springs (stands either way)", t["held"]),
+        ("stands with the controller off", t["stands_off"]),
+    ]
+    lines = [
+        "",
+        "Every trial was run again with the controller off (the same draw and noise seed):",
+        "",
+        "| the same trials | trials | fraction | 95 % Wilson interval |",
+        "|---|---:|---:|---|",
+    ]
+    for label, col in rows:
+        k = sum(bool(v) for v in col.to_pylist())
+        a, b = wilson_interval(k, n) if n else (0.0, 1.0)
+        lines.append(f"| {label} | {k} | {k / n if n else float('nan'):.3f} | [{a:.3f}, {b:.3f}] |")
+    k_bal = sum(bool(v) for v in t["balanced"].to_pylist())
+    k_held = sum(bool(v) for v in t["held"].to_pylist())
+    if k_held > k_bal:
+        what = (
+            "Most of the trials that stand also stand with the controller off: the springs, "
+            "not the controller, hold this robot up."
+        )
+    elif k_bal:
+        what = (
+            "Most of the trials that stand fall with the controller off: the controller "
+            "balances this robot."
+        )
+    else:
+        what = "No trial is balanced by the controller."
+    return [*lines, "", what]
+
+
+def robot_markdown(
+    sweep: Sweep, results: Path, figure: Path, robot: Robot | None = None
+) -> list[str]:
     """The robot part of a twin sweep's ``summary.md``; draws ``figure`` (``stands.png``).
 
     Parameters
@@ -369,12 +422,16 @@ def robot_markdown(sweep: Sweep, results: Path, figure: Path) -> list[str]:
         Its ``results.parquet``.
     figure : Path
         The PNG to draw.
+    robot : Robot, optional
+        The sweep's robot: given, the stiffness budget of the twin's hardware on it.
 
     Returns
     -------
     list of str
         Markdown lines: the fraction standing with its 95 % Wilson interval, the failure
-        modes, the failure rate per quartile (or level) of each unknown, the logistic fit,
+        modes, the same trials with the controller off (balanced by the controller, held by
+        the springs, each with its interval) and the stiffness budget,
+        the failure rate per quartile (or level) of each unknown, the logistic fit,
         the figure.
     """
     twin = sweep.twin
@@ -408,6 +465,16 @@ def robot_markdown(sweep: Sweep, results: Path, figure: Path) -> list[str]:
         lines.append(f"| {label} | {failure.count(label)} |")
     if k == n:
         lines.append("| (none) | 0 |")
+    lines += _paired_lines(results, stands)
+    if robot is not None:
+        from biobalance.hardware.stiffness import budget_lines, stiffness_budget
+
+        lines += [
+            "",
+            f"### Stiffness budget ({twin.hardware_path.name} on {robot.path.name}, nominal)",
+            "",
+            *budget_lines(stiffness_budget(twin.hardware, robot, twin.realisation)),
+        ]
     amax = np.array([np.nan if v is None else v for v in t["ankle_abs_max_deg"].to_pylist()])
     rms = np.array([np.nan if v is None else v for v in t["ankle_rms_late_deg"].to_pylist()])
     up = stands

@@ -14,6 +14,10 @@ A spec file's top level, or its ``[base]``, may hold (docs/sweep.md):
 ``realisation``      "torque" or "equilibrium": overrides the file's ``[control] realisation``
 ``stall``            the servos' stall torque modelled (default true)
 ``stand_ankle_deg``  the largest |ankle| [deg] of a run that still "stands" (default 5)
+``controller_off``   true (default): every trial runs a second time with the controller off,
+                     the same draw and noise seed, and its summary says whether it stood
+                     *balanced by the controller* (stands, falls with it off) or *held by the
+                     springs* (stands either way; SPEC 7); false skips the second run
 
 With the twin every trial runs on MuJoCo through
 :func:`biobalance.experiments.trials.run_trials` (its compiled twin engine where it applies),
@@ -57,6 +61,7 @@ TWIN_KEYS = (
     "realisation",
     "stall",
     "stand_ankle_deg",
+    "controller_off",
 )
 
 
@@ -73,6 +78,7 @@ class TwinKeys(BaseModel):
     realisation: Literal["torque", "equilibrium"] | None = None
     stall: bool = True
     stand_ankle_deg: Annotated[float, Field(gt=0, allow_inf_nan=False)] = STAND_ANKLE_DEG
+    controller_off: bool = True
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,9 @@ class TwinSetup:
         The deviation file.
     physical_sha256 : str, optional
         Its bytes' sha256 (part of the spec's hash).
+    controller_off : bool
+        Every trial also runs with the controller off (same draw, same noise seed), so that
+        each stand is labelled balanced by the controller or held by the springs (SPEC 7).
     """
 
     hardware: HardwareConfig
@@ -113,6 +122,7 @@ class TwinSetup:
     deviation: Deviation | None = None
     physical_path: Path | None = None
     physical_sha256: str | None = None
+    controller_off: bool = True
 
     @property
     def servos(self) -> tuple[str, ...]:
@@ -173,6 +183,7 @@ class TwinSetup:
             "stall": self.stall,
             "realisation": self.realisation,
             "stand_ankle_deg": self.stand_ankle_deg,
+            "controller_off": self.controller_off,
         }
         if self.deviation is not None:  # absent otherwise: earlier folders' hashes unchanged
             rec["physical"] = str(self.physical_path)
@@ -298,6 +309,7 @@ def twin_setup(
         stall=k.stall,
         realisation=hw.control.realisation,
         stand_ankle_deg=k.stand_ankle_deg,
+        controller_off=k.controller_off,
         deviation=dev,
         physical_path=dev_path,
         physical_sha256=dev_sha,

@@ -1,0 +1,88 @@
+"""A twin sweep pairs every trial with the same trial with the controller off (SPEC 7): the
+labels follow from the two runs, the report gives both fractions with Wilson intervals and
+the stiffness budget; ``controller_off = false`` skips the second run and says so."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from biobalance.config.params import load_params
+from biobalance.config.robot import load_robot
+from biobalance.experiments import sweep as sw
+from biobalance.experiments import trials as runner
+from biobalance.experiments.sweep.executors import VERDICTS, paired_verdict
+from biobalance.hardware.config import load_hardware
+from biobalance.hardware.stiffness import stiffness_budget
+
+pq = pytest.importorskip("pyarrow.parquet")
+
+ROOT = Path(__file__).resolve().parents[1]
+HW = ROOT / "examples" / "hardware"
+
+SPEC = """
+feet = "contact"
+actuators = "servo"
+hardware = "{hardware}"
+sensing = false
+{extra}
+[base]
+simulation.duration_s = {duration}
+
+[grid]
+ic = [0.01, -0.02]
+"""
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+def _sweep(tmp_path: Path, robot, profile: str, duration: float, extra: str = ""):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC.format(hardware=HW / profile, duration=duration, extra=extra))
+    s = sw.load_spec(spec, load_params(), robot)
+    r = sw.run_sweep(s, robot, tmp_path / "out", workers=1)
+    t = pq.read_table(tmp_path / "out" / "results.parquet").to_pydict()
+    return s, r, t, (tmp_path / "out" / "summary.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("on", "off", "verdict"),
+    [(True, False, VERDICTS[0]), (True, True, VERDICTS[1]), (False, False, VERDICTS[2])],
+)
+def test_paired_verdict(on, off, verdict):
+    v = paired_verdict(
+        {"stands": on, "failure": ""},
+        {"stands": off, "failure": "" if off else "fell", "t_end_s": 1},
+    )
+    assert v["verdict"] == verdict and v["stands_off"] == off
+    assert v["balanced"] == (on and not off) and v["held"] == (on and off)
+
+
+def test_the_stiff_maestro_profile_is_held_by_its_springs(tmp_path, robot):
+    s, _, t, md = _sweep(tmp_path, robot, "maestro.toml", 1.0)
+    assert s.twin.controller_off and s.twin.record()["controller_off"] is True
+    assert t["stands"] == [True, True] and t["stands_off"] == [True, True]
+    assert t["held"] == [True, True] and t["verdict"] == [VERDICTS[1]] * 2
+    assert "| held by the springs (stands either way) | 2 | 1.000 |" in md
+    assert "the springs, not the controller, hold this robot up" in md
+    b = stiffness_budget(load_hardware(HW / "maestro.toml"), robot)
+    assert f"| ankle | {b.passive_N_m_per_rad['ankle']:.3g} |" in md
+
+
+def test_the_compliant_profile_falls_with_the_controller_off(tmp_path, robot):
+    _, _, t, md = _sweep(tmp_path, robot, "maestro-compliant.toml", 3.0)
+    assert t["stands_off"] == [False, False] and t["failure_off"] == ["fell", "fell"]
+    assert all(v < 3.0 for v in t["t_end_off_s"])
+    assert t["balanced"] == t["stands"]
+    assert "| stands with the controller off | 0 | 0.000 |" in md
+
+
+def test_controller_off_false_runs_once_and_says_the_stands_are_not_labelled(tmp_path, robot):
+    s, _, t, md = _sweep(tmp_path, robot, "maestro.toml", 0.2, "controller_off = false\n")
+    assert not s.twin.controller_off and "stands_off" not in t
+    assert "do not say whether the controller or the springs" in md
+    assert runner.STAND_ANKLE_DEG == s.twin.stand_ankle_deg
