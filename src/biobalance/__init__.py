@@ -91,6 +91,8 @@ _API = {
     "summarize": "biobalance.analysis.outcome",
     "write_run": "biobalance.io.run_folder",
     "read_trajectory_csv": "biobalance.io.trajectory_csv",
+    "load_run": "biobalance.io.run_data",
+    "load_sweep": "biobalance.io.run_data",
     "load_hardware": "biobalance.hardware.config",
 }
 
@@ -113,6 +115,8 @@ __all__ = [
     "load_hardware",
     "load_params",
     "load_robot",
+    "load_run",
+    "load_sweep",
     "read_trajectory_csv",
     "run_trials",
     "simulate",
@@ -127,6 +131,7 @@ if TYPE_CHECKING:
     from biobalance.config.robot import Robot, load_robot
     from biobalance.control.controller import configure, controller_step
     from biobalance.hardware.config import load_hardware
+    from biobalance.io.run_data import load_run, load_sweep
     from biobalance.io.run_folder import write_run
     from biobalance.io.trajectory_csv import read_trajectory_csv
     from biobalance.sim.factory import build_plant

@@ -21,6 +21,7 @@ EXTRAS = {
     "sweep": "sweeps, Monte Carlo and tuning (pyarrow, dask, cma)",
     "viz": "videos and live views (imageio-ffmpeg, rerun-sdk)",
     "gym": "the Gymnasium environments (gymnasium)",
+    "data": "runs and sweeps as pandas DataFrames (pandas, pyarrow)",
     "docs": "the documentation site (mkdocs, mkdocstrings)",
 }
 

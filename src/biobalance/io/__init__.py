@@ -7,6 +7,10 @@
 - :mod:`~biobalance.io.out_path`        output folders checked before computing
 - :mod:`~biobalance.io.run_folder`      a run folder: trajectory.csv, ground_reaction.csv,
   summary.json (:func:`write_run`)
+- :mod:`~biobalance.io.run_data`        runs and sweeps as pandas DataFrames (:func:`load_run`,
+  :func:`load_sweep`)
+- :mod:`~biobalance.io.units`           each column's unit
+- :mod:`~biobalance.io.table`           a table read back (columns, values, units)
 
 The names below are imported on first use.
 """
@@ -24,6 +28,9 @@ __getattr__, __dir__, __all__ = attach(
         "clear_run_folder": "out_path",
         "format_rows": "fast_format",
         "format_table": "trajectory_csv",
+        "load_run": "run_data",
+        "load_sweep": "run_data",
+        "column_unit": "units",
         "read_trajectory_parquet": "trajectory_parquet",
         "read_trajectory_csv": "trajectory_csv",
         "summary_dict": "run_folder",

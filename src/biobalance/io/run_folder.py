@@ -147,7 +147,7 @@ def write_run(
     if fmt == "parquet":
         from biobalance.io.trajectory_parquet import write_trajectory_parquet
 
-        write_trajectory_parquet(out / "trajectory.parquet", traj)
+        write_trajectory_parquet(out / "trajectory.parquet", traj, summary)
     elif fmt == "csv":
         atomic_write(out / "trajectory.csv", table_chunks(traj.log, traj.columns))
     else:

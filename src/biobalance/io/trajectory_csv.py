@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from biobalance.io.table import Table
 from biobalance.trajectory import Trajectory
 
 __all__ = [
@@ -101,21 +102,24 @@ def trajectory_csv(traj: Trajectory) -> str:
     return format_table(traj.log, traj.columns)
 
 
-def read_trajectory_csv(path: Path) -> tuple[list[str], np.ndarray]:
+def read_trajectory_csv(path: str | Path) -> Table:
     """Read a ``trajectory.csv`` (or any table :func:`format_table` wrote).
 
     Parameters
     ----------
-    path : pathlib.Path
-        The file.
+    path : str or pathlib.Path
+        The file, or a run folder (its ``trajectory.csv``).
 
     Returns
     -------
-    columns : list of str
-        The header's names.
-    data : numpy.ndarray, shape (n_rows, n_columns)
-        The values.
+    Table
+        ``columns`` (the header's names) and ``data`` (numpy.ndarray, shape (n_rows,
+        n_columns)); it unpacks as ``columns, data``, ``table["q_ankle"]`` is a column,
+        ``table.units`` the units and ``table.to_pandas()`` a DataFrame.
     """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "trajectory.csv"
     with open(path) as f:
         header = f.readline().strip().split(",")
-    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return Table(header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2))
