@@ -86,3 +86,26 @@ def test_controller_off_false_runs_once_and_says_the_stands_are_not_labelled(tmp
     assert not s.twin.controller_off and "stands_off" not in t
     assert "do not say whether the controller or the springs" in md
     assert runner.STAND_ANKLE_DEG == s.twin.stand_ankle_deg
+
+
+def test_a_robot_tune_pairs_its_runs_with_the_controller_off(robot, tmp_path):
+    from biobalance.experiments import tune as tn
+    from biobalance.experiments.sweep.twin import twin_setup
+
+    keys = {"actuators": "servo", "hardware": str(HW / "maestro.toml"), "feet": "contact"}
+    twin, feet = twin_setup(keys, "test")
+    p = load_params().with_updates(
+        {
+            "plant.feet": feet,
+            "simulation.duration_s": 0.3,
+            "controller.kp": [0.05, 0.0, 0.0],
+            "controller.kd_over_kp": 1.0,
+        }
+    )
+    r = tn.tune_robot(p, robot, twin, budget=2, popsize=2, seed=1, workers=2)
+    assert [o["stands"] for o in r["controller_off"]] == [True] * 4  # the stiff springs
+    assert r["stiffness_budget"]["joints"]["ankle"]["ratio"] > 1
+    tn.write_tune(tmp_path, r)
+    md = (tmp_path / "report.md").read_text()
+    assert "with the controller off |" in md and "stands: held by the springs" in md
+    assert "With the controller off, 4 of 4 initial angles stand." in md

@@ -172,17 +172,26 @@ def robot_report_markdown(r: dict[str, Any]) -> str:
         "meets target |",
         "|---:|---|---|---:|---:|---|---|",
     ]
+    off = {f"{row['ic_rad']:+.3f}": row for row in r.get("controller_off", [])}
+    if off:
+        lines[-2] += " with the controller off |"
+        lines[-1] += "---|"
     for which in ("start", "best"):
         for row in r["runs"][which]:
             feet = (
                 row["failure"] if row["failure"] in ("feet lifted", "feet slid", "fell") else "down"
             )
             met = "yes" if row["meets_target"] else "no"
-            lines.append(
+            line = (
                 f"| {row['ic_rad']:+.3f} | {which} | {row['outcome']} | "
                 f"{_f(row['ankle_abs_max_deg'])} | {_f(row['ankle_rms_late_deg'])} | {feet} | "
                 f"{met} |"
             )
+            o = off.get(f"{row['ic_rad']:+.3f}")
+            if o is not None:
+                line += f" {_off_cell(row, o)} |"
+            lines.append(line)
+    lines += _budget_lines(r)
     lines += [
         "",
         "Outcome labels (analysis/outcome.py): `sway` = sustained oscillation, `decaying` = "
@@ -190,6 +199,48 @@ def robot_report_markdown(r: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _off_cell(row: dict[str, Any], off: dict[str, Any]) -> str:
+    """What the run at an IC means beside the same run with the controller off (SPEC 7)."""
+    if off["stands"]:
+        return "stands: " + ("held by the springs" if row["failure"] == "" else "-")
+    when = (
+        f"{off['failure']} at {off['t_end_s']:.2f} s"
+        if off["failure"] == "fell"
+        else off["failure"]
+    )
+    return when + (": balanced by the controller" if row["failure"] == "" else "")
+
+
+def _budget_lines(r: dict[str, Any]) -> list[str]:
+    """The stiffness budget and the controller-off count, where the record has them."""
+    doc = r.get("stiffness_budget")
+    if doc is None:
+        return []
+    from biobalance.hardware.stiffness import verdict
+
+    lines = [
+        "",
+        "## Stiffness budget (SPEC 7)",
+        "",
+        "| joint | springs' passive stiffness [N m/rad] | m g h [N m/rad] | ratio |",
+        "|---|---:|---:|---:|",
+    ]
+    for j, b in doc["joints"].items():
+        ratio = "inf" if b["ratio"] is None else f"{b['ratio']:.3g}"
+        lines.append(
+            f"| {j} | {b['passive_N_m_per_rad']:.3g} | {b['toppling_N_m_per_rad']:.3g} | {ratio} |"
+        )
+    ankle = doc["joints"]["ankle"]["ratio"]
+    off = r.get("controller_off", [])
+    n_up = sum(bool(o["stands"]) for o in off)
+    lines += [
+        "",
+        verdict(ankle if ankle is not None else float("inf"))
+        + f" With the controller off, {n_up} of {len(off)} initial angles stand.",
+    ]
+    return lines
 
 
 def _physical_lines(tw: dict[str, Any]) -> list[str]:

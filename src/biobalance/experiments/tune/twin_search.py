@@ -275,7 +275,9 @@ def tune_robot(
     -------
     dict
         The record (``tune.json``): ``mode`` "robot", the start and the best gains with
-        their cost and per-IC runs, whether each meets the target, the history.
+        their cost and per-IC runs, whether each meets the target, the history, the
+        stiffness budget (``stiffness_budget``) and the same runs with the controller off
+        (``controller_off``: ``stands``, ``failure``, ``t_end_s`` per IC).
 
     Raises
     ------
@@ -343,9 +345,21 @@ def tune_robot(
                 best_runs = summaries
         es.tell(xs, costs)
         tick(len(points))
+    # SPEC 7: the same runs with the controller off say whether a stand is the controller's
+    off_runs = evaluate_robot(
+        base.with_updates({"controller.variant": "off"}), robot, twin, [start], ics, workers
+    )[0]
+    from biobalance.hardware.stiffness import stiffness_budget
+
+    budget_doc = stiffness_budget(twin.hardware, robot, twin.realisation).as_dict()
     return {
         "mode": "robot",
         "twin": twin.record(),
+        "stiffness_budget": budget_doc,
+        "controller_off": [
+            {"ic_rad": ic, **{k: s.get(k) for k in ("stands", "failure", "t_end_s")}}
+            for ic, s in zip(ics, off_runs, strict=True)
+        ],
         "limit_ankle_deg": limit_deg,
         "ics_rad": ics,
         "seed": seed,
