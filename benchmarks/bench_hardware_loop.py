@@ -143,7 +143,6 @@ def controller_step_time(hw, n: int = 20000) -> dict:
 
 def against_emulator(hw, hw_path: Path, seconds: float) -> dict:
     p = _params(hw)
-    arms = np.array(p.muscles.moment_arms_m, dtype=float)
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "robot.tty"
         emu = subprocess.Popen(
@@ -181,7 +180,7 @@ def against_emulator(hw, hw_path: Path, seconds: float) -> dict:
                 p,
                 [s.name for s in hw.servos],
                 hwlink.angle_reader(hw, hwlink.MaestroPots(hw, line), 1e-3),
-                lambda sig: hwlink.pulses_for(hw, sig, arms),
+                None,  # the hardware file's realisation: the compiled step
                 hwlink.ServoLink(hw, line),
                 Path(tmp) / "log",
                 opts,

@@ -129,7 +129,6 @@ def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, re
 
     hw = with_realisation(load_hardware(example_path("maestro")), realisation)
     p = load_params()
-    arms = np.array(p.muscles.moment_arms_m, dtype=float)
     lo = np.array([s.min_us for s in hw.servos])
     hi = np.array([s.max_us for s in hw.servos])
     got = {}
@@ -148,7 +147,7 @@ def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, re
             p,
             [s.name for s in hw.servos],
             read,
-            lambda sig: link.pulses_for(hw, sig, arms),
+            None,  # the hardware file's realisation
             out,
             tmp_path / str(compiled),
             RunOptions(

@@ -127,8 +127,7 @@ def test_compiled_twin_with_sensing_gives_the_python_twins_bytes(name):
     assert a.shape == b.shape and a.shape[0] > 100
     assert np.array_equal(a, b, equal_nan=True), name
     # the filter is left where the Python loop leaves it
-    assert np.array_equal(pa._velocity._last, pb._velocity._last)
-    assert np.array_equal(pa._velocity._rate, pb._velocity._rate)
+    assert np.array_equal(pa.velocity.state, pb.velocity.state)
     # Independent of both engines: what the controller saw is on the hardware file's count
     # grid, angle = sign (counts - counts_at_zero) deg_per_count (sensors.Calibration), and
     # its velocity follows the filter's recursion (sensors module docstring).

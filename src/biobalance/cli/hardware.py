@@ -228,7 +228,6 @@ def run(
     else:
         line = hwlink.open_serial(port or hw.serial.port, hw)
     adc_line = None
-    arms = np.array(p.muscles.moment_arms_m, dtype=float)  # the realisation's s_f units
     try:  # the ports are closed on every way out, bad input found after opening them included
         if not dry_run and adc_port is not None:
             adc_line = hwlink.open_serial(adc_port, hw)
@@ -239,7 +238,7 @@ def run(
             p,
             [s.name for s in hw.servos],
             angles,
-            lambda sig: hwlink.pulses_for(hw, sig, arms),
+            None,  # the hardware file's realisation (bus.realisation_pulses)
             bus,
             log,
             opts,

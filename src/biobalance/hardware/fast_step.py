@@ -11,13 +11,13 @@ benchmarks/bench_hardware_loop.py):
          -> the bytes of the servo controllers' frame (the vendor drivers' encoding)
       -> the log row (trajectory.log_row + pulses + counts)
 
-It is a second *form* of the same arithmetic, not a second controller: every stage repeats
-the reference code's operations in the reference code's order (IEEE double, no fast-math,
-so no reassociation or fused multiply-add), and tests/test_fast_step.py checks that the
-pulses are bit-identical and the bytes identical to the reference path
-(``pipeline.command_pulses`` -> ``CommandShaper`` -> the driver's ``frame``) for both
-realisations, the Maestro (compact and Pololu protocol, single and multiple targets) and the
-8-servo controller (Pololu and Mini SSC mode).
+Its stages are the ones every loop calls, not copies: the pulses are
+:mod:`biobalance.hardware.pipeline.pulses` (what ``pipeline.command_pulses`` calls), the ramp
+and step limit :func:`~biobalance.hardware.safety.shape_command` (what ``CommandShaper``
+calls). What it adds is the vendor frame's bytes (:func:`frame_plan`, :func:`_encode`), which
+tests/test_fast_step.py checks byte for byte against the drivers' own ``frame`` for the
+Maestro (compact and Pololu protocol, single and multiple targets) and the 8-servo
+controller (Pololu and Mini SSC mode).
 
 What stays in Python (rare, and where the reference code must speak): a non-finite input to
 the pipeline (the kernel returns :data:`NONFINITE` and the runner calls the reference path,
@@ -43,11 +43,13 @@ from biobalance.control.controller import (
 from biobalance.hardware import pipeline
 from biobalance.hardware.bus import ServoBus
 from biobalance.hardware.config import HardwareConfig
+from biobalance.hardware.pipeline.pulses import equilibrium_pulses, torque_pulses
 from biobalance.hardware.pololu import maestro as mae
 from biobalance.hardware.pololu import ssc
 from biobalance.hardware.pololu.maestro import Maestro
 from biobalance.hardware.pololu.minissc import MINI_SSC_SYNC
 from biobalance.hardware.pololu.ssc import SscChain
+from biobalance.hardware.safety import shape_command
 from biobalance.trajectory import COLUMNS, log_row
 
 __all__ = [
@@ -55,19 +57,12 @@ __all__ = [
     "CompiledStep",
     "compiled_pulses",
     "frame_plan",
-    "pulse_plan",
     "sample_step",
 ]
 
 #: :func:`sample_step`'s return for a non-finite pipeline input (the reference path raises).
 NONFINITE = -100
 
-# Rows of the per-servo float plan (pulse_plan), one column per servo.
-_JOINT, _MUSCLE, _SIDE, _NMOT, _ARM, _HORN, _TAUT, _NEUT, _DIR, _USPD, _MIN, _MAX, _EQARM = range(
-    13
-)
-# Entries of the plan's scalars.
-_REAL, _SOFT, _STIFF, _TRAVEL, _BASE_C = range(5)
 TORQUE, EQUILIBRIUM = 0, 1  # realisation codes, pipeline.REALISATIONS order
 # Columns of a frame slot (frame_plan): servo index, first byte, byte layout, value rule,
 # lowest and highest value.
@@ -80,62 +75,6 @@ _F_LO, _F_HI, _F_PER_US, _F_NEUTRAL, _F_RANGE = range(5)
 _MAX_STEP, _N_RAMP = range(2)
 # Counters: commands so far, step-limited (total, last), clamped (total, last), driver clamps.
 _K, _HELD_ALL, _HELD_LAST, _CLAMP_ALL, _CLAMP_LAST, _DRIVER = range(6)
-
-
-def pulse_plan(
-    hw: HardwareConfig, realisation: str, moment_arms: np.ndarray, pretension_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The pipeline's constants as two arrays, read once from the hardware file.
-
-    Parameters
-    ----------
-    hw : HardwareConfig
-        The description.
-    realisation : {"torque", "equilibrium"}
-        :data:`biobalance.hardware.pipeline.REALISATIONS`.
-    moment_arms : numpy.ndarray, shape (6, 3)
-        The muscle model's R [m] (the equilibrium realisation's units).
-    pretension_m : float
-        Equilibrium only: winding into the stiff spring at rest [m].
-
-    Returns
-    -------
-    per_servo : numpy.ndarray, shape (13, n_servos)
-        :class:`~biobalance.hardware.pipeline.ServoArrays` as rows, and |R[m_i, j_i]| [m].
-    scalars : numpy.ndarray, shape (5,)
-        Realisation code, soft and stiff spring [N/m], soft travel [m], travel + pretension
-        [m].
-    """
-    a = pipeline.ServoArrays.of(hw)
-    r_m = np.asarray(moment_arms, dtype=float)
-    if r_m.shape != (6, 3):
-        raise ValueError("compiled step: need R (6, 3)")
-    rows = [
-        a.joint_index,
-        a.muscle_index,
-        a.side_sign,
-        a.n_motors,
-        a.moment_arm_m,
-        a.horn_radius_m,
-        a.taut_angle_deg,
-        a.neutral_us,
-        a.direction,
-        a.us_per_deg,
-        a.min_us,
-        a.max_us,
-        np.abs(r_m[a.muscle_index, a.joint_index]),
-    ]
-    sp = hw.spring
-    code = pipeline.REALISATIONS.index(pipeline.check_realisation(realisation))
-    # The same sum as pipeline.equilibrium_contraction: (travel + pretension) + a u_f.
-    scalars = [
-        float(code),
-        sp.soft_N_per_m,
-        sp.stiff_N_per_m,
-        sp.soft_travel_m,
-        sp.soft_travel_m + pretension_m,
-    ]
-    return np.array(rows, dtype=float), np.array(scalars, dtype=float)
 
 
 def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -237,8 +176,6 @@ def _arrays(out, slots, slot_f):
 
 # --- the kernels ----------------------------------------------------------------------------
 
-_RAD2DEG = 180.0 / math.pi  # numpy's degrees(): x * (180 / pi), the same double
-
 
 @njit(cache=True, nogil=True)
 def _round_half_even(x: float) -> float:
@@ -251,17 +188,21 @@ def _round_half_even(x: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def compiled_pulses(tau, stretch_filt, plan, scalars, out) -> bool:
-    """The realisation's pipeline for one sample: ``pipeline.command_pulses`` (q = None).
+def compiled_pulses(realisation, c, spring, arms, tau, stretch_filt, out) -> bool:
+    """The realisation's pulses for one sample: ``pipeline.command_pulses`` (q = None).
 
     Parameters
     ----------
+    realisation : int
+        :data:`TORQUE` or :data:`EQUILIBRIUM`.
+    c, spring : numpy.ndarray
+        The servo table and ``pipeline.spring_row`` (its pretension).
+    arms : numpy.ndarray, shape (6, 3)
+        R [m] (equilibrium realisation).
     tau : numpy.ndarray, shape (3,)
         Joint torques [N m] (torque realisation).
     stretch_filt : numpy.ndarray, shape (6,)
         s_f [m] (equilibrium realisation).
-    plan, scalars : numpy.ndarray
-        From :func:`pulse_plan`.
     out : numpy.ndarray, shape (n_servos,)
         Receives the clamped pulses [us], servo order.
 
@@ -271,58 +212,17 @@ def compiled_pulses(tau, stretch_filt, plan, scalars, out) -> bool:
         False where the input is not finite (the reference path raises; ``out`` is not
         meaningful).
     """
-    n = out.shape[0]
-    if scalars[_REAL] == EQUILIBRIUM:
+    if realisation == EQUILIBRIUM:
         for m in range(6):
             if not math.isfinite(stretch_filt[m]):
                 return False
-    else:
-        for j in range(3):
-            if not math.isfinite(tau[j]):
-                return False
-    soft, stiff, travel = scalars[_SOFT], scalars[_STIFF], scalars[_TRAVEL]
-    for i in range(n):
-        if scalars[_REAL] == EQUILIBRIUM:
-            # pipeline.equilibrium_contraction
-            arm = plan[_EQARM, i]
-            u_f = stretch_filt[int(plan[_MUSCLE, i])] / arm if arm > 0 else 0.0
-            x = scalars[_BASE_C] + plan[_ARM, i] * u_f
-            x = max(x, 0.0)
-        else:
-            # pipeline.torque._chain, Fig. 5 stages 1-5
-            t = tau[int(plan[_JOINT, i])]
-            s = 1.0 if t > 0 else (-1.0 if t < 0 else 0.0)
-            f_muscle = abs(t) / plan[_ARM, i] if s == plan[_SIDE, i] else 0.0
-            f = f_muscle / plan[_NMOT, i]
-            fs = soft * travel  # spring.contraction
-            x = f / soft if f <= fs else travel + (f - fs) / stiff
-        horn = plan[_TAUT, i] + (x / plan[_HORN, i]) * _RAD2DEG  # stage 6
-        shaft = horn * pipeline.GEAR_RATIO  # stage 7
-        raw = plan[_NEUT, i] + plan[_DIR, i] * plan[_USPD, i] * shaft  # stage 8
-        out[i] = min(max(raw, plan[_MIN, i]), plan[_MAX, i])
+        equilibrium_pulses(c, spring, stretch_filt, arms, out)
+        return True
+    for j in range(3):
+        if not math.isfinite(tau[j]):
+            return False
+    torque_pulses(c, spring, tau, tau, False, out)  # q unread without the correction
     return True
-
-
-@njit(cache=True, nogil=True)
-def _shape(target, start, last, shaper, counts, pulses) -> None:
-    # safety.CommandShaper.__call__, in its order of operations
-    k = counts[_K]
-    a = min(1.0, (k + 1) / shaper[_N_RAMP])
-    held = 0
-    m = shaper[_MAX_STEP]
-    for i in range(target.shape[0]):
-        p = start[i] + a * (target[i] - start[i])
-        if not math.isnan(m):
-            lo, hi = last[i] - m, last[i] + m
-            if p < lo or p > hi:
-                held += 1
-            p = min(max(p, lo), hi)
-        pulses[i] = p
-        last[i] = p
-    if not math.isnan(m):
-        counts[_HELD_LAST] = held
-        counts[_HELD_ALL] += held
-    counts[_K] = k + 1
 
 
 @njit(cache=True, nogil=True)
@@ -373,8 +273,10 @@ def sample_step(
     limit_rad,
     command,
     t_s,
-    plan,
-    scalars,
+    realisation,
+    c,
+    spring,
+    arms,
     bounds,
     start,
     last,
@@ -401,8 +303,8 @@ def sample_step(
         Whether this sample sends a command.
     t_s : float
         Sample time [s], for the log.
-    plan, scalars : numpy.ndarray
-        :func:`pulse_plan`.
+    realisation, c, spring, arms
+        As for :func:`compiled_pulses`.
     bounds : numpy.ndarray, shape (2, n_servos)
         The runner's clamp-count limits [us] (min, max); NaN: not counted.
     start, last : numpy.ndarray, shape (n_servos,)
@@ -435,7 +337,7 @@ def sample_step(
     controller_step(cfg, state, q, qd, sig)
     nb = 0
     if command:
-        if not compiled_pulses(sig.tau, sig.stretch_filt, plan, scalars, target):
+        if not compiled_pulses(realisation, c, spring, arms, sig.tau, sig.stretch_filt, target):
             return NONFINITE
         clamped = 0
         for i in range(target.shape[0]):
@@ -443,7 +345,13 @@ def sample_step(
                 clamped += 1
         counts[_CLAMP_LAST] = clamped
         counts[_CLAMP_ALL] += clamped
-        _shape(target, start, last, shaper, counts, pulses)
+        # the ramp and the step limit (CommandShaper's own function)
+        n_ramp, max_step = int(shaper[_N_RAMP]), shaper[_MAX_STEP]
+        held = shape_command(start, last, counts[_K], n_ramp, max_step, target, pulses)
+        if not math.isnan(max_step):
+            counts[_HELD_LAST] = held
+            counts[_HELD_ALL] += held
+        counts[_K] += 1
         nb = _encode(pulses, template, slots, slot_f, frame, counts)
         if nb < 0:
             return nb
@@ -509,9 +417,14 @@ class CompiledStep:
         n = len(keys)
         self.driver = driver
         self.cfg = cfg
-        self.plan, self.scalars = pulse_plan(
-            hw, hw.control.realisation, moment_arms, hw.control.pretension_m
+        self.realisation = pipeline.REALISATIONS.index(
+            pipeline.check_realisation(hw.control.realisation)
         )
+        self.table = pipeline.ServoArrays.of(hw).pipeline_table
+        self.spring = pipeline.spring_row(hw)
+        self.arms = np.ascontiguousarray(moment_arms, dtype=float)
+        if self.arms.shape != (6, 3):
+            raise ValueError("compiled step: need R (6, 3)")
         self.template, self.slots, self.slot_f = frame_plan(driver, keys)
         self.bounds = np.full((2, n), np.nan)
         if bounds_us is not None:
@@ -533,29 +446,11 @@ class CompiledStep:
         call on scratch copies, with the argument types the runner passes."""
         z = np.zeros(3)
         sample_step(
-            self.cfg, initial_state(), z, z, new_signals(), 0.5, True, 0.0, self.plan,
-            self.scalars, self.bounds, self.start.copy(), self.last.copy(), self.shaper,
-            self.counts.copy(), self.target.copy(), self.pulses.copy(), self.template,
+            self.cfg, initial_state(), z, z, new_signals(), 0.5, True, 0.0, self.realisation,
+            self.table, self.spring, self.arms, self.bounds, self.start.copy(), self.last.copy(),
+            self.shaper, self.counts.copy(), self.target.copy(), self.pulses.copy(), self.template,
             self.slots, self.slot_f, self.frame.copy(), self.row.copy(),
         )  # fmt: skip
-
-    def pulses_of(self, sig) -> np.ndarray:
-        """The compiled pipeline's pulses for a sample (what ``to_pulses`` must match).
-
-        Parameters
-        ----------
-        sig : Signals
-            The sample.
-
-        Returns
-        -------
-        numpy.ndarray
-            Pulses [us] (NaN where the input is not finite).
-        """
-        out = np.zeros(self.target.size)
-        if not compiled_pulses(sig.tau, sig.stretch_filt, self.plan, self.scalars, out):
-            out[:] = np.nan
-        return out
 
     def step(self, state, q, qd, sig, limit_rad: float, command: bool, t_s: float) -> int:
         """:func:`sample_step` with this run's buffers.
@@ -585,8 +480,10 @@ class CompiledStep:
             limit_rad,
             command,
             t_s,
-            self.plan,
-            self.scalars,
+            self.realisation,
+            self.table,
+            self.spring,
+            self.arms,
             self.bounds,
             self.start,
             self.last,

@@ -158,6 +158,25 @@ class ServoLink:
         fast = self._compiled
         return self.driver.clamped + (0 if fast is None else int(fast.counts[-1]))
 
+    def realisation_pulses(self, sig, moment_arms: np.ndarray) -> np.ndarray:
+        """One controller sample -> one pulse per servo, by this hardware file's realisation
+        (:func:`pulses_for`): what a :class:`~biobalance.hardware.runner.Runner` given no
+        ``to_pulses`` sends, and what :meth:`compiled_step` computes.
+
+        Parameters
+        ----------
+        sig : Signals
+            The controller's sample.
+        moment_arms : numpy.ndarray, shape (6, 3)
+            The muscle model's R [m].
+
+        Returns
+        -------
+        numpy.ndarray
+            Pulses [us] in ``hw.servos`` order.
+        """
+        return pulses_for(self.hw, sig, moment_arms)
+
     def compiled_step(
         self,
         cfg,

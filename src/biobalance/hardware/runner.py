@@ -109,9 +109,13 @@ class Runner:
         One name per servo, for the log's ``pulse_<name>`` columns [us].
     read_angles : callable
         () -> (q [rad], qd [rad/s]), each (3,); raises TimeoutError on a missing reading.
-    to_pulses : callable
-        The sample's Signals -> one pulse per servo [us], by the hardware file's realisation
-        (``link.pulses_for``: torque through Fig. 5, or the equilibrium chain from s_f).
+    to_pulses : callable or None
+        The sample's Signals -> one pulse per servo [us]. None: the output's own hardware
+        file's realisation (``output.realisation_pulses``, a
+        :class:`~biobalance.hardware.link.ServoLink`'s: torque through Fig. 5, or the
+        equilibrium chain from s_f), which lets the loop take the output's compiled step
+        (:mod:`biobalance.hardware.fast_step`: the same stages, compiled with the frame's
+        encoding); any other callable runs the Python path.
     output : ServoOutput
         Where the pulses go.
     log_dir : Path
@@ -136,7 +140,7 @@ class Runner:
         params: Params,
         servo_names: list[str],
         read_angles: Callable[[], tuple[np.ndarray, np.ndarray]],
-        to_pulses: Callable[[Signals], np.ndarray],
+        to_pulses: Callable[[Signals], np.ndarray] | None,
         output: ServoOutput,
         log_dir: Path,
         opts: RunOptions,
@@ -147,7 +151,15 @@ class Runner:
         self.params = params
         self.cfg = configure(params)
         self.read_angles = read_angles  # () -> (q [rad], qd [rad/s]); raises on failure
-        self.to_pulses = to_pulses  # the sample's Signals -> one pulse per servo
+        # the sample's Signals -> one pulse per servo; None: the output's realisation, with
+        # the muscle model's R [m] for the equilibrium one
+        self.own_realisation = to_pulses is None
+        if to_pulses is None:
+            arms = np.array(params.muscles.moment_arms_m, dtype=float)
+            realisation_pulses = output.realisation_pulses  # type: ignore[attr-defined]
+            self.to_pulses = lambda sig: realisation_pulses(sig, arms)
+        else:
+            self.to_pulses = to_pulses
         self.output = output
         self.opts = opts
         self.servo_names = servo_names
@@ -224,21 +236,25 @@ class Runner:
         self.state = "inactive"
 
     def _compiled_step(self, start: np.ndarray, ramp: int, sig: Signals):
-        """The output's compiled step, where it reproduces ``to_pulses`` to the bit.
+        """The output's compiled step, where the pulses are the output's own realisation.
 
-        ``to_pulses`` is any callable; the compiled step is the hardware file's realisation
-        (hardware/fast_step.py). It is used only if both give identical pulses on probe
-        samples (the start's, zeros, and random torques and stretch commands); else the
-        Python path runs, and ``timing.json``'s ``step_path`` says why.
+        The compiled step (hardware/fast_step.py) calls the stages ``to_pulses`` calls
+        (:mod:`biobalance.hardware.pipeline.pulses`, ``safety.shape_command``), so it is used
+        whenever the pulses are the hardware file's realisation (``to_pulses`` None) and the
+        output has one; else the Python path runs, and ``timing.json``'s ``step_path`` says
+        why.
         """
         make = getattr(self.output, "compiled_step", None)
         if self.reference is not None:  # the excitation's pulses are not the controller's
             self.step_path = "python (an excitation reference)"
             return None
+        if not self.own_realisation:
+            self.step_path = "python (to_pulses is the caller's, not the hardware file's)"
+            return None
         if not self.opts.compiled or make is None:
             self.step_path = "python (no compiled step for this output)"
             return None
-        arms = np.array(self.params.muscles.moment_arms_m, dtype=float)  # as link.pulses_for
+        arms = np.array(self.params.muscles.moment_arms_m, dtype=float)  # as to_pulses's
         try:
             fast = make(
                 self.cfg, arms, start, self.opts.max_step_us, ramp, self.limits, len(self.columns)
@@ -246,21 +262,6 @@ class Runner:
         except (TypeError, ValueError) as exc:  # a bus without a compiled encoding
             self.step_path = f"python ({exc})"
             return None
-        rng = np.random.default_rng(0)
-        probes = [sig, new_signals()]
-        for _ in range(8):
-            s = new_signals()
-            s.tau[:] = rng.normal(0.0, 2.0, 3)  # [N m], past the pulse limits at times
-            s.stretch_filt[:] = rng.normal(0.0, 0.02, 6)  # [m]
-            probes.append(s)
-        for s in probes:
-            try:
-                same = np.array_equal(np.asarray(self.to_pulses(s), dtype=float), fast.pulses_of(s))
-            except Exception:  # any failure of the probe means: do not use the compiled step
-                same = False
-            if not same:
-                self.step_path = "python (to_pulses is not the hardware file's realisation)"
-                return None
         self.step_path = "compiled"
         return fast
 

@@ -23,18 +23,22 @@ side: no port is opened, nothing of the loop is imported.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from biobalance.hardware import pipeline
 from biobalance.hardware.config import HardwareConfig, taut_angle_deg
+from biobalance.hardware.pipeline.pulses import posture_pulses as posture_pulses_into
 
 __all__ = [
     "CommandShaper",
     "WatchdogState",
     "device_watchdog",
     "posture_pulses",
+    "shape_command",
     "slack_pulses",
     "start_pulses",
     "start_stretch_m",
@@ -89,11 +93,9 @@ def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray, stretch_m: float = 0.0
         One pulse per servo, clamped to its limits [us], ``hw.servos`` order.
     """
     a = pipeline.ServoArrays.of(hw)
-    q = np.asarray(q_rad, dtype=float)
-    # the same operations, in the same order, as sim.twin_engine's compiled start
-    wound = stretch_m + a.side_sign * a.moment_arm_m * q[a.joint_index]
-    shaft = pipeline.servo_angle(pipeline.horn_angle(wound, a.horn_radius_m, a.taut_angle_deg))
-    return np.clip(a.neutral_us + a.direction * a.us_per_deg * shaft, a.min_us, a.max_us)
+    out = np.empty(a.joint_index.size)
+    posture_pulses_into(a.pipeline_table, float(stretch_m), np.asarray(q_rad, dtype=float), out)
+    return out
 
 
 def start_stretch_m(hw: HardwareConfig, realisation: str) -> float:
@@ -183,7 +185,7 @@ class CommandShaper:
         self.last_step_limited = 0
 
     def __call__(self, target_us: np.ndarray) -> np.ndarray:
-        """The next command.
+        """The next command (:func:`shape_command`).
 
         Parameters
         ----------
@@ -195,17 +197,66 @@ class CommandShaper:
         numpy.ndarray
             What to send [us].
         """
-        a = min(1.0, (self.k + 1) / self.n_ramp)
-        p = self.start + a * (np.asarray(target_us, dtype=float) - self.start)
+        out = np.empty(self.start.size)
+        m = np.nan if self.max_step is None else float(self.max_step)
+        target = np.asarray(target_us, dtype=float)
+        held = shape_command(self.start, self.last, self.k, self.n_ramp, m, target, out)
         if self.max_step is not None:
-            lo, hi = self.last - self.max_step, self.last + self.max_step
-            held = (p < lo) | (p > hi)
-            self.last_step_limited = int(np.count_nonzero(held))
-            self.step_limited += self.last_step_limited
-            p = np.clip(p, lo, hi)
+            self.last_step_limited = held
+            self.step_limited += held
         self.k += 1
-        self.last = p
-        return p.copy()
+        return out
+
+
+@njit(cache=True, nogil=True)
+def shape_command(
+    start: np.ndarray,
+    last: np.ndarray,
+    k: int,
+    n_ramp: int,
+    max_step_us: float,
+    target: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """Command k of a run through the start ramp and the step limit (:class:`CommandShaper`).
+
+    The one form of the shaper: :class:`CommandShaper`, the compiled twin and the runner's
+    compiled step call it.
+
+    Parameters
+    ----------
+    start : numpy.ndarray
+        The ramp's start pulses [us].
+    last : numpy.ndarray
+        The last command sent [us] (``start`` before the first); updated to this one.
+    k : int
+        This command's index in the run (0 first).
+    n_ramp : int
+        Commands of the ramp (>= 1).
+    max_step_us : float
+        The step limit per command [us]; NaN: none.
+    target : numpy.ndarray
+        What the pipeline asks for [us].
+    out : numpy.ndarray
+        Receives what to send [us].
+
+    Returns
+    -------
+    int
+        Pulses the step limit held back in this command.
+    """
+    a = min(1.0, (k + 1) / n_ramp)
+    held = 0
+    for i in range(target.shape[0]):
+        p = start[i] + a * (target[i] - start[i])
+        if not math.isnan(max_step_us):
+            lo, hi = last[i] - max_step_us, last[i] + max_step_us
+            if p < lo or p > hi:
+                held += 1
+            p = min(max(p, lo), hi)
+        out[i] = p
+        last[i] = p
+    return held
 
 
 @dataclass(frozen=True)

@@ -37,10 +37,19 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from biobalance.config.errors import InputError
 
-__all__ = ["AngleSource", "Calibration", "VelocityFilter", "least_squares", "two_point"]
+__all__ = [
+    "AngleSource",
+    "Calibration",
+    "VelocityFilter",
+    "filter_velocity",
+    "least_squares",
+    "pot_reading",
+    "two_point",
+]
 
 
 class AngleSource(Protocol):
@@ -166,18 +175,31 @@ def least_squares(counts: np.ndarray, degrees: np.ndarray) -> tuple[Calibration,
 class VelocityFilter:
     """Filtered difference of the sampled angles [rad] -> angular velocity [rad/s].
 
+    The owner of :func:`filter_velocity`'s state; the compiled twin runs the same function on
+    this object's :attr:`state`.
+
     Parameters
     ----------
     period_s : float
         Sample period T [s].
     tau_s : float
         Time constant of the first-order low-pass [s].
+
+    Attributes
+    ----------
+    a : float
+        The recursion's coefficient exp(-T / tau).
+    state : numpy.ndarray, shape (3, 3)
+        Row 0 the last angles [rad], row 1 the rate [rad/s], row 2 [0] 1 once there is a
+        last sample.
     """
 
     period_s: float
     tau_s: float = 0.005  # [estimate] 5 ms: passes the ~1-2 Hz sway, cuts 10-bit steps
-    _last: np.ndarray | None = field(default=None, repr=False)
-    _rate: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
+    state: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)), repr=False)
+
+    def __post_init__(self) -> None:
+        self.a = math.exp(-self.period_s / self.tau_s)
 
     def update(self, q: np.ndarray) -> np.ndarray:
         """Take the next sample.
@@ -192,10 +214,59 @@ class VelocityFilter:
         numpy.ndarray
             The filtered velocity [rad/s] (zeros at the first sample).
         """
-        if self._last is None:
-            self._last = q.copy()
-            return self._rate.copy()
-        a = math.exp(-self.period_s / self.tau_s)
-        self._rate = a * self._rate + (1 - a) * (q - self._last) / self.period_s
-        self._last = q.copy()
-        return self._rate.copy()
+        qd = np.empty(3)
+        filter_velocity(self.state, self.a, self.period_s, np.asarray(q, dtype=float), qd)
+        return qd
+
+
+@njit(cache=True, nogil=True)
+def filter_velocity(
+    state: np.ndarray, a: float, period_s: float, q: np.ndarray, qd: np.ndarray
+) -> None:
+    """One sample of the velocity estimate: qd = a qd + (1 - a) (q - q_last) / T.
+
+    Parameters
+    ----------
+    state : numpy.ndarray, shape (3, 3)
+        :attr:`VelocityFilter.state`; advanced.
+    a : float
+        exp(-T / tau).
+    period_s : float
+        T [s].
+    q : numpy.ndarray, shape (3,)
+        This sample's angles [rad].
+    qd : numpy.ndarray, shape (3,)
+        Receives the velocity [rad/s] (zeros at the first sample).
+    """
+    if state[2, 0] == 0.0:
+        state[2, 0] = 1.0
+        for j in range(3):
+            state[0, j] = q[j]
+            qd[j] = state[1, j]
+        return
+    for j in range(3):
+        state[1, j] = a * state[1, j] + (1 - a) * (q[j] - state[0, j]) / period_s
+        state[0, j] = q[j]
+        qd[j] = state[1, j]
+
+
+@njit(cache=True, nogil=True)
+def pot_reading(pots: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+    """What calibrated potentiometers read at the angles q: each rounded to its counts.
+
+    counts = round(counts_at_zero + q / step) (ties to even), angle = (counts -
+    counts_at_zero) x step, with the signed step in rad per count (the paper's sign
+    convention, as :class:`Calibration`).
+
+    Parameters
+    ----------
+    pots : numpy.ndarray, shape (2, 3)
+        Row 0 counts at zero, row 1 signed rad per count, per joint.
+    q : numpy.ndarray, shape (3,)
+        Joint angles [rad].
+    out : numpy.ndarray, shape (3,)
+        Receives the readings [rad].
+    """
+    for j in range(3):
+        counts = np.rint(pots[0, j] + q[j] / pots[1, j])
+        out[j] = (counts - pots[0, j]) * pots[1, j]

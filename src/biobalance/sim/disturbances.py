@@ -151,6 +151,25 @@ class Disturbances:
             xfrc[:, 0] -= self.model.body_mass * a  # inertial force in the floor's frame
         return fx, fz, a
 
+    def noise_draws(self, n: int) -> np.ndarray:
+        """The sensor noise of the next ``n`` samples, drawn as :meth:`measured` draws it.
+
+        The generator's draws in :meth:`measured`'s order (three per sample), for a loop
+        that adds them itself (the compiled twin); the generator advances as if
+        :meth:`measured` had run ``n`` times.
+
+        Parameters
+        ----------
+        n : int
+            Samples.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 3)
+            Noise [rad] per sample and joint.
+        """
+        return np.radians(self.p.disturbances.sensor_noise_deg) * self._rng.standard_normal((n, 3))
+
     def measured(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """What the sensors report: bias, noise, then the feedback delay.
 

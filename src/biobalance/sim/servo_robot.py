@@ -23,7 +23,9 @@ What a real robot adds to that, here for the emulator and the twin alike:
 - the feet: :meth:`EmulatedRobot.build` puts them on the floor (contact) unless told
   otherwise; the twin passes the parameters' ``plant.feet``.
 
-The compiled twin (:mod:`biobalance.sim.twin_engine`) runs this same model, number for number.
+The servos' and springs' arithmetic is :mod:`biobalance.hardware.actuators` (numba), over
+this object's own arrays: the compiled twin (:mod:`biobalance.sim.twin_engine`) and the
+identification replay call the same functions on the same arrays.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ import numpy as np
 
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
-from biobalance.hardware import pipeline, spring
+from biobalance.hardware import pipeline
+from biobalance.hardware.actuators import advance_servos, springs_torque
 from biobalance.hardware.config import HardwareConfig
 from biobalance.sim.mujoco_plant import MujocoPlant
 
@@ -133,8 +136,11 @@ class EmulatedRobot:
     jig : bool
         Held for good, as in a calibration jig: servo commands do not release it
         (:meth:`hold_at` sets its posture).
-    t : float
-        Emulated time [s].
+    clock : numpy.ndarray, shape (2,)
+        Emulated time and the servos' next update instant [s] (:attr:`t` is the first).
+    table : numpy.ndarray
+        The servo table of the physical hardware, with the stall force
+        (:meth:`~biobalance.hardware.pipeline.ServoArrays.table`).
     springs_mean_N_m : numpy.ndarray, shape (3,)
         The springs' joint torque [N m] averaged over the plant steps of the last
         :meth:`advance` (each step's at the state it started from; without the joint
@@ -151,8 +157,7 @@ class EmulatedRobot:
     powered: np.ndarray = field(init=False)
     held: bool = True  # held at its initial posture until the first servo command
     jig: bool = False  # held for good (a calibration jig): commands do not release it
-    t: float = 0.0
-    _next_latch: float = 0.0
+    clock: np.ndarray = field(default_factory=lambda: np.zeros(2))  # t, next update [s]
     springs_mean_N_m: np.ndarray = field(  # noqa: N815 (unit in the name)
         default_factory=lambda: np.full(3, np.nan)
     )
@@ -164,9 +169,14 @@ class EmulatedRobot:
         self.target_deg = rest.copy()
         self.commanded_us = np.full(n, np.nan)
         self.powered = np.zeros(n, dtype=bool)
-        self._arrays = pipeline.ServoArrays.of(self.hw)
+        arrays = pipeline.ServoArrays.of(self.hw)
         # The tension above which a servo is back-driven [N]: stall torque over horn radius.
-        self.stall_force_N = self.stall_torque_N_m / self._arrays.horn_radius_m
+        self.stall_force_N = self.stall_torque_N_m / arrays.horn_radius_m
+        self.table = arrays.table(self.stall_force_N)
+        self.spring = pipeline.spring_row(self.hw)
+        sm = self.hw.servo_model
+        self.servo = np.array([sm.update_rate_hz, sm.speed_deg_per_s, sm.deadband_us])
+        self._tension = np.empty(n)
 
     @classmethod
     def build(
@@ -263,23 +273,32 @@ class EmulatedRobot:
                 angle = pipeline.pulse_to_servo_angle(s, self.commanded_us[i])
                 self.angle_deg[i] = self.target_deg[i] = angle
 
+    @property
+    def t(self) -> float:
+        """Emulated time [s]."""
+        return float(self.clock[0])
+
     def tensions(self) -> np.ndarray:
-        """Each wire's tension now (``pipeline.spring_tension``, all servos at once).
+        """Each wire's tension now (:func:`~biobalance.hardware.actuators.springs_torque`).
 
         Returns
         -------
         numpy.ndarray, shape (n_servos,)
             Tension [N], at most the stall force; zero for a servo that is off.
         """
-        a, sp = self._arrays, self.hw.spring
-        q = self.q[a.joint_index]
-        x = (
-            a.horn_radius_m * np.radians(self.angle_deg / pipeline.GEAR_RATIO - a.taut_angle_deg)
-            - a.side_sign * a.moment_arm_m * q
+        tension = np.empty(len(self.hw.servos))
+        springs_torque(
+            self.table, self.spring, self.angle_deg, self.powered, self.q, tension, np.empty(3)
         )
-        f = spring.force(x, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m)
-        f = np.minimum(f, self.stall_force_N)  # above it the servo is back-driven
-        return np.where(self.powered, f, 0.0)  # a servo that is off is limp
+        return tension
+
+    def springs_torque(self) -> np.ndarray:
+        """The springs' joint torques now [N m], shape (3,) (ankle, knee, hip)."""
+        tau = np.empty(3)
+        springs_torque(
+            self.table, self.spring, self.angle_deg, self.powered, self.q, self._tension, tau
+        )
+        return tau
 
     def advance(self, dt: float) -> None:
         """Move the servos and integrate the robot.
@@ -291,28 +310,28 @@ class EmulatedRobot:
             one) with the springs' torques, unless it is still held. Their mean is
             :attr:`springs_mean_N_m`.
         """
-        sm = self.hw.servo_model
-        if self.t >= self._next_latch:  # servos sample their pulse at their update rate
-            self._next_latch += 1.0 / sm.update_rate_hz
-            for i, s in enumerate(self.hw.servos):
-                if self.powered[i] and not math.isnan(self.commanded_us[i]):
-                    target = pipeline.pulse_to_servo_angle(s, self.commanded_us[i])
-                    deadband_deg = sm.deadband_us / s.us_per_deg
-                    if abs(target - self.target_deg[i]) > deadband_deg:
-                        self.target_deg[i] = target
-        step = sm.speed_deg_per_s * dt
-        self.angle_deg += np.clip(self.target_deg - self.angle_deg, -step, step)
-        self.t += dt
+        advance_servos(
+            self.table,
+            self.servo,
+            dt,
+            self.clock,
+            self.commanded_us,
+            self.powered,
+            self.target_deg,
+            self.angle_deg,
+        )
         if self.held:
             self.springs_mean_N_m = np.full(3, np.nan)  # held by hand: no spring acts
             return
         m, d = self.plant.model, self.plant.data
+        qi, di = self.plant.qpos_index, self.plant.dof_index
         n = max(1, round(dt / m.opt.timestep))
         total = np.zeros(3)
+        tau = np.empty(3)
+        c, sp, angle, on = self.table, self.spring, self.angle_deg, self.powered
         for _ in range(n):
-            qd = d.qvel[self.plant.dof_index]
-            springs = pipeline.joint_torques(self.hw, self.tensions())
-            total += springs
-            d.qfrc_applied[self.plant.dof_index] = springs - self.joint_damping * qd
+            springs_torque(c, sp, angle, on, d.qpos[qi], self._tension, tau)
+            total += tau
+            d.qfrc_applied[di] = tau - self.joint_damping * d.qvel[di]
             mujoco.mj_step(m, d)
         self.springs_mean_N_m = total / n

@@ -66,8 +66,9 @@ from biobalance.control.controller import Signals
 from biobalance.hardware import boards, pipeline
 from biobalance.hardware.budget import budget
 from biobalance.hardware.config import HardwareConfig
+from biobalance.hardware.pipeline.pulses import grid_pulses
 from biobalance.hardware.safety import CommandShaper, start_pulses
-from biobalance.hardware.sensors import VelocityFilter
+from biobalance.hardware.sensors import VelocityFilter, pot_reading
 from biobalance.sim.plant import Plant
 from biobalance.sim.servo_robot import JOINT_DAMPING_N_M_S, STALL_TORQUE_N_M, EmulatedRobot
 
@@ -249,7 +250,7 @@ class ServoTwinPlant(Plant):
     ) -> None:
         self.emu, self.hw, self.opts = emu, hw, opts
         self.reference = reference  # t [s] -> pulses, instead of the pipeline's (excite)
-        self._shaper: CommandShaper | None = None  # made at the start, as the runner's is
+        self.shaper: CommandShaper | None = None  # made at the start, as the runner's is
         self._q_read: np.ndarray | None = None  # the controller's latest reading [rad]
         self._t_sent = self._t_sample = 0.0  # [s] the last command's and sample's time
         self.realisation = pipeline.check_realisation(realisation)
@@ -260,19 +261,28 @@ class ServoTwinPlant(Plant):
             missing = [j for j in JOINTS if j not in pots]
             if missing:
                 raise ValueError(f"twin sensing: no potentiometer for {', '.join(missing)}")
-            # signed rad per count (the pot's sign convention, as in Calibration)
-            self._pot_step = np.radians([pots[j].sign * pots[j].deg_per_count for j in JOINTS])
-            self._pot_zero = np.array([pots[j].counts_at_zero for j in JOINTS])  # counts
-            self._velocity = VelocityFilter(period, hw.control.velocity_filter_s)
+            # row 0 counts at zero, row 1 signed rad per count (the pot's sign convention, as
+            # in Calibration): sensors.pot_reading's calibration
+            self.pots = np.array(
+                [
+                    [pots[j].counts_at_zero for j in JOINTS],
+                    np.radians([pots[j].sign * pots[j].deg_per_count for j in JOINTS]),
+                ]
+            )
+            self.velocity = VelocityFilter(period, hw.control.velocity_filter_s)
         self.plant = emu.plant
         self.model = emu.plant.model
         self.command_every = command_every
         self.period = period
-        self._k = 0
+        self.k = 0
         self._pulses = np.array([s.neutral_us for s in hw.servos], dtype=float)
         # Each servo's protocol resolution, from the vendor modules: Maestro 1/4 us, 8-servo
         # controller 1/2 us in Pololu mode, range/127 in Mini SSC mode (3.9 us at 90 degrees).
-        self._resolution = boards.pulse_resolution(hw)
+        res = boards.pulse_resolution(hw)
+        # What the pipeline believes, as the pulse stages' servo table (with the grid).
+        self.table = pipeline.ServoArrays.of(hw).table(
+            emu.stall_force_N, res.step_us, res.origin_us
+        )
         self.extra_columns = (
             *emu.plant.extra_columns,
             *(f"pulse_{s.name}" for s in hw.servos),
@@ -363,12 +373,12 @@ class ServoTwinPlant(Plant):
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         """:meth:`~biobalance.sim.plant.Plant.reset` of the robot; commands start afresh."""
         self.plant.reset(q, qd)
-        self._k = 0
+        self.k = 0
         self._t_sent = self._t_sample = 0.0
         self._q_read = None  # the controller's first reading: the posture the start ramps from
-        self._shaper = None  # made at the first command (_shaped)
+        self.shaper = None  # made at the first command (_shaped)
         if self.sensing:
-            self._velocity = VelocityFilter(self.period, self.hw.control.velocity_filter_s)
+            self.velocity = VelocityFilter(self.period, self.hw.control.velocity_filter_s)
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`~biobalance.sim.plant.Plant.sense` of the robot."""
@@ -393,11 +403,10 @@ class ServoTwinPlant(Plant):
         if not self.sensing:
             self._q_read = q
             return q, qd
-        # counts = round(counts_at_zero + q / step), step signed; angle = (counts - zero) * step
-        counts = np.round(self._pot_zero + q / self._pot_step)
-        qq = (counts - self._pot_zero) * self._pot_step
+        qq = np.empty(3)
+        pot_reading(self.pots, q, qq)
         self._q_read = qq
-        return qq, self._velocity.update(qq)
+        return qq, self.velocity.update(qq)
 
     def apply(self, sig: Signals) -> None:
         """Turn the sample's torque into servo pulses (when a command is due) and send them.
@@ -409,8 +418,8 @@ class ServoTwinPlant(Plant):
             equilibrium chain (:func:`~biobalance.hardware.pipeline.command_pulses`); with a
             ``reference`` unused (its pulses are sent instead).
         """
-        self._t_sample = self._k * self.period
-        if self._k % self.command_every == 0:
+        self._t_sample = self.k * self.period
+        if self.k % self.command_every == 0:
             if self.reference is None:
                 q = None if self.opts.joint_angle_error else self.emu.q
                 hw = self.hw
@@ -422,15 +431,17 @@ class ServoTwinPlant(Plant):
             else:  # run --excite shapes its reference always
                 pulses = self._shaped(np.asarray(self.reference(self._t_sample), dtype=float))
             if self.opts.quantization:
-                pulses = self._resolution.quantize(pulses)
+                grid = np.empty(pulses.size)
+                grid_pulses(self.table, pulses, grid)
+                pulses = grid
             self._pulses = pulses
             for i, pulse in enumerate(pulses):
                 self.emu.command(i, float(pulse))
-            if self._k == 0 and self.reference is None:
+            if self.k == 0 and self.reference is None:
                 # an excitation's robot is the emulator's, which identify replays from neutral
                 self._wind_to_first_command()
             self._t_sent = self._t_sample  # applied at the sample instant, before advance
-        self._k += 1
+        self.k += 1
 
     def _wind_to_first_command(self) -> None:
         """The run starts with every servo at its first command, the robot held until then.
@@ -451,14 +462,14 @@ class ServoTwinPlant(Plant):
         first command: from the reference's t = 0 pulses (``run --excite``'s start) or from
         :func:`~biobalance.hardware.safety.start_pulses` at the posture the controller read
         there (the true one where nothing was read)."""
-        if self._shaper is None:
+        if self.shaper is None:
             if self.reference is not None:
                 start = np.asarray(self.reference(0.0), dtype=float)
             else:
                 q = self.emu.q if self._q_read is None else self._q_read
                 start = start_pulses(self.hw, q, self.realisation)
-            self._shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
-        return self._shaper(pulses)
+            self.shaper = CommandShaper(start, self.hw.safety.max_step_us, self.ramp_commands)
+        return self.shaper(pulses)
 
     @property
     def ramp_commands(self) -> int:
@@ -504,7 +515,7 @@ class ServoTwinPlant(Plant):
             self.plant.measure(out[:n])
         m = n + self._pulses.size
         out[n:m] = self._pulses
-        out[m : m + 3] = pipeline.joint_torques(self.hw, self.emu.tensions())
+        out[m : m + 3] = self.emu.springs_torque()
         if self.reference is not None:
             out[m + 3] = self._t_sent
             out[m + 4] = self.period if self._t_sample > 0 else 0.0

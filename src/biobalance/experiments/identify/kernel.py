@@ -1,9 +1,11 @@
-"""The replay's inner loop in one numba function: ``EmulatedRobot.advance`` and its commands,
-operation for operation, calling MuJoCo's C ``mj_step`` (as ``sim.twin_engine`` does).
+"""The replay's inner loop in one numba function: the log's commands, then
+``EmulatedRobot.advance`` per tick, composed of the same stages
+(:mod:`biobalance.hardware.actuators`) on the same arrays, calling MuJoCo's C ``mj_step``
+(as ``sim.twin_engine`` does).
 
-An identification replays a log dozens of times; the Python ``EmulatedRobot`` takes ~50 us
-per emulated millisecond, this kernel a few. ``tests/test_identify.py`` checks that both give
-the same angles.
+An identification replays a log dozens of times; the Python loop over ``EmulatedRobot`` takes
+~50 us per emulated millisecond, this kernel a few. ``tests/test_identify.py`` checks that
+both give the same angles.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from biobalance.hardware.pipeline import GEAR_RATIO, ServoArrays
+from biobalance.hardware.actuators import advance_servos, springs_torque
 from biobalance.sim.compiled import MJ_STEP, void_pointer
 from biobalance.sim.servo_robot import EmulatedRobot
 
@@ -27,9 +29,15 @@ def _replay(
     qfrc: np.ndarray,
     qpos_index: np.ndarray,
     dof_index: np.ndarray,
-    c: np.ndarray,  # per servo: joint, side, arm, radius, taut, neutral, us/deg, dir, stall
-    spring: np.ndarray,  # soft, stiff, travel
-    servo: np.ndarray,  # update period, speed [deg/s], deadband [us], latch phase, damping
+    c: np.ndarray,
+    spring: np.ndarray,
+    servo: np.ndarray,
+    damping: float,
+    clock: np.ndarray,
+    angle: np.ndarray,
+    target: np.ndarray,
+    commanded: np.ndarray,
+    powered: np.ndarray,
     pulses: np.ndarray,
     read_tick: np.ndarray,
     cmd_tick: np.ndarray,
@@ -39,16 +47,10 @@ def _replay(
     out: np.ndarray,
 ) -> int:
     n = c.shape[0]
-    angle = np.zeros(n)
-    for i in range(n):  # at rest: the neutral pulse's angle, 0
-        angle[i] = (c[i, 5] - c[i, 5]) / (c[i, 7] * c[i, 6])
-    target = angle.copy()
-    commanded = np.full(n, np.nan)
-    powered = np.zeros(n, dtype=np.bool_)
     held = True
-    t = 0.0
-    next_latch = servo[3]
-    tau = np.zeros(3)
+    q = np.empty(3)
+    tau = np.empty(3)
+    tension = np.empty(n)
     row = 0
     crow = 0
     n_rows = pulses.shape[0]
@@ -57,41 +59,22 @@ def _replay(
             for j in range(3):
                 out[row, j] = qpos[qpos_index[j]] * (180.0 / np.pi)
             row += 1
-        while crow < n_rows and cmd_tick[crow] == m:
+        while crow < n_rows and cmd_tick[crow] == m:  # EmulatedRobot.command, every servo
             for i in range(n):
                 powered[i] = True
                 commanded[i] = pulses[crow, i]
                 held = False
             crow += 1
         # EmulatedRobot.advance(dt)
-        if t >= next_latch:
-            next_latch += servo[0]
-            for i in range(n):
-                if powered[i] and not np.isnan(commanded[i]):
-                    tg = (commanded[i] - c[i, 5]) / (c[i, 7] * c[i, 6])
-                    if abs(tg - target[i]) > servo[2] / c[i, 6]:
-                        target[i] = tg
-        step = servo[1] * dt
-        for i in range(n):
-            angle[i] += min(max(target[i] - angle[i], -step), step)
-        t += dt
+        advance_servos(c, servo, dt, clock, commanded, powered, target, angle)
         if held:
             continue
         for _ in range(steps_per_tick):
             for j in range(3):
-                tau[j] = 0.0
-            for i in range(n):
-                j = int(c[i, 0])
-                x = (
-                    c[i, 3] * np.radians(angle[i] / GEAR_RATIO - c[i, 4])
-                    - c[i, 1] * c[i, 2] * qpos[qpos_index[j]]
-                )
-                f = spring[0] * min(max(x, 0.0), spring[2]) + spring[1] * max(x - spring[2], 0.0)
-                f = min(f, c[i, 8])
-                if powered[i]:
-                    tau[j] += c[i, 1] * c[i, 2] * f
+                q[j] = qpos[qpos_index[j]]
+            springs_torque(c, spring, angle, powered, q, tension, tau)
             for j in range(3):
-                qfrc[dof_index[j]] = tau[j] - servo[4] * qvel[dof_index[j]]
+                qfrc[dof_index[j]] = tau[j] - damping * qvel[dof_index[j]]
             MJ_STEP(void_pointer(m_ptr), void_pointer(d_ptr))
         for j in range(3):
             if not abs(qpos[qpos_index[j]]) < 3.0:  # beyond any joint's range: diverged
@@ -113,7 +96,7 @@ def run_replay(
     Parameters
     ----------
     emu : EmulatedRobot
-        Built (held, no servo commanded); its model and data are stepped in place.
+        Built (held, no servo commanded); its servos, model and data are advanced in place.
     pulses_us : numpy.ndarray, shape (n_rows, n_servos)
         Each row's pulses [us], commanded at the row's tick.
     read_tick : numpy.ndarray of int, shape (n_rows,)
@@ -133,35 +116,10 @@ def run_replay(
         Joint angles at each row's reading, before that tick's step [deg]; nan for rows
         after a divergence.
     """
-    a = ServoArrays.of(emu.hw)
-    hw = emu.hw
-    c = np.column_stack(
-        [
-            a.joint_index.astype(float),
-            a.side_sign,
-            a.moment_arm_m,
-            a.horn_radius_m,
-            a.taut_angle_deg,
-            a.neutral_us,
-            a.us_per_deg,
-            a.direction.astype(float),
-            np.broadcast_to(np.asarray(emu.stall_force_N, dtype=float), a.neutral_us.shape),
-        ]
-    )
-    sp, sm = hw.spring, hw.servo_model
-    spring = np.array([sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m])
-    servo = np.array(
-        [
-            1.0 / sm.update_rate_hz,
-            sm.speed_deg_per_s,
-            sm.deadband_us,
-            latch_phase_s,
-            emu.joint_damping,
-        ]
-    )
     m, d = emu.plant.model, emu.plant.data
     steps = max(1, round(tick_s / m.opt.timestep))
     out = np.full((pulses_us.shape[0], 3), np.nan)
+    emu.clock[1] = latch_phase_s  # the servo frame's phase against the run's clock
     _replay(
         m._address,
         d._address,
@@ -170,9 +128,15 @@ def run_replay(
         d.qfrc_applied,
         np.asarray(emu.plant.qpos_index, dtype=np.int64),
         np.asarray(emu.plant.dof_index, dtype=np.int64),
-        np.ascontiguousarray(c),
-        spring,
-        servo,
+        emu.table,
+        emu.spring,
+        emu.servo,
+        float(emu.joint_damping),
+        emu.clock,
+        emu.angle_deg,
+        emu.target_deg,
+        emu.commanded_us,
+        emu.powered,
         np.ascontiguousarray(pulses_us, dtype=float),
         np.asarray(read_tick, dtype=np.int64),
         np.asarray(cmd_tick, dtype=np.int64),

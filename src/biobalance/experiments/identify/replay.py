@@ -187,7 +187,7 @@ def _replay_python(
     n_ticks: int,
     phase: float,
 ) -> np.ndarray:
-    emu._next_latch = phase  # the servo frame's phase against the run's clock
+    emu.clock[1] = phase  # the servo frame's phase against the run's clock
     n = log.t_s.size
     out = np.full((n, 3), np.nan)
     row = crow = 0

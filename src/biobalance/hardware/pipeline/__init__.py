@@ -66,7 +66,9 @@ The inverse pieces (for the emulator and for checks): :func:`pulse_to_servo_angl
 :func:`spring_tension`, :func:`joint_torques`.
 
 Modules: :mod:`~biobalance.hardware.pipeline.stages` (each stage on its own),
-:mod:`~biobalance.hardware.pipeline.servo_arrays` (per-servo constants as arrays),
+:mod:`~biobalance.hardware.pipeline.servo_arrays` (per-servo constants as arrays and as the
+numba stages' servo table), :mod:`~biobalance.hardware.pipeline.pulses` (the numba stages
+every loop calls: torque, equilibrium and posture pulses, the protocol grid),
 :mod:`~biobalance.hardware.pipeline.torque` (the whole Fig. 5 chain),
 :mod:`~biobalance.hardware.pipeline.realisation` (the realisations, the equilibrium one,
 :func:`command_pulses`) and :mod:`~biobalance.hardware.pipeline.inverse` (the springs' side).
@@ -85,7 +87,7 @@ from biobalance.hardware.pipeline.realisation import (
     equilibrium_contraction,
     equilibrium_pulses,
 )
-from biobalance.hardware.pipeline.servo_arrays import ServoArrays
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.stages import (
     GEAR_RATIO,
     agonist_side,
@@ -133,6 +135,7 @@ __all__ = [
     "pulse_to_servo_angle",
     "servo_angle",
     "servo_pulses",
+    "spring_row",
     "spring_tension",
     "torque_to_servos",
 ]

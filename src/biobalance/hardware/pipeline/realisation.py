@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from biobalance.hardware.config import REALISATIONS, ControlConfig, HardwareConfig
-from biobalance.hardware.pipeline.servo_arrays import ServoArrays
-from biobalance.hardware.pipeline.stages import horn_angle, servo_angle
+from biobalance.hardware.pipeline import pulses
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.torque import servo_pulses
 
 __all__ = [
@@ -107,6 +107,9 @@ def equilibrium_pulses(
 ) -> np.ndarray:
     """Equilibrium-point realisation: filtered muscle commands s_f [m] -> clamped pulses [us].
 
+    :func:`~biobalance.hardware.pipeline.pulses.equilibrium_pulses` (what the compiled twin
+    and the runner's step call too) on the file's servos.
+
     Parameters
     ----------
     cfg : HardwareConfig
@@ -124,10 +127,13 @@ def equilibrium_pulses(
         One pulse per servo [us], ``cfg.servos`` order.
     """
     a = ServoArrays.of(cfg)
-    c = equilibrium_contraction(cfg, stretch_filt, moment_arms, pretension_m)
-    shaft = servo_angle(horn_angle(c, a.horn_radius_m, a.taut_angle_deg))
-    raw = a.neutral_us + a.direction * a.us_per_deg * shaft
-    return np.clip(raw, a.min_us, a.max_us)
+    s_f = np.asarray(stretch_filt, dtype=float)
+    r_m = np.asarray(moment_arms, dtype=float)
+    if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
+        raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
+    out = np.empty(a.joint_index.size)
+    pulses.equilibrium_pulses(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
+    return out
 
 
 def command_pulses(

@@ -1,25 +1,71 @@
-"""Each servo's constants as arrays (``cfg.servos`` order), for vectorised pipeline stages.
+"""Each servo's constants as arrays (``cfg.servos`` order), and as the servo table.
 
 :class:`ServoArrays` gathers, per servo, its joint and model muscle (SPEC 2 order), side,
 the number of motors on that joint side, moment arm, horn radius, taut angle and pulse
-mapping, read once from a hardware description (cached per description object). The chains
-(:mod:`~biobalance.hardware.pipeline.torque`,
-:mod:`~biobalance.hardware.pipeline.realisation`), the compiled step, the twin and the
-identification kernel all read it.
+mapping, read once from a hardware description (cached per description object).
+
+The numba stages (:mod:`~biobalance.hardware.pipeline.pulses`,
+:mod:`~biobalance.hardware.actuators`) read the same constants as one float table, a row per
+servo and a column per constant (:data:`C_JOINT` ... :data:`C_STALL`), made by
+:meth:`ServoArrays.table`, with :func:`spring_row` for the springs: plain arrays, so that the
+Python classes, the compiled twin, the runner's step and the identification replay pass the
+same numbers to the same functions.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from biobalance.config.params import MUSCLES
 from biobalance.hardware.config import JOINTS, HardwareConfig, moment_arm, servos_on, taut_angle_deg
 
 __all__ = [
+    "C_ARM",
+    "C_DIRECTION",
+    "C_HORN",
+    "C_JOINT",
+    "C_MAX",
+    "C_MIN",
+    "C_MUSCLE",
+    "C_NEUTRAL",
+    "C_N_MOTORS",
+    "C_ORIGIN",
+    "C_SIDE",
+    "C_STALL",
+    "C_STEP",
+    "C_TAUT",
+    "C_US_PER_DEG",
     "ServoArrays",
+    "spring_row",
 ]
+
+# Columns of the servo table (ServoArrays.table): joint index, model muscle index, side sign,
+# motors on the joint side, moment arm [m], horn radius [m], taut angle [deg], neutral [us],
+# us per deg, direction, pulse limits [us], the protocol grid's step and origin [us], the
+# stall force [N].
+(
+    C_JOINT,
+    C_MUSCLE,
+    C_SIDE,
+    C_N_MOTORS,
+    C_ARM,
+    C_HORN,
+    C_TAUT,
+    C_NEUTRAL,
+    C_US_PER_DEG,
+    C_DIRECTION,
+    C_MIN,
+    C_MAX,
+    C_STEP,
+    C_ORIGIN,
+    C_STALL,
+) = range(15)
+_N_COLUMNS = 15
 
 
 # --- per-servo constants as arrays ----------------------------------------------------------
@@ -41,6 +87,58 @@ class ServoArrays:
     direction: np.ndarray
     min_us: np.ndarray
     max_us: np.ndarray
+
+    @cached_property
+    def pipeline_table(self) -> np.ndarray:
+        """:meth:`table` with no stall force and no grid: what the pulse stages read (cached).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_servos, 15)
+            Read only: it is shared by every caller of this description.
+        """
+        c = self.table()
+        c.flags.writeable = False
+        return c
+
+    def table(
+        self,
+        stall_force_N: ArrayLike = math.inf,
+        step_us: ArrayLike = 0.0,
+        origin_us: ArrayLike = 0.0,
+    ) -> np.ndarray:
+        """The constants as the numba stages' servo table, one row per servo.
+
+        Parameters
+        ----------
+        stall_force_N : array_like, optional
+            Tension at which each servo is back-driven [N] (default: none).
+        step_us, origin_us : array_like, optional
+            Each servo's protocol grid (``boards.pulse_resolution``) [us]; only the grid
+            rounding reads them.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_servos, 15)
+            Columns :data:`C_JOINT` ... :data:`C_STALL`.
+        """
+        c = np.zeros((self.joint_index.size, _N_COLUMNS))
+        c[:, C_JOINT] = self.joint_index
+        c[:, C_MUSCLE] = self.muscle_index
+        c[:, C_SIDE] = self.side_sign
+        c[:, C_N_MOTORS] = self.n_motors
+        c[:, C_ARM] = self.moment_arm_m
+        c[:, C_HORN] = self.horn_radius_m
+        c[:, C_TAUT] = self.taut_angle_deg
+        c[:, C_NEUTRAL] = self.neutral_us
+        c[:, C_US_PER_DEG] = self.us_per_deg
+        c[:, C_DIRECTION] = self.direction
+        c[:, C_MIN] = self.min_us
+        c[:, C_MAX] = self.max_us
+        c[:, C_STEP] = step_us
+        c[:, C_ORIGIN] = origin_us
+        c[:, C_STALL] = stall_force_N
+        return c
 
     @classmethod
     def of(cls, cfg: HardwareConfig) -> ServoArrays:
@@ -84,3 +182,24 @@ class ServoArrays:
 
 
 _CACHE: dict[int, tuple[HardwareConfig, ServoArrays]] = {}
+
+
+def spring_row(cfg: HardwareConfig, pretension_m: float | None = None) -> np.ndarray:
+    """The springs' constants for the numba stages.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        The description (one spring model for every wire, ``[spring]``).
+    pretension_m : float, optional
+        The equilibrium realisation's winding into the stiff spring [m]; default the file's
+        ``[control] pretension_m``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4,)
+        Soft and stiff spring [N/m], the soft spring's travel [m], the pretension [m].
+    """
+    sp = cfg.spring
+    pre = cfg.control.pretension_m if pretension_m is None else pretension_m
+    return np.array([sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m, pre])

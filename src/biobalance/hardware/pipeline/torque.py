@@ -17,7 +17,8 @@ from numpy.typing import ArrayLike
 
 from biobalance.hardware.boards import protocol_address, protocol_value
 from biobalance.hardware.config import HardwareConfig, slack_force
-from biobalance.hardware.pipeline.servo_arrays import ServoArrays
+from biobalance.hardware.pipeline.pulses import torque_pulses
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.stages import (
     element_contraction,
     force_after_slack,
@@ -93,7 +94,8 @@ class PipelineResult:
 
 
 def servo_pulses(cfg: HardwareConfig, tau: ArrayLike, q: ArrayLike | None = None) -> np.ndarray:
-    """Just the clamped pulses for a torque (the loop's fast path).
+    """Just the clamped pulses for a torque (the loop's path: :func:`~biobalance.hardware.
+    pipeline.pulses.torque_pulses`, which the compiled twin and the runner's step call too).
 
     Parameters
     ----------
@@ -110,7 +112,13 @@ def servo_pulses(cfg: HardwareConfig, tau: ArrayLike, q: ArrayLike | None = None
     numpy.ndarray
         One pulse per servo [us], ``cfg.servos`` order.
     """
-    return _chain(cfg, _check_tau(tau), q)["pulse_us"]
+    t = _check_tau(tau)
+    a = ServoArrays.of(cfg)
+    out = np.empty(a.joint_index.size)
+    correct = q is not None
+    qq = np.asarray(q, dtype=float) if correct else np.zeros(3)
+    torque_pulses(a.pipeline_table, spring_row(cfg), t, qq, correct, out)
+    return out
 
 
 def joint_angle_correction(cfg: HardwareConfig, q: ArrayLike) -> np.ndarray:

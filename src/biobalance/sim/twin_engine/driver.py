@@ -1,7 +1,8 @@
 """The compiled twin from Python: :func:`can_run` (which cases it runs) and
 :func:`run_twin_compiled` (the plant's, the disturbances' and the controller's state as the
-kernel's arrays, the kernel, and the state written back), with the functions that build those
-arrays: the per-servo tables (:func:`_table`, :func:`_spring`).
+kernel's arrays, the kernel, and the shaper's state written back). The servos', the
+velocity filter's and the robot's state are the objects' own arrays, which the kernel
+advances in place.
 """
 
 from __future__ import annotations
@@ -13,31 +14,11 @@ import numpy as np
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.control.controller import ControllerConfig, initial_state, new_signals
-from biobalance.hardware import boards
-from biobalance.hardware.pipeline import REALISATIONS, ServoArrays
+from biobalance.hardware.pipeline import REALISATIONS, ServoArrays, spring_row
 from biobalance.hardware.safety import CommandShaper, start_stretch_m
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.twin import ServoTwinPlant
-from biobalance.sim.twin_engine.kernel import _loop
-from biobalance.sim.twin_engine.symbols import (
-    _C_ARM,
-    _C_DIR,
-    _C_JOINT,
-    _C_MAX,
-    _C_MIN,
-    _C_MUSCLE,
-    _C_N,
-    _C_NEUTRAL,
-    _C_ORIGIN,
-    _C_R,
-    _C_SIDE,
-    _C_STALL,
-    _C_STEP,
-    _C_TAUT,
-    _C_USPD,
-    _FINISH,
-    _NC,
-)
+from biobalance.sim.twin_engine.kernel import FINISH, _loop
 
 __all__ = ["can_run", "run_twin_compiled"]
 
@@ -68,34 +49,6 @@ def can_run(plant: object, p: Params) -> bool:
         and plant.realisation in REALISATIONS
         and not np.any(plant.emu.powered)
     )
-
-
-def _table(hw, res: boards.PulseResolution, stall_force_N: np.ndarray) -> np.ndarray:
-    """The per-servo constants of one hardware description, one row per servo."""
-    a = ServoArrays.of(hw)
-    c = np.zeros((a.joint_index.size, _NC))
-    c[:, _C_JOINT] = a.joint_index
-    c[:, _C_MUSCLE] = a.muscle_index
-    c[:, _C_SIDE] = a.side_sign
-    c[:, _C_N] = a.n_motors
-    c[:, _C_ARM] = a.moment_arm_m
-    c[:, _C_R] = a.horn_radius_m
-    c[:, _C_TAUT] = a.taut_angle_deg
-    c[:, _C_NEUTRAL] = a.neutral_us
-    c[:, _C_USPD] = a.us_per_deg
-    c[:, _C_DIR] = a.direction
-    c[:, _C_MIN] = a.min_us
-    c[:, _C_MAX] = a.max_us
-    c[:, _C_STEP] = res.step_us
-    c[:, _C_ORIGIN] = res.origin_us
-    c[:, _C_STALL] = stall_force_N
-    return c
-
-
-def _spring(hw) -> np.ndarray:
-    sp = hw.spring
-    # the equilibrium realisation's winding into the stiff spring [m]: the file's [control]
-    return np.array([sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m, hw.control.pretension_m])
 
 
 def run_twin_compiled(
@@ -137,8 +90,7 @@ def run_twin_compiled(
         and np.array_equal(a_b.side_sign, a_r.side_sign)
     ):
         raise InputError("twin: the physical hardware must have the believed servos")
-    c_pipe = _table(plant.hw, plant._resolution, emu.stall_force_N)
-    c_phys = _table(emu.hw, plant._resolution, emu.stall_force_N)
+    c_pipe, c_phys = plant.table, emu.table
     n = log.shape[0]
     contact = mp.feet == "contact"
     extra = mp.extra_columns
@@ -146,7 +98,6 @@ def run_twin_compiled(
     cable = int(mp.meta["cable"][0]) if "cable" in mp.meta else -1
     cable_k = float(mp.meta["cable"][1]) if "cable" in mp.meta else 0.0
     cable_rest = float(mp.meta["cable"][2]) if "cable" in mp.meta else 0.0
-    sm = emu.hw.servo_model
     with_dist = dist is not None
     noise = np.zeros((0, 3))
     forces = np.zeros((0, 3))
@@ -159,7 +110,7 @@ def run_twin_compiled(
         bias = np.radians(dp.sensor_bias_deg)
         if any(dp.sensor_noise_deg):
             # the generator's draws in the Python loop's order: 3 per sample
-            noise = np.radians(dp.sensor_noise_deg) * dist._rng.standard_normal((n, 3))
+            noise = dist.noise_draws(n)
         delay = dist.delay_samples
         forces = np.zeros((n, 3))
         if dp.pushes or dp.floor_accel:
@@ -167,26 +118,16 @@ def run_twin_compiled(
             xfrc_samples = np.zeros((n, m.nbody, 6))
             for k in range(n):
                 forces[k] = dist.forces(k * cfg.period, xfrc_samples[k])
-    # ServoTwinPlant.digitise's constants and its VelocityFilter's state (a fresh one after
-    # reset: no last sample yet).
-    pots = np.zeros((2, 3))
-    vel = np.zeros((3, 3))
-    vf_a = vf_period = 0.0
+    # ServoTwinPlant.digitise's calibration and its VelocityFilter (whose state the kernel
+    # advances in place).
+    pots, vel, vf_a, vf_period = np.ones((2, 3)), np.zeros((3, 3)), 0.0, 1.0
     if plant.sensing:
-        vf = plant._velocity
-        pots[0] = plant._pot_zero
-        pots[1] = plant._pot_step
-        # VelocityFilter.update's coefficient, by its own expression (libm's exp, in Python)
-        vf_a = math.exp(-vf.period_s / vf.tau_s)
-        vf_period = vf.period_s
-        vel[1] = vf._rate
-        if vf._last is not None:
-            vel[0] = vf._last
-            vel[2, 0] = 1.0
+        pots, vel = plant.pots, plant.velocity.state
+        vf_a, vf_period = plant.velocity.a, plant.velocity.period_s
     # The runner's shaping (ServoTwinPlant._shaped): made at the first command.
     safety = plant.hw.safety
     shaping = plant.opts.command_shaping
-    if shaping and plant._shaper is not None:
+    if shaping and plant.shaper is not None:
         raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
     shape = np.zeros((2, c_pipe.shape[0]))
     ints = np.array(
@@ -204,7 +145,7 @@ def run_twin_compiled(
             delay,
             1 if with_dist else 0,
             1 if with_push else 0,
-            _FINISH.get(int(m.opt.integrator), 0),
+            FINISH.get(int(m.opt.integrator), 0),
             1 if plant.sensing else 0,
             1 if shaping else 0,
             plant.ramp_commands,
@@ -213,9 +154,6 @@ def run_twin_compiled(
     )
     reals = np.array(
         [
-            sm.update_rate_hz,
-            sm.speed_deg_per_s,
-            sm.deadband_us,
             emu.joint_damping,
             cable_k,
             cable_rest,
@@ -227,7 +165,6 @@ def run_twin_compiled(
             start_stretch_m(plant.hw, plant.realisation),
         ]
     )
-    clock = np.array([emu.t, emu._next_latch])
     rows, code = _loop(
         m._address,
         d._address,
@@ -244,15 +181,16 @@ def run_twin_compiled(
         reals,
         c_pipe,
         c_phys,
-        _spring(plant.hw),
-        _spring(emu.hw),
+        spring_row(plant.hw),
+        emu.spring,
+        emu.servo,
         plant.moment_arms,
         mp.contact_sensors,
         emu.angle_deg,
         emu.target_deg,
         emu.commanded_us,
         emu.powered,
-        clock,
+        emu.clock,
         noise,
         forces,
         xfrc_samples,
@@ -265,13 +203,9 @@ def run_twin_compiled(
         log,
         fall_rad,
     )
-    emu.t, emu._next_latch = float(clock[0]), float(clock[1])
-    if plant.sensing and vel[2, 0]:  # the filter where the Python loop leaves it
-        plant._velocity._last = vel[0].copy()
-        plant._velocity._rate = vel[1].copy()
     if shaping and rows > 0:  # the shaper where the Python loop leaves it
-        plant._shaper = CommandShaper(shape[0].copy(), safety.max_step_us, plant.ramp_commands)
-        plant._shaper.last = shape[1].copy()
-        plant._shaper.k = (rows - 1) // plant.command_every + 1
-    plant._k = rows
+        plant.shaper = CommandShaper(shape[0].copy(), safety.max_step_us, plant.ramp_commands)
+        plant.shaper.last = shape[1].copy()
+        plant.shaper.k = (rows - 1) // plant.command_every + 1
+    plant.k = rows
     return rows, code

@@ -1,14 +1,25 @@
 """The compiled twin's closed loop, :func:`_loop`: sensing, the controller, the commands,
 the servos, the springs and MuJoCo's steps for every sample of a run, in one numba function
-(nogil). :func:`~biobalance.sim.twin_engine.driver.run_twin_compiled` prepares its arrays.
+(nogil), composed of the stages the Python twin calls:
+
+- the controller: :func:`~biobalance.control.controller.controller_step`;
+- the potentiometers and the velocity estimate: :func:`~biobalance.hardware.sensors.pot_reading`,
+  :func:`~biobalance.hardware.sensors.filter_velocity`;
+- the pulses: :mod:`biobalance.hardware.pipeline.pulses` (torque or equilibrium
+  realisation, the start posture's pulses, the protocol grid) and the runner's shaper,
+  :func:`~biobalance.hardware.safety.shape_command`;
+- the servos and springs: :mod:`biobalance.hardware.actuators`;
+- the contact columns: :func:`_measure_contact` over
+  :func:`~biobalance.sim.mujoco_plant.foot_forces`.
+
+:func:`~biobalance.sim.twin_engine.driver.run_twin_compiled` hands it the plant's own arrays.
 """
 
 from __future__ import annotations
 
-import math
-
+import mujoco
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from biobalance.control.controller import (
     ControllerConfig,
@@ -16,34 +27,70 @@ from biobalance.control.controller import (
     Signals,
     controller_step,
 )
-from biobalance.sim.compiled import MJ_STEP as _MJ_STEP
-from biobalance.sim.compiled import void_pointer as _void_pointer
-from biobalance.sim.twin_engine.stages import (
-    _equilibrium_pulses,
-    _finish_pulse,
-    _measure_contact,
-    _springs_torque,
-    _torque_pulses,
+from biobalance.hardware.actuators import advance_servos, pulse_angle, springs_torque
+from biobalance.hardware.pipeline.pulses import (
+    equilibrium_pulses,
+    grid_pulses,
+    posture_pulses,
+    torque_pulses,
 )
-from biobalance.sim.twin_engine.symbols import (
-    _C_ARM,
-    _C_DIR,
-    _C_JOINT,
-    _C_NEUTRAL,
-    _C_ORIGIN,
-    _C_SIDE,
-    _C_STEP,
-    _C_USPD,
-    _MEAN,
-    _MJ_EULER,
-    _MJ_FORWARD_SKIP,
-    _MJ_IMPLICIT,
-    _STAGE_NONE,
-    _STAGE_VEL,
-)
-from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, log_row, stop_code
+from biobalance.hardware.safety import shape_command
+from biobalance.hardware.sensors import filter_velocity, pot_reading
+from biobalance.sim.compiled import MJ_STEP, void_pointer
+from biobalance.sim.mujoco_plant import foot_forces
+from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
 __all__: list[str] = []
+
+# More of MuJoCo's C functions as external symbols (sim.compiled loads the library and
+# declares mj_step): the kernel is cached, not recompiled per process.
+_MJ_FORWARD = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
+# mj_step is mj_forward then the integrator (after checks that, with autoreset off, only
+# warn). After the contact columns' mj_forward at the sample instant, the first step of the
+# period starts from the same qpos and qvel, so its position and velocity stages (kinematics,
+# collision, constraint rows: about half of a step) would recompute the same numbers:
+# mj_forwardSkip(mjSTAGE_VEL) and the integrator alone give the same bytes for less
+# (tests/test_twin_engine.py checks them against the Python twin's plain mj_step).
+_MJ_FORWARD_SKIP = types.ExternalFunction(
+    "mj_forwardSkip", types.void(types.voidptr, types.voidptr, types.intc, types.intc)
+)
+_MJ_EULER = types.ExternalFunction("mj_Euler", types.void(types.voidptr, types.voidptr))
+_MJ_IMPLICIT = types.ExternalFunction("mj_implicit", types.void(types.voidptr, types.voidptr))
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+_STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)  # forward from the start: a full step
+_MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
+#: The integrator the first step may finish with: 0 none (RK4 re-evaluates: plain mj_step).
+FINISH = {
+    int(mujoco.mjtIntegrator.mjINT_EULER): 1,
+    int(mujoco.mjtIntegrator.mjINT_IMPLICIT): 2,
+    int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): 2,
+}
+
+
+@njit(cache=True, nogil=True)
+def _measure_contact(
+    m_ptr: int,
+    d_ptr: int,
+    sensordata: np.ndarray,
+    sensors: np.ndarray,
+    xpos: np.ndarray,
+    qpos: np.ndarray,
+    foot_body: int,
+    foot_pitch_adr: int,
+    out: np.ndarray,
+) -> int:
+    """``MujocoPlant.measure`` with contact: per foot geom normal, tangential, COP x, flag
+    (:func:`~biobalance.sim.mujoco_plant.foot_forces` on its contact sensor); then the foot's
+    x, z and pitch. Returns the columns written."""
+    _MJ_FORWARD(void_pointer(m_ptr), void_pointer(d_ptr))
+    k = 0
+    for g in range(sensors.shape[0]):
+        foot_forces(sensordata, sensors[g, 0], sensors[g, 1], out[k : k + 4])
+        k += 4
+    out[k] = xpos[foot_body, 0]
+    out[k + 1] = xpos[foot_body, 2]
+    out[k + 2] = qpos[foot_pitch_adr]
+    return k + 3
 
 
 # nogil: trials on threads (experiments.trials.run_trials) run their kernels side by side.
@@ -66,6 +113,7 @@ def _loop(
     c_phys: np.ndarray,
     spring: np.ndarray,
     spring_phys: np.ndarray,
+    servo: np.ndarray,
     arms: np.ndarray,
     contact_sensors: np.ndarray,
     angle: np.ndarray,
@@ -87,24 +135,24 @@ def _loop(
 ) -> tuple[int, int]:
     # ints: substeps, command_every, realisation, correct_q, quantise, contact, pitch column
     #       (-1: none), cable tendon (-1: none), foot body, foot pitch qpos, delay samples,
-    #       disturbance columns (0/1), pushes (0/1), first step's integrator (_FINISH),
+    #       disturbance columns (0/1), pushes (0/1), first step's integrator (FINISH),
     #       sensing (0/1), command shaping (0/1), its ramp's commands
-    # reals: update rate [Hz], speed [deg/s], deadband [us], joint damping, cable stiffness,
-    #        cable rest length, dt, bias (3), velocity filter's a = exp(-T / tau), its T [s],
-    #        the step limit [us] (nan: none), the start posture's wire stretch [m]
+    # reals: joint damping, cable stiffness, cable rest length, dt, bias (3), the velocity
+    #        filter's a = exp(-T / tau), its T [s], the step limit [us] (nan: none), the start
+    #        posture's wire stretch [m]
+    # c, spring: what the pipeline believes (its servo table with the grid, spring_row);
+    # c_phys, spring_phys, servo: the robot's (EmulatedRobot.table, .spring, .servo)
+    # angle, target, commanded, powered, clock: the EmulatedRobot's arrays, advanced in place
+    # pots: ServoTwinPlant.pots; vel: its VelocityFilter.state (advanced)
     # shape (command shaping, updated in place): row 0 the start pulses, row 1 the last sent
-    # pots (sensing): row 0 counts_at_zero [counts], row 1 signed rad per count
-    # vel (sensing, updated in place): row 0 the filter's last angles [rad], row 1 its
-    #     rate [rad/s], row 2 [0] 1 once it has a last sample
     substeps, every, realisation, correct, quantise = ints[0], ints[1], ints[2], ints[3], ints[4]
     contact, pitch_col, cable, foot_body, pitch_adr = ints[5], ints[6], ints[7], ints[8], ints[9]
     delay, with_dist, with_push, finish = ints[10], ints[11], ints[12], ints[13]
     sensing, shaping, n_ramp = ints[14], ints[15], max(1, ints[16])
-    rate, speed, deadband, damping = reals[0], reals[1], reals[2], reals[3]
-    cable_k, cable_rest, dt = reals[4], reals[5], reals[6]
-    bias = reals[7:10]
-    vf_a, vf_period = reals[10], reals[11]
-    max_step, start_stretch = reals[12], reals[13]
+    damping, cable_k, cable_rest, dt = reals[0], reals[1], reals[2], reals[3]
+    bias = reals[4:7]
+    vf_a, vf_period = reals[7], reals[8]
+    max_step, start_stretch = reals[9], reals[10]
     n_servo = c.shape[0]
     n_base = len(COLUMNS)
     q_true = np.empty(3)
@@ -139,59 +187,29 @@ def _loop(
             old = (k - delay) % (delay + 1) if k >= delay else 0
             q[:] = hist_q[old]
             qd[:] = hist_qd[old]
-        if sensing:
-            # ServoTwinPlant.digitise: counts = round(zero + q / step); q = (counts - zero) *
-            # step; then VelocityFilter.update on those angles (zeros at its first sample).
-            for j in range(3):
-                counts = np.rint(pots[0, j] + q[j] / pots[1, j])
-                q[j] = (counts - pots[0, j]) * pots[1, j]
-            if vel[2, 0] == 0.0:
-                vel[2, 0] = 1.0
-                for j in range(3):
-                    vel[0, j] = q[j]
-                    qd[j] = vel[1, j]
-            else:
-                for j in range(3):
-                    vel[1, j] = vf_a * vel[1, j] + (1 - vf_a) * (q[j] - vel[0, j]) / vf_period
-                    vel[0, j] = q[j]
-                    qd[j] = vel[1, j]
+        if sensing:  # ServoTwinPlant.digitise
+            pot_reading(pots, q, q)
+            filter_velocity(vel, vf_a, vf_period, q, qd)
         controller_step(cfg, state, q, qd, sig)
         log_row(log[k], k * cfg.period, q, qd, sig)
         # ServoTwinPlant.apply: a command when one is due
         if k % every == 0:
             if realisation == 1:
-                _equilibrium_pulses(c, spring, sig.stretch_filt, arms, raw)
+                equilibrium_pulses(c, spring, sig.stretch_filt, arms, raw)
             else:
-                _torque_pulses(c, spring, sig.tau, q_true, correct == 1, raw)
+                torque_pulses(c, spring, sig.tau, q_true, correct == 1, raw)
             if shaping:
-                if k == 0:
-                    # safety.start_pulses at the controller's first reading (the runner's start)
-                    for i in range(n_servo):
-                        j = int(c[i, _C_JOINT])
-                        _finish_pulse(
-                            c, i, start_stretch + c[i, _C_SIDE] * c[i, _C_ARM] * q[j], shape[0]
-                        )
-                        shape[1, i] = shape[0, i]
-                # safety.CommandShaper.__call__: the ramp, then the step limit, in its order
-                a = min(1.0, (k // every + 1) / n_ramp)
-                for i in range(n_servo):
-                    p = shape[0, i] + a * (raw[i] - shape[0, i])
-                    if not math.isnan(max_step):
-                        p = min(max(p, shape[1, i] - max_step), shape[1, i] + max_step)
-                    shape[1, i] = p
-                    raw[i] = p
+                if k == 0:  # safety.start_pulses at the first reading (the runner's start)
+                    posture_pulses(c, start_stretch, q, shape[0])
+                    shape[1] = shape[0]
+                shape_command(shape[0], shape[1], k // every, n_ramp, max_step, raw, raw)
+            if quantise:
+                grid_pulses(c, raw, raw)
             for i in range(n_servo):
-                p = raw[i]
-                if quantise:
-                    o = c[i, _C_ORIGIN]
-                    p = o + np.rint((p - o) / c[i, _C_STEP]) * c[i, _C_STEP]
-                commanded[i] = p
+                commanded[i] = raw[i]
                 powered[i] = True
                 if k == 0:  # ServoTwinPlant._wind_to_first_command
-                    cp = c_phys
-                    goal = (p - cp[i, _C_NEUTRAL]) / (cp[i, _C_DIR] * cp[i, _C_USPD])
-                    angle[i] = goal
-                    target[i] = goal
+                    angle[i] = target[i] = pulse_angle(c_phys, i, raw[i])
         row = log[k]
         col = n_base
         if with_push:
@@ -216,7 +234,7 @@ def _loop(
         for i in range(n_servo):
             row[col + i] = commanded[i]
         col += n_servo
-        _springs_torque(c_phys, spring_phys, angle, powered, q_true, tension, tau)
+        springs_torque(c_phys, spring_phys, angle, powered, q_true, tension, tau)
         for j in range(3):
             row[col + j] = tau[j]
         col += 3
@@ -229,26 +247,14 @@ def _loop(
                 row[col + 6 + j] = qd_true[j]
         if pitch_col >= 0 and abs(row[n_base + pitch_col]) > fall_rad:
             code = FELL
-        # EmulatedRobot.advance (for the last row too: its tau_mean, as run_python does):
-        # latch at the update rate, dead band, speed limit
-        if clock[0] >= clock[1]:
-            clock[1] += 1.0 / rate
-            for i in range(n_servo):
-                if powered[i] and not math.isnan(commanded[i]):
-                    cp = c_phys
-                    goal = (commanded[i] - cp[i, _C_NEUTRAL]) / (cp[i, _C_DIR] * cp[i, _C_USPD])
-                    if abs(goal - target[i]) > deadband / cp[i, _C_USPD]:
-                        target[i] = goal
-        step = speed * dt
-        for i in range(n_servo):
-            angle[i] += min(max(target[i] - angle[i], -step), step)
-        clock[0] += dt
+        # EmulatedRobot.advance (for the last row too: its tau_mean, as run_python does)
+        advance_servos(c_phys, servo, dt, clock, commanded, powered, target, angle)
         for j in range(3):
             total[j] = 0.0
         for s in range(substeps):
             for j in range(3):
                 q_true[j] = qpos[qpos_index[j]]
-            _springs_torque(c_phys, spring_phys, angle, powered, q_true, tension, tau)
+            springs_torque(c_phys, spring_phys, angle, powered, q_true, tension, tau)
             for j in range(3):
                 total[j] += tau[j]
                 qfrc_applied[dof_index[j]] = tau[j] - damping * qvel[dof_index[j]]
@@ -258,13 +264,13 @@ def _loop(
                 # sensors, which only the sample's row reads (after _measure_contact's
                 # forward): every step skips them.
                 skip = _STAGE_VEL if s == 0 else _STAGE_NONE
-                _MJ_FORWARD_SKIP(_void_pointer(m_ptr), _void_pointer(d_ptr), skip, 1)
+                _MJ_FORWARD_SKIP(void_pointer(m_ptr), void_pointer(d_ptr), skip, 1)
                 if finish == 1:
-                    _MJ_EULER(_void_pointer(m_ptr), _void_pointer(d_ptr))
+                    _MJ_EULER(void_pointer(m_ptr), void_pointer(d_ptr))
                 else:
-                    _MJ_IMPLICIT(_void_pointer(m_ptr), _void_pointer(d_ptr))
+                    _MJ_IMPLICIT(void_pointer(m_ptr), void_pointer(d_ptr))
             else:
-                _MJ_STEP(_void_pointer(m_ptr), _void_pointer(d_ptr))
+                MJ_STEP(void_pointer(m_ptr), void_pointer(d_ptr))
         for j in range(3):
             row[_MEAN + j] = total[j] / substeps
         if code == FELL:

@@ -1,0 +1,186 @@
+"""The controller's output -> every servo's pulse, as numba stages over the servo table.
+
+One function per realisation, for all servos at once, written once: the pipeline's Python
+calls (:func:`~biobalance.hardware.pipeline.servo_pulses`,
+:func:`~biobalance.hardware.pipeline.equilibrium_pulses`,
+:func:`~biobalance.hardware.safety.posture_pulses`), the compiled twin's loop and the
+runner's compiled step all call these, so there is no second form of the arithmetic to keep
+equal.
+
+- :func:`torque_pulses`: the paper's Fig. 5 (Section 2.2, SPEC 6), stages 1-8 (the stages
+  and the slack-zone decision are explained in :mod:`biobalance.hardware.pipeline`);
+- :func:`equilibrium_pulses`: s_f (Eq. 5) sets each spring's rest length;
+- :func:`posture_pulses`: every wire wound a given stretch around a measured posture (where
+  a bumpless start ramps from);
+- :func:`grid_pulses`: the pulses the protocol can carry (``boards.pulse_resolution``).
+
+Each writes one pulse per servo [us] into ``out``, in the hardware file's servo order; the
+table ``c`` is :meth:`~biobalance.hardware.pipeline.ServoArrays.table` and ``spring``
+:func:`~biobalance.hardware.pipeline.spring_row`. IEEE double, no fast-math: the same
+operations in the same order give the same bytes wherever they run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from biobalance.hardware.pipeline.servo_arrays import (
+    C_ARM,
+    C_DIRECTION,
+    C_HORN,
+    C_JOINT,
+    C_MAX,
+    C_MIN,
+    C_MUSCLE,
+    C_N_MOTORS,
+    C_NEUTRAL,
+    C_ORIGIN,
+    C_SIDE,
+    C_STEP,
+    C_TAUT,
+    C_US_PER_DEG,
+)
+from biobalance.hardware.pipeline.stages import GEAR_RATIO
+
+__all__ = [
+    "contraction",
+    "equilibrium_pulses",
+    "grid_pulses",
+    "posture_pulses",
+    "pulse_of_contraction",
+    "torque_pulses",
+]
+
+_DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
+
+
+@njit(cache=True, nogil=True)
+def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
+    """The element's shortening that carries tension ``f`` >= 0 (``spring.contraction``) [m].
+
+    Fig. 6's two springs in series: the soft one's travel first, then the stiff one.
+    """
+    fs = soft * travel  # the slack force: the soft spring bottomed out
+    if f <= fs:
+        return f / soft
+    return travel + (f - fs) / stiff
+
+
+@njit(cache=True, nogil=True)
+def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
+    """Stages 6-8 for servo i: contraction [m] -> horn angle -> servo angle -> pulse, clamped.
+
+    theta = theta_taut + degrees(x / r); shaft = theta * gear ratio; p = neutral + direction
+    * us_per_deg * shaft, clamped to [min_us, max_us] [us].
+    """
+    horn = c[i, C_TAUT] + (wound_m / c[i, C_HORN]) * _DEG_PER_RAD
+    shaft = horn * GEAR_RATIO
+    raw = c[i, C_NEUTRAL] + c[i, C_DIRECTION] * c[i, C_US_PER_DEG] * shaft
+    return min(max(raw, c[i, C_MIN]), c[i, C_MAX])
+
+
+@njit(cache=True, nogil=True)
+def torque_pulses(
+    c: np.ndarray,
+    spring: np.ndarray,
+    tau: np.ndarray,
+    q: np.ndarray,
+    correct: bool,
+    out: np.ndarray,
+) -> None:
+    """Fig. 5 for every servo: joint torques [N m] -> pulses [us].
+
+    Per servo on joint j: the agonist side pulls F = |tau_j| / a_j (stage 2), shared by the
+    n_j motors of that side (stage 3), which wind the contraction that carries it (stages 4-5,
+    :func:`contraction`); the antagonist is commanded F = 0 (just taut). With ``correct``, the
+    joint's rotation is added to the winding (``pipeline.joint_angle_correction``: s a q_j).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    spring : numpy.ndarray, shape (4,)
+        :func:`~biobalance.hardware.pipeline.spring_row`.
+    tau : numpy.ndarray, shape (3,)
+        Joint torques (ankle, knee, hip) [N m], both legs summed.
+    q : numpy.ndarray, shape (3,)
+        Joint angles [rad] (read only with ``correct``).
+    correct : bool
+        Correct for the joints' rotation (not in the paper's Fig. 5).
+    out : numpy.ndarray, shape (n_servos,)
+        Receives the clamped pulses [us].
+    """
+    for i in range(c.shape[0]):
+        j = int(c[i, C_JOINT])
+        t = tau[j]
+        sign = 1.0 if t > 0 else (-1.0 if t < 0 else 0.0)
+        f_muscle = abs(t) / c[i, C_ARM] if sign == c[i, C_SIDE] else 0.0  # stages 1-2
+        f_motor = f_muscle / c[i, C_N_MOTORS]  # stage 3
+        wound = contraction(f_motor, spring[0], spring[1], spring[2])  # stages 4-5
+        if correct:
+            wound = wound + c[i, C_SIDE] * c[i, C_ARM] * q[j]
+        out[i] = pulse_of_contraction(c, i, wound)
+
+
+@njit(cache=True, nogil=True)
+def equilibrium_pulses(
+    c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, out: np.ndarray
+) -> None:
+    """The equilibrium realisation: filtered stretch commands s_f [m] -> pulses [us].
+
+    u_f = s_f[m_i] / |R[m_i, j]| (the muscle's command in joint space, 0 where R is 0);
+    c_i = max(travel + pretension + a_j u_f, 0) (unwinding past taut only loosens the wire);
+    then stages 6-8 (:func:`pulse_of_contraction`).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    spring : numpy.ndarray, shape (4,)
+        :func:`~biobalance.hardware.pipeline.spring_row` (its pretension).
+    s_f : numpy.ndarray, shape (6,)
+        The controller's filtered stretch commands [m], SPEC 2 muscle order.
+    arms : numpy.ndarray, shape (6, 3)
+        The muscle model's R [m] that s_f was made with.
+    out : numpy.ndarray, shape (n_servos,)
+        Receives the clamped pulses [us].
+    """
+    for i in range(c.shape[0]):
+        j = int(c[i, C_JOINT])
+        m = int(c[i, C_MUSCLE])
+        arm = abs(arms[m, j])
+        u_f = s_f[m] / arm if arm > 0 else 0.0
+        wound = max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
+        out[i] = pulse_of_contraction(c, i, wound)
+
+
+@njit(cache=True, nogil=True)
+def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarray) -> None:
+    """The pulses that stretch every wire ``stretch_m`` beyond just taut at the posture q.
+
+    From x = r (theta - theta_taut) - s a q: the winding is x + s a q_j (then stages 6-8).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    stretch_m : float
+        Each wire's stretch beyond just taut [m] (0: zero tension).
+    q : numpy.ndarray, shape (3,)
+        Joint angles [rad].
+    out : numpy.ndarray, shape (n_servos,)
+        Receives the clamped pulses [us].
+    """
+    for i in range(c.shape[0]):
+        j = int(c[i, C_JOINT])
+        out[i] = pulse_of_contraction(c, i, stretch_m + c[i, C_SIDE] * c[i, C_ARM] * q[j])
+
+
+@njit(cache=True, nogil=True)
+def grid_pulses(c: np.ndarray, pulses: np.ndarray, out: np.ndarray) -> None:
+    """Each pulse rounded to its protocol's grid: origin + round((p - origin) / step) * step
+    (ties to even, as ``np.round``) [us]."""
+    for i in range(c.shape[0]):
+        o = c[i, C_ORIGIN]
+        out[i] = o + np.rint((pulses[i] - o) / c[i, C_STEP]) * c[i, C_STEP]
