@@ -139,18 +139,16 @@ def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarra
         return _arrays(out, slots, slot_f)
     if isinstance(driver, SscChain):
         for key in sorted(keys):
-            b, ch = driver._board_of[key]  # the driver's own map of servo -> board, output
+            b, ch, (vlo, vhi) = driver.wire_of(key)  # its board, output and wire values
             wire_servo = b.wire_servo(ch)
             if b.protocol == "pololu":
                 out.extend(
                     [ssc.SSC_POLOLU_START, b.device_number, ssc.SSC_CMD_SET_POSITION_ABSOLUTE]
                 )
                 out.append(wire_servo)
-                ulo, uhi = driver._half_us[key]
-                slot(key, HI7_LO7, GRID, ulo, uhi, float(ssc.ABSOLUTE_UNITS_PER_US))
+                slot(key, HI7_LO7, GRID, vlo, vhi, float(ssc.ABSOLUTE_UNITS_PER_US))
             else:
                 out.extend([MINI_SSC_SYNC, wire_servo])
-                vlo, vhi = driver._minissc[key]
                 slot(key, ONE_BYTE, MINISSC, vlo, vhi, 0.0, b.neutral_us, b.minissc_range_us)
         return _arrays(out, slots, slot_f)
     raise TypeError(f"no compiled encoding for {type(driver).__name__}")
@@ -512,4 +510,4 @@ class CompiledStep:
     def steady(self) -> bool:
         """Whether the compiled frame is what the driver would send now (False while an
         8-servo controller still owes its servos a Set Parameters "on")."""
-        return not getattr(self.driver, "_needs_on", None)
+        return not (isinstance(self.driver, SscChain) and self.driver.owes_on)

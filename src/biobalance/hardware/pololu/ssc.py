@@ -614,6 +614,34 @@ class SscChain(ServoBus):
         self._needs_on.difference_update(targets)  # on now: no more Set Parameters "on"
         return data
 
+    def wire_of(self, key: int) -> tuple[SscBoard, int, tuple[int, int]]:
+        """Where servo ``key`` is on the wire, for an encoder of this chain's frames.
+
+        Parameters
+        ----------
+        key : int
+            The servo's key on the bus.
+
+        Returns
+        -------
+        board : SscBoard
+            Its board.
+        channel : int
+            Its output on that board.
+        values : tuple of int
+            The lowest and highest wire value its limits allow: half-microsecond units in
+            Pololu mode, 8-bit positions in Mini SSC mode.
+        """
+        self._refuse_unknown([key])
+        b, ch = self._board_of[key]
+        return b, ch, (self._half_us[key] if b.protocol == "pololu" else self._minissc[key])
+
+    @property
+    def owes_on(self) -> bool:
+        """Whether a Pololu-mode servo still waits for its Set Parameters "on", which
+        :meth:`frame` sends before its next target."""
+        return bool(self._needs_on)
+
     def can_switch_off(self, key: int) -> bool:
         # Pololu mode: Set Parameters with the on bit clear [SSC "Command 0"]; Mini SSC
         # has no such command [FORUM "Micro servo controller"].
