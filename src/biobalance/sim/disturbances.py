@@ -17,16 +17,16 @@ angles and velocities (``q_true_*``, ``qd_true_*``) beside the measured ``q_*``,
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 
-__all__ = ["COLUMNS", "Disturbances"]
+__all__ = ["COLUMNS", "Disturbances", "sensor_errors"]
 
 # The columns a run with disturbances logs after the plant's: what the plant received, and
 # the robot's true state beside the measured q, qd.
@@ -72,7 +72,6 @@ class Disturbances:
     p: Params
     period: float
     _push_bodies: list[int] = field(default_factory=list)
-    _delay: deque = field(default_factory=deque)
     _rng: np.random.Generator = field(init=False)
 
     def __post_init__(self) -> None:
@@ -96,6 +95,11 @@ class Disturbances:
                 f"number of controller samples ({self.period:g} s)"
             )
         self.delay_samples = round(n)
+        self.bias_rad = np.radians(d.sensor_bias_deg)
+        self.noisy = bool(any(d.sensor_noise_deg))
+        # sensor_errors' delay line: the last delay_samples + 1 readings, and the sample count
+        self.history = np.zeros((2, self.delay_samples + 1, 3))
+        self.k = 0
 
     @property
     def active(self) -> bool:
@@ -188,13 +192,64 @@ class Disturbances:
         qd_measured : numpy.ndarray, shape (3,)
             Velocities [rad/s], as old.
         """
-        d = self.p.disturbances
-        q_meas = q + np.radians(d.sensor_bias_deg)
-        if any(d.sensor_noise_deg):
-            q_meas = q_meas + np.radians(d.sensor_noise_deg) * self._rng.standard_normal(3)
-        if self.delay_samples == 0:
-            return q_meas, qd
-        self._delay.append((q_meas, qd))
-        if len(self._delay) <= self.delay_samples:  # nothing older yet: the first reading
-            return self._delay[0]
-        return self._delay.popleft()
+        noise = self.noise_draws(1)[0] if self.noisy else np.zeros(3)
+        q_meas, qd_meas = np.empty(3), np.empty(3)
+        sensor_errors(
+            self.k,
+            np.asarray(q, dtype=float),
+            np.asarray(qd, dtype=float),
+            self.bias_rad,
+            noise,
+            self.noisy,
+            self.history,
+            q_meas,
+            qd_meas,
+        )
+        self.k += 1
+        return q_meas, qd_meas
+
+
+@njit(cache=True, nogil=True)
+def sensor_errors(
+    k: int,
+    q_true: np.ndarray,
+    qd_true: np.ndarray,
+    bias_rad: np.ndarray,
+    noise_rad: np.ndarray,
+    noisy: bool,
+    history: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+) -> None:
+    """Sample k's reading: the true angles plus bias and noise, then the feedback delay.
+
+    The one form of :meth:`Disturbances.measured`, which the compiled twin calls too.
+
+    Parameters
+    ----------
+    k : int
+        The sample's index in the run (0 first).
+    q_true, qd_true : numpy.ndarray, shape (3,)
+        True joint angles [rad] and velocities [rad/s].
+    bias_rad, noise_rad : numpy.ndarray, shape (3,)
+        The sensors' bias and this sample's noise [rad].
+    noisy : bool
+        Whether noise is added (without it, no addition: a reading of -0.0 stays -0.0).
+    history : numpy.ndarray, shape (2, delay + 1, 3)
+        The delay line (angles, velocities) of the last readings; updated.
+    q, qd : numpy.ndarray, shape (3,)
+        Receive what the sensors report: ``delay`` samples old, the first reading until
+        there is an older one.
+    """
+    slots = history.shape[1]
+    delay = slots - 1
+    slot = k % slots
+    for j in range(3):
+        history[0, slot, j] = q_true[j] + bias_rad[j]
+        if noisy:
+            history[0, slot, j] = history[0, slot, j] + noise_rad[j]
+        history[1, slot, j] = qd_true[j]
+    old = (k - delay) % slots if k >= delay else 0
+    for j in range(3):
+        q[j] = history[0, old, j]
+        qd[j] = history[1, old, j]

@@ -104,14 +104,12 @@ def run_twin_compiled(
     xfrc_samples = np.zeros((0, m.nbody, 6))
     with_push = False
     bias = np.zeros(3)
-    delay = 0
+    history = np.zeros((2, 1, 3))
     if with_dist:
         dp = dist.p.disturbances
-        bias = np.radians(dp.sensor_bias_deg)
-        if any(dp.sensor_noise_deg):
-            # the generator's draws in the Python loop's order: 3 per sample
+        bias, history = dist.bias_rad, dist.history  # the delay line, advanced in place
+        if dist.noisy:  # the generator's draws in the Python loop's order: 3 per sample
             noise = dist.noise_draws(n)
-        delay = dist.delay_samples
         forces = np.zeros((n, 3))
         if dp.pushes or dp.floor_accel:
             with_push = True
@@ -142,7 +140,7 @@ def run_twin_compiled(
             cable,
             int(mp.meta["foot_body"]),
             int(mp.meta["foot_qpos"][2]) if contact else 0,
-            delay,
+            0,
             1 if with_dist else 0,
             1 if with_push else 0,
             FINISH.get(int(m.opt.integrator), 0),
@@ -191,6 +189,7 @@ def run_twin_compiled(
         emu.commanded_us,
         emu.powered,
         emu.clock,
+        history,
         noise,
         forces,
         xfrc_samples,
@@ -208,4 +207,6 @@ def run_twin_compiled(
         plant.shaper.last = shape[1].copy()
         plant.shaper.k = (rows - 1) // plant.command_every + 1
     plant.k = rows
+    if with_dist:
+        dist.k = rows
     return rows, code

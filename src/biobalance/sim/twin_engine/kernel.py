@@ -3,6 +3,7 @@ the servos, the springs and MuJoCo's steps for every sample of a run, in one num
 (nogil), composed of the stages the Python twin calls:
 
 - the controller: :func:`~biobalance.control.controller.controller_step`;
+- the sensors' bias, noise and delay: :func:`~biobalance.sim.disturbances.sensor_errors`;
 - the potentiometers and the velocity estimate: :func:`~biobalance.hardware.sensors.pot_reading`,
   :func:`~biobalance.hardware.sensors.filter_velocity`;
 - the pulses: :mod:`biobalance.hardware.pipeline.pulses` (torque or equilibrium
@@ -37,6 +38,7 @@ from biobalance.hardware.pipeline.pulses import (
 from biobalance.hardware.safety import shape_command
 from biobalance.hardware.sensors import filter_velocity, pot_reading
 from biobalance.sim.compiled import MJ_STEP, void_pointer
+from biobalance.sim.disturbances import sensor_errors
 from biobalance.sim.mujoco_plant import foot_forces
 from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
@@ -121,6 +123,7 @@ def _loop(
     commanded: np.ndarray,
     powered: np.ndarray,
     clock: np.ndarray,
+    history: np.ndarray,
     noise: np.ndarray,
     forces: np.ndarray,
     xfrc_samples: np.ndarray,
@@ -134,7 +137,7 @@ def _loop(
     fall_rad: float,
 ) -> tuple[int, int]:
     # ints: substeps, command_every, realisation, correct_q, quantise, contact, pitch column
-    #       (-1: none), cable tendon (-1: none), foot body, foot pitch qpos, delay samples,
+    #       (-1: none), cable tendon (-1: none), foot body, foot pitch qpos, (unused),
     #       disturbance columns (0/1), pushes (0/1), first step's integrator (FINISH),
     #       sensing (0/1), command shaping (0/1), its ramp's commands
     # reals: joint damping, cable stiffness, cable rest length, dt, bias (3), the velocity
@@ -144,10 +147,11 @@ def _loop(
     # c_phys, spring_phys, servo: the robot's (EmulatedRobot.table, .spring, .servo)
     # angle, target, commanded, powered, clock: the EmulatedRobot's arrays, advanced in place
     # pots: ServoTwinPlant.pots; vel: its VelocityFilter.state (advanced)
+    # history, noise: Disturbances.history (its delay line, advanced) and noise_draws
     # shape (command shaping, updated in place): row 0 the start pulses, row 1 the last sent
     substeps, every, realisation, correct, quantise = ints[0], ints[1], ints[2], ints[3], ints[4]
     contact, pitch_col, cable, foot_body, pitch_adr = ints[5], ints[6], ints[7], ints[8], ints[9]
-    delay, with_dist, with_push, finish = ints[10], ints[11], ints[12], ints[13]
+    with_dist, with_push, finish = ints[11], ints[12], ints[13]
     sensing, shaping, n_ramp = ints[14], ints[15], max(1, ints[16])
     damping, cable_k, cable_rest, dt = reals[0], reals[1], reals[2], reals[3]
     bias = reals[4:7]
@@ -163,8 +167,7 @@ def _loop(
     tension = np.empty(n_servo)
     tau = np.empty(3)
     total = np.empty(3)  # the springs' torque summed over the period's steps
-    hist_q = np.zeros((delay + 1, 3))
-    hist_qd = np.zeros((delay + 1, 3))
+    no_noise = np.zeros(3)
     nbody = xfrc_applied.shape[0]
     for k in range(log.shape[0]):
         for j in range(3):
@@ -173,20 +176,13 @@ def _loop(
         code = stop_code(q_true, qd_true, fall_rad)
         if code == DIVERGED:
             return k, code
-        # Disturbances.measured: bias, noise, then the delay (the first reading until there
-        # is an older one).
-        for j in range(3):
-            q[j] = q_true[j] + bias[j] if with_dist else q_true[j]
-            if with_dist and noise.shape[0] > 0:
-                q[j] = q[j] + noise[k, j]
-            qd[j] = qd_true[j]
-        if delay > 0:
-            slot = k % (delay + 1)
-            hist_q[slot] = q
-            hist_qd[slot] = qd
-            old = (k - delay) % (delay + 1) if k >= delay else 0
-            q[:] = hist_q[old]
-            qd[:] = hist_qd[old]
+        if with_dist:  # Disturbances.measured: bias, noise, then the delay
+            noisy = noise.shape[0] > 0
+            sensor_errors(k, q_true, qd_true, bias, noise[k] if noisy else no_noise, noisy,
+                          history, q, qd)  # fmt: skip
+        else:
+            q[:] = q_true
+            qd[:] = qd_true
         if sensing:  # ServoTwinPlant.digitise
             pot_reading(pots, q, q)
             filter_velocity(vel, vf_a, vf_period, q, qd)
