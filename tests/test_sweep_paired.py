@@ -109,3 +109,27 @@ def test_a_robot_tune_pairs_its_runs_with_the_controller_off(robot, tmp_path):
     md = (tmp_path / "report.md").read_text()
     assert "with the controller off |" in md and "stands: held by the springs" in md
     assert "With the controller off, 4 of 4 initial angles stand." in md
+
+
+@pytest.mark.parametrize(("profile", "held"), [("maestro", True), ("maestro-compliant", False)])
+def test_on_the_robot_pairs_the_equilibrium_runs_with_the_controller_off(robot, profile, held):
+    from biobalance.experiments.reproduce.on_robot import on_robot_section, run_on_robot
+
+    hw = load_hardware(HW / f"{profile}.toml")
+    p = load_params().with_updates({"simulation.duration_s": 3.0})
+    runs = run_on_robot(p, robot, hw, f"{profile}.toml", 3.0)
+    text = "\n".join(on_robot_section(runs, p, robot))
+    assert [r["q0"] for r in runs.off_rows] == [0.01, -0.01, 0.02, -0.02]
+    up = sum(r["outcome"] not in ("fell", "diverged") for r in runs.off_rows)
+    assert (up == 4) if held else (up == 0)
+    assert "**Balanced by the controller, or held by the springs.**" in text
+    b = stiffness_budget(hw, robot, "equilibrium")
+    assert (
+        f"| ankle | {b.passive_N_m_per_rad['ankle']:.3g} | {b.toppling_N_m_per_rad['ankle']:.3g}"
+        in text
+    )
+    if held:
+        assert "stand as well: on this hardware the springs hold the robot up" in text
+        assert "*held by the springs*" in text
+    else:
+        assert "With the controller off all 4 fall" in text

@@ -24,9 +24,10 @@ parameters and the hardware file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -185,6 +186,9 @@ class OnRobot:
         :func:`run_row` of each run (its trace ``t_s`` [s], ``ankle_deg`` [deg] too) with its
         ``realisation``, ``q0`` [rad], ``duration_s`` [s], ``kp_used`` and
         ``kd_over_kp_used`` [s]; torque first, each in :data:`PAPER_ICS_RAD` order.
+    off_rows : list of dict
+        The equilibrium runs again with the controller off (the same hardware, initial angle
+        and noise seed; SPEC 7), the same keys, in :data:`PAPER_ICS_RAD` order.
     """
 
     hardware_name: str
@@ -196,6 +200,7 @@ class OnRobot:
     gains: dict[str, tuple[list[float], float]]
     equilibrium_source: str
     rows: list[dict[str, Any]]
+    off_rows: list[dict[str, Any]] = field(default_factory=list)
 
     def of(self, realisation: str) -> list[dict[str, Any]]:
         """The runs of one realisation, in :data:`PAPER_ICS_RAD` order.
@@ -330,9 +335,18 @@ def run_on_robot(
         )
         for real, ic in runs
     ]
+    # SPEC 7: the equilibrium runs again with the controller off (same draw and noise seed)
+    off = [
+        dataclasses.replace(t, updates={**t.updates, "controller.variant": "off"})
+        for (real, _), t in zip(runs, trials, strict=True)
+        if real == "equilibrium"
+    ]
     tick = None if progress is None else _ticks(progress)
     # the twin's compiled loop releases the GIL: the runs share the cores on threads
-    results = run_trials(p, robot, trials, run_row, progress=tick, threads=default_threads())
+    results = run_trials(
+        p, robot, [*trials, *off], run_row, progress=tick, threads=default_threads()
+    )
+    results, off_results = results[: len(trials)], results[len(trials) :]
     rows = [
         {
             "realisation": real,
@@ -354,6 +368,10 @@ def run_on_robot(
         gains,
         source,
         rows,
+        [
+            {"realisation": "equilibrium", "controller": "off", "q0": ic, **r}
+            for ic, r in zip(PAPER_ICS_RAD, off_results, strict=True)
+        ],
     )
 
 
@@ -491,6 +509,57 @@ def _spring_stiffness(hw: HardwareConfig, joint: str) -> tuple[float, int, float
     n = len(servos_on(hw, joint, "pos")) + len(servos_on(hw, joint, "neg"))
     a = moment_arm(hw, joint)
     return n * a**2 * hw.spring.stiff_N_per_m, n, a
+
+
+def _controller_off_lines(runs: OnRobot, robot: Robot, eq: list[dict[str, Any]]) -> list[str]:
+    """The stiffness budget and the equilibrium runs with the controller off (SPEC 7)."""
+    from biobalance.hardware.stiffness import budget_lines, stiffness_budget
+
+    if not runs.off_rows:
+        return []
+    n = len(runs.off_rows)
+    up_off = [r for r in runs.off_rows if _stood(r) and _feet_down(r)]
+    fell_off = [r for r in runs.off_rows if not _stood(r)]
+    both = sum(
+        1
+        for a, b in zip(eq, runs.off_rows, strict=True)
+        if _stood(a) and _feet_down(a) and _stood(b) and _feet_down(b)
+    )
+    balanced = sum(
+        1
+        for a, b in zip(eq, runs.off_rows, strict=True)
+        if _stood(a) and _feet_down(a) and not (_stood(b) and _feet_down(b))
+    )
+    off_text = f"stood with the feet down in {len(up_off)}/{n}" + (
+        f" and fell in {len(fell_off)}/{n}, at t = "
+        f"{_range([r['t_end_s'] for r in fell_off], 3, 's')}"
+        if fell_off
+        else ""
+    )
+    if both and both >= balanced:
+        meaning = (
+            f"{both}/{n} of the equilibrium realisation's stands are *held by the springs* "
+            "(they stand with the controller off too): they do not show that the controller "
+            "balances this robot"
+        )
+    elif balanced:
+        meaning = (
+            f"{balanced}/{n} of the equilibrium realisation's stands are *balanced by the "
+            "controller* (they fall with it off)"
+            + (f", {both}/{n} held by the springs" if both else "")
+        )
+    else:
+        meaning = "no run of the equilibrium realisation both stands and is labelled"
+    budget = stiffness_budget(runs.hardware, robot, "equilibrium")
+    return [
+        "**Balanced by the controller, or held by the springs.** The same equilibrium runs "
+        f"with the controller off (same hardware, initial angles and noise seed) {off_text}: "
+        f"{meaning}. The stiffness budget of {runs.hardware_name} on this robot "
+        "(`biobalance pipeline --hardware FILE`; SPEC 7):",
+        "",
+        *budget_lines(budget),
+        "",
+    ]
 
 
 def _gains_text(gains: tuple[list[float], float]) -> str:
@@ -632,6 +701,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         f"+-{stiff_zone_deg:.3g} deg of the command (the {pre * 1e3:g} mm pretension).",
         "",
     ]
+    lines += _controller_off_lines(runs, robot, eq)
     tq_ok = [r for r in tq if _stood(r) and _feet_down(r)]
     if not tq_ok and len(eq_down) == n:
         verdict = (
@@ -655,4 +725,21 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
             f"**Verdict: mixed**: standing with the feet down in {len(tq_ok)}/{n} runs with the "
             f"torque realisation and {len(eq_down)}/{n} with the equilibrium one."
         )
+    if runs.off_rows:
+        held = sum(1 for r in runs.off_rows if _stood(r) and _feet_down(r))
+        if held == n:
+            verdict += (
+                f" With the controller off all {n} runs stand as well: on this hardware the "
+                "springs hold the robot up (held by the springs), not the controller."
+            )
+        elif held:
+            verdict += (
+                f" With the controller off {held}/{n} of the runs stand as well (held by the "
+                f"springs) and {n - held}/{n} do not."
+            )
+        else:
+            verdict += (
+                f" With the controller off all {n} fall: standing is the controller's work "
+                "(balanced by the controller)."
+            )
     return [*lines, verdict, ""]
