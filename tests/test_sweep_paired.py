@@ -133,3 +133,17 @@ def test_on_the_robot_pairs_the_equilibrium_runs_with_the_controller_off(robot, 
         assert "*held by the springs*" in text
     else:
         assert "With the controller off all 4 fall" in text
+
+
+def test_compliant_robust_spec_is_robot_robust_on_the_compliant_profile(robot):
+    import tomllib
+
+    sweeps = ROOT / "examples" / "sweeps"
+    mine = tomllib.loads((sweeps / "compliant-robust.toml").read_text())
+    theirs = tomllib.loads((sweeps / "robot-robust.toml").read_text())
+    assert mine["random"] == theirs["random"] and mine["base"] == theirs["base"]
+    s = sw.load_spec(sweeps / "compliant-robust.toml", load_params(), robot)
+    assert s.twin.hardware_path.name == "maestro-compliant.toml" and s.twin.controller_off
+    b = stiffness_budget(s.twin.hardware, robot)
+    assert b.ratio["ankle"] <= 0.9 and not b.held_by_springs
+    assert s.base.controller.kp[0] == s.twin.hardware.control.kp[0]
