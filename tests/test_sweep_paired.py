@@ -147,3 +147,20 @@ def test_compliant_robust_spec_is_robot_robust_on_the_compliant_profile(robot):
     b = stiffness_budget(s.twin.hardware, robot)
     assert b.ratio["ankle"] <= 0.9 and not b.held_by_springs
     assert s.base.controller.kp[0] == s.twin.hardware.control.kp[0]
+
+
+def test_push_and_long_specs_load_on_their_profiles(robot):
+    sweeps = ROOT / "examples" / "sweeps"
+    push = {}
+    for name, profile in (
+        ("compliant-push.toml", "maestro-compliant.toml"),
+        ("robot-push.toml", "maestro.toml"),
+    ):
+        s = sw.load_spec(sweeps / name, load_params(), robot)
+        assert s.twin.hardware_path.name == profile and s.twin.sensing and s.twin.controller_off
+        push[name] = [t["disturbances.pushes"] for t in (s.trials[i] for i in range(len(s.trials)))]
+        forces = sorted({p[0]["force_N"][0] for p in push[name]})
+        assert forces == sorted(-f for f in forces)  # as far forward as backward
+    assert push["compliant-push.toml"] == push["robot-push.toml"]  # the same pushes on both
+    s = sw.load_spec(sweeps / "compliant-long.toml", load_params(), robot)
+    assert s.base.simulation.duration_s == 60.0 and len(s.trials) == 4
