@@ -97,8 +97,13 @@ __all__ = [
 ]
 
 PLANTS = ("fixed", "contact", "twin")  # Stand-v0, StandContact-v0, StandTwin-v0
-# The actuator twin's default hardware: the package's Maestro robot (docs/hardware.md).
-DEFAULT_HARDWARE = Path(__file__).resolve().parents[1] / "data" / "hardware" / "maestro.toml"
+# The actuator twin's default hardware: the package's compliant Maestro robot, whose ankle
+# springs are softer than gravity's toppling stiffness (SPEC 7; docs/realisations.md, "The
+# compliant profile"): with no nervous system it falls, so standing is the policy's work. On
+# maestro.toml the springs hold the robot up whatever the policy does (hardware="...").
+DEFAULT_HARDWARE = (
+    Path(__file__).resolve().parents[1] / "data" / "hardware" / "maestro-compliant.toml"
+)
 # [estimate] The neural input of action 1 [rad]. The paper's controller commands
 # u = G (Kp e + Kd e_dot) with Kp = 185 and Kd = 0.75 Kp: at the 45 deg fall angle Kp e alone
 # is 145 rad, and a falling robot's few rad/s add a few hundred more. 1024 rad keeps every
@@ -176,7 +181,8 @@ class StandEnv(gym.Env):
     robot : Robot, optional
         The robot file (default: the package's).
     hardware : str or Path, optional
-        The twin's hardware file (default :data:`DEFAULT_HARDWARE`); only for ``"twin"``.
+        The twin's hardware file (default :data:`DEFAULT_HARDWARE`); only for ``"twin"``. Its
+        ``[control]`` gains replace the parameters' unless ``updates`` name them.
     render_mode : {None, "rgb_array", "human"}
         ``"rgb_array"``: :meth:`render` returns the robot seen from its side, (height, width,
         3) uint8, drawn by MuJoCo's offscreen renderer (needs EGL or OSMesa); ``"human"``:
@@ -244,6 +250,11 @@ class StandEnv(gym.Env):
             from biobalance.hardware.config import load_hardware
 
             hw = load_hardware(hardware if hardware is not None else DEFAULT_HARDWARE)
+            # the gains the file's realisation was tuned with, as `simulate --actuators servo`
+            # takes them (so PaperController is the shipped controller), unless updates say
+            gains = {k: v for k, v in hw.control.gain_updates().items() if k not in (updates or {})}
+            if gains:
+                self.params = self.base_params = self.params.with_updates(gains)
         self.kind = plant
         self._hw = hw
         servos = tuple(s.name for s in hw.servos) if hw is not None else ()
