@@ -20,6 +20,7 @@ import typer
 from rich.console import Console
 
 from biobalance.cli.options import HardwareOpt, ParamsOpt
+from biobalance.cli.rerun_options import RerunConnectOpt, RerunServeWebOpt, viewer_of
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
@@ -70,17 +71,22 @@ def emulate(
     rerun: Annotated[
         bool,
         typer.Option(
-            "--rerun", help="Stream the emulated robot to a Rerun viewer as it runs (needs [viz])."
+            "--rerun",
+            help="Stream the emulated robot to a Rerun viewer on this machine as it runs "
+            "(needs [viz]).",
         ),
     ] = False,
     rerun_save: Annotated[
         Path | None,
         typer.Option(
             "--rerun-save",
+            metavar="FILE.rrd",
             help="Record the emulated robot (true angles [rad], pulses received [us], "
-            "spring tensions [N], foot forces [N]) as a Rerun file (.rrd).",
+            "spring tensions [N], foot forces [N]) as a Rerun recording (needs [viz]).",
         ),
     ] = None,
+    rerun_connect: RerunConnectOpt = None,
+    rerun_serve_web: RerunServeWebOpt = False,
     sensor_noise: Annotated[
         str | None,
         typer.Option(
@@ -126,6 +132,10 @@ def emulate(
         from biobalance.io.out_path import check_out_file
 
         check_out_file(rerun_save, option="--rerun-save")
+        from biobalance.config.extras import require
+
+        require("rerun", "viz", "emulate --rerun-save")
+    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
     if record_truth is not None:
         from biobalance.io.out_path import check_out_dir
 
@@ -150,10 +160,11 @@ def emulate(
     if any(pot.source == "adc" for pot in hw.potentiometers):
         where += f", the A/D line on {adc_link_path(link)}"
     stream = None
-    if rerun or rerun_save is not None:
+    if viewer is not None or rerun_save is not None:
         from biobalance.report.rerun import EmulatorStream
 
-        stream = EmulatorStream(emu, rob, save=rerun_save, spawn=rerun)
+        # a served web viewer is up while the emulator runs, and stops with it
+        stream = EmulatorStream(emu, rob, save=rerun_save, viewer=viewer)
     ticks = [f.sample for f in (stream, recorder) if f is not None]
     if jig:
         ticks.insert(0, _Jig(emu).apply)

@@ -11,7 +11,9 @@ anything is sent or written.
 from __future__ import annotations
 
 import math
+import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -21,10 +23,12 @@ from rich.console import Console
 from rich.table import Table
 
 from biobalance.cli.options import HardwareOpt, ParamsOpt
+from biobalance.cli.rerun_options import RerunConnectOpt, RerunServeWebOpt, viewer_of
 from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
     from biobalance.config.params import Params
+    from biobalance.report.rerun.viewer import Viewer
 
 __all__ = ["register"]
 
@@ -67,6 +71,25 @@ def _record_log(log: Path, save: Path | None, spawn: bool) -> None:
     written = recording.close()
     if written is not None:
         out.print(f"wrote {written}")
+
+
+def _follow_log(log: Path, viewer: Viewer) -> subprocess.Popen:
+    """Stream the run's log to the viewer while it is written: a child process at low
+    priority (:mod:`biobalance.report.rerun.follow`), which ends once its stdin closes."""
+    from biobalance.report.rerun.follow import follow_command
+
+    cmd = follow_command(log / "trajectory.csv", viewer, time.time_ns())
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE)
+
+
+def _end_follow(proc: subprocess.Popen) -> None:
+    """Tell the follower the run has ended; wait for its last rows (and, serving a web
+    viewer, for Ctrl-C)."""
+    proc.stdin.close()
+    try:
+        proc.wait()
+    except KeyboardInterrupt:  # the follower got it too and is closing its recording
+        proc.wait()
 
 
 def register(app: typer.Typer) -> None:
@@ -147,12 +170,22 @@ def run(
         ),
     ] = False,
     rerun: Annotated[
-        bool, typer.Option("--rerun", help="Open a Rerun viewer on the run's log when it ends.")
+        bool,
+        typer.Option(
+            "--rerun",
+            help="Show the run in a Rerun viewer on this machine while it runs (needs [viz]).",
+        ),
     ] = False,
     rerun_save: Annotated[
         Path | None,
-        typer.Option("--rerun-save", help="Also record the run's log as a Rerun file (.rrd)."),
+        typer.Option(
+            "--rerun-save",
+            metavar="FILE.rrd",
+            help="Also record the run's log as a Rerun recording when it ends (needs [viz]).",
+        ),
     ] = None,
+    rerun_connect: RerunConnectOpt = None,
+    rerun_serve_web: RerunServeWebOpt = False,
     adc_port: Annotated[
         str | None,
         typer.Option("--adc-port", help="The A/D line, for potentiometers not on a Maestro."),
@@ -198,6 +231,11 @@ def run(
     if rate <= 0 or duration <= 0 or (command_rate is not None and command_rate <= 0):
         raise InputError("run: --rate, --duration and --command-rate must be positive")
     p = p.with_updates(_rate_updates(p, rate))
+    if rerun_save is not None:  # the recording is made after the run: its extra before it
+        from biobalance.config.extras import require
+
+        require("rerun", "viz", "run --rerun-save")
+    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
     budget = line_budget(hw)
     cmd_rate, chosen = _command_rate(budget, rate, command_rate)
     # The device-side watchdog: refuse a Maestro whose serial timeout is off or unknown
@@ -265,11 +303,17 @@ def run(
             say(excitation.describe())
         say(budget.describe(rate, cmd_rate))
         say(dog.line)
-        if realtime:
-            from biobalance.hardware.realtime import enter_realtime
+        # the follower starts before the loop takes its CPU (--realtime): it inherits neither
+        live = _follow_log(log, viewer) if viewer is not None else None
+        try:
+            if realtime:
+                from biobalance.hardware.realtime import enter_realtime
 
-            say(enter_realtime())
-        report = runner.run()
+                say(enter_realtime())
+            report = runner.run()
+        finally:
+            if live is not None:
+                _end_follow(live)
     finally:
         line.close()
         if adc_line is not None:
@@ -291,8 +335,8 @@ def run(
         v = getattr(report, key)
         table.add_row(key, f"{v:.3f}" if isinstance(v, float) else str(v))
     err.print(table)
-    if rerun or rerun_save is not None:
-        _record_log(log, rerun_save, rerun)
+    if rerun_save is not None:
+        _record_log(log, rerun_save, False)
     if not report.ok:
         err.print(f"stopped: {report.reason}", markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(1)

@@ -27,6 +27,12 @@ from biobalance.cli.options import (
     load_inputs,
     log_bytes,
 )
+from biobalance.cli.rerun_options import (
+    RerunConnectOpt,
+    RerunServeWebOpt,
+    hold_until_interrupted,
+    viewer_of,
+)
 from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
@@ -318,12 +324,21 @@ def simulate(
     overwrite: OverwriteOpt = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write trajectory.png.")] = False,
     rerun: Annotated[
-        bool, typer.Option("--rerun", help="Open the run in a Rerun viewer (needs [viz]).")
+        bool,
+        typer.Option(
+            "--rerun", help="Open the run in a Rerun viewer on this machine (needs [viz])."
+        ),
     ] = False,
     rerun_save: Annotated[
         Path | None,
-        typer.Option("--rerun-save", help="Also write the run as a Rerun recording (.rrd)."),
+        typer.Option(
+            "--rerun-save",
+            metavar="FILE.rrd",
+            help="Also write the run as a Rerun recording (needs [viz]).",
+        ),
     ] = None,
+    rerun_connect: RerunConnectOpt = None,
+    rerun_serve_web: RerunServeWebOpt = False,
     excite: Annotated[
         str | None,
         typer.Option(
@@ -352,6 +367,7 @@ def simulate(
     instead of the controller (a log for `biobalance identify --log`); --physical FILE gives
     the twin a known deviation from the model.
     """
+    from biobalance.config.extras import require
     from biobalance.config.gains import gain_updates
     from biobalance.io.out_path import check_out_dir, check_out_file, clear_run_folder
     from biobalance.io.run_folder import write_run
@@ -389,10 +405,10 @@ def simulate(
     check_out_dir(out_dir, overwrite=overwrite, need_bytes=log_bytes(p))
     if rerun_save is not None:
         check_out_file(rerun_save, option="--rerun-save")
+        require("rerun", "viz", "simulate --rerun-save")
+    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
     if log_format == Format.parquet:
-        from biobalance.config.extras import require
-
-        require("pyarrow", "sweep", "--format parquet")
+        require("pyarrow", "sweep", "simulate --format parquet")
     if hw is not None and gains is None and hardware is not None and hw.control.gain_updates():
         # said once the run is sure to start: bad input gets its one line only
         line = hw.control.gains_line(hardware.name) + " (--gains NAME for another set)"
@@ -411,10 +427,10 @@ def simulate(
         extra = {"stiffness_budget": budget.as_dict()}
         err.print(verdict(budget.ratio["ankle"]), highlight=False, markup=False)
     summary = write_run(out_dir, traj, p, rob, ran, log_format.value, extra=extra)
-    if rerun or rerun_save is not None:
+    if viewer is not None or rerun_save is not None:
         from biobalance.report.rerun import record_run
 
-        record_run(traj, p, rob, save=rerun_save, spawn=rerun)
+        record_run(traj, p, rob, save=rerun_save, viewer=viewer, hold=hold_until_interrupted)
     if plot:
         from biobalance.report.plots import plot_trajectory
 

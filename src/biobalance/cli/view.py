@@ -40,11 +40,34 @@ def view(
     save: Annotated[
         Path | None,
         typer.Option(
-            "--save", help="Write the recording to this .rrd file instead of opening a viewer."
+            "--save",
+            metavar="FILE.rrd",
+            help="Write the recording to this file instead of opening a viewer (open it "
+            "later, anywhere, with `rerun FILE.rrd`).",
         ),
     ] = None,
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect",
+            metavar="URL",
+            help="Send the run to a Rerun viewer already listening elsewhere (`rerun` on your "
+            "laptop): rerun+http://HOST:9876/proxy, HOST:PORT or PORT.",
+        ),
+    ] = None,
+    serve_web: Annotated[
+        bool,
+        typer.Option(
+            "--serve-web",
+            help="Serve the run to browsers on other machines: a web viewer at "
+            "http://THIS-HOST:9090 (and Rerun's gRPC on 9876), until Ctrl-C.",
+        ),
+    ] = False,
 ) -> None:
     """Open a run in the Rerun viewer: every signal over time [SI units], the robot in 3-D.
+
+    Without --save, --connect or --serve-web a viewer opens on this machine, which needs a
+    display; on a machine without one (a robot's computer, a cluster) use one of those.
 
     \f
     Parameters
@@ -52,10 +75,25 @@ def view(
     run_dir : Path
         The run folder.
     save : Path, optional
-        The ``.rrd`` file to write; without it a viewer is spawned.
+        The ``.rrd`` file to write; without it (and without ``connect`` or ``serve_web``) a
+        viewer is spawned.
+    connect : str, optional
+        A listening viewer's URL.
+    serve_web : bool
+        Serve a web viewer from this process until Ctrl-C.
     """
+    from biobalance.cli.rerun_options import hold_until_interrupted, viewer_of
     from biobalance.report.rerun import record_run_folder
 
-    with err.status(f"recording {run_dir} ..."):
-        written = record_run_folder(run_dir, save=save, spawn=save is None)
-    out.print(f"wrote {written}" if written else f"sent {run_dir} to the Rerun viewer")
+    spawn = save is None and connect is None and not serve_web
+    viewer = viewer_of(spawn, connect, serve_web, option="--connect")
+    status = err.status(f"recording {run_dir} ...")
+
+    def hold(url: str) -> None:
+        status.stop()  # sent: the spinner gives way to the address
+        hold_until_interrupted(url)
+
+    with status:
+        written = record_run_folder(run_dir, save=save, viewer=viewer, hold=hold)
+    where = "the Rerun viewer" if connect is None else connect
+    out.print(f"wrote {written}" if written else f"sent {run_dir} to {where}")

@@ -8,6 +8,7 @@ numbers; :func:`emulator_columns` names what is recorded.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from biobalance.config.params import JOINTS
 from biobalance.report.rerun.recording import open_recording
+from biobalance.report.rerun.viewer import Viewer
 
 if TYPE_CHECKING:
     from biobalance.config.robot import Robot
@@ -86,6 +88,8 @@ class EmulatorStream:
         Open a viewer and stream to it.
     period_s : float
         The emulator's tick [s] (sets the block's rows).
+    viewer : Viewer, optional
+        Other live destinations (a viewer elsewhere, a served web viewer).
     """
 
     def __init__(
@@ -96,6 +100,7 @@ class EmulatorStream:
         save: Path | None = None,
         spawn: bool = False,
         period_s: float = 1e-3,
+        viewer: Viewer | None = None,
     ) -> None:
         import queue
         import threading
@@ -103,7 +108,12 @@ class EmulatorStream:
         self.robot = robot
         self.columns = emulator_columns(robot)
         self.recorder = open_recording(
-            self.columns, robot=model_robot, save=save, spawn=spawn, name="biobalance emulate"
+            self.columns,
+            robot=model_robot,
+            save=save,
+            spawn=spawn,
+            name="biobalance emulate",
+            viewer=viewer,
         )
         self._rows = max(1, round(EMULATOR_BLOCK_S / period_s))
         self._block = np.empty((self._rows, len(self.columns)))
@@ -146,8 +156,13 @@ class EmulatorStream:
                 except BaseException as exc:  # reported by close(), in the caller's thread
                     self._error = exc
 
-    def close(self) -> Path | None:
+    def close(self, hold: Callable[[str], None] | None = None) -> Path | None:
         """Send what is left, stop the sender and close the recording.
+
+        Parameters
+        ----------
+        hold : callable, optional
+            With a served web viewer: called with its address before the server stops.
 
         Returns
         -------
@@ -162,4 +177,4 @@ class EmulatorStream:
         if self._error is not None:
             self.recorder.abort()
             raise self._error
-        return self.recorder.close()
+        return self.recorder.close(hold)

@@ -1,6 +1,7 @@
 """Opening, filling and closing a Rerun recording: live, to a viewer, or to an ``.rrd`` file.
 
-:func:`open_recording` sets up the sinks (a spawned viewer, an ``.rrd`` file written
+:func:`open_recording` sets up the sinks (a spawned viewer, a viewer elsewhere, a served web
+viewer: :class:`~biobalance.report.rerun.viewer.Viewer`; an ``.rrd`` file written
 atomically), the blueprint, the series' names and the robot's geometry, and returns a
 :class:`Recorder`; :func:`send_log` sends a block of rows (one ``send_columns`` per series,
 never sample by sample). :func:`record_run` and :func:`record_run_folder` record a finished
@@ -11,7 +12,8 @@ from __future__ import annotations
 
 import os
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,6 +30,7 @@ from biobalance.report.rerun.entities import (
     blueprint,
 )
 from biobalance.report.rerun.robot_3d import _log_geometry, _send_poses
+from biobalance.report.rerun.viewer import Viewer
 
 if TYPE_CHECKING:
     from biobalance.config.params import Params
@@ -92,24 +95,6 @@ def send_log(
         _send_poses(rec, columns, rows, kinematics, times)
 
 
-def _spawn_viewer(rec: Any) -> None:
-    """Start a Rerun viewer: the one rerun-sdk installed beside this Python first (a venv's
-    ``bin`` need not be on PATH), else the one on PATH."""
-    import sys
-
-    here = str(Path(sys.executable).parent)
-    if (Path(here) / "rerun").is_file() and here not in os.environ.get("PATH", "").split(
-        os.pathsep
-    ):
-        os.environ["PATH"] = here + os.pathsep + os.environ.get("PATH", "")
-    try:
-        rec.spawn(connect=False)
-    except RuntimeError as exc:
-        raise InputError(
-            f"cannot open a Rerun viewer ({_first_line(exc)}); use a .rrd file"
-        ) from None
-
-
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
@@ -122,6 +107,7 @@ def open_recording(
     save: Path | None = None,
     spawn: bool = False,
     name: str = "biobalance run",
+    viewer: Viewer | None = None,
 ) -> Recorder:
     """Start a recording: its sinks, the blueprint, the series' names, the robot's geometry.
 
@@ -135,9 +121,11 @@ def open_recording(
         An ``.rrd`` file to write (atomically: a hidden temporary file renamed on
         :meth:`Recorder.close`).
     spawn : bool
-        Open a Rerun viewer and stream to it.
+        Open a Rerun viewer and stream to it (``viewer=Viewer(spawn=True)``).
     name : str
         The recording's name in the viewer.
+    viewer : Viewer, optional
+        The live destinations: a spawned viewer, a viewer elsewhere, a served web viewer.
 
     Returns
     -------
@@ -147,12 +135,17 @@ def open_recording(
     Raises
     ------
     InputError
-        Neither ``save`` nor ``spawn``; a ``save`` path that is a folder or whose folder does
-        not exist.
+        Neither a file nor a viewer; a ``save`` path that is a folder or whose folder does
+        not exist; a viewer that cannot work here (:meth:`Viewer.check`).
     """
     rr = _rerun()
-    if save is None and not spawn:
-        raise InputError("a Rerun recording needs a file to save to or a viewer to spawn")
+    if spawn:
+        viewer = Viewer(spawn=True) if viewer is None else replace(viewer, spawn=True)
+    viewer = viewer or Viewer()
+    if save is None and not viewer.live:
+        raise InputError("a Rerun recording needs a file to save to or a viewer to send to")
+    if viewer.live:
+        viewer.check()
     tmp = None
     if save is not None:
         save = Path(save)
@@ -165,13 +158,11 @@ def open_recording(
         tmp = save.with_name(f".{save.name}.{uuid.uuid4().hex[:8]}.tmp")
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
     bp = blueprint(columns, robot is not None)
-    sinks = []
-    if spawn:
-        _spawn_viewer(rec)
-        sinks.append(rr.GrpcSink())
+    sinks = viewer.sinks(rec)
     if tmp is not None:
         sinks.append(rr.FileSink(str(tmp)))
     rec.set_sinks(*sinks, default_blueprint=bp)
+    web_url = viewer.start_web()
     rec.send_recording_name(name)
     _static_series(rec, columns)
     kin = None
@@ -180,7 +171,7 @@ def open_recording(
 
         kin = Kinematics(robot)
         _log_geometry(rec, kin)
-    return Recorder(rec, list(columns), kin, save, tmp)
+    return Recorder(rec, list(columns), kin, save, tmp, web_url)
 
 
 class Recorder:
@@ -196,6 +187,8 @@ class Recorder:
         The robot's forward kinematics, for its pose.
     save, tmp : pathlib.Path or None
         The ``.rrd`` file and the temporary file written until :meth:`close`.
+    web_url : str or None
+        Where a browser opens the served web viewer (``Viewer.serve_web``).
     """
 
     def __init__(
@@ -205,9 +198,10 @@ class Recorder:
         kinematics: Kinematics | None,
         save: Path | None,
         tmp: Path | None,
+        web_url: str | None = None,
     ) -> None:
         self.rec, self.columns, self.kinematics = rec, columns, kinematics
-        self.save, self.tmp = save, tmp
+        self.save, self.tmp, self.web_url = save, tmp, web_url
 
     def send(self, rows: np.ndarray) -> None:
         """Send a block of rows (:func:`send_log`).
@@ -219,8 +213,14 @@ class Recorder:
         """
         send_log(self.rec, self.columns, rows, self.kinematics)
 
-    def close(self) -> Path | None:
+    def close(self, hold: Callable[[str], None] | None = None) -> Path | None:
         """Flush the stream; the ``.rrd`` file (if any) appears under its name whole.
+
+        Parameters
+        ----------
+        hold : callable, optional
+            With a served web viewer, ``hold(url)`` is called once everything is sent and
+            the server stops when it returns (the CLI waits there for Ctrl-C).
 
         Returns
         -------
@@ -234,6 +234,11 @@ class Recorder:
             raise InputError(
                 f"the Rerun viewer did not take the recording ({_first_line(exc)})"
             ) from None
+        if hold is not None and self.web_url is not None:
+            try:
+                hold(self.web_url)
+            except KeyboardInterrupt:
+                pass  # the server's end, as asked
         self.rec.disconnect()  # closes the file sink, writing its footer
         if self.tmp is not None and self.save is not None:
             os.replace(self.tmp, self.save)
@@ -256,14 +261,18 @@ def _record(
     save: Path | None,
     spawn: bool,
     name: str,
+    viewer: Viewer | None = None,
+    hold: Callable[[str], None] | None = None,
 ) -> Path | None:
-    recorder = open_recording(columns, robot=robot, save=save, spawn=spawn, name=name)
+    recorder = open_recording(
+        columns, robot=robot, save=save, spawn=spawn, name=name, viewer=viewer
+    )
     try:
         recorder.send(rows)
     except BaseException:
         recorder.abort()
         raise
-    return recorder.close()
+    return recorder.close(hold)
 
 
 def record_run(
@@ -273,6 +282,8 @@ def record_run(
     *,
     save: Path | None = None,
     spawn: bool = False,
+    viewer: Viewer | None = None,
+    hold: Callable[[str], None] | None = None,
 ) -> Path | None:
     """A finished simulated run as a recording, with the ground reaction a run folder has.
 
@@ -288,6 +299,11 @@ def record_run(
         The ``.rrd`` file to write.
     spawn : bool
         Open a viewer and stream to it.
+    viewer : Viewer, optional
+        Other live destinations (a viewer elsewhere, a served web viewer).
+    hold : callable, optional
+        With a served web viewer: called with its address once the run is sent; the server
+        stops when it returns (:meth:`Recorder.close`).
 
     Returns
     -------
@@ -302,11 +318,17 @@ def record_run(
     if reaction is not None:
         columns += list(REACTION_COLUMNS)
         rows = np.column_stack([rows, reaction])
-    return _record(columns, rows, robot, save, spawn, f"biobalance simulate ({traj.stop})")
+    name = f"biobalance simulate ({traj.stop})"
+    return _record(columns, rows, robot, save, spawn, name, viewer, hold)
 
 
 def record_run_folder(
-    run_dir: Path, *, save: Path | None = None, spawn: bool = False
+    run_dir: Path,
+    *,
+    save: Path | None = None,
+    spawn: bool = False,
+    viewer: Viewer | None = None,
+    hold: Callable[[str], None] | None = None,
 ) -> Path | None:
     """An existing run folder as a recording.
 
@@ -321,6 +343,10 @@ def record_run_folder(
         The ``.rrd`` file to write.
     spawn : bool
         Open a viewer and stream to it.
+    viewer : Viewer, optional
+        Other live destinations (a viewer elsewhere, a served web viewer).
+    hold : callable, optional
+        With a served web viewer: called with its address once the run is sent.
 
     Returns
     -------
@@ -352,4 +378,4 @@ def record_run_folder(
         rows = np.column_stack([rows, gdata[:, 1:]])
     outcome = run.summary.get("outcome", "")
     name = f"{Path(run_dir).name} ({outcome})" if outcome else Path(run_dir).name
-    return _record(columns, rows, run.robot, save, spawn, name)
+    return _record(columns, rows, run.robot, save, spawn, name, viewer, hold)
