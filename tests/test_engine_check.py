@@ -105,16 +105,16 @@ def _twin_case():
 
 def test_auto_runs_the_reference_engine_when_the_compiled_one_differs(monkeypatch):
     """The start-up check fails when the compiled twin's bytes differ from the reference's."""
-    import biobalance.sim.twin_engine as twin_engine
+    import biobalance.sim.compiled as compiled
 
-    real = twin_engine.run_twin_compiled
+    real = compiled.run_compiled
 
     def off_by_one_ulp(plant, cfg, log, fall_rad, dist=None):
         rows, code = real(plant, cfg, log, fall_rad, dist)
         log[rows - 1, 1] = np.nextafter(log[rows - 1, 1], np.inf)
         return rows, code
 
-    monkeypatch.setattr(twin_engine, "run_twin_compiled", off_by_one_ulp)
+    monkeypatch.setattr(compiled, "run_compiled", off_by_one_ulp)
     loop.compiled_engine_problem.cache_clear()
     try:
         p, plant = _twin_case()

@@ -71,6 +71,48 @@ def test_compiled_and_python_engines_agree(robot, default_run, variant: str) -> 
     assert np.all(np.isfinite(compiled.log))
 
 
+# The muscle plant's cases beyond fixed feet: contact feet, sampled muscles, the rig's cable,
+# and every disturbance (bias, noise, delay, a push, floor motion): the compiled engine runs
+# them in the same kernel as the twin, with the muscles as its actuator stage.
+MUSCLE_CASES = {
+    "contact": {"plant.feet": "contact"},
+    "contact_disturbed": {
+        "plant.feet": "contact",
+        "disturbances.sensor_noise_deg": [0.2, 0.1, 0.1],
+        "disturbances.sensor_bias_deg": [0.1, -0.05, 0.0],
+        "disturbances.pushes": [
+            {"body": "trunk", "start_s": 0.15, "duration_s": 0.05, "force_N": [0.5, 0.0]}
+        ],
+        "disturbances.floor_accel": [[0.1, 0.05, 0.2]],
+    },
+    "sampled_fixed_noisy": {
+        "simulation.muscles": "sampled",
+        "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
+    },
+    "cable": {"plant.feet": "contact", "suspension.enabled": True},
+    "fixed_delayed": {"disturbances.feedback_delay_s": 0.003},
+}
+
+
+@pytest.mark.parametrize("case", sorted(MUSCLE_CASES))
+def test_compiled_muscle_plant_gives_the_python_engines_bytes(robot, case: str) -> None:
+    from biobalance.sim.factory import build_plant, resolve_engine
+
+    p = load_params().with_updates({"simulation.duration_s": 1.0, **MUSCLE_CASES[case]})
+    assert resolve_engine(build_plant(p, robot), p) == "compiled"
+    compiled = simulate(p, robot, "compiled")
+    python = simulate(p, robot, "python")
+    assert compiled.stop == python.stop
+    assert compiled.columns == python.columns and len(compiled.columns) > len(COLUMNS)
+    # Sampled muscles fall within a few samples (test_sampled_muscles_are_unstable), and a
+    # 3 ms feedback delay topples the paper's controller within 0.3 s: both engines must
+    # still agree on every sample up to the fall.
+    assert compiled.log.shape == python.log.shape
+    shortest = {"sampled_fixed_noisy": 5, "fixed_delayed": 200}.get(case, 900)
+    assert compiled.log.shape[0] > shortest
+    assert np.array_equal(compiled.log, python.log, equal_nan=True), case
+
+
 def test_log_is_self_consistent(default_run, spec_moment_arms, spec_muscle_gains) -> None:
     log = default_run.log
     R = spec_moment_arms

@@ -1,4 +1,4 @@
-"""The compiled actuator twin (sim.twin_engine) against the Python twin, and the twin's physics.
+"""The compiled actuator twin (sim.compiled) against the Python twin, and the twin's physics.
 
 The Python loop over :class:`~biobalance.sim.twin.ServoTwinPlant` is the reference; the
 compiled kernel repeats its operations in the same order, so every logged number must be the
@@ -16,7 +16,7 @@ import pytest
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
 from biobalance.hardware.config import load_hardware
-from biobalance.sim.factory import build_plant, can_compile_twin
+from biobalance.sim.factory import build_plant, can_compile
 from biobalance.sim.loop import simulate
 from biobalance.sim.servo_robot import JOINT_LIMITS_DEG, STALL_TORQUE_N_M, EmulatedRobot
 from biobalance.sim.twin import ServoOptions
@@ -96,11 +96,11 @@ SENSING_CASES = {
 def _run_sensing(p, hw, realisation, engine):
     """simulate()'s steps for a sensing twin, with the engine's runner called directly."""
     from biobalance.control.controller import configure
+    from biobalance.sim.compiled import run_compiled as run_twin_compiled
     from biobalance.sim.disturbances import COLUMNS as DIST_COLUMNS
     from biobalance.sim.disturbances import Disturbances
     from biobalance.sim.loop import n_samples, run_python
     from biobalance.sim.twin import ServoTwinPlant
-    from biobalance.sim.twin_engine import run_twin_compiled
     from biobalance.trajectory import COLUMNS
 
     plant = ServoTwinPlant.build(ROBOT, p, hw, realisation=realisation, sensing=True)
@@ -151,12 +151,12 @@ def test_auto_picks_the_compiled_twin_with_sensing():
 
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.01})
     for hw in (MAESTRO, SSC):
-        assert can_compile_twin(ServoTwinPlant.build(ROBOT, p, hw, sensing=True), p)
+        assert can_compile(ServoTwinPlant.build(ROBOT, p, hw, sensing=True), p)
 
 
 def test_auto_picks_the_compiled_twin():
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.01})
-    assert can_compile_twin(build_plant(p, ROBOT, MAESTRO), p)
+    assert can_compile(build_plant(p, ROBOT, MAESTRO), p)
 
 
 def test_unknown_realisation_is_an_input_error():
@@ -227,7 +227,7 @@ def test_simulate_command_runs_the_twin_on_the_compiled_engine(tmp_path):
 
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.05})
     assert resolve_engine(build_plant(p, ROBOT, MAESTRO), p) == "compiled"
-    assert resolve_engine(build_plant(p, ROBOT), p) == "python"  # contact, no twin
+    assert resolve_engine(build_plant(p, ROBOT), p) == "compiled"  # the muscles, contact too
     r = subprocess.run(
         [sys.executable, "-m", "biobalance.cli", "simulate", "--out", str(tmp_path / "t"),
          "--duration", "0.05", "--feet", "contact", "--actuators", "servo",

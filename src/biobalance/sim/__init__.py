@@ -10,7 +10,8 @@
 - :mod:`~biobalance.sim.disturbances`   pushes, floor motion, sensor errors, feedback delay
 - :mod:`~biobalance.sim.factory`        parameters -> plant, and which engine can run it
 - :mod:`~biobalance.sim.loop`           :func:`simulate`, the Python engine
-- :mod:`~biobalance.sim.compiled`       the compiled engine (numba around ``mj_step``)
+- :mod:`~biobalance.sim.compiled`       the compiled engine: the whole loop in one numba
+  function around ``mj_step``, for the muscle plant and the twin
 - :mod:`~biobalance.sim.batch`          many fixed-feet trials at once (``run_batch``)
 
 The names below are imported on first use, so ``import biobalance.sim`` loads neither MuJoCo

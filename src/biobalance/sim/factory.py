@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from biobalance.hardware.config import HardwareConfig
     from biobalance.sim.twin import ServoOptions
 
-__all__ = ["build_plant", "can_compile", "can_compile_twin", "resolve_engine"]
+__all__ = ["build_plant", "can_compile", "resolve_engine"]
 
 
 def build_plant(
@@ -57,43 +57,15 @@ def can_compile(plant: Plant, p: Params) -> bool:
     plant : Plant
         The plant to run.
     p : Params
-        ``disturbances``.
-
-    Returns
-    -------
-    bool
-        True for a :class:`~biobalance.sim.mujoco_plant.MujocoPlant` with feet fixed,
-        nothing extra logged, and no disturbances.
-    """
-    return (
-        isinstance(plant, MujocoPlant)
-        and plant.feet == "fixed"
-        and not plant.extra_columns
-        and not p.disturbances.active()
-    )
-
-
-def can_compile_twin(plant: Plant, p: Params) -> bool:
-    """Whether the compiled twin engine (:mod:`biobalance.sim.twin_engine`) can run this case.
-
-    Parameters
-    ----------
-    plant : Plant
-        The plant to run.
-    p : Params
         The parameters.
 
     Returns
     -------
     bool
-        True for a :class:`~biobalance.sim.twin.ServoTwinPlant` (fixed or contact feet, with
-        or without the cable, any disturbance) that is ready to run.
+        :func:`biobalance.sim.compiled.can_run`: the muscle plant with any feet and
+        disturbances, and the actuator twin ready to run from the controller's pulses.
     """
-    from biobalance.sim.twin import ServoTwinPlant
-
-    if not isinstance(plant, ServoTwinPlant):
-        return False
-    from biobalance.sim.twin_engine import can_run
+    from biobalance.sim.compiled import can_run
 
     return can_run(plant, p)
 
@@ -113,7 +85,7 @@ def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:
     Returns
     -------
     str
-        ``"compiled"`` where :func:`can_compile` or :func:`can_compile_twin` allows it and
+        ``"compiled"`` where :func:`can_compile` allows it and
         ``engine`` is ``auto`` or ``compiled``; else ``"python"``.
 
     Raises
@@ -127,12 +99,12 @@ def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:
         raise ValueError(f"unknown engine {engine!r}")
     if engine == "python":
         return engine
-    able = can_compile(plant, p) or can_compile_twin(plant, p)
+    able = can_compile(plant, p)
     if engine == "compiled" and not able:
         from biobalance.config.errors import InputError
 
         raise InputError(
-            "the compiled engine runs the fixed-feet plant without disturbances and the "
-            "actuator twin; use --engine python (or auto)"
+            "the compiled engine runs the muscle plant and the actuator twin driven by the "
+            "controller; use --engine python (or auto)"
         )
     return "compiled" if able else "python"

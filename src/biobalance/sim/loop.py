@@ -11,12 +11,9 @@ the state stops being finite (``diverged``); the log up to then is kept.
 Two engines run the same controller code:
 
 - ``"compiled"``: the whole loop in one numba function that calls MuJoCo's C ``mj_step``
-  directly (through ctypes) on the plant's own ``MjData``; no Python per step
-  (:mod:`biobalance.sim.compiled`).
-- ``"compiled"`` on the actuator twin (:class:`~biobalance.sim.twin.ServoTwinPlant`, fixed or
-  contact feet, any disturbance): :mod:`biobalance.sim.twin_engine`, the twin's servos,
-  springs, contact columns and disturbances in one numba function, the same bytes as
-  ``"python"``.
+  directly on the plant's own ``MjData``, no Python per step (:mod:`biobalance.sim.compiled`):
+  the muscle plant and the actuator twin, fixed or contact feet, any disturbance, the same
+  bytes as ``"python"``.
 - ``"python"``: a plain per-step loop over any :class:`~biobalance.sim.plant.Plant`
   (:func:`run_python`); the reference the compiled engine is tested against, and the shape the
   hardware loop has.
@@ -43,7 +40,7 @@ from biobalance.config.robot import Robot
 from biobalance.control.controller import configure, controller_step, initial_state, new_signals
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
-from biobalance.sim.factory import build_plant, can_compile, resolve_engine
+from biobalance.sim.factory import build_plant, resolve_engine
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
@@ -101,10 +98,9 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
         :func:`~biobalance.sim.factory.build_plant` (contact feet, the actuator twin). A
         :class:`~biobalance.config.robot.Robot` is shorthand for ``build_plant(p, robot)``.
     engine : {"auto", "compiled", "python"}
-        ``compiled`` runs fixed feet without disturbances (see
-        :func:`~biobalance.sim.factory.can_compile`) and the actuator twin with any feet and
-        disturbances (:func:`~biobalance.sim.factory.can_compile_twin`), ``python``
-        anything, ``auto`` picks ``compiled`` where it can. Both give the same bytes.
+        ``compiled`` runs the muscle plant and the actuator twin with any feet and
+        disturbances (:func:`~biobalance.sim.factory.can_compile`), ``python`` anything,
+        ``auto`` picks ``compiled`` where it can. Both give the same bytes.
 
     Returns
     -------
@@ -126,14 +122,10 @@ def _run(p: Params, plant: Plant, engine: str) -> Trajectory:
     columns = (*COLUMNS, *plant.extra_columns, *(DISTURBANCE_COLUMNS if dist else ()))
     log = np.zeros((n_samples(p), len(columns)))
     fall_rad = np.radians(p.simulation.fall_angle_deg)
-    if engine == "compiled" and not can_compile(plant, p):  # the actuator twin
-        from biobalance.sim.twin_engine import run_twin_compiled
-
-        rows, code = run_twin_compiled(plant, cfg, log, fall_rad, dist)
-    elif engine == "compiled":
+    if engine == "compiled":
         from biobalance.sim.compiled import run_compiled
 
-        rows, code = run_compiled(plant, cfg, log, fall_rad)
+        rows, code = run_compiled(plant, cfg, log, fall_rad, dist)
     else:
         rows, code = run_python(plant, cfg, log, fall_rad, dist)
     return Trajectory(
@@ -146,8 +138,9 @@ class EngineFallbackWarning(RuntimeWarning):
 
 
 # The start-up check's cases: the shipped robot, 25 controller samples (0.024 s at 1 kHz), on
-# the twin with contact feet (the Maestro profile, every imperfection, sensor noise) and on the
-# fixed-feet muscle plant: between them every stage and MuJoCo call of both compiled kernels.
+# the twin with contact feet (the Maestro profile, every imperfection, sensor noise), on the
+# muscle plant with the same feet and noise, and on the fixed-feet muscle plant: between them
+# both actuator stages and every MuJoCo call of the compiled kernel.
 _CHECK_DURATION_S = 0.024
 
 
@@ -171,6 +164,7 @@ def _check_cases() -> list[tuple[Params, Plant, Plant]]:
     hw = load_hardware(example_path("maestro"))
     return [
         (twin, build_plant(twin, robot, hw), build_plant(twin, robot, hw)),
+        (twin, build_plant(twin, robot), build_plant(twin, robot)),
         (fixed, build_plant(fixed, robot), build_plant(fixed, robot)),
     ]
 
