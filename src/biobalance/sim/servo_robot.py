@@ -24,7 +24,7 @@ What a real robot adds to that, here for the emulator and the twin alike:
   otherwise; the twin passes the parameters' ``plant.feet``.
 
 The servos' and springs' arithmetic is :mod:`biobalance.hardware.actuators` (numba), over
-this object's own arrays: the compiled twin (:mod:`biobalance.sim.twin_engine`) and the
+this object's own arrays: the compiled engine (:mod:`biobalance.sim.compiled`) and the
 identification replay call the same functions on the same arrays.
 """
 

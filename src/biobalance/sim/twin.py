@@ -23,8 +23,8 @@ really has (springs, servo speed, slack angles) where it differs from what the p
 believes: the uncertainty studies of sweep and tune.
 
 Two engines run it: ``engine="python"`` (:func:`biobalance.sim.loop.run_python` over this
-plant) and ``engine="compiled"`` (:mod:`biobalance.sim.twin_engine`, the same model in one
-numba function, the same bytes).
+plant) and ``engine="compiled"`` (:mod:`biobalance.sim.compiled`, the same stages composed
+in one numba function, the same bytes).
 
 Three options, all off by default:
 
@@ -45,7 +45,7 @@ Three options, all off by default:
   its output is not sent. The log gains ``t_sent_s`` (when the row's pulses were applied,
   from the start [s]) and ``period_s`` (the time since the previous sample [s], 0 on the
   first), the columns ``biobalance identify`` reads from a ``run`` log. Only the Python
-  engine runs it (``sim.twin_engine.can_run``).
+  engine runs it (``sim.compiled.can_run``).
 
 Every imperfection can be switched off on its own (:class:`ServoOptions`); with all of them
 off ("ideal servos") the springs deliver exactly the commanded torque at every sample, and the

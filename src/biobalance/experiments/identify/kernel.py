@@ -1,7 +1,7 @@
 """The replay's inner loop in one numba function: the log's commands, then
 ``EmulatedRobot.advance`` per tick, composed of the same stages
 (:mod:`biobalance.hardware.actuators`) on the same arrays, calling MuJoCo's C ``mj_step``
-(as ``sim.twin_engine`` does).
+(as ``sim.compiled`` does).
 
 An identification replays a log dozens of times; the Python loop over ``EmulatedRobot`` takes
 ~50 us per emulated millisecond, this kernel a few. ``tests/test_identify.py`` checks that
