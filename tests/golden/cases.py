@@ -4,7 +4,10 @@ Each case is one CLI command a user can type. ``record.py`` ran every case on th
 (commit 284afc4) and stored the sha256 of every file it wrote in ``baseline.json``;
 ``tests/test_golden.py`` runs the same commands on today's code and requires the same bytes.
 Files whose content legitimately depends on where or when they were written (absolute paths,
-figures whose PNG encoder stamps metadata) are normalised or skipped, as ``digest`` says.
+wall-clock times, figures whose PNG encoder stamps metadata) are normalised or skipped, as
+``digest`` says; JSON numbers are hashed to the trajectories' ten significant digits. The
+contact cases' bytes hold on the locked MuJoCo only (:func:`byte_mismatches`); every case's
+output is also checked against physics (``physics.py``), in every environment.
 """
 
 from __future__ import annotations
@@ -131,14 +134,25 @@ def _old_module_names(text: str) -> str:
     return text
 
 
+# What a JSON file may hold that depends on where or when it was written, not on what the
+# package computed: a path, a wall-clock time.
+UNHASHED_KEYS = ("path", "elapsed_s")
+# JSON numbers are hashed to the trajectory CSV's precision ("%.10g"): a summary's statistics
+# (a sum, np.polyfit's least squares, MuJoCo's weld forces) differ in their last bits between
+# numpy, OpenBLAS and MuJoCo releases while every trajectory.csv keeps its bytes.
+JSON_DIGITS = 10
+
+
 def _canonical_json(path: Path) -> bytes:
     data = json.loads(path.read_text())
 
     def strip(obj):
         if isinstance(obj, dict):
-            return {k: strip(v) for k, v in obj.items() if k not in ("path", "elapsed_s")}
+            return {k: strip(v) for k, v in obj.items() if k not in UNHASHED_KEYS}
         if isinstance(obj, list):
             return [strip(v) for v in obj]
+        if isinstance(obj, float):
+            return float(f"{obj:.{JSON_DIGITS}g}")
         return obj
 
     return json.dumps(strip(data), sort_keys=True).encode()
@@ -187,11 +201,13 @@ PINNED_CPU_ENV = {
 LOCK = ROOT / "requirements.lock"
 
 
-def lock_mismatches() -> list[str]:
+def lock_mismatches(names: tuple[str, ...] | None = None) -> list[str]:
     """The locked packages whose installed version is not the lock's (``name lock != here``).
 
-    The baseline holds for the locked set only: another MuJoCo, numpy or numba may round
-    differently, which is not a change of this package's behaviour.
+    Parameters
+    ----------
+    names : tuple of str, optional
+        Only these packages (None: every locked one).
     """
     from importlib.metadata import PackageNotFoundError, version
 
@@ -204,6 +220,8 @@ def lock_mismatches() -> list[str]:
         req = Requirement(line.strip())
         if req.marker is not None and not req.marker.evaluate():
             continue
+        if names is not None and req.name not in names:
+            continue
         (pin,) = req.specifier
         try:
             here = version(req.name)
@@ -212,6 +230,28 @@ def lock_mismatches() -> list[str]:
         if here != pin.version:
             out.append(f"{req.name} {pin.version} != {here}")
     return out
+
+
+# Cases whose trajectories come from MuJoCo's contact solver (feet on the floor, somewhere in
+# the case): its results move between MuJoCo releases (4.0.1 -> 4.2.0 moved every contact
+# case's trajectory in the 8th digit), so their bytes are compared on the locked MuJoCo only.
+# Every other case's bytes (the fixed-feet runs: the closed-form batch engine, or MuJoCo
+# without contacts) are compared in every supported environment.
+CONTACT_CASES = frozenset(
+    {name for name, args in CASES.items() if "contact" in args}
+    | {"reproduce", "diagnose", "twin_ssc_fixed", "twin_ideal"}
+)
+
+
+def byte_mismatches(name: str) -> list[str]:
+    """Why case ``name``'s bytes cannot be compared here (empty: they can).
+
+    Parameters
+    ----------
+    name : str
+        A :data:`CASES` name.
+    """
+    return lock_mismatches(("mujoco",)) if name in CONTACT_CASES else []
 
 
 def run_case(name: str, out: Path) -> dict[str, str]:
