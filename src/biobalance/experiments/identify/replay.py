@@ -114,9 +114,13 @@ def load_log(run_dir: Path, hw: HardwareConfig) -> RunLog:
         sent = data[:, col["t_sent_s"]].copy()
         if not (np.all(np.isfinite(sent)) and np.all(np.diff(sent) >= 0)):
             raise InputError(f"{path}: t_sent_s not finite and non-decreasing")
-    if t[-1] < MIN_MOVING_S or not np.all(np.isfinite(pulses)):
+    # n samples stand for n periods: the span from the first to the last plus the last one's
+    # period, compared to the millisecond it is reported in (2000 samples of 1 ms are 2 s
+    # however their measured periods' sum rounds).
+    moving_s = float(t[-1] + period[-1])
+    if round(moving_s, 3) < MIN_MOVING_S or not np.all(np.isfinite(pulses)):
         raise InputError(
-            f"{path}: {t[-1]:.2f} s of commanded samples; at least {MIN_MOVING_S:g} s needed "
+            f"{path}: {moving_s:.3f} s of commanded samples; at least {MIN_MOVING_S:g} s needed "
             "to identify anything"
         )
     if np.ptp(pulses, axis=0).max() <= 0:
