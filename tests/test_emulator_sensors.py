@@ -125,8 +125,11 @@ def test_two_point_and_least_squares_calibration():
     counts = np.array([300.0, 400.0, 500.0, 600.0])
     degrees = 0.25 * (counts - 480.0) + np.array([0.1, -0.1, 0.1, -0.1])
     fit, rms = least_squares(counts, degrees)
-    assert fit.deg_per_count == pytest.approx(0.25, rel=5e-3)
-    assert rms == pytest.approx(0.1, rel=0.5)
+    # The +-0.1 deg pattern's own least-squares line is -0.0004 deg/count through 450 counts,
+    # leaving residuals (0.04, -0.12, 0.12, -0.04) deg: rms sqrt(0.008).
+    assert fit.deg_per_count == pytest.approx(0.2496, rel=1e-12)
+    assert fit.counts_at_zero == pytest.approx(119.82 / 0.2496, rel=1e-12)
+    assert rms == pytest.approx(np.sqrt(0.008), rel=1e-12)
     assert Calibration(512, 0.264).counts(Calibration(512, 0.264).degrees(700)) == 700
     with pytest.raises(InputError):
         two_point(500.0, 0.0, 500.0, 10.0)

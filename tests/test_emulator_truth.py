@@ -145,12 +145,15 @@ def test_truth_judges_a_standing_robot_and_a_fall_as_the_twin_does(hw):
     p = load_params().with_updates({"plant.feet": "contact"})
     emu = _standing_robot(hw, p)  # springs wound around q = 0: it stays up a while
     truth = EmulatorTruth(emu, p)
+    ankle_max = 0.0  # [rad] the robot's own ankle, read off the emulator at each tick
     for _ in range(1500):
         emu.advance(1e-3)
         truth.sample()
+        ankle_max = max(ankle_max, abs(float(emu.q[0])))
     s = robot_summary(truth.trajectory(), p)
     assert s["stands"] and not s["feet_lifted"] and s["failure"] == ""
-    assert s["ankle_abs_max_deg"] == pytest.approx(np.degrees(np.abs(emu_q_max(truth))), rel=1e-12)
+    assert 0.0 < ankle_max < math.radians(p.simulation.fall_angle_deg)
+    assert s["ankle_abs_max_deg"] == pytest.approx(np.degrees(ankle_max), rel=1e-12)
     # Servos on but their wires slack (neutral pulses): nothing holds the robot, it falls.
     emu = EmulatedRobot.build(hw, p, load_robot(), np.array([0.05, 0.0, 0.0]), feet="contact")
     for i, s_ in enumerate(hw.servos):
@@ -164,10 +167,6 @@ def test_truth_judges_a_standing_robot_and_a_fall_as_the_twin_does(hw):
     assert traj.stop == "fell"
     assert np.abs(traj["q"][-1]).max() > fall and np.abs(traj["q"][:-1]).max() <= fall
     assert robot_summary(traj, p)["failure"] == "fell"
-
-
-def emu_q_max(truth: EmulatorTruth) -> float:
-    return float(np.abs(truth.trajectory()["q"][:, 0]).max())
 
 
 CLI = [sys.executable, "-m", "biobalance.cli"]

@@ -81,8 +81,12 @@ def test_an_exponential_creep_toward_equilibrium_is_decaying_not_sway():
 
 
 def test_a_steady_creep_without_oscillation_is_not_sway():
+    """A ramp has no cycles: its four segments' peak-to-peaks are equal (no trend), so it is
+    too short to tell whether it oscillates (module docstring), neither sway nor settled."""
     t = _t()
-    assert _outcome(0.01 * t)["outcome"] not in ("sway", "settled")
+    s = _outcome(0.01 * t)
+    assert s["outcome"] == "too_short"
+    assert abs(s["amplitude_rate_per_s"]) < 1e-3 / t[-1]
 
 
 @pytest.mark.parametrize("n", [1, 2, 100])

@@ -36,18 +36,28 @@ README = (ROOT / "README.md").read_text()
 BLOCKS = re.findall(r"```python\n(.*?)```", README, re.S)
 
 
+# What each Python example prints: the outcome of its run. The first is the default robot on
+# fixed feet from a -0.01 rad ankle (20 s: it settles); the second stands it on the floor
+# through the Maestro's actuator twin for 2 s (still decaying). A new example adds its label.
+README_LABELS = ["settled", "decaying"]
+
+
 def test_readme_has_python_examples():
-    assert len(BLOCKS) >= 2
+    assert len(BLOCKS) == len(README_LABELS)
 
 
-@pytest.mark.parametrize("code", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
-def test_readme_python_block_runs(code):
+@pytest.mark.parametrize(
+    ("code", "label"),
+    list(zip(BLOCKS, README_LABELS, strict=False)),
+    ids=[f"block{i}" for i in range(min(len(BLOCKS), len(README_LABELS)))],
+)
+def test_readme_python_block_runs(code, label):
     r = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600
     )
     assert r.returncode == 0, r.stderr[-2000:]
-    # each example prints an outcome label
-    assert r.stdout.strip().splitlines()[-1] in OUTCOMES
+    assert label in OUTCOMES
+    assert r.stdout.strip().splitlines()[-1] == label
 
 
 # --- the README's shell commands ---------------------------------------------------------------
@@ -244,7 +254,7 @@ def excitation_log(cwd: Path) -> None:
     try:
         r = run_cli(
             ["biobalance", "run", "--hardware", "examples/hardware/maestro.toml", "--port",
-             str(link), "--command-rate", "50", "--watchdog-ms", "1000", "--excite", "both",
+             str(link), "--command-rate", "50", "--watchdog-ms", "500", "--excite", "both",
              "--duration", "2", "--log", "runs/excite"],
             cwd,
         )  # fmt: skip
@@ -419,7 +429,7 @@ PLANS: dict[str, Plan] = {
         REAL_TIME,
         swap=(
             ("/tmp/robot.tty", "{cwd}/robot.tty"),
-            ("--duration 10", "--duration 1 --watchdog-ms 1000"),
+            ("--duration 10", "--duration 1 --watchdog-ms 500"),
         ),
         files=("runs/hw1/trajectory.csv", "runs/hw1/timing.json"),  # run --help's words
         check=run_completed("runs/hw1"),

@@ -533,4 +533,9 @@ def test_cli_sweep_runs_and_prints_the_sway_fraction(tmp_path):
     r = run("sweep", "--spec", str(spec), "--out", str(tmp_path / "out"), "--workers", "1")
     assert r.returncode == 0, r.stderr
     assert "95 % Wilson interval" in r.stdout
-    assert (tmp_path / "out" / "results.parquet").exists()
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(tmp_path / "out" / "results.parquet").to_pylist()
+    assert len(rows) == 8  # 2 x 2 x 2 grid
+    n_sway = sum(row["outcome"] == "sway" for row in rows)
+    assert f"{n_sway / 8:.3f} ({n_sway} of 8)" in r.stdout, r.stdout
