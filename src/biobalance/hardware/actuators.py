@@ -44,7 +44,22 @@ _RAD_PER_DEG = np.pi / 180.0  # numpy's radians(): x * (pi / 180)
 
 @njit(cache=True, nogil=True)
 def pulse_angle(c: np.ndarray, i: int, pulse_us: float) -> float:
-    """The servo angle a pulse commands (``pipeline.pulse_to_servo_angle``) [deg]."""
+    """The servo angle a pulse commands (``pipeline.pulse_to_servo_angle``).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    i : int
+        The servo.
+    pulse_us : float
+        Pulse [us].
+
+    Returns
+    -------
+    float
+        (pulse - neutral) / (direction x us_per_deg) [deg].
+    """
     return (pulse_us - c[i, C_NEUTRAL]) / (c[i, C_DIRECTION] * c[i, C_US_PER_DEG])
 
 

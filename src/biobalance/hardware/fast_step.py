@@ -47,6 +47,7 @@ from biobalance.hardware.pipeline.pulses import equilibrium_pulses, torque_pulse
 from biobalance.hardware.pololu import maestro as mae
 from biobalance.hardware.pololu import ssc
 from biobalance.hardware.pololu.maestro import Maestro
+from biobalance.hardware.pololu.maestro.driver import consecutive_runs
 from biobalance.hardware.pololu.minissc import MINI_SSC_SYNC
 from biobalance.hardware.pololu.ssc import SscChain
 from biobalance.hardware.safety import shape_command
@@ -125,7 +126,7 @@ def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarra
         def head(cmd):  # the compact command byte, or the Pololu protocol's three bytes
             return [cmd] if dev is None else [mae.POLOLU_PROTOCOL_START, dev, cmd & 0x7F]
 
-        for run in _runs(sorted(keys)):
+        for run in consecutive_runs(sorted(keys)):  # as the driver groups them
             if driver.multiple_targets and len(run) > 1:  # one Set Multiple Targets
                 out.extend([*head(mae.MAESTRO_SET_MULTIPLE_TARGETS), len(run), run[0]])
                 heads = [[] for _ in run]
@@ -152,16 +153,6 @@ def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarra
                 slot(key, ONE_BYTE, MINISSC, vlo, vhi, 0.0, b.neutral_us, b.minissc_range_us)
         return _arrays(out, slots, slot_f)
     raise TypeError(f"no compiled encoding for {type(driver).__name__}")
-
-
-def _runs(channels: list[int]) -> list[list[int]]:
-    runs: list[list[int]] = []
-    for ch in channels:
-        if runs and ch == runs[-1][-1] + 1:
-            runs[-1].append(ch)
-        else:
-            runs.append([ch])
-    return runs
 
 
 def _arrays(out, slots, slot_f):

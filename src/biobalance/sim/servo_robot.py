@@ -293,7 +293,13 @@ class EmulatedRobot:
         return tension
 
     def springs_torque(self) -> np.ndarray:
-        """The springs' joint torques now [N m], shape (3,) (ankle, knee, hip)."""
+        """The springs' joint torques now (:func:`~biobalance.hardware.actuators.springs_torque`).
+
+        Returns
+        -------
+        numpy.ndarray, shape (3,)
+            Ankle, knee, hip [N m], without the joint friction.
+        """
         tau = np.empty(3)
         springs_torque(
             self.table, self.spring, self.angle_deg, self.powered, self.q, self._tension, tau

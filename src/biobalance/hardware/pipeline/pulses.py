@@ -57,9 +57,24 @@ _DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
 
 @njit(cache=True, nogil=True)
 def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
-    """The element's shortening that carries tension ``f`` >= 0 (``spring.contraction``) [m].
+    """The element's shortening that carries a tension (``spring.contraction``).
 
     Fig. 6's two springs in series: the soft one's travel first, then the stiff one.
+
+    Parameters
+    ----------
+    f : float
+        Tension [N], >= 0.
+    soft, stiff : float
+        The springs' stiffness [N/m].
+    travel : float
+        The soft spring's travel [m].
+
+    Returns
+    -------
+    float
+        f / soft up to the slack force soft x travel, then travel + (f - soft x travel) /
+        stiff [m].
     """
     fs = soft * travel  # the slack force: the soft spring bottomed out
     if f <= fs:
@@ -69,10 +84,22 @@ def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
 
 @njit(cache=True, nogil=True)
 def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
-    """Stages 6-8 for servo i: contraction [m] -> horn angle -> servo angle -> pulse, clamped.
+    """Stages 6-8 for one servo: contraction -> horn angle -> servo angle -> pulse, clamped.
 
-    theta = theta_taut + degrees(x / r); shaft = theta * gear ratio; p = neutral + direction
-    * us_per_deg * shaft, clamped to [min_us, max_us] [us].
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    i : int
+        The servo.
+    wound_m : float
+        The contraction x wound into its element [m].
+
+    Returns
+    -------
+    float
+        p = neutral + direction x us_per_deg x shaft, shaft = gear ratio x (theta_taut +
+        degrees(x / r)), clamped to [min_us, max_us] [us].
     """
     horn = c[i, C_TAUT] + (wound_m / c[i, C_HORN]) * _DEG_PER_RAD
     shaft = horn * GEAR_RATIO
@@ -179,8 +206,18 @@ def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarr
 
 @njit(cache=True, nogil=True)
 def grid_pulses(c: np.ndarray, pulses: np.ndarray, out: np.ndarray) -> None:
-    """Each pulse rounded to its protocol's grid: origin + round((p - origin) / step) * step
-    (ties to even, as ``np.round``) [us]."""
+    """Each pulse rounded to its protocol's grid (``boards.PulseResolution.quantize``).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table (its grid's step and origin).
+    pulses : numpy.ndarray, shape (n_servos,)
+        Pulses [us].
+    out : numpy.ndarray, shape (n_servos,)
+        Receives origin + round((p - origin) / step) x step [us] (ties to even, as
+        ``np.round``); may be ``pulses`` itself.
+    """
     for i in range(c.shape[0]):
         o = c[i, C_ORIGIN]
         out[i] = o + np.rint((pulses[i] - o) / c[i, C_STEP]) * c[i, C_STEP]

@@ -26,14 +26,26 @@ from biobalance.hardware.pololu.wire import PololuError, request_reply
 
 __all__ = [
     "Maestro",
+    "consecutive_runs",
 ]
 
 
 # --- driver ---------------------------------------------------------------------------------
 
 
-def _runs(channels: Sequence[int]) -> list[list[int]]:
-    """Sorted channels split into runs of consecutive numbers."""
+def consecutive_runs(channels: Sequence[int]) -> list[list[int]]:
+    """Sorted channels split into runs of consecutive numbers (one Set Multiple Targets each).
+
+    Parameters
+    ----------
+    channels : sequence of int
+        Channels, sorted.
+
+    Returns
+    -------
+    list of list of int
+        The runs, in order.
+    """
     runs: list[list[int]] = []
     for ch in channels:
         if runs and ch == runs[-1][-1] + 1:
@@ -111,7 +123,7 @@ class Maestro(ServoBus):
         out = bytearray()
         dev = self.device_number
         per_us = TARGET_UNITS_PER_US
-        for run in _runs(sorted(units)):
+        for run in consecutive_runs(sorted(units)):
             if self.multiple_targets and len(run) > 1:
                 out += maestro_set_multiple_targets(run[0], [units[c] / per_us for c in run], dev)
             else:
@@ -158,7 +170,7 @@ class Maestro(ServoBus):
     def bytes_per_update(self, n_servos: int | None = None) -> int:
         single = 4 if self.device_number is None else 6  # [MAESTRO 5.e "Set Target"]
         total = 0
-        for run in _runs(self._first_keys(n_servos)):
+        for run in consecutive_runs(self._first_keys(n_servos)):
             if self.multiple_targets and len(run) > 1:
                 total += single - 1 + 2 * len(run)  # 0x9F, count, first, 2 per target
             else:
