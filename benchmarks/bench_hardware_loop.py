@@ -170,7 +170,7 @@ def against_emulator(hw, hw_path: Path, seconds: float) -> dict:
         opts = RunOptions(
             duration_s=seconds,
             command_rate_hz=50.0,
-            watchdog_s=1.0,
+            watchdog_s=0.5,  # the most RunOptions takes
             max_step_us=hw.safety.max_step_us,
             start_ramp_s=hw.safety.start_ramp_s,
             realtime=REALTIME,

@@ -92,3 +92,49 @@ def test_dry_run_at_a_rate_the_plant_step_does_not_divide(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (out / "trajectory.csv").exists()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "says"),
+    [
+        ("--watchdog-ms", "inf", "--watchdog-ms: watchdog inf ms is not in 1-500 ms"),
+        ("--watchdog-ms", "0", "--watchdog-ms: watchdog 0 ms is not in 1-500 ms"),
+        ("--watchdog-ms", "501", "--watchdog-ms: watchdog 501 ms is not in 1-500 ms"),
+        ("--joint-limit-deg", "1e9", "--joint-limit-deg 1e+09 is not in (0, 90] deg"),
+        ("--joint-limit-deg", "-5", "--joint-limit-deg -5 is not in (0, 90] deg"),
+        ("--joint-limit-deg", "nan", "--joint-limit-deg nan is not in (0, 90] deg"),
+        ("--duration", "nan", "--duration: duration nan s is not in (0, 3600] s"),
+        ("--duration", "1e9", "--duration: duration 1e+09 s is not in (0, 3600] s"),
+        ("--rate", "inf", "--rate: rate inf Hz is not in (0, 10000] Hz"),
+        ("--gain-scale", "nan", "--gain-scale nan is not a finite number >= 0"),
+    ],
+)
+def test_run_refuses_safety_options_outside_their_range(tmp_path, option, value, says):
+    import subprocess
+    import sys
+
+    args = {"--duration": "0.1", option: value}
+    r = subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
+         str(example_path("maestro")), "--dry-run", "--log", str(tmp_path / "log"),
+         *[x for kv in args.items() for x in kv]],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith(f"error: run: {says}"), line
+    assert not (tmp_path / "log").exists()
+
+
+def test_run_says_the_effective_watchdog(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
+         str(example_path("maestro")), "--dry-run", "--log", str(tmp_path / "log"),
+         "--duration", "0.02", "--watchdog-ms", "20", "--joint-limit-deg", "25"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "sensor watchdog 20 ms on the wall clock; joint limit 25 deg" in r.stderr

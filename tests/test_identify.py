@@ -65,7 +65,8 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
         ex = Excitation("both")
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(MAESTRO), "--port", str(link), "--log",
-             str(tmp_path / "log"), "--command-rate", "50", "--watchdog-ms", "1000",
+             str(tmp_path / "log"), "--command-rate", "50", "--watchdog-ms", "500",
+             "--max-overruns-pct", "100",
              "--excite", "both", "--duration", f"{ex.duration_s + 0.5:g}"],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip

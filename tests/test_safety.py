@@ -59,7 +59,7 @@ def upright():
 
 
 def make(tmp_path, out, target=1900.0, read=upright, posture=1500.0, limits=None, **opts):
-    options = RunOptions(**{"duration_s": 0.2, "watchdog_s": 0.05, **opts})
+    options = RunOptions(**{"duration_s": 0.2, "watchdog_s": 0.5, **opts})
     return Runner(
         load_params(),
         ["a", "b"],
@@ -84,14 +84,17 @@ def log(tmp_path):
 
 def test_bumpless_start_ramps_from_the_posture_and_never_jumps(tmp_path):
     out = Recorder()
-    # 200 samples, a command every 4 (250 Hz), ramp 0.1 s = 25 commands, step limit 10 us.
-    r = make(tmp_path, out, command_rate_hz=250.0, max_step_us=10.0, start_ramp_s=0.1).run()
+    # Up to 500 samples (0.5 s of wall time: fewer where the machine stalls), a command
+    # every 4 (250 Hz), ramp 0.1 s = 25 commands, step limit 10 us.
+    r = make(
+        tmp_path, out, command_rate_hz=250.0, max_step_us=10.0, start_ramp_s=0.1, duration_s=0.5
+    ).run()
     assert r.ok
     sent = np.array(out.sent)[:, 0]
-    assert len(sent) == 50
+    assert len(sent) == (r.samples + 3) // 4 >= 50
     # Hand arithmetic: ramp r_k = 1500 + 400 (k+1)/25, i.e. 16 us a command, capped at 10 us:
     # p_k = 1500 + 10 (k+1) until 1900 is reached (k = 39).
-    want = np.minimum(1500 + 10 * np.arange(1, 51), 1900.0)
+    want = np.minimum(1500 + 10 * np.arange(1, len(sent) + 1), 1900.0)
     np.testing.assert_allclose(sent, want)
     assert np.abs(np.diff(np.r_[1500.0, sent])).max() <= 10.0 + 1e-9
     # 39 commands held back x 2 servos; the log's column says the same per command.
@@ -161,7 +164,9 @@ def test_clamped_pulses_count_what_sits_at_a_limit(tmp_path):
     lo, hi = np.array([1000.0, 1000.0]), np.array([2000.0, 1950.0])
     # target 1950: servo b is at its limit on every command, servo a never.
     r = make(tmp_path, Recorder(), target=1950.0, limits=(lo, hi), command_rate_hz=100.0).run()
-    assert r.clamped_pulses == 20  # 0.2 s at 100 Hz, one servo each time
+    # 0.2 s at 100 Hz (fewer where a stall of the machine skipped samples: --duration is
+    # wall time), one servo each command
+    assert r.clamped_pulses == (r.samples + 9) // 10 > 10
     header, rows = log(tmp_path)
     assert set(rows[:, header.index("pulses_clamped")]) == {1.0}
 
@@ -227,7 +232,7 @@ def test_a_fault_at_start_touches_no_servo(tmp_path):
         lambda sig: np.full(len(hw.servos), 1500.0),
         link,
         tmp_path,
-        RunOptions(duration_s=1.0),
+        RunOptions(duration_s=1.0, watchdog_s=0.5),
     )
     report = run.run()
     assert report.reason.startswith("sensor watchdog: no reading at start")
@@ -250,7 +255,7 @@ def test_mini_ssc_stop_says_the_servos_stay_powered(tmp_path):
         lambda sig: np.full(len(mini.servos), 1500.0),
         link,
         tmp_path,
-        RunOptions(duration_s=0.01),
+        RunOptions(duration_s=0.01, watchdog_s=0.5),
     )
     reason = run.run().reason
     assert reason.startswith("completed; 20 servos cannot be switched off (Mini SSC mode")

@@ -144,7 +144,7 @@ def test_the_robots_log_holds_its_command(tmp_path):
         lambda sig: np.array([1500.0, 1500.0]) + sig.tau[:2],
         Output(),
         tmp_path,
-        RunOptions(duration_s=0.05, watchdog_s=0.02),
+        RunOptions(duration_s=0.05, watchdog_s=0.5),
     )
     assert runner.run().ok
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")

@@ -9,6 +9,7 @@ Exit codes: 0 stopped (duration over, Ctrl-C, SIGTERM); 2 bad input, before the 
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import sys
 import threading
@@ -115,6 +116,13 @@ def emulate(
             "feet) as a run folder, with the twin's verdict (stands, feet lifted).",
         ),
     ] = None,
+    lose_adc_replies_after: Annotated[
+        int | None,
+        typer.Option(
+            "--lose-adc-replies-after",
+            help="A flaky A/D line: after this many replies, every other one is lost.",
+        ),
+    ] = None,
 ) -> None:
     """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
     from biobalance.config.params import load_params
@@ -128,6 +136,14 @@ def emulate(
     rob = load_robot(robot)
     if feet not in ("contact", "fixed"):
         raise InputError(f"emulate: --feet '{feet}' must be contact or fixed")
+    if duration is not None and not (math.isfinite(duration) and 0 < duration <= 86400):
+        raise InputError(f"emulate: --duration {duration:g} s is not in (0, 86400] s")
+    if not (math.isfinite(joint_damping) and 0 <= joint_damping <= 100):
+        raise InputError(f"emulate: --joint-damping {joint_damping:g} is not in [0, 100] N m s/rad")
+    if not math.isfinite(ic_ankle) or abs(ic_ankle) > math.pi / 2:
+        raise InputError(f"emulate: --ic-ankle {ic_ankle:g} rad is not in [-pi/2, pi/2]")
+    if lose_adc_replies_after is not None and lose_adc_replies_after < 0:
+        raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
     if rerun_save is not None:
         from biobalance.io.out_path import check_out_file
 
@@ -177,6 +193,7 @@ def emulate(
             on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
             on_tick=_both(ticks) if ticks else None,
             pot_noise=pot_noise,
+            adc_lose_after=lose_adc_replies_after,
         )
     except BaseException:
         if stream is not None:
@@ -191,7 +208,8 @@ def emulate(
             f"emulator stopped after {result['seconds']:.2f} s: {result['bytes_received']} "
             f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
             f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
-            f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg",
+            f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg"
+            + (f", {result['adc_lost']} A/D replies lost" if result.get("adc_lost") else ""),
             highlight=False,
         )
         if recorder is not None:
@@ -348,7 +366,7 @@ def _physical_robot(hw, seed, only, path, truth):
     if path is not None:
         dev = dv.load_physical(path, hw, "emulate --physical")
     else:
-        names = None if only is None else tuple(n.strip() for n in only.split(","))
+        names = None if only is None else tuple(dv.canonical(n.strip()) for n in only.split(","))
         bad = [n for n in names or () if n not in dv.PRIORS and n != "slack_error_deg"]
         if bad:
             raise InputError(f"emulate: --perturb-only: unknown {', '.join(bad)}")

@@ -129,6 +129,27 @@ def _command_rate(budget, rate: float, command_rate: float | None) -> tuple[floa
     )
 
 
+def _check_run_options(hw, hardware: Path, duration, rate, command_rate, watchdog_ms, limit):
+    """``run``'s timing and safety options inside their ranges (InputError, one line):
+    finite durations and rates, the watchdog in 1-500 ms, the joint limit inside what every
+    potentiometer of the hardware file can read (and at most 90 deg)."""
+    from biobalance.hardware.link import readable_angle_deg
+    from biobalance.hardware.run_options import option_problems
+
+    problems = option_problems(duration, rate, command_rate, watchdog_ms / 1e3)
+    names = ("--duration", "--rate", "--command-rate", "--watchdog-ms")
+    for problem in problems:
+        what = problem.split(" ", 1)[0]
+        option = {"duration": names[0], "rate": names[1], "command": names[2]}.get(what, names[3])
+        raise InputError(f"run: {option}: {problem}")
+    top = min(90.0, readable_angle_deg(hw))
+    if not (math.isfinite(limit) and 0 < limit <= top):
+        raise InputError(
+            f"run: --joint-limit-deg {limit:g} is not in (0, {top:.3g}] deg (the "
+            f"potentiometers of {hardware.name} read +-{readable_angle_deg(hw):.3g} deg)"
+        )
+
+
 def _usb_timeout(board) -> float | None:
     """A Maestro's serial timeout read over USB, or None where that is not possible."""
     try:
@@ -158,6 +179,13 @@ def run(
         float,
         typer.Option("--watchdog-ms", help="Stop after this long without a sensor reading [ms]."),
     ] = 50.0,
+    max_overruns_pct: Annotated[
+        float,
+        typer.Option(
+            "--max-overruns-pct",
+            help="Stop (a fault) once more than this % of the samples started a period late.",
+        ),
+    ] = 10.0,
     gain_scale: Annotated[
         float,
         typer.Option("--gain-scale", help="Multiply Kp (and so Kd) by this; the paper tried 0.01."),
@@ -220,6 +248,11 @@ def run(
     from biobalance.hardware.runner import Runner, RunOptions
 
     hw = load_hardware(hardware)
+    _check_run_options(hw, hardware, duration, rate, command_rate, watchdog_ms, joint_limit)
+    if not (math.isfinite(gain_scale) and gain_scale >= 0):
+        raise InputError(f"run: --gain-scale {gain_scale:g} is not a finite number >= 0")
+    if not 0 <= max_overruns_pct <= 100:  # (nan fails too)
+        raise InputError(f"run: --max-overruns-pct {max_overruns_pct:g} is not in 0-100")
     p = load_params(params)
     # The gains the hardware file's realisation was tuned with (its [control] section)
     # replace the parameter file's: they mean something else in each realisation.
@@ -228,8 +261,10 @@ def run(
         p = p.with_updates(hw_gains)
     if gain_scale != 1.0:
         p = p.with_updates(_gain_updates(p, gain_scale))
-    if rate <= 0 or duration <= 0 or (command_rate is not None and command_rate <= 0):
-        raise InputError("run: --rate, --duration and --command-rate must be positive")
+    if rerun_save is not None:  # refused before the robot runs, not after
+        from biobalance.io.out_path import check_out_file
+
+        check_out_file(rerun_save, option="--rerun-save")
     p = p.with_updates(_rate_updates(p, rate))
     if rerun_save is not None:  # the recording is made after the run: its extra before it
         from biobalance.config.extras import require
@@ -260,6 +295,7 @@ def run(
         max_step_us=hw.safety.max_step_us,
         start_ramp_s=hw.safety.start_ramp_s,
         realtime=realtime,
+        max_overrun_fraction=max_overruns_pct / 100,
     )
     if dry_run:
         line = hwlink.DryRunLine(sys.stdout)
@@ -302,6 +338,10 @@ def run(
         if excitation is not None:
             say(excitation.describe())
         say(budget.describe(rate, cmd_rate))
+        say(
+            f"sensor watchdog {watchdog_ms:g} ms on the wall clock; joint limit "
+            f"{joint_limit:g} deg; {duration:g} s of wall time"
+        )
         say(dog.line)
         # the follower starts before the loop takes its CPU (--realtime): it inherits neither
         live = _follow_log(log, viewer) if viewer is not None else None

@@ -10,6 +10,7 @@
 - :func:`angle_source`      the AngleSource a hardware file's potentiometers need
 - :class:`UprightPots`      a stand-in AngleSource for dry runs
 - :func:`raw_counts_reader` the raw potentiometer counts, for calibration
+- :func:`readable_angle_deg` how far from zero every potentiometer reads off its rails
 - :func:`angle_reader`      any AngleSource -> (q [rad], qd [rad/s]) for the controller
 
 Loop side: the simulated twin must not import this (it uses :mod:`.boards` and :mod:`.budget`).
@@ -45,6 +46,7 @@ __all__ = [
     "open_serial",
     "pulses_for",
     "raw_counts_reader",
+    "readable_angle_deg",
 ]
 
 
@@ -476,6 +478,27 @@ class UprightPots:
             (3,) counts, ankle, knee, hip.
         """
         return self.counts.copy()
+
+
+def readable_angle_deg(hw: HardwareConfig) -> float:
+    """The largest joint angle every potentiometer reads off its rails, either way [deg].
+
+    A joint limit must lie inside it: past it the reading is at a rail (a fault of its own).
+
+    Parameters
+    ----------
+    hw : HardwareConfig
+        Gives each potentiometer's calibration and full scale.
+
+    Returns
+    -------
+    float
+        min over the potentiometers of the angle from zero to the nearer rail [deg].
+    """
+    return min(
+        min(p.counts_at_zero, p.full_scale - p.counts_at_zero) * p.deg_per_count
+        for p in _pots(hw, source=None)
+    )
 
 
 def raw_counts_reader(hw: HardwareConfig, port: SerialPort) -> Callable[[], dict[str, float]]:

@@ -17,11 +17,62 @@ from typing import Any, Protocol
 import numpy as np
 
 __all__ = [
+    "MAX_DURATION_S",
+    "MAX_RATE_HZ",
     "SERVO_SETTLE_S",
+    "WATCHDOG_RANGE_S",
     "RunOptions",
     "RunReport",
     "ServoOutput",
+    "option_problems",
 ]
+
+
+#: The sensor watchdog's allowed range [s]: at least a millisecond (one sample at the paper's
+#: 1000 Hz), at most half a second (a fall of the robot takes about that long: a watchdog
+#: beyond it no longer protects anything).
+WATCHDOG_RANGE_S = (1e-3, 0.5)
+#: [estimate] The longest run [s]: the loop keeps two floats a sample for its timing report
+#: (~64 B), 230 MB an hour at 1000 Hz.
+MAX_DURATION_S = 3600.0
+#: [estimate] The highest sample rate [Hz] the loop is asked to keep (10x the paper's).
+MAX_RATE_HZ = 10_000.0
+
+
+def option_problems(
+    duration_s: float, rate_hz: float, command_rate_hz: float | None, watchdog_s: float
+) -> list[str]:
+    """What is wrong with a run's timing options, one phrase each (empty: nothing).
+
+    Parameters
+    ----------
+    duration_s : float
+        Run length [s]: finite, in (0, :data:`MAX_DURATION_S`].
+    rate_hz : float
+        Sample rate [Hz]: finite, in (0, :data:`MAX_RATE_HZ`].
+    command_rate_hz : float or None
+        Servo command rate [Hz]: finite, positive (None: every sample).
+    watchdog_s : float
+        Sensor watchdog [s]: in :data:`WATCHDOG_RANGE_S`.
+
+    Returns
+    -------
+    list of str
+        One phrase per problem, naming the option's value and its range.
+    """
+    out = []
+    if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_DURATION_S):
+        out.append(f"duration {duration_s:g} s is not in (0, {MAX_DURATION_S:g}] s")
+    if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
+        out.append(f"rate {rate_hz:g} Hz is not in (0, {MAX_RATE_HZ:g}] Hz")
+    if command_rate_hz is not None and not (
+        math.isfinite(command_rate_hz) and 0 < command_rate_hz <= MAX_RATE_HZ
+    ):
+        out.append(f"command rate {command_rate_hz:g} Hz is not in (0, {MAX_RATE_HZ:g}] Hz")
+    lo, hi = WATCHDOG_RANGE_S
+    if not (math.isfinite(watchdog_s) and lo <= watchdog_s <= hi):
+        out.append(f"watchdog {1e3 * watchdog_s:g} ms is not in {1e3 * lo:g}-{1e3 * hi:g} ms")
+    return out
 
 
 SERVO_SETTLE_S = 0.3  # [estimate] time for a hobby servo to reach its slack position (~60 deg
@@ -65,7 +116,7 @@ class RunOptions:
     Parameters
     ----------
     duration_s : float
-        Run length [s].
+        Run length [s] of wall time (a stalled loop runs fewer samples, not longer).
     rate_hz : float
         Sample rate [Hz] (the paper's 1000 Hz, Section 3.1).
     command_rate_hz : float, optional
@@ -73,7 +124,9 @@ class RunOptions:
     joint_limit_deg : float
         Stop when a joint passes this angle [deg].
     watchdog_s : float
-        Stop after this long without a good sensor reading [s].
+        Stop after this long without a good sensor reading [s], on the wall clock: judged
+        after each read, so a read that fails or comes late counts at once
+        (:data:`WATCHDOG_RANGE_S`).
     flush_every : int
         Rows between log flushes.
     max_step_us : float, optional
@@ -86,6 +139,15 @@ class RunOptions:
     compiled : bool
         Use the output's compiled step (``ServoLink.compiled_step``, hardware/fast_step.py)
         where it gives the same pulses as ``to_pulses``; False: always the Python path.
+    max_overrun_fraction : float
+        The run stops (a fault, never "completed") once more than this fraction of its
+        samples started over a period late, counted from its first second of samples.
+
+    Raises
+    ------
+    ValueError
+        A value outside its range (:data:`WATCHDOG_RANGE_S`, :data:`MAX_DURATION_S`, finite
+        and positive rates and limits); the CLI says the same with the option's name first.
     """
 
     duration_s: float
@@ -98,6 +160,18 @@ class RunOptions:
     start_ramp_s: float = 0.0
     realtime: bool = False
     compiled: bool = True
+    max_overrun_fraction: float = 0.1  # [estimate] a loop that misses 1 sample in 10 is broken
+
+    def __post_init__(self) -> None:
+        problems = option_problems(
+            self.duration_s, self.rate_hz, self.command_rate_hz, self.watchdog_s
+        )
+        if not (math.isfinite(self.joint_limit_deg) and 0 < self.joint_limit_deg <= 90):
+            problems.append(f"joint_limit_deg {self.joint_limit_deg:g} is not in (0, 90] deg")
+        if not 0 <= self.max_overrun_fraction <= 1:
+            problems.append(f"max_overrun_fraction {self.max_overrun_fraction:g} is not in [0, 1]")
+        if problems:
+            raise ValueError("RunOptions: " + "; ".join(problems))
 
     @property
     def command_every(self) -> int:

@@ -29,8 +29,13 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
   the run's signal handlers still installed, so a second Ctrl-C or SIGTERM during the hold
   only records a request: it cannot interrupt the stop or print a traceback.
 
-Joint limit, watchdog, Ctrl-C, SIGTERM, a serial error, a lost port, a log that cannot be
-written (disk full) are all "faults" (non-zero exit). Rows already logged are on disk, whole:
+``--duration`` is wall time: a stalled loop runs fewer samples, never a longer run. The sensor
+watchdog judges each reading on the wall clock after its read, so a read that fails (it costs
+the line's timeout) or comes late counts at once; a loop whose samples overrun more than
+``max_overrun_fraction`` of the time stops as a timing fault, never "completed".
+
+Joint limit, watchdog, timing, Ctrl-C, SIGTERM, a serial error, a lost port, a log that cannot
+be written (disk full) are all "faults" (non-zero exit). Rows already logged are on disk, whole:
 the log is written every ``flush_every`` rows, and a write that fails is cut back to the last
 complete row. A ``timing.json`` that cannot be written is said in the reason.
 
@@ -232,6 +237,9 @@ class Runner:
         command_hz = opts.rate_hz / opts.command_every
         ramp = round(opts.start_ramp_s * command_hz)
         self.shaper = CommandShaper(start, opts.max_step_us, ramp)
+        # What the first command compiles or loads (the shaper's kernel) is paid here, before
+        # the clock starts: the watchdog counts a stall of the loop as a blind one.
+        CommandShaper(start, opts.max_step_us, ramp)(first)
         self.fast = self._compiled_step(start, ramp, sig)
         self.state = "inactive"
 
@@ -277,7 +285,11 @@ class Runner:
         assert log is not None and shaper is not None
         period = 1.0 / opts.rate_hz
         every = opts.command_every
-        n = round(opts.duration_s * opts.rate_hz)
+        n = round(opts.duration_s * opts.rate_hz)  # samples at the nominal rate, at most
+        watchdog = opts.watchdog_s
+        # Overruns are judged once the loop has run a second (a start-up stall is one).
+        judge_after_s = 1.0
+        max_overruns = opts.max_overrun_fraction
         limit = math.radians(opts.joint_limit_deg)
         state, sig = initial_state(), new_signals()
         pulses = np.full(len(self.servo_names), np.nan)
@@ -293,11 +305,16 @@ class Runner:
         output, to_pulses, read_angles = self.output, self.to_pulses, self.read_angles
         perf = time.perf_counter
         last_good = perf()
-        t0 = t_prev = t_origin = perf()
+        t0 = t_prev = t_origin = st["t_origin"] = perf()
+        t_end = t_origin + opts.duration_s  # --duration is wall time on the robot
         t_sent = 0.0  # the log's t_sent_s: a replay commands each pulse when it was written
-        for k in range(n):
+        k = -1
+        while True:
+            k += 1
             st["k"] = k
             deadline = t0 + k * period
+            if k >= n or deadline >= t_end - 0.5 * period:
+                break
             # Idle time: format log rows until shortly before the deadline, so the write
             # of a whole block never lands on one sample (hardware/run_log.CsvLog).
             log.format_until(deadline - IDLE_MARGIN_S)
@@ -308,18 +325,34 @@ class Runner:
                 # missed ones (the controller's filter assumes samples T apart).
                 st["overruns"] += 1
                 t0 += t_now - deadline
+                if t_now - t_origin >= judge_after_s and st["overruns"] > max_overruns * k:
+                    raise FaultError(
+                        f"timing: {st['overruns']} of {k} samples started over a period late "
+                        f"(more than {100 * max_overruns:g} %): the loop cannot keep "
+                        f"{opts.rate_hz:g} Hz"
+                    )
             if self._stop_request:
                 raise FaultError(self._stop_request)
+            # The watchdog judges each reading on the wall clock *after* the read: a read
+            # that fails costs the line's timeout and counts at once, and a reading that
+            # comes late (a slow reply, a stalled loop) is as stale as a missing one.
             try:
                 q, qd = read_angles()
-                last_good = t_now
             except TimeoutError as exc:
-                if t_now - last_good > opts.watchdog_s:
+                blind = perf() - last_good
+                if blind > watchdog:
                     raise FaultError(
-                        f"sensor watchdog: no reading for "
-                        f"{1e3 * (t_now - last_good):.0f} ms ({exc})"
+                        f"sensor watchdog: no reading for {1e3 * blind:.0f} ms "
+                        f"(limit {1e3 * watchdog:g} ms; {exc})"
                     ) from None
                 continue
+            t_read = perf()
+            if t_read - last_good > watchdog:
+                raise FaultError(
+                    f"sensor watchdog: {1e3 * (t_read - last_good):.0f} ms between readings "
+                    f"(limit {1e3 * watchdog:g} ms): a late reply or a stalled loop"
+                )
+            last_good = t_read
             t_step = perf()
             command = k % every == 0
             if fast is not None:
@@ -363,7 +396,6 @@ class Runner:
             t_prev = t_now
             if log.queued >= opts.flush_every:
                 log.flush()
-        st["k"] = n
 
     def _limit_fault(self, j: int, q: np.ndarray) -> None:
         raise FaultError(
@@ -446,6 +478,8 @@ class Runner:
         report.extra["step_path"] = self.step_path
         # From the moment the loop saw the problem to servos stopped and log closed.
         report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
+        if "t_origin" in st:  # when the loop saw it, from its first sample [s]
+            report.extra["stopped_at_s"] = t_noticed - st["t_origin"]
         try:
             atomic_write(self.log_dir / "timing.json", _json(report))
         except OSError as exc:

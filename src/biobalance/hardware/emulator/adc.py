@@ -52,16 +52,28 @@ class AdcHandler:
         Gives the joint angles ``q`` [rad].
     pot_noise : PotNoise, optional
         Noise and bias added to each reading (default: exact readings).
+    lose_after : int, optional
+        A flaky line: after this many replies, every other reply is lost (never sent).
+        None: every request is answered.
 
     Attributes
     ----------
     errors : int
         Malformed requests.
+    lost : int
+        Replies lost on purpose (``lose_after``).
     """
 
     def __init__(
-        self, hw: HardwareConfig, robot: RobotPhysics, pot_noise: PotNoise | None = None
+        self,
+        hw: HardwareConfig,
+        robot: RobotPhysics,
+        pot_noise: PotNoise | None = None,
+        lose_after: int | None = None,
     ) -> None:
+        self.lose_after = lose_after
+        self.lost = 0
+        self._answered = 0
         self.robot = robot
         self.pot_noise = pot_noise or PotNoise((0.0, 0.0, 0.0))  # exact readings
         self.pots = {
@@ -121,7 +133,13 @@ class AdcHandler:
             line, overlong = bytes(self._line).rstrip(b"\r"), self._overlong
             self._line.clear()
             self._overlong = False
-            out.append(b"?\n" if overlong else self._answer(line))
+            reply = b"?\n" if overlong else self._answer(line)
+            self._answered += 1
+            if self.lose_after is not None and self._answered > self.lose_after:
+                if (self._answered - self.lose_after) % 2:
+                    self.lost += 1
+                    continue
+            out.append(reply)
         return out
 
     def _answer(self, line: bytes) -> bytes:

@@ -184,6 +184,7 @@ def serve(
     stop_event: threading.Event | None = None,
     on_tick=None,
     pot_noise: PotNoise | None = None,
+    adc_lose_after: int | None = None,
 ) -> dict:
     """Run the emulator on ``link`` in real time.
 
@@ -215,13 +216,16 @@ def serve(
     pot_noise : PotNoise, optional
         Noise and bias on every potentiometer reading served, on either line (default: the
         true angle, rounded by the converter).
+    adc_lose_after : int, optional
+        A flaky A/D line: after this many replies, every other one is lost
+        (:class:`AdcHandler`'s ``lose_after``).
 
     Returns
     -------
     dict
         seconds, bytes_received, errors, late_ticks, late_max_ms, powered, q_deg,
         replies_dropped, error_bits (the Maestro's register at the end, 0 otherwise), adc_link
-        (str or None), adc_errors.
+        (str or None), adc_errors, adc_lost.
     """
     handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
     if adc_link is None and any(p.source == "adc" for p in hw.potentiometers):
@@ -231,7 +235,12 @@ def serve(
     adc_lines = []
     if adc_link is not None:
         adc_lines = [
-            _Line(adc_link, *open_link(adc_link), AdcHandler(hw, robot, pot_noise), OutputFifo())
+            _Line(
+                adc_link,
+                *open_link(adc_link),
+                AdcHandler(hw, robot, pot_noise, adc_lose_after),
+                OutputFifo(),
+            )
         ]
     try:
         lines = [_Line(link, *open_link(link), handler, OutputFifo()), *adc_lines]
@@ -298,6 +307,7 @@ def serve(
         "error_bits": handler.error_bits,
         "adc_link": None if adc is None else str(adc.link),
         "adc_errors": 0 if adc is None else adc.handler.errors,
+        "adc_lost": 0 if adc is None else adc.handler.lost,
     }
 
 
