@@ -32,7 +32,7 @@ from biobalance.hardware.config import example_path, load_hardware
 from biobalance.hardware.excite import Excitation
 from biobalance.trajectory import COLUMNS
 
-FIT = "stiff_scale,servo_speed_scale,mass_scale_trunk,sensor_offset_deg_knee"
+FIT = "spring_scale.stiff,servo_speed_scale,mass_scale.trunk,sensor_offset_deg.knee"
 SEEDS = (7, 12)  # draw(SEED, 20, FIT): near the model, and far from it
 
 

@@ -53,8 +53,6 @@ from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params, load_params, muscle_gains
 from biobalance.config.robot import Robot, load_robot
-from biobalance.experiments.trials import MODEL_BODIES as BODIES
-from biobalance.experiments.trials import physical_hardware, scale_bodies
 from biobalance.hardware.config import (
     HardwareConfig,
     example_path,
@@ -64,6 +62,8 @@ from biobalance.hardware.config import (
 from biobalance.sim.loop import simulate
 from biobalance.sim.plant import Plant
 from biobalance.sim.twin import ServoTwinPlant
+from biobalance.sim.unknowns import MODEL_BODIES as BODIES
+from biobalance.sim.unknowns import Deviation, physical_hardware, scale_bodies
 
 if TYPE_CHECKING:
     from biobalance.control.controller import Signals
@@ -192,8 +192,9 @@ def case_hardware(c: Case) -> tuple[HardwareConfig, HardwareConfig]:
         update={"control": hw.control.model_copy(update=ctl), "potentiometers": pots}
     )
     # the physical-vs-belief split is the trial runner's (sweeps and tune use it too)
+    unknowns = {"spring_scale": c.spring_scale, "servo_speed_scale": c.servo_speed_scale}
     physical = physical_hardware(
-        belief, c.spring_scale, c.servo_speed_scale, tuple(c.slack_error_deg)
+        belief, Deviation.from_keys({**unknowns, "slack_error_deg": c.slack_error_deg})
     )
     return belief, physical
 

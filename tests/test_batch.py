@@ -117,6 +117,8 @@ def reference(base, robot, trial: dict) -> tuple[dict, Trajectory]:
         if kind == "mass_scale":
             plant.model.body_mass[b] *= s
         plant.model.body_inertia[b] *= s
+    # the derived constants follow the scaled bodies, as for a model compiled with them
+    mujoco.mj_setConst(plant.model, mujoco.MjData(plant.model))
     cfg = configure(p)
     plant.reset(np.array(p.initial.q_rad), np.array(p.initial.qd_rad_s))
     log = np.zeros((n_samples(p), len(COLUMNS)))

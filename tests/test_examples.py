@@ -175,15 +175,15 @@ def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds()
     dev = load_physical(path, load_hardware(example_path("maestro")))
     values = dev.values
     assert set(values) == {
-        "stiff_scale",
-        "mass_scale_trunk",
+        "spring_scale.stiff",
+        "mass_scale.trunk",
         "servo_speed_scale",
-        "sensor_offset_deg_knee",
+        "sensor_offset_deg.knee",
     }
     mc = tomllib.loads((EXAMPLES / "sweeps" / "robot-robust.toml").read_text())["random"]
     beyond = {  # each scale's Monte Carlo range: the spec's axis that draws it
-        "stiff_scale": mc["spring_scale"],
-        "mass_scale_trunk": mc["mass_scale.trunk"],
+        "spring_scale.stiff": mc["spring_scale"],
+        "mass_scale.trunk": mc["mass_scale.trunk"],
         "servo_speed_scale": mc["servo_speed_scale"],
     }
     for name, (low, high) in beyond.items():

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ from biobalance.hardware.config import load_hardware
 from biobalance.hardware.excite import Excitation
 from biobalance.io.trajectory_csv import read_trajectory_csv
 
-FIT = ("stiff_scale", "servo_speed_scale", "mass_scale_trunk", "sensor_offset_deg_knee")
+FIT = ("spring_scale.stiff", "servo_speed_scale", "mass_scale.trunk", "sensor_offset_deg.knee")
 
 
 def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
@@ -86,7 +85,7 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
         return [("refused", r.stderr.strip().splitlines()[-1])], emu_err
     assert r.returncode == 0, r.stderr
     truth = json.loads(truth_path.read_text())["deviation"]
-    found = tomllib.loads(out.read_text())["deviation"]
+    found = read_deviation(out).values
     report = (tmp_path / "identified_report.md").read_text()
     assert (tmp_path / "identified_overlay.png").stat().st_size > 1000
     missed = []
@@ -101,7 +100,7 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
         ok_rel = PRIORS[name].unit == "" and err < 0.05 * truth[name]
         if not (ok_rel or err < half):
             missed.append((name, found[name], truth[name], half))
-    assert "stiff_scale" in found and "servo_speed_scale" in found
+    assert "spring_scale.stiff" in found and "servo_speed_scale" in found
     # the replay placed each command at its measured send time
     header = (tmp_path / "log" / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert "t_sent_s" in header
@@ -245,7 +244,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
     pulses at those times with the truth."""
     hw, p, rob = load_hardware(MAESTRO), load_params(), load_robot()
     truth_file = tmp_path / "truth.toml"
-    # seed 7: the pty test's robot (emulate --perturb 7). Seeds 12 and 13 (stiff_scale 1.14,
+    # seed 7: the pty test's robot (emulate --perturb 7). Seeds 12 and 13 (spring_scale.stiff 1.14,
     # 1.19), where the fit from the nominal model stops in a local minimum:
     # test_identify_recovers_a_far_twin_past_the_local_minimum.
     truth_file.write_text(deviation_toml(draw(7, len(hw.servos), FIT).values))
@@ -272,10 +271,10 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
     np.testing.assert_array_equal(log.pulses_us, expect)
     np.testing.assert_allclose(log.t_s, data[:, columns.index("t")], atol=1e-9)
     q_true = np.degrees(data[:, [columns.index(f"q_true_{j}") for j in JOINTS]])
-    noise = log.q_deg - q_true - [0.0, truth.get("sensor_offset_deg_knee"), 0.0]
+    noise = log.q_deg - q_true - [0.0, truth.get("sensor_offset_deg.knee"), 0.0]
     assert np.all(0.09 < noise.std(axis=0)) and np.all(noise.std(axis=0) < 0.11)
     exact = RunLog(log.path, log.t_s, q_true, log.pulses_us, log.t_sent_s)
-    physics = truth.with_values({f"sensor_offset_deg_{j}": 0.0 for j in JOINTS})
+    physics = truth.with_values({f"sensor_offset_deg.{j}": 0.0 for j in JOINTS})
     np.testing.assert_allclose(replay(exact, hw, p, rob, physics), q_true, atol=1e-6)
 
     out = tmp_path / "id" / "identified.toml"
@@ -285,7 +284,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
-    found = tomllib.loads(out.read_text())["deviation"]
+    found = read_deviation(out).values
     report = (out.parent / "identified_report.md").read_text()
     for name in FIT:
         assert name in found, (name, report)  # every one identifiable from this log
@@ -323,7 +322,7 @@ def test_simulate_physical_deviates_the_twin_the_same_on_both_engines(tmp_path):
     """``simulate --physical`` (closed loop, no excitation) on the Python and the compiled twin:
     the same bytes (tests/test_twin_engine.py's rule), and not the nominal robot's."""
     dev = tmp_path / "dev.toml"
-    dev.write_text(deviation_toml({"stiff_scale": 1.1, "mass_scale_trunk": 0.9}))
+    dev.write_text(deviation_toml({"spring_scale.stiff": 1.1, "mass_scale.trunk": 0.9}))
     base = [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--duration",
             "0.5"]  # fmt: skip
     logs = {}
@@ -368,19 +367,19 @@ def _identify_cli(run_dir: Path, out: Path) -> subprocess.CompletedProcess:
 def test_identify_recovers_a_far_twin_past_the_local_minimum(tmp_path, seed):
     """Seeds 12 and 13 of ``draw(SEED, 20, FIT)``: springs 14 % and 19 % stiffer than the file.
     The fit from the nominal model alone stopped in a local minimum there (rms 0.21 deg against
-    the noise's 0.10, stiff_scale 0.79, the trunk mass at its bound 0.70, and seed 12's
+    the noise's 0.10, spring_scale.stiff 0.79, the trunk mass at its bound 0.70, and seed 12's
     stiffness called identifiable, 0.79 +- 0.17). With the search past it (multi-start, line
     scans: ``identify.fit``) every parameter must come within 5 % (scales) or its own 95 %
     interval, that interval narrower than the prior range, and the residual at the noise."""
     hw = load_hardware(MAESTRO)
     values = draw(seed, len(hw.servos), FIT).values
-    assert values["stiff_scale"] > 1.14  # the far robots this test is about
+    assert values["spring_scale.stiff"] > 1.14  # the far robots this test is about
     run_dir = _simulate_excite(tmp_path, values)
     truth = read_deviation(tmp_path / "truth.toml")  # what the twin has (the file's 6 digits)
     out = tmp_path / "id" / "identified.toml"
     r = _identify_cli(run_dir, out)
     assert r.returncode == 0, r.stderr
-    found = tomllib.loads(out.read_text())["deviation"]
+    found = read_deviation(out).values
     report = (out.parent / "identified_report.md").read_text()
     for name in FIT:
         assert name in found, (name, report)
@@ -395,7 +394,7 @@ def test_identify_recovers_a_far_twin_past_the_local_minimum(tmp_path, seed):
     q = np.degrees(data[:, [columns.index(f"q_{j}") for j in ("knee", "hip")]])
     q_true = np.degrees(data[:, [columns.index(f"q_true_{j}") for j in ("knee", "hip")]])
     noise_rms = float(
-        np.sqrt(np.mean((q - q_true - [truth.get("sensor_offset_deg_knee"), 0]) ** 2))
+        np.sqrt(np.mean((q - q_true - [truth.get("sensor_offset_deg.knee"), 0]) ** 2))
     )
     rms = float(report.split("Residual rms ")[1].split(" deg")[0])
     assert rms < 1.05 * noise_rms, (rms, noise_rms)

@@ -19,6 +19,7 @@ from biobalance.config.params import load_params
 from biobalance.experiments import sweep as sw
 from biobalance.experiments import trials as runner
 from biobalance.hardware.config import load_hardware, with_realisation
+from biobalance.sim.unknowns import Deviation
 
 pq = pytest.importorskip("pyarrow.parquet")
 
@@ -65,7 +66,9 @@ def write(folder: Path, text: str, name: str = "spec.toml") -> Path:
 def test_physical_hardware_scales_springs_speed_and_slack_and_keeps_the_belief():
     hw = load_hardware(MAESTRO)
     names = [s.name for s in hw.servos]
-    phys = runner.physical_hardware(hw, 1.1, 0.7, {names[0]: 0.5, names[3]: -0.8})
+    unknowns = {"spring_scale": 1.1, "servo_speed_scale": 0.7}
+    slack = {f"slack_error_deg.{names[0]}": 0.5, f"slack_error_deg.{names[3]}": -0.8}
+    phys = runner.physical_hardware(hw, Deviation({**unknowns, **slack}))
     assert phys.spring.soft_N_per_m == pytest.approx(191.0 * 1.1)  # maestro.toml [paper 2.2]
     assert phys.spring.stiff_N_per_m == pytest.approx(6355.0 * 1.1)
     assert phys.spring.soft_travel_m == hw.spring.soft_travel_m
@@ -78,7 +81,9 @@ def test_physical_hardware_scales_springs_speed_and_slack_and_keeps_the_belief()
 
 def test_physical_hardware_unknown_servo_is_one_line_input_error():
     with pytest.raises(InputError, match="unknown servo 'r_elbow'") as exc:
-        runner.physical_hardware(load_hardware(MAESTRO), slack_error_deg={"r_elbow": 1.0})
+        runner.physical_hardware(
+            load_hardware(MAESTRO), Deviation({"slack_error_deg.r_elbow": 1.0})
+        )
     assert "\n" not in str(exc.value)
 
 
@@ -348,14 +353,14 @@ def test_cli_missing_hardware_exits_2_with_one_line(tmp_path):
 
 DEVIATION = """# a stand-in identified robot
 [deviation]
-stiff_scale = 1.1
-soft_scale = 0.9
+spring_scale.stiff = 1.1
+spring_scale.soft = 0.9
 servo_speed_scale = 0.8
-mass_scale_trunk = 0.85
-com_scale_trunk = 1.1
-trunk_inertia_scale = 1.2
-sensor_offset_deg_ankle = -0.3
-slack_offset_deg_knee = 0.4
+mass_scale.trunk = 0.85
+com_scale.trunk = 1.1
+inertia_scale.trunk = 1.2
+sensor_offset_deg.ankle = -0.3
+slack_offset_deg.knee = 0.4
 """
 
 
@@ -401,41 +406,59 @@ def test_a_deviation_is_the_physical_robot_and_the_unknowns_compose_on_top(spec_
     assert m.body_mass[shanks] == m0.body_mass[shanks]
 
 
-def test_a_deviation_runs_the_same_robot_as_the_same_unknowns_given_as_axes(spec_dir, base, robot):
-    """The deviation path against the axes' path (the reference: robot-robust.toml's unknowns)."""
-    from biobalance.experiments.identify.deviation import read_deviation
+def test_a_deviation_as_a_file_as_axes_and_to_the_emulator_is_the_same_trial(spec_dir, base, robot):
+    """One vocabulary, one robot: the same deviation given as a deviation file, as a sweep's
+    axes and to the emulator (``simulate``/``emulate --physical``) gives the same trial, bit
+    for bit: the same physical hardware, the same scaled model, the same log."""
+    from biobalance.cli.emulate import _physical_robot
+    from biobalance.cli.simulate import _deviated_twin
+    from biobalance.experiments.identify.deviation import load_physical, with_sensor_offsets
+    from biobalance.sim.loop import simulate
 
-    text = (
-        "[deviation]\nstiff_scale = 1.15\nsoft_scale = 1.15\nservo_speed_scale = 0.8\n"
-        "mass_scale_trunk = 0.85\nsensor_offset_deg_ankle = -0.3\n"
-    )
-    dev = read_deviation(write(spec_dir, text, "dev.toml"))
-    hw, p = _short_equilibrium_case(base)
-    axes = {
-        "spring_scale": 1.15,
+    keys = {
+        "spring_scale.stiff": 1.15,
+        "spring_scale.soft": 0.9,
         "servo_speed_scale": 0.8,
         "mass_scale.trunk": 0.85,
-        "disturbances.sensor_bias_deg": [-0.3, 0.0, 0.0],
+        "inertia_scale.trunk": 1.2,
+        "com_scale.thighs": 1.1,
+        "mass_scale.feet": 1.05,
+        "slack_offset_deg.knee": 0.4,
+        "slack_error_deg.r_ankle_pos": 0.6,
+        "sensor_offset_deg.ankle": -0.3,
     }
-    out = runner.robot_output()
-    as_axes, as_dev, nominal = runner.run_trials(
-        p,
-        robot,
-        [
-            runner.Trial(axes, hw, sensing=True),
-            runner.Trial({}, hw, sensing=True, deviation=dev),
-            runner.Trial({}, hw, sensing=True),
-        ],
-        out,
-    )
-    for k in ("ankle_abs_max_deg", "ankle_rms_late_deg", "ankle_mean_deg"):
-        assert as_dev[k] == pytest.approx(as_axes[k], rel=1e-9, abs=1e-12), k
-    assert as_dev["ankle_mean_deg"] != pytest.approx(nominal["ankle_mean_deg"], abs=1e-6)
+    path = write(spec_dir, "[deviation]\n" + "".join(f"{k} = {v!r}\n" for k, v in keys.items()))
+    grid = "".join(f'"{k}" = [{v!r}]\n' for k, v in keys.items())
+    sweep = sw.load_spec(write(spec_dir, TWIN_TOP.format(duration=0.3) + "[grid]\n" + grid,
+                               "axes.toml"), base, robot)  # fmt: skip
+    as_axes = sweep.runner_trial(0)
+    hw = as_axes.hardware
+    p = sweep.base.with_updates({"initial.q_rad": [0.02, 0.0, 0.0]})
+    dev = load_physical(path, hw)
+    as_file = runner.Trial({}, hw, deviation=dev)
+    plants, logs = [], []
+    for trial in (as_file, as_axes):
+        tp = runner.trial_params(p, trial)
+        plants.append(runner.build_trial_plant(tp, robot, trial))
+        logs.append(simulate(tp, plants[-1]).log)
+    # simulate --physical's twin, and the robot emulate --physical serves
+    tp = with_sensor_offsets(p, dev)
+    plants.append(_deviated_twin(tp, robot, hw, None, None, dev))
+    logs.append(simulate(tp, plants[-1]).log)
+    physical, _ = _physical_robot(hw, None, None, path, None)
+    for plant in plants:
+        assert plant.emu.hw == physical  # the same hardware, to the bit
+        for field in ("body_mass", "body_inertia", "body_ipos", "dof_invweight0"):
+            assert np.array_equal(getattr(plant.model, field), getattr(plants[0].model, field))
+    assert plants[0].hw == hw and plants[0].emu.hw != hw  # the pipeline believes the file
+    assert np.array_equal(logs[0], logs[1]) and np.array_equal(logs[0], logs[2])
+    nominal = simulate(p, runner.build_trial_plant(p, robot, runner.Trial({}, hw))).log
+    assert not np.array_equal(logs[0][-1], nominal[-1])
 
 
 def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, base, robot):
     write(spec_dir, DEVIATION, "identified.toml")
-    other = write(spec_dir, "[deviation]\nstiff_scale = 1.2\n", "other.toml")
+    other = write(spec_dir, "[deviation]\nspring_scale.stiff = 1.2\n", "other.toml")
     text = (
         'physical = "identified.toml"\n'
         + TWIN_TOP.format(duration=0.2)
@@ -444,14 +467,16 @@ def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, b
     spec = write(spec_dir, text)
     sweep = sw.load_spec(spec, base, robot)
     assert sweep.twin.physical_path == spec_dir / "identified.toml"
-    assert sweep.twin.deviation.get("stiff_scale") == 1.1
+    assert sweep.twin.deviation.get("spring_scale.stiff") == 1.1
     t = sweep.runner_trial(0)
     assert t.deviation is sweep.twin.deviation and "spring_scale" in t.updates
     rec = sweep.twin.record()
     assert rec["physical"] == str(spec_dir / "identified.toml")
-    assert rec["deviation"]["mass_scale_trunk"] == 0.85
+    assert rec["deviation"]["mass_scale.trunk"] == 0.85
     over = sw.load_spec(spec, base, robot, {"physical": str(other)})
-    assert over.twin.physical_path == other and over.twin.deviation.values == {"stiff_scale": 1.2}
+    assert over.twin.physical_path == other and over.twin.deviation.values == {
+        "spring_scale.stiff": 1.2
+    }
     assert over.spec_hash != sweep.spec_hash
     plain = sw.load_spec(write(spec_dir, text.split("\n", 1)[1], "plain.toml"), base, robot)
     assert plain.twin.deviation is None and "physical" not in plain.twin.record()
@@ -466,9 +491,12 @@ def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, b
     [
         (None, "'physical': no such file"),
         ("[deviation]\nstiff = 1.1\n", "'deviation.stiff': unknown parameter"),
-        ("[deviation]\nstiff_scale = -1.0\n", "'deviation.stiff_scale': a scale must be > 0"),
+        (
+            "[deviation]\nstiff_scale = -1.0\n",
+            "'deviation.spring_scale.stiff': a scale must be > 0",
+        ),
         ("[deviation]\nslack_error_deg = [0.1, 0.2]\n", "2 slack errors for 20 servos"),
-        ("stiff_scale = 1.1\n", "no \\[deviation\\] table"),
+        ("spring_scale.stiff = 1.1\n", "no \\[deviation\\] table"),
         ("[deviation\n", "cannot read a deviation file"),
     ],
 )

@@ -143,9 +143,9 @@ def test_cli_tune_physical_runs_on_the_deviated_twin_and_names_the_file(tmp_path
         'realisation = "equilibrium"\nphysical = "in_spec.toml"\n'
         "[base]\nsimulation.duration_s = 0.3\n"
     )
-    (tmp_path / "in_spec.toml").write_text("[deviation]\nstiff_scale = 0.9\n")
+    (tmp_path / "in_spec.toml").write_text("[deviation]\nspring_scale.stiff = 0.9\n")
     dev = tmp_path / "identified.toml"
-    dev.write_text("[deviation]\nstiff_scale = 1.15\nmass_scale_trunk = 0.85\n")
+    dev.write_text("[deviation]\nspring_scale.stiff = 1.15\nmass_scale.trunk = 0.85\n")
     r = subprocess.run(
         [*CLI, "tune", "--spec", str(spec), "--physical", str(dev), "--budget", "2",
          "--popsize", "2", "--workers", "2", "--out", str(tmp_path / "o")],
@@ -156,12 +156,12 @@ def test_cli_tune_physical_runs_on_the_deviated_twin_and_names_the_file(tmp_path
     rec = json.loads((tmp_path / "o" / "tune.json").read_text())
     assert rec["twin"]["physical"] == str(dev)
     assert rec["twin"]["deviation"] == {
-        "stiff_scale": 1.15,
-        "mass_scale_trunk": 0.85,
+        "spring_scale.stiff": 1.15,
+        "mass_scale.trunk": 0.85,
         "slack_error_deg": [],
     }
     md = (tmp_path / "o" / "report.md").read_text()
-    assert f"Physical robot: {dev} (stiff_scale = 1.15, mass_scale_trunk = 0.85)" in md
+    assert f"Physical robot: {dev} (spring_scale.stiff = 1.15, mass_scale.trunk = 0.85)" in md
     assert rec["start"]["kp_ankle"] == load_hardware(MAESTRO).control.kp[0]  # its [control]
 
 
@@ -169,7 +169,7 @@ def test_tune_physical_spec_key_changes_the_runs(tmp_path, robot):
     """The same gains on the deviated twin and on the files' robot give different runs."""
     spec = tmp_path / "s.toml"
     (tmp_path / "d.toml").write_text(
-        "[deviation]\nstiff_scale = 1.2\nsoft_scale = 1.2\nmass_scale_trunk = 0.8\n"
+        "[deviation]\nspring_scale.stiff = 1.2\nspring_scale.soft = 1.2\nmass_scale.trunk = 0.8\n"
     )
     spec.write_text(
         f'feet = "contact"\nactuators = "servo"\nhardware = "{MAESTRO}"\n'

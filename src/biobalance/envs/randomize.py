@@ -81,7 +81,7 @@ class Draw:
     bodies : dict of str to float
         Body scales (:func:`~biobalance.sim.unknowns.scale_bodies`).
     hardware : dict
-        :func:`~biobalance.sim.unknowns.physical_hardware` keyword arguments.
+        The twin's unknowns (:meth:`~biobalance.sim.unknowns.Deviation.from_keys`).
     """
 
     values: dict[str, Any]

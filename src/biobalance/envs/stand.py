@@ -69,7 +69,7 @@ from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import n_samples
-from biobalance.sim.unknowns import physical_hardware, scale_bodies
+from biobalance.sim.unknowns import Deviation, physical_hardware, scale_bodies
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
@@ -294,7 +294,7 @@ class StandEnv(gym.Env):
         if draw is not None and draw.hardware:
             from biobalance.sim.twin import ServoTwinPlant
 
-            physical = physical_hardware(hw, **draw.hardware)
+            physical = physical_hardware(hw, Deviation.from_keys(draw.hardware))
             self.plant = ServoTwinPlant.build(self.robot, self.params, hw, physical=physical)
         else:
             self.plant = build_plant(self.params, self.robot, hw)

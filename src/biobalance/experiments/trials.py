@@ -18,24 +18,21 @@ Two engines:
   model); also understands ``mass_scale.<body>`` and ``inertia_scale.<body>`` updates.
   It agrees with ``"mujoco"`` to round-off (tests/test_batch.py), not to the bit.
 
-The robot's unknowns (the physical robot against what the pipeline believes), as keys of a
-trial's updates beside the parameters, for the ``"mujoco"`` engine:
-
-- ``mass_scale.<body>`` (mass and inertia), ``inertia_scale.<body>`` (inertia only),
-  ``com_scale.<body>`` (the body's centre-of-mass offset from its frame), body one of
-  :data:`MODEL_BODIES`: scale the MuJoCo model before the feet settle (:func:`scale_bodies`);
-- with a twin: ``spring_scale`` (both springs of the real robot), ``servo_speed_scale`` and
-  ``slack_error_deg.<servo>`` (the servo's real slack angle minus the file's): the emulated
-  robot gets :func:`physical_hardware`, the pipeline keeps the file's values.
+The robot's unknowns (the physical robot against what the pipeline believes) are keys of a
+trial's updates beside the parameters, for the ``"mujoco"`` engine, in the one vocabulary of
+:mod:`biobalance.sim.unknowns` that deviation files use too: ``mass_scale.<body>``,
+``inertia_scale.<body>``, ``com_scale.<body>`` (the MuJoCo model, scaled before the feet
+settle: :func:`scale_bodies`) and, with a twin, ``spring_scale`` (``.soft``, ``.stiff``),
+``servo_speed_scale``, ``slack_error_deg.<servo>``, ``slack_offset_deg.<joint>`` (the
+emulated robot gets :func:`physical_hardware`, the pipeline keeps the file's values) and
+``sensor_offset_deg.<joint>`` (a sensor bias, :func:`trial_params`).
 
 A trial's ``deviation`` (an identified robot, ``identify``'s ``identified.toml``, or a truth
-file: :class:`~biobalance.experiments.identify.deviation.Deviation`) is the physical robot the
-updates' unknowns deviate *from*: its scales multiply the updates' (``mass_scale.<body>``,
-``com_scale.<body>``, ``inertia_scale.trunk`` by ``trunk_inertia_scale``, ``spring_scale``
-by ``soft_scale`` and ``stiff_scale``, ``servo_speed_scale``), its offsets add to theirs
-(slack angles: per-servo errors and ``slack_offset_deg_<joint>``; ``sensor_offset_deg_<joint>``
-to ``disturbances.sensor_bias_deg``). The pipeline still believes the hardware file
-(:func:`trial_params`, :func:`build_trial_plant`; docs/sim-to-real.md says why).
+file: :class:`~biobalance.sim.unknowns.Deviation`) is the physical robot the updates' unknowns
+deviate *from*: its scales multiply the updates', its offsets add to theirs
+(:func:`trial_deviation`), so the same robot given as a file or as axes is the same trial. The
+pipeline still believes the hardware file (:func:`trial_params`, :func:`build_trial_plant`;
+docs/sim-to-real.md says why).
 
 Sensor bias (``disturbances.sensor_bias_deg``), friction (``plant.friction``) and noise are
 parameters. :func:`robot_summary` is the output a robot study needs: ``summarize`` plus what
@@ -67,14 +64,15 @@ from biobalance.sim.unknowns import (
     HARDWARE_SCALES,
     MODEL_BODIES,
     SLACK_KEY,
+    Deviation,
+    kind_of,
+    nominal,
     physical_hardware,
     scale_bodies,
 )
 from biobalance.trajectory import Trajectory
 
 if TYPE_CHECKING:
-
-    from biobalance.experiments.identify.deviation import Deviation
     from biobalance.hardware.config import HardwareConfig
     from biobalance.sim.plant import Plant
     from biobalance.sim.twin import ServoOptions
@@ -89,13 +87,13 @@ __all__ = [
     "Trial",
     "build_trial_plant",
     "default_threads",
-    "deviation_bodies",
     "physical_hardware",
     "robot_output",
     "robot_summary",
     "run_trials",
     "scale_bodies",
     "split_updates",
+    "trial_deviation",
     "trial_params",
 ]
 
@@ -141,10 +139,8 @@ def _summary(k: int, traj: Trajectory, p: Params) -> dict[str, Any]:
     return summarize(traj, p)
 
 
-def split_updates(
-    updates: Mapping[str, Any],
-) -> tuple[dict[str, Any], dict[str, float], dict[str, Any]]:
-    """A trial's updates split into parameters, body scales and the twin's hardware unknowns.
+def split_updates(updates: Mapping[str, Any]) -> tuple[dict[str, Any], Deviation]:
+    """A trial's updates split into parameters and the robot's unknowns.
 
     Parameters
     ----------
@@ -155,67 +151,49 @@ def split_updates(
     -------
     params : dict
         The :meth:`Params.with_updates` keys.
-    bodies : dict of str to float
-        ``mass_scale.<body>``, ``inertia_scale.<body>``, ``com_scale.<body>``.
-    hardware : dict
-        ``spring_scale``, ``servo_speed_scale`` (floats) and ``slack_error_deg`` (servo name
-        -> error [deg]), where given.
+    unknowns : Deviation
+        The keys of :mod:`biobalance.sim.unknowns` (``mass_scale.<body>``, ``spring_scale``,
+        ``slack_error_deg.<servo>``, ``sensor_offset_deg.<joint>``, ...), where given.
 
     Raises
     ------
     InputError
-        For a scale that is not a number > 0 or an error that is not a finite number.
+        For a scale that is not a number > 0 or an offset that is not a finite number.
     """
     params: dict[str, Any] = {}
-    bodies: dict[str, float] = {}
-    hardware: dict[str, Any] = {}
+    unknowns: dict[str, float] = {}
     for key, value in updates.items():
-        kind, _, name = key.partition(".")
-        if kind in BODY_SCALES or key in HARDWARE_SCALES:
-            if not (_number(value) and value > 0):
-                raise InputError(f"'{key}' must be a number > 0, got {value!r}")
-            (bodies if kind in BODY_SCALES else hardware)[key] = float(value)
-        elif kind == SLACK_KEY and name:
-            if not _number(value):
-                raise InputError(f"'{key}' must be a finite number [deg], got {value!r}")
-            hardware.setdefault(SLACK_KEY, {})[name] = float(value)
-        else:
+        if kind_of(key) is None:
             params[key] = value
-    return params, bodies, hardware
+        elif nominal(key) == 1.0 and not (_number(value) and value > 0):
+            raise InputError(f"'{key}' must be a number > 0, got {value!r}")
+        elif not _number(value):
+            raise InputError(f"'{key}' must be a finite number [deg], got {value!r}")
+        else:
+            unknowns[key] = float(value)
+    return params, Deviation(unknowns)
 
 
 def _number(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def deviation_bodies(dev: Deviation, bodies: Mapping[str, float]) -> dict[str, float]:
-    """A deviation's body scales multiplied into a trial's (``mass_scale.<body>`` ...).
+def trial_deviation(trial: Trial) -> Deviation:
+    """The physical robot of a trial: its deviation with its updates' unknowns on top.
 
     Parameters
     ----------
-    dev : Deviation
-        ``mass_scale_<body>``, ``com_scale_<body>``, ``trunk_inertia_scale`` [-].
-    bodies : mapping of str to float
-        The trial's body scales (:func:`split_updates`).
+    trial : Trial
+        The trial.
 
     Returns
     -------
-    dict of str to float
-        :func:`scale_bodies` keys: each the product of the deviation's scale and the trial's
-        (a scale that is 1 on both sides is left out).
+    Deviation
+        ``trial.deviation`` composed with the updates' unknowns (scales multiply, offsets
+        add: :meth:`~biobalance.sim.unknowns.Deviation.compose`).
     """
-    out = dict(bodies)
-    for b in MODEL_BODIES:
-        names = [(f"mass_scale.{b}", f"mass_scale_{b}")]
-        if b != "feet":  # the deviation never moves the feet's COM (deviation.PRIORS)
-            names.append((f"com_scale.{b}", f"com_scale_{b}"))
-        if b == "trunk":
-            names.append(("inertia_scale.trunk", "trunk_inertia_scale"))
-        for key, name in names:
-            scale = dev.get(name)
-            if scale != 1.0:
-                out[key] = out.get(key, 1.0) * scale
-    return out
+    _, unknowns = split_updates(trial.updates)
+    return unknowns if trial.deviation is None else trial.deviation.compose(unknowns)
 
 
 def trial_params(base: Params, trial: Trial) -> Params:
@@ -236,15 +214,17 @@ def trial_params(base: Params, trial: Trial) -> Params:
 
     Notes
     -----
-    A deviation's sensor offsets are sensor biases here
+    The robot's sensor offsets (``sensor_offset_deg.<joint>``, of the deviation and the
+    updates) are sensor biases here
     (:func:`~biobalance.experiments.identify.deviation.with_sensor_offsets`).
     """
-    params, _, _ = split_updates(trial.updates)
+    params, _ = split_updates(trial.updates)
     p = base.with_updates(params) if params else base
-    if trial.deviation is not None:
+    dev = trial_deviation(trial)
+    if any(dev.sensor_offsets()):
         from biobalance.experiments.identify.deviation import with_sensor_offsets
 
-        p = with_sensor_offsets(p, trial.deviation)
+        p = with_sensor_offsets(p, dev)
     return p
 
 
@@ -273,40 +253,28 @@ def build_trial_plant(p: Params, robot: Robot, trial: Trial) -> Plant:
     InputError
         For a hardware unknown without a twin, an unknown body or servo.
     """
-    _, bodies, unknowns = split_updates(trial.updates)
-    dev = trial.deviation
+    dev = trial_deviation(trial)
+    unknowns = dev.hardware_keys()
     if trial.hardware is None:
-        if unknowns or trial.sensing or dev is not None:
+        if unknowns or trial.sensing or trial.deviation is not None:
             what = ", ".join(unknowns) or ("sensing" if trial.sensing else "a deviation")
             raise InputError(f"{what}: needs the actuator twin (a hardware file)")
         plant = build_plant(p, robot)
-    elif not unknowns and not trial.sensing and dev is None:
+    elif not unknowns and not trial.sensing and trial.deviation is None:
         plant = build_plant(p, robot, trial.hardware, trial.servo_options)
     else:
         from biobalance.sim.twin import ServoTwinPlant
 
-        physical = None
-        if dev is not None:
-            from biobalance.experiments.identify.deviation import (
-                physical_hardware as deviated_hardware,
-            )
-
-            # the deviated robot first, the trial's unknowns on top (scales multiply, slack
-            # errors add); the pipeline keeps trial.hardware
-            physical = deviated_hardware(trial.hardware, dev)
-            bodies = deviation_bodies(dev, bodies)
-        if unknowns:
-            physical = physical_hardware(
-                trial.hardware if physical is None else physical, **unknowns
-            )
+        # the pipeline keeps trial.hardware; the robot is the deviated one
         plant = ServoTwinPlant.build(
             robot,
             p,
             trial.hardware,
             trial.servo_options,
-            physical=physical,
+            physical=physical_hardware(trial.hardware, dev) if unknowns else None,
             sensing=trial.sensing,
         )
+    bodies = dev.body_scales()
     if bodies:
         weight = scale_bodies(plant.model, bodies)
         plant.meta["weight_N"] = weight

@@ -1,9 +1,11 @@
 """How a physical robot differs from its model: the hidden deviations of ``emulate --perturb``
 and what ``biobalance identify`` fits.
 
-A :class:`Deviation` is a set of named scalars (scales of masses, centre-of-mass heights,
-trunk inertia, springs and servo speed; offsets of sensors and slack angles) plus, optionally,
-one slack-angle error per servo. :data:`PRIORS` gives each scalar's nominal value and its prior
+A :class:`~biobalance.sim.unknowns.Deviation` is a set of named scalars in the one vocabulary of
+the robot's unknowns (:mod:`biobalance.sim.unknowns`: the keys a sweep's axes use, e.g.
+``mass_scale.trunk``, ``spring_scale.stiff``, ``sensor_offset_deg.knee``) plus, optionally,
+one slack-angle error per servo. :data:`PRIORS` gives each fitted scalar's nominal value and its
+prior
 range: the Monte Carlo ranges of the realisations study
 (``studies/realisations.py``, ``robust_cases``; masses and COM heights +-20 %, spring stiffnesses
 +-20 %, servo speed +-30 %, sensor bias +-0.5 deg, slack miscalibration +-1 deg) and trunk
@@ -16,8 +18,11 @@ is therefore the joint's *slack offset* eps_j = mean over the joint's servos of 
 applying eps_j means e_i = s_i eps_j (:func:`physical_hardware`). eps_j > 0 loosens the pos
 wires and tightens the neg ones: the joint's spring equilibrium moves negative.
 
-The deviation file (TOML, ``[deviation]`` table of these names; ``slack_error_deg`` a list,
-one per servo) is what ``emulate --physical`` reads and what ``identify`` writes.
+The deviation file (TOML, a ``[deviation]`` table of these keys, e.g. ``mass_scale.trunk =
+0.9``; ``slack_error_deg`` a list, one per servo, or a table by servo name) is what
+``simulate``/``emulate --physical``, ``sweep`` and ``tune`` read and what ``identify`` writes.
+A file in the earlier spelling (``mass_scale_trunk``, ``trunk_inertia_scale``,
+``soft_scale``, ``sensor_offset_deg_knee``, ...) is read as its keys (:data:`EARLIER_NAMES`).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -34,13 +39,24 @@ import numpy as np
 from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.hardware.config import HardwareConfig
+from biobalance.sim.unknowns import (
+    MODEL_BODIES,
+    SLACK_KEY,
+    Deviation,
+    kind_of,
+    nominal,
+    physical_hardware,
+    scale_bodies,
+)
 
 __all__ = [
     "BODIES",
+    "EARLIER_NAMES",
     "PRIORS",
     "Deviation",
     "Prior",
     "apply_to_model",
+    "canonical",
     "deviation_toml",
     "draw",
     "equivalent_slack_offsets",
@@ -51,7 +67,7 @@ __all__ = [
 ]
 
 #: The robot file's bodies a mass or COM scale applies to (``data/robot.xml``).
-BODIES = ("feet", "shanks", "thighs", "trunk")
+BODIES = MODEL_BODIES
 
 
 @dataclass(frozen=True)
@@ -78,65 +94,44 @@ class Prior:
 
 _MC = "realisations study Monte Carlo (studies/realisations.py robust_cases)"
 PRIORS: dict[str, Prior] = {
-    **{f"mass_scale_{b}": Prior(1.0, 0.2, "", _MC + ": masses +-20 %") for b in BODIES},
+    **{f"mass_scale.{b}": Prior(1.0, 0.2, "", _MC + ": masses +-20 %") for b in BODIES},
     # the feet's COM is not moved (moving it makes contact feet sink at the settle,
     # docs/realisations.md section 5)
-    **{f"com_scale_{b}": Prior(1.0, 0.2, "", _MC + ": COM heights +-20 %") for b in BODIES[1:]},
-    "trunk_inertia_scale": Prior(1.0, 0.3, "", "robot-robust.toml: trunk inertia +-30 %"),
-    "soft_scale": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
-    "stiff_scale": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
+    **{f"com_scale.{b}": Prior(1.0, 0.2, "", _MC + ": COM heights +-20 %") for b in BODIES[1:]},
+    "inertia_scale.trunk": Prior(1.0, 0.3, "", "robot-robust.toml: trunk inertia +-30 %"),
+    "spring_scale.soft": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
+    "spring_scale.stiff": Prior(1.0, 0.2, "", _MC + ": spring stiffness +-20 %"),
     "servo_speed_scale": Prior(1.0, 0.3, "", _MC + ": servo speed +-30 %"),
-    **{f"sensor_offset_deg_{j}": Prior(0.0, 0.5, "deg", _MC + ": sensor bias") for j in JOINTS},
+    **{f"sensor_offset_deg.{j}": Prior(0.0, 0.5, "deg", _MC + ": sensor bias") for j in JOINTS},
     **{
-        f"slack_offset_deg_{j}": Prior(0.0, 1.0, "deg", _MC + ": slack error +-1 deg a servo")
+        f"slack_offset_deg.{j}": Prior(0.0, 1.0, "deg", _MC + ": slack error +-1 deg a servo")
         for j in JOINTS
     },
 }
 
+#: The earlier spelling of the deviation files' names -> the vocabulary's keys (read only).
+EARLIER_NAMES: dict[str, str] = {
+    **{f"{k}_{b}": f"{k}.{b}" for k in ("mass_scale", "com_scale") for b in BODIES},
+    "trunk_inertia_scale": "inertia_scale.trunk",
+    "soft_scale": "spring_scale.soft",
+    "stiff_scale": "spring_scale.stiff",
+    **{f"{k}_{j}": f"{k}.{j}" for k in ("sensor_offset_deg", "slack_offset_deg") for j in JOINTS},
+}
 
-@dataclass
-class Deviation:
-    """Named deviations (``PRIORS`` names; missing ones are nominal) and per-servo slack errors.
 
-    Attributes
+def canonical(name: str) -> str:
+    """A deviation's name in the vocabulary's spelling (an earlier name translated).
+
+    Parameters
     ----------
-    values : dict of str to float
-        Scales [-] and offsets [deg] by name.
-    slack_error_deg : tuple of float
-        Per servo (hardware file order): real slack angle minus believed [deg]; empty: none.
+    name : str
+        A key of :mod:`biobalance.sim.unknowns`, or one of :data:`EARLIER_NAMES`.
+
+    Returns
+    -------
+    str
     """
-
-    values: dict[str, float] = field(default_factory=dict)
-    slack_error_deg: tuple[float, ...] = ()
-
-    def get(self, name: str) -> float:
-        """The value of ``name`` (nominal if unset).
-
-        Parameters
-        ----------
-        name : str
-            A :data:`PRIORS` name.
-
-        Returns
-        -------
-        float
-            Scale [-] or offset [deg].
-        """
-        return float(self.values.get(name, PRIORS[name].nominal))
-
-    def with_values(self, updates: dict[str, float]) -> Deviation:
-        """A copy with some named values replaced.
-
-        Parameters
-        ----------
-        updates : dict of str to float
-            New values by name.
-
-        Returns
-        -------
-        Deviation
-        """
-        return Deviation({**self.values, **updates}, self.slack_error_deg)
+    return EARLIER_NAMES.get(name, name)
 
 
 def draw(seed: int, n_servos: int, only: tuple[str, ...] | None = None) -> Deviation:
@@ -150,7 +145,7 @@ def draw(seed: int, n_servos: int, only: tuple[str, ...] | None = None) -> Devia
         Servos in the hardware file (one slack error each, +-1 deg).
     only : tuple of str, optional
         Draw only these names (and ``slack_error_deg`` if named); the rest stay nominal.
-        None: all of them. Per-joint ``slack_offset_deg_*`` are never drawn (the per-servo
+        None: all of them. Per-joint ``slack_offset_deg.*`` are never drawn (the per-servo
         errors are the truth; :func:`equivalent_slack_offsets` gives their joint offsets).
 
     Returns
@@ -184,7 +179,7 @@ def equivalent_slack_offsets(hw: HardwareConfig, dev: Deviation) -> dict[str, fl
     Returns
     -------
     dict of str to float
-        ``slack_offset_deg_<joint>`` = its own value + mean of s_i e_i over the joint [deg].
+        ``slack_offset_deg.<joint>`` = its own value + mean of s_i e_i over the joint [deg].
     """
     out = {}
     for j in JOINTS:
@@ -192,87 +187,27 @@ def equivalent_slack_offsets(hw: HardwareConfig, dev: Deviation) -> dict[str, fl
         signs = [1.0 if hw.servos[i].side == "pos" else -1.0 for i in idx]
         e = [dev.slack_error_deg[i] for i in idx] if dev.slack_error_deg else [0.0] * len(idx)
         extra = float(np.mean([s * x for s, x in zip(signs, e, strict=True)])) if idx else 0.0
-        out[f"slack_offset_deg_{j}"] = dev.get(f"slack_offset_deg_{j}") + extra
+        out[f"slack_offset_deg.{j}"] = dev.get(f"slack_offset_deg.{j}") + extra
     return out
 
 
-def physical_hardware(hw: HardwareConfig, dev: Deviation) -> HardwareConfig:
-    """The hardware the deviated robot really has (its springs, servos, potentiometers).
-
-    Parameters
-    ----------
-    hw : HardwareConfig
-        What the pipeline believes (the hardware file).
-    dev : Deviation
-        Spring and servo-speed scales, slack errors and offsets, sensor offsets.
-
-    Returns
-    -------
-    HardwareConfig
-        A copy: springs scaled, servo speed scaled, each servo's ``slack_angle_deg`` moved by
-        its error plus s_i eps_j, each potentiometer's ``counts_at_zero`` moved so that it
-        reads the joint angle plus its sensor offset.
-    """
-    sp, sm = hw.spring, hw.servo_model
-    n = len(hw.servos)
-    errors = dev.slack_error_deg or (0.0,) * n
-    if len(errors) != n:
-        raise InputError(f"deviation: {len(errors)} slack errors for {n} servos")
-    servos = tuple(
-        s.model_copy(
-            update={
-                "slack_angle_deg": s.slack_angle_deg
-                + e
-                + (1.0 if s.side == "pos" else -1.0) * dev.get(f"slack_offset_deg_{s.joint}")
-            }
-        )
-        for s, e in zip(hw.servos, errors, strict=True)
-    )
-    pots = tuple(
-        # reads q + b: counts(q) of the real pot = believed counts(q + b)
-        p.model_copy(
-            update={
-                "counts_at_zero": p.counts_at_zero
-                + p.sign * dev.get(f"sensor_offset_deg_{p.joint}") / p.deg_per_count
-            }
-        )
-        for p in hw.potentiometers
-    )
-    return hw.model_copy(
-        update={
-            "spring": sp.model_copy(
-                update={
-                    "soft_N_per_m": sp.soft_N_per_m * dev.get("soft_scale"),
-                    "stiff_N_per_m": sp.stiff_N_per_m * dev.get("stiff_scale"),
-                }
-            ),
-            "servo_model": sm.model_copy(
-                update={"speed_deg_per_s": sm.speed_deg_per_s * dev.get("servo_speed_scale")}
-            ),
-            "servos": servos,
-            "potentiometers": pots,
-        }
-    )
-
-
-def apply_to_model(model: mujoco.MjModel, dev: Deviation) -> None:
-    """Scale the robot's masses, COM offsets and trunk inertia in place.
+def apply_to_model(model: mujoco.MjModel, dev: Deviation) -> float:
+    """Scale the robot's masses, COM offsets and inertias in place (:func:`scale_bodies` of the
+    deviation's :meth:`~biobalance.sim.unknowns.Deviation.body_scales`, as a trial's).
 
     Parameters
     ----------
     model : mujoco.MjModel
-        The robot's model (bodies :data:`BODIES`); its inertias scale with the mass (same
-        shape), the trunk's also by ``trunk_inertia_scale``.
+        The robot's model (bodies :data:`BODIES`), of a plant not yet reset.
     dev : Deviation
         The scales.
+
+    Returns
+    -------
+    float
+        The robot's weight after scaling [N].
     """
-    for b in BODIES:
-        i = model.body(b).id
-        ms = dev.get(f"mass_scale_{b}")
-        model.body_mass[i] *= ms
-        model.body_inertia[i] *= ms * (dev.get("trunk_inertia_scale") if b == "trunk" else 1.0)
-        if b != "feet":
-            model.body_ipos[i] *= dev.get(f"com_scale_{b}")
+    return scale_bodies(model, dev.body_scales())
 
 
 def deviation_toml(values: dict[str, float], header: str = "", slack: tuple = ()) -> str:
@@ -317,6 +252,12 @@ def read_deviation(path: Path) -> Deviation:
     ------
     InputError
         Unreadable, unknown names, non-finite values.
+
+    Notes
+    -----
+    TOML's dotted keys (``mass_scale.trunk = 0.9``) are tables; both they and flat dotted
+    names (the JSON's) are read as the vocabulary's keys, and the earlier names
+    (:data:`EARLIER_NAMES`) as theirs.
     """
     try:
         text = path.read_text()
@@ -326,16 +267,23 @@ def read_deviation(path: Path) -> Deviation:
     table = data.get("deviation")
     if not isinstance(table, dict):
         raise InputError(f"{path}: no [deviation] table")
-    slack = table.get("slack_error_deg", [])
-    values = {}
+    slack = table.get(SLACK_KEY, [])
+    flat: dict[str, object] = {}
     for k, v in table.items():
-        if k == "slack_error_deg":
-            continue
-        if k not in PRIORS:
+        if isinstance(v, dict):  # a TOML dotted key: mass_scale.trunk, slack_error_deg.<servo>
+            flat.update({f"{k}.{sub}": x for sub, x in v.items()})
+        elif k != SLACK_KEY or not isinstance(v, list):
+            flat[k] = v
+    values = {}
+    for k, v in flat.items():
+        key = canonical(k)
+        if kind_of(key) is None:
             raise InputError(f"{path}: 'deviation.{k}': unknown parameter")
-        if not isinstance(v, int | float) or not math.isfinite(v):
+        if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
             raise InputError(f"{path}: 'deviation.{k}': must be a finite number")
-        values[k] = float(v)
+        values[key] = float(v)
+    if isinstance(slack, dict):
+        slack = []
     if not isinstance(slack, list) or not all(
         isinstance(e, int | float) and math.isfinite(e) for e in slack
     ):
@@ -370,7 +318,7 @@ def load_physical(path: Path, hw: HardwareConfig, where: str = "physical") -> De
     if not path.is_file():
         raise InputError(f"{where}: 'physical': no such file {path}")
     dev = read_deviation(path)  # its errors name the file
-    bad = [n for n, v in dev.values.items() if PRIORS[n].unit == "" and not v > 0]
+    bad = [n for n, v in dev.values.items() if nominal(n) == 1.0 and not v > 0]
     if bad:
         raise InputError(f"{path}: 'deviation.{bad[0]}': a scale must be > 0")
     try:
@@ -385,7 +333,7 @@ def with_sensor_offsets(p: Params, dev: Deviation) -> Params:
 
     The twin's controller reads the angles through the *believed* potentiometers
     (``ServoTwinPlant.digitise``), so a real potentiometer that reads q + b (the deviation's
-    ``sensor_offset_deg_<joint>``, as :func:`physical_hardware` puts it into the counts) is a
+    ``sensor_offset_deg.<joint>``, as :func:`physical_hardware` puts it into the counts) is a
     sensor bias b before the rounding: the same counts.
 
     Parameters
@@ -401,7 +349,7 @@ def with_sensor_offsets(p: Params, dev: Deviation) -> Params:
         ``p`` with ``disturbances.sensor_bias_deg`` + the offsets [deg] (``p`` itself where
         every offset is 0).
     """
-    offsets = [dev.get(f"sensor_offset_deg_{j}") for j in JOINTS]
+    offsets = dev.sensor_offsets()
     if not any(offsets):
         return p
     bias = [b + o for b, o in zip(p.disturbances.sensor_bias_deg, offsets, strict=True)]

@@ -92,7 +92,7 @@ from scipy.stats import qmc
 from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
-from biobalance.experiments.identify.deviation import PRIORS, Deviation
+from biobalance.experiments.identify.deviation import PRIORS, Deviation, canonical
 from biobalance.experiments.identify.replay import RunLog, replay
 from biobalance.experiments.identify.residual_stats import (
     hac_covariance,
@@ -127,17 +127,17 @@ __all__ = [
 #: The feet's mass does not act on welded feet, and the soft spring's stiffness only adds
 #: the same force on both sides of a joint while the wires stay taut.
 DEFAULT_FIT = (
-    "stiff_scale",
+    "spring_scale.stiff",
     "servo_speed_scale",
-    "mass_scale_trunk",
-    "com_scale_trunk",
-    "trunk_inertia_scale",
-    "sensor_offset_deg_ankle",
-    "sensor_offset_deg_knee",
-    "sensor_offset_deg_hip",
-    "slack_offset_deg_ankle",
-    "slack_offset_deg_knee",
-    "slack_offset_deg_hip",
+    "mass_scale.trunk",
+    "com_scale.trunk",
+    "inertia_scale.trunk",
+    "sensor_offset_deg.ankle",
+    "sensor_offset_deg.knee",
+    "sensor_offset_deg.hip",
+    "slack_offset_deg.ankle",
+    "slack_offset_deg.knee",
+    "slack_offset_deg.hip",
 )
 #: The joints the residual compares by default: knee and hip. The ankle's mode (the whole
 #: robot on its ankle springs, ~1.6 Hz, damping ratio ~0.01) rings through the whole run, and
@@ -304,8 +304,8 @@ def _profile_offsets(
     r = np.concatenate(parts)
     r = np.where(np.isfinite(r), r, PENALTY_DEG)
     for i, name in enumerate(names):
-        joint = name.removeprefix("sensor_offset_deg_")
-        if name.startswith("sensor_offset_deg_") and joint in joints:
+        joint = name.removeprefix("sensor_offset_deg.")
+        if name.startswith("sensor_offset_deg.") and joint in joints:
             c, half = joints.index(joint), PRIORS[name].half_range
             moved = min(max(x[i] - float(np.mean(r[:, c])) / half, -BOUND_FACTOR), BOUND_FACTOR)
             r[:, c] += (moved - x[i]) * half  # the reading moves with the offset
@@ -367,6 +367,7 @@ def identify(
         :data:`DIVERGED_RMS_DEG`), or one that did not reach the noise floor (rms above
         :data:`FLOOR_RATIO` x :func:`noise_floor`).
     """
+    names = tuple(canonical(n) for n in names)  # an earlier spelling read as its key
     unknown = [n for n in names if n not in PRIORS]
     if unknown or not names:
         raise InputError(f"identify: unknown parameter(s) {', '.join(unknown) or '(none)'}")
@@ -475,7 +476,7 @@ def identify(
         phases[:] = best[1]
         cost, y = SCAN_GAIN * float(best[0].cost), None
         for i, name in enumerate(names):
-            if name.startswith("sensor_offset_deg_"):
+            if name.startswith("sensor_offset_deg."):
                 continue
             for v in np.linspace(-BOUND_FACTOR, BOUND_FACTOR, SCAN_POINTS):
                 trial = best[0].x.copy()

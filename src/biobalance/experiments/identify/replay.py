@@ -167,7 +167,7 @@ def replay(
         Joint angles plus sensor offsets [deg] at the log's samples; nan after the robot
         left the physics' range (a diverging candidate).
     """
-    offsets = np.array([dev.get(f"sensor_offset_deg_{j}") for j in JOINTS])
+    offsets = np.array(dev.sensor_offsets())
     q0 = np.radians(log.q_deg[0] - offsets)
     emu = EmulatedRobot.build(physical_hardware(hw, dev), p, robot, q0, feet=feet)
     apply_to_model(emu.plant.model, dev)

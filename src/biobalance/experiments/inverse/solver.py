@@ -18,7 +18,7 @@ import numpy as np
 from biobalance.config.params import Params, moment_arms, muscle_gains
 from biobalance.config.robot import Robot
 from biobalance.control.gain_schedule import gain_multiplier_deg
-from biobalance.experiments.inverse.candidates import LINKS
+from biobalance.sim.unknowns import scale_bodies
 
 __all__ = [
     "continuous_run",
@@ -122,13 +122,10 @@ def continuous_run(
 
 
 def _scaled_model(robot: Robot, scales: dict[str, float]) -> mujoco.MjModel:
-    """A copy of the robot's model with the batch engine's mass and inertia scales applied."""
+    """A copy of the robot's model with the candidate's body scales applied (``mass_scale.<link>``,
+    ``inertia_scale.<link>``: :func:`~biobalance.sim.unknowns.scale_bodies`, as the trials')."""
     model = mujoco.MjModel.from_xml_path(str(robot.path))
-    for k, name in enumerate(LINKS):
-        b = int(model.jnt_bodyid[model.joint(("ankle", "knee", "hip")[k]).id])
-        m = scales.get(f"mass_scale.{name}", 1.0)
-        model.body_mass[b] *= m
-        model.body_inertia[b] *= m * scales.get(f"inertia_scale.{name}", 1.0)
+    scale_bodies(model, {k: s for k, s in scales.items() if s != 1.0})
     return model
 
 

@@ -8,9 +8,10 @@ initial condition, :func:`biobalance.experiments.paper.ic_updates`), ``stiffness
 ``inertia_scale.<body>`` (passed to the batch engine as they are), ``friction``
 (``plant.friction``), ``sensor_bias_deg.<joint>`` (one element of
 ``disturbances.sensor_bias_deg``), and, for a sweep of the actuator twin (:class:`AxisContext`),
-the robot's unknowns of :mod:`biobalance.experiments.trials`: ``com_scale.<body>``,
-``mass_scale.feet`` and the other bodies of the MuJoCo model, ``spring_scale``,
-``servo_speed_scale``, ``slack_error_deg.<servo>`` and ``slack_error_deg`` (every servo).
+the robot's unknowns (:mod:`biobalance.sim.unknowns`, the deviation files' vocabulary):
+``com_scale.<body>``, ``mass_scale.feet`` and the other bodies of the MuJoCo model,
+``spring_scale`` (``.soft``, ``.stiff``), ``servo_speed_scale``, ``slack_error_deg.<servo>``,
+``slack_error_deg`` (every servo), ``slack_offset_deg.<joint>`` and ``sensor_offset_deg.<joint>``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.experiments.paper import ic_updates
 from biobalance.experiments.trials import HARDWARE_SCALES, MODEL_BODIES, SLACK_KEY
+from biobalance.sim.unknowns import JOINT_OFFSETS, SPRING_KEYS
 
 __all__ = [
     "BODIES",
@@ -107,8 +109,13 @@ def _robot_axis(key: str, ctx: AxisContext) -> Axis | None:
         if prefix == "com_scale":
             _twin_only(key, ctx)
         return Axis(key, "body_scale")
-    if key in HARDWARE_SCALES:
+    if key in HARDWARE_SCALES or key in SPRING_KEYS:
         _twin_only(key, ctx)
+        return Axis(key, "unknown")
+    if prefix in JOINT_OFFSETS and name:  # the deviation files' per-joint offsets
+        _twin_only(key, ctx)
+        if name not in JOINTS:
+            raise InputError(f"unknown joint '{name}' (one of: {', '.join(JOINTS)})")
         return Axis(key, "unknown")
     if prefix == SLACK_KEY:
         _twin_only(key, ctx)
@@ -304,14 +311,14 @@ def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) ->
         Naming the value and the reason (not the file).
     """
     axis = axes[key]
-    slack = axis.key.startswith(SLACK_KEY)
+    slack = axis.key.partition(".")[0] in (SLACK_KEY, *JOINT_OFFSETS)  # offsets [deg]
     if axis.kind in ("body_scale", "stiffness_scale", "unknown") and not slack:
         if not (_is_number(value) and value > 0):
             raise InputError(f"{value!r}: a scale must be a number > 0")
         return
     if slack:
         if not _is_number(value):
-            raise InputError(f"{value!r}: a slack error must be a finite number [deg]")
+            raise InputError(f"{value!r}: an offset must be a finite number [deg]")
         return
     if axis.kind in ("element", "ic") and not _is_number(value):
         raise InputError(f"{value!r}: must be a finite number")

@@ -34,7 +34,8 @@ from biobalance.sim.batch.kernel import SCRATCH_SIZE, _trial
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import n_samples, simulate
-from biobalance.sim.mujoco_plant import GRAVITY, link_bodies
+from biobalance.sim.mujoco_plant import link_bodies
+from biobalance.sim.unknowns import scale_bodies
 from biobalance.trajectory import COLUMNS, STOP_NAMES, Trajectory
 
 __all__ = [
@@ -288,11 +289,9 @@ def mujoco_trial(
     if np.all(mass_scale == 1.0) and np.all(inertia_scale == 1.0):
         return simulate(p, robot)
     plant = build_plant(p, robot)
-    m = plant.model
-    for i, b in enumerate(link_bodies(m)):
-        m.body_mass[b] *= mass_scale[i]
-        m.body_inertia[b] *= mass_scale[i] * inertia_scale[i]
-    plant.meta["weight_N"] = float(m.body_mass.sum() * GRAVITY)
+    scales = {f"mass_scale.{b}": float(s) for b, s in zip(LINKS, mass_scale, strict=True)}
+    scales |= {f"inertia_scale.{b}": float(s) for b, s in zip(LINKS, inertia_scale, strict=True)}
+    plant.meta["weight_N"] = scale_bodies(plant.model, {k: s for k, s in scales.items() if s != 1})
     return simulate(p, plant, "python")
 
 
