@@ -84,6 +84,7 @@ nav:
   - Tutorial: tutorial.ipynb
   - Guides:
       - The model: model.md
+      - Conventions (axes, signs, units): conventions.md
       - Reproducing the paper: reproduce.md
       - Robot files: robot.md
       - Why the robot kicked (diagnose): diagnose.md
@@ -93,6 +94,7 @@ nav:
       - Sim-to-real (identify): sim-to-real.md
       - Sweeps and tuning: sweep.md
       - Rerun views: rerun.md
+      - Runs as data (pandas): data.md
       - Gymnasium environments: gym.md
       - Architecture: architecture.md
       - The environment (lock, versions): environment.md

@@ -29,10 +29,11 @@ from pathlib import Path
 
 import pytest
 
-from biobalance.analysis.outcome import OUTCOMES
+from biobalance.analysis.outcome import OUTCOMES, STANDING
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
+FIGURE = ROOT / "docs" / "figures" / "robot-push-recovery.gif"  # the README's first figure
 BLOCKS = re.findall(r"```python\n(.*?)```", README, re.S)
 
 
@@ -215,6 +216,28 @@ def is_gif(path: str) -> Callable:
     return check
 
 
+def pushed_and_recovered(cwd: Path) -> None:
+    """README: pushed at t = 1 s, 'it leans 5 deg and sways back to where it stood'."""
+    import numpy as np
+
+    table = np.genfromtxt(cwd / "runs/see/trajectory.csv", delimiter=",", names=True)
+    ankle = np.degrees(table["q_ankle"])
+    assert 4.5 <= ankle.max() <= 5.5 and table["t"][ankle.argmax()] > 1.0
+    assert summary(cwd, "runs/see")["outcome"] in STANDING
+    assert abs(ankle[-1]) < 1.5  # back near where it stood
+
+
+def the_readme_figure(cwd: Path, r) -> None:
+    """The figure at the top of the README is this command's output: a GIF of the same frames
+    and size (its bytes follow the plotting library's version)."""
+    from PIL import Image
+
+    is_gif("runs/see/robot.gif")(cwd, r)
+    assert "docs/figures/robot-push-recovery.gif" in README.split("## Install")[0]
+    made, shipped = (Image.open(f) for f in (cwd / "runs/see/robot.gif", FIGURE))
+    assert made.size == shipped.size and made.n_frames == shipped.n_frames
+
+
 def run_completed(log: str) -> Callable:
     def check(cwd, _r):
         assert json.loads((cwd / log / "timing.json").read_text())["reason"] == "completed"
@@ -254,7 +277,8 @@ def excitation_log(cwd: Path) -> None:
     try:
         r = run_cli(
             ["biobalance", "run", "--hardware", "examples/hardware/maestro.toml", "--port",
-             str(link), "--command-rate", "50", "--watchdog-ms", "500", "--excite", "both",
+             str(link), "--command-rate", "50", "--watchdog-ms", "500", "--max-overruns-pct", "100",
+             "--excite", "both",
              "--duration", "2", "--log", "runs/excite"],
             cwd,
         )  # fmt: skip
@@ -347,6 +371,26 @@ PLANS: dict[str, Plan] = {
             check=simulated("runs/first", extra=first_run_as_described),
         )
     ),
+    "biobalance simulate --gains searched --push trunk,5,0,1,0.1 --duration 4 --out runs/see": (
+        Plan(
+            files=tuple(f"runs/see/{f}" for f in SIM),
+            check=simulated("runs/see", extra=pushed_and_recovered),
+        )
+    ),
+    "biobalance animate runs/see --out runs/see/robot.gif --fps 15": Plan(
+        files=("runs/see/robot.gif",), check=the_readme_figure
+    ),
+    "biobalance view runs/see --save runs/see/see.rrd": Plan(files=("runs/see/see.rrd",)),
+    "pip install -e '.[all]'": Plan(
+        NOT_RUN,
+        "it installs into the environment running the tests, from the package index "
+        "(test_the_all_extra_is_every_extra_a_user_installs)",
+    ),
+    "make docs": Plan(
+        NOT_RUN,
+        "mkdocs build --strict of the whole site, executing the tutorial notebook "
+        "(tests/test_notebook.py runs the notebook; test_make_docs_builds_strict)",
+    ),
     "biobalance simulate --out runs/a --ic-ankle -0.01 --duration 20 --plot": Plan(
         files=tuple(f"runs/a/{f}" for f in (*SIM, "trajectory.png")),
         check=simulated("runs/a", extra=paper_gains_hold_still),
@@ -429,7 +473,7 @@ PLANS: dict[str, Plan] = {
         REAL_TIME,
         swap=(
             ("/tmp/robot.tty", "{cwd}/robot.tty"),
-            ("--duration 10", "--duration 1 --watchdog-ms 500"),
+            ("--duration 10", "--duration 1 --watchdog-ms 500 --max-overruns-pct 100"),
         ),
         files=("runs/hw1/trajectory.csv", "runs/hw1/timing.json"),  # run --help's words
         check=run_completed("runs/hw1"),
@@ -621,6 +665,36 @@ def test_make_lock_resolves_the_extras_the_environment_installs():
     for req in pyproject["project"]["dependencies"] + extras["test"] + extras["docs"]:
         name = re.split(r"[<>=\[; ]", req, maxsplit=1)[0].lower()
         assert name in names, f"{name} is not in requirements.lock: run `make lock`"
+
+
+def test_the_all_extra_is_every_extra_a_user_installs():
+    """`pip install -e '.[all]'`: 'the package with every extra' -- every extra but the
+    developers' (docs, test) and the README's list of extras is the same set."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    extras = set(project["optional-dependencies"]) - {"all", "docs", "test"}
+    (line,) = project["optional-dependencies"]["all"]
+    assert set(re.search(r"\[(.*)\]", line)[1].split(",")) == extras
+    m = re.search(r"says which extra to install \(([^)]*)\)", README)
+    assert m and set(re.findall(r"`(\w+)`", m[1])) == extras
+
+
+def test_make_docs_builds_strict():
+    """`make docs`: mkdocs with warnings as errors (what it builds is the docs CI's)."""
+    assert make_recipe("docs") == ["mkdocs build --strict --site-dir site"]
+
+
+def test_readme_points_at_nothing_outside_the_repository():
+    """No ../shared, no SPEC.md, no notes a user does not have; every relative link exists."""
+    for banned in ("../shared", "SPEC.md", "issue", "notes"):
+        assert banned not in README, banned
+    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", README):
+        if "://" not in target:
+            assert (ROOT / target).exists(), target
+
+
+def test_readme_gives_every_outcome_label():
+    labels = re.findall(r"^\| `(\w+)` \|", README, re.M)
+    assert sorted(set(labels) & set(OUTCOMES)) == sorted(OUTCOMES)
 
 
 def test_make_bench_runs_bench_trial():
