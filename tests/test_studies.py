@@ -1,15 +1,18 @@
-"""The realisation study (studies/realisations.py, docs/realisations.md): its closed loop, and
-the table of section 4 that the page quotes."""
+"""The studies (studies/): the realisation study's closed loop and the table of
+docs/realisations.md section 4 that the page quotes; the closing-the-loop scripts start."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from studies.realisations import ANGLES, Case, long_cases, long_table, run_case, run_cases
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "realisations.md"
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "realisations.md"
 
 # --- closed loop: contact feet, every imperfection, serial budget, sensing, noise ---------
 
@@ -42,3 +45,26 @@ def test_the_long_runs_give_the_table_the_page_quotes():
     page = DOC.read_text()
     missing = [line for line in table if line not in page]
     assert not missing, "docs/realisations.md section 4 does not quote:\n" + "\n".join(missing)
+
+
+@pytest.mark.parametrize(
+    "script", ["closing_the_loop.py", "closing_the_loop_pty.py", "calibrate_over_pty.py"]
+)
+def test_the_closing_the_loop_scripts_start_and_find_what_they_import(script):
+    """Their numbers need a sweep's results or a pseudo-terminal's minutes (docs/sim-to-real.md
+    gives the commands; tests/test_calibrate_emulate.py runs calibrate_over_pty.py): here each
+    script's options, and every name it imports from the package (inside its functions too),
+    which the package's changes could break."""
+    import ast
+    import importlib
+
+    path = ROOT / "studies" / script
+    r = subprocess.run(
+        [sys.executable, str(path), "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 0 and "usage:" in r.stdout, r.stderr
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("biobalance"):
+            module = importlib.import_module(node.module)
+            for alias in node.names:
+                assert hasattr(module, alias.name), f"{script}: {node.module}.{alias.name}"
