@@ -1,0 +1,113 @@
+"""What the servo controllers do if ``run`` dies: the Maestro's serial timeout as the
+*device* holds it (read back over USB, in its 10 ms units), not as the file says."""
+
+from __future__ import annotations
+
+import pytest
+
+from biobalance.cli import hardware as cli
+from biobalance.config.errors import InputError
+from biobalance.hardware import link
+from biobalance.hardware.config import example_path, load_hardware, validate_hardware
+from biobalance.hardware.emulator.maestro_board import MaestroState
+from biobalance.hardware.pololu.maestro_usb import MaestroUsb
+
+MAESTRO = example_path("maestro")
+
+
+def maestro_with(timeout_s):
+    data = load_hardware(MAESTRO).model_dump()
+    data["boards"][0]["serial_timeout_s"] = timeout_s
+    return validate_hardware(data)
+
+
+def test_a_file_timeout_that_rounds_to_zero_is_off():
+    dog = link.device_watchdog(maestro_with(0.004))
+    assert not dog.ok and dog.can_have
+    assert "the file's 0.004 s rounds to 0 in the device's 10 ms units" in dog.line
+
+
+def test_a_file_timeout_is_said_in_the_devices_units_and_unverified_without_usb():
+    dog = link.device_watchdog(maestro_with(0.016), lambda b: None)
+    assert dog.ok
+    assert "'maestro' 0.02 s by the hardware file, not read from the device" in dog.line
+    assert "unverified" in dog.line
+
+
+def test_the_device_is_believed_over_the_file():
+    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.0)  # the device: off
+    assert not dog.ok and "the device is set to off (read over USB)" in dog.line
+    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.25)
+    assert not dog.ok and "the device is set to 0.25 s" in dog.line
+    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.5)
+    assert dog.ok and "off 0.5 s after the last command (read from the device" in dog.line
+    dog = link.device_watchdog(maestro_with(None), lambda b: 0.3)
+    assert dog.ok and "0.3 s" in dog.line
+
+
+def test_an_ssc_has_no_device_watchdog():
+    dog = link.device_watchdog(load_hardware(example_path("pololu-ssc")))
+    assert not dog.ok and not dog.can_have and "have no serial timeout" in dog.line
+
+
+def test_the_emulated_maestro_counts_in_the_same_units():
+    assert MaestroState(maestro_with(0.004)).serial_timeout_s == 0.0  # off, as the device
+    assert MaestroState(maestro_with(0.016)).serial_timeout_s == pytest.approx(0.02)
+
+
+class _UsbMaestro:
+    """pyusb's ctrl_transfer over a settings memory: the serial timeout at bytes 6-7."""
+
+    idProduct = 0x008C  # noqa: N815 (pyusb's attribute name)
+
+    def __init__(self, units: int) -> None:
+        self.mem = bytearray(256)
+        self.mem[6:8] = units.to_bytes(2, "little")
+
+    def ctrl_transfer(self, bm_request_type, b_request, w_value=0, w_index=0, data=None):
+        assert bm_request_type == 0xC0 and b_request == 0x81
+        return bytes(self.mem[w_index : w_index + data])
+
+
+@pytest.mark.parametrize(("units", "refused"), [(0, True), (50, False)])
+def test_run_reads_the_devices_timeout_over_usb(monkeypatch, tmp_path, units, refused):
+    """maestro.toml says 0.5 s; the device says off (refused, one line, before any port is
+    opened) or 0.5 s (the run goes on to open its port)."""
+    dev = _UsbMaestro(units)
+    monkeypatch.setattr(MaestroUsb, "find", classmethod(lambda cls, sn=None: cls(dev, 24)))
+
+    def no_port(*_a):
+        raise InputError("opened")
+
+    monkeypatch.setattr(link, "open_serial", no_port)
+    with pytest.raises(InputError) as info:
+        cli.run(
+            MAESTRO, duration=0.1, log=tmp_path / "log", port="/dev/null", command_rate=50.0,
+            joint_limit=30.0, watchdog_ms=50.0, max_overruns_pct=10.0, gain_scale=1.0,
+            dry_run=False, rerun=False, rerun_save=None, adc_port=None,
+            no_device_watchdog=False, realtime=False, params=None, excite=None,
+        )  # fmt: skip
+    if refused:
+        assert "the device is set to off (read over USB)" in str(info.value)
+    else:
+        assert str(info.value) == "opened"
+    assert not (tmp_path / "log").exists()
+
+
+def test_run_refuses_a_file_timeout_that_rounds_to_zero(tmp_path):
+    import subprocess
+    import sys
+
+    text = MAESTRO.read_text()
+    assert "serial_timeout_s = 0.5" in text
+    hw = tmp_path / "hw.toml"
+    hw.write_text(text.replace("serial_timeout_s = 0.5", "serial_timeout_s = 0.004"))
+    r = subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "run", "--hardware", str(hw), "--port",
+         "/dev/null", "--duration", "1", "--log", str(tmp_path / "log")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line and "rounds to 0 in the device's 10 ms units" in line, line
+    assert not (tmp_path / "log").exists()
