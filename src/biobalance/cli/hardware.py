@@ -234,8 +234,9 @@ def run(
         str | None,
         typer.Option(
             "--excite",
+            metavar="steps|chirp|both",
             help="Identification excitation instead of the controller: steps, chirp or both "
-            "(hardware/excite.py; hold the robot upright, feet clamped).",
+            "(docs/sim-to-real.md; hold the robot upright, feet clamped).",
         ),
     ] = None,
 ) -> None:

@@ -26,7 +26,10 @@ def register(app: typer.Typer) -> None:
 
 def identify(
     log: Annotated[
-        list[Path], typer.Option("--log", help="A run folder of `run --excite` (repeatable).")
+        list[Path],
+        typer.Option(
+            "--log", metavar="FOLDER", help="A run folder of `run --excite` (repeatable)."
+        ),
     ],
     hardware: Annotated[Path, typer.Option("--hardware", help="The hardware file the runs used.")],
     out: Annotated[Path, typer.Option("--out", help="The deviation file to write (TOML).")],

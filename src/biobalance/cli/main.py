@@ -22,6 +22,7 @@ from rich.console import Console
 from biobalance.cli.animate import register as add_animate
 from biobalance.cli.experiments import register as add_experiments
 from biobalance.cli.hardware import register as add_hardware
+from biobalance.cli.help_format import readable_metavars
 from biobalance.cli.identify import register as add_identify
 from biobalance.cli.params import register as add_params
 from biobalance.cli.pipeline import register as add_pipeline
@@ -114,7 +115,7 @@ def main() -> None:
     """Run the command line; an InputError ends it with one line on stderr and exit code 2."""
     _one_line_engine_notes()
     try:
-        app(prog_name=PROG)
+        readable_metavars(typer.main.get_command(app))(prog_name=PROG)
     except InputError as exc:
         err.print(f"error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(2)

@@ -64,8 +64,10 @@ GainsOpt = Annotated[
     str | None,
     typer.Option(
         "--gains",
+        metavar="paper|searched",
         help="Named gain set: paper (Kp = diag(185, 185, 0), Kd = 0.75 Kp) or searched "
-        "(Kp = diag(12.5, 185, 0), Kd = 0.2 Kp, sways on the default robot).",
+        "(Kp = diag(12.5, 185, 0), Kd = 0.2 Kp, sways on the default robot) (default: the "
+        "parameter file's, the paper's unless --params sets others).",
     ),
 ]
 OverwriteOpt = Annotated[

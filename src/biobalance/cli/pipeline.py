@@ -398,7 +398,7 @@ def pipeline(
         typer.Option(
             "--muscle-command",
             help="Equilibrium realisation: the filtered muscle command s_f [m] of the six "
-            "muscles hip_pos,hip_neg,knee_pos,knee_neg,ankle_pos,ankle_neg (SPEC 2).",
+            "muscles hip_pos,hip_neg,knee_pos,knee_neg,ankle_pos,ankle_neg.",
         ),
     ] = None,
     realisation: Annotated[

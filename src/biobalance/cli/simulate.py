@@ -239,24 +239,42 @@ def simulate(
         float | None,
         typer.Option(
             "--ic-ankle",
-            help="Initial ankle angle [rad]; unset joints and all velocities start at 0.",
+            help="Initial ankle angle [rad]; unset joints and all velocities start at 0 "
+            "(default: the parameters' initial state, ankle 0.01 rad).",
         ),
     ] = None,
     ic_knee: Annotated[float | None, typer.Option("--ic-knee", help="Initial knee [rad].")] = None,
     ic_hip: Annotated[float | None, typer.Option("--ic-hip", help="Initial hip [rad].")] = None,
-    duration: Annotated[float | None, typer.Option("--duration", help="Run length [s].")] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", help="Run length [s] (default: the parameters', 20 s)."),
+    ] = None,
     controller: Annotated[
-        Variant | None, typer.Option("--controller", help="Controller variant.")
+        Variant | None,
+        typer.Option(
+            "--controller",
+            help="Controller variant: scheduled (the paper's, Eq. 4), constant (G = 1, no "
+            "schedule), pid (scheduled PD and an integral), off (default: the parameters', "
+            "scheduled).",
+        ),
     ] = None,
     no_passive: Annotated[
         bool, typer.Option("--no-passive", help="Remove the passive muscle forces.")
     ] = False,
     muscles: Annotated[
         Muscles | None,
-        typer.Option("--muscles", help="Where the muscle model runs (see docs/model.md)."),
+        typer.Option(
+            "--muscles",
+            help="Where the muscle model runs: between controller samples or in them (see "
+            "docs/model.md; default: the parameters', continuous).",
+        ),
     ] = None,
     feet: Annotated[
-        Feet | None, typer.Option("--feet", help="Feet welded (the paper's) or on the floor.")
+        Feet | None,
+        typer.Option(
+            "--feet",
+            help="Feet welded (the paper's) or on the floor (default: the parameters', fixed).",
+        ),
     ] = None,
     suspend: Annotated[
         bool, typer.Option("--suspend", help="Hang the spine from the test rig's cable.")
@@ -279,28 +297,46 @@ def simulate(
         list[str] | None,
         typer.Option(
             "--servo-imperfection",
+            metavar="NAME",
             help="With --ideal-servos: switch this one back on (repeatable).",
         ),
     ] = None,
     push: Annotated[
         list[str] | None,
-        typer.Option("--push", help="BODY,FX,FZ,START,DURATION [N, s] (repeatable)."),
+        typer.Option(
+            "--push",
+            metavar="BODY,FX,FZ,START,DURATION",
+            help="A force on a body [N] from START for DURATION [s], e.g. trunk,5,0,1,0.1 "
+            "(repeatable).",
+        ),
     ] = None,
     floor_accel: Annotated[
         list[str] | None,
         typer.Option(
             "--floor-accel",
-            help="START,DURATION,ACCEL [s, m/s^2] floor pulse along x (repeatable).",
+            metavar="START,DURATION,ACCEL",
+            help="A floor acceleration pulse along x [s, s, m/s^2] (repeatable).",
         ),
     ] = None,
     sensor_noise: Annotated[
-        str | None, typer.Option("--sensor-noise-deg", help="ANKLE,KNEE,HIP noise std [deg].")
+        str | None,
+        typer.Option(
+            "--sensor-noise-deg",
+            metavar="ANKLE,KNEE,HIP",
+            help="Sensor noise std per joint [deg] (default: the parameters', none).",
+        ),
     ] = None,
     sensor_bias: Annotated[
-        str | None, typer.Option("--sensor-bias-deg", help="ANKLE,KNEE,HIP bias [deg].")
+        str | None,
+        typer.Option(
+            "--sensor-bias-deg",
+            metavar="ANKLE,KNEE,HIP",
+            help="Sensor bias per joint [deg] (default: the parameters', none).",
+        ),
     ] = None,
     delay_ms: Annotated[
-        float | None, typer.Option("--delay-ms", help="Feedback delay [ms].")
+        float | None,
+        typer.Option("--delay-ms", help="Feedback delay [ms] (default: the parameters', 0)."),
     ] = None,
     engine: Annotated[
         Engine,
@@ -343,8 +379,9 @@ def simulate(
         str | None,
         typer.Option(
             "--excite",
+            metavar="steps|chirp|both",
             help="With --actuators servo: the servos follow the identification excitation "
-            "(steps, chirp or both; hardware/excite.py, as run --excite) instead of the "
+            "(steps, chirp or both, as run --excite; docs/sim-to-real.md) instead of the "
             "controller, on the Python twin; feet fixed (held) unless --feet, upright unless "
             "--ic-*, as long as the schedule unless --duration. The folder is a log "
             "`identify --log` reads.",
