@@ -68,20 +68,29 @@ def open_serial(port: str | None, hw: HardwareConfig):
     Returns
     -------
     serial.Serial
-        The open port. InputError (exit 2) for no port or one that cannot be opened.
+        The open port, locked for this process (a port another process holds is refused).
+        InputError (exit 2) for no port, one in use, or one that cannot be opened.
     """
     serial = require("serial", "hardware", "the robot's serial line")
 
     if not port:
         raise InputError("run: no serial port: give --port or serial.port in the hardware file")
     try:
+        # exclusive: a lock on the device (flock), so a second run or calibrate on the same
+        # port is refused instead of driving the servos beside the first.
         return serial.Serial(
             port,
             baudrate=hw.serial.baud,
             timeout=hw.serial.timeout_s,
             write_timeout=hw.serial.timeout_s,
+            exclusive=True,
         )
     except (serial.SerialException, OSError, ValueError) as exc:
+        if "exclusively lock" in str(exc):
+            raise InputError(
+                f"{port}: in use by another process (another run, calibrate or "
+                "maestro-settings has it open); stop it first"
+            ) from None
         raise InputError(f"{port}: cannot open serial port ({exc})") from None
 
 

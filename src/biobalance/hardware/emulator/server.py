@@ -126,7 +126,10 @@ def open_link(link: Path) -> tuple[int, int]:
     Parameters
     ----------
     link : Path
-        The symlink to create (an existing symlink is replaced; anything else refused).
+        The symlink to create. Anything already there (a symlink included: another
+        emulator's, or a ``/dev/serial/by-id`` link) is refused and left untouched; the
+        symlink is made in one step (``symlink`` fails on an existing name), so two
+        emulators racing for one link cannot both have it.
 
     Returns
     -------
@@ -134,15 +137,30 @@ def open_link(link: Path) -> tuple[int, int]:
         (master fd, slave fd); the master is non-blocking, the slave raw.
     """
     if link.exists() or link.is_symlink():
-        if not link.is_symlink():
-            raise InputError(f"{link}: exists and is not a symlink; refusing to replace it")
-        link.unlink()
+        raise InputError(_in_use(link))
     master, slave = os.openpty()
-    tty.setraw(slave)  # no line discipline: bytes pass untouched
-    os.set_blocking(master, False)
-    link.parent.mkdir(parents=True, exist_ok=True)
-    os.symlink(os.ttyname(slave), link)
+    try:
+        tty.setraw(slave)  # no line discipline: bytes pass untouched
+        os.set_blocking(master, False)
+        link.parent.mkdir(parents=True, exist_ok=True)
+        os.symlink(os.ttyname(slave), link)
+    except FileExistsError:
+        os.close(master)
+        os.close(slave)
+        raise InputError(_in_use(link)) from None
+    except OSError as exc:
+        os.close(master)
+        os.close(slave)
+        raise InputError(f"{link}: cannot make the link ({exc.strerror or exc})") from None
     return master, slave
+
+
+def _in_use(link: Path) -> str:
+    what = f"a symlink to {os.readlink(link)}" if link.is_symlink() else "not a symlink"
+    return (
+        f"{link}: exists ({what}); refusing to replace it: choose another --link, or remove "
+        "it if it is a stale emulator's"
+    )
 
 
 @dataclass
@@ -312,8 +330,17 @@ def serve(
 
 
 def _close(lines: list[_Line]) -> None:
+    """Close each line's pty and remove its link, only while the link is still ours (points
+    to this pty): a link someone replaced meanwhile is theirs."""
     for ln in lines:
+        try:
+            ours = os.ttyname(ln.slave)
+        except OSError:
+            ours = None
         os.close(ln.master)
         os.close(ln.slave)
-        if ln.link.is_symlink():
-            ln.link.unlink()
+        try:
+            if ours is not None and ln.link.is_symlink() and os.readlink(ln.link) == ours:
+                ln.link.unlink()
+        except OSError:
+            pass
