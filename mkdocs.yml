@@ -93,6 +93,7 @@ nav:
       - On the robot (hardware): hardware.md
       - Sim-to-real (identify): sim-to-real.md
       - Sweeps and tuning: sweep.md
+      - Sweeps and tuning on a cluster (Dask, SLURM): cluster.md
       - Rerun views: rerun.md
       - Runs as data (pandas): data.md
       - Gymnasium environments: gym.md

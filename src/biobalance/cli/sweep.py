@@ -11,6 +11,7 @@ command again resumes (exit code 130 when interrupted).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
@@ -32,6 +33,48 @@ __all__ = ["register", "sweep", "tune"]
 
 err = Console(stderr=True, soft_wrap=True)
 out = Console()
+
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"  # Dask's own variable for the scheduler's address
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Run the trials on an existing Dask cluster, its scheduler's address "
+        "(tcp://HOST:8786); default: DASK_SCHEDULER_ADDRESS if set, else this machine "
+        "('local' for this machine even with it set).",
+    ),
+]
+ConnectTimeoutOpt = Annotated[
+    float,
+    typer.Option("--connect-timeout", help="How long to wait for the scheduler to answer [s]."),
+]
+
+
+def _scheduler(option: str | None) -> tuple[str | None, str]:
+    """The scheduler asked for (None: this machine) and who asked: ``--scheduler`` or
+    DASK_SCHEDULER_ADDRESS (the variable Dask itself reads)."""
+    if option is not None:
+        value = option.strip()
+        return (None if value.lower() == "local" else value), "--scheduler"
+    env = os.environ.get(SCHEDULER_ENV, "").strip()
+    return (env or None), SCHEDULER_ENV
+
+
+def _connect(address: str, source: str, timeout: float) -> Any:
+    """A client of the scheduler; one line naming the option or the variable if none
+    answers."""
+    from biobalance.config.extras import require
+    from biobalance.experiments import sweep as sw
+
+    require("distributed", "sweep", f"{source} {address}")
+    try:
+        return sw.connect(address, timeout)
+    except InputError as exc:
+        if source == "--scheduler":
+            raise
+        raise InputError(str(exc).replace("--scheduler ", f"{SCHEDULER_ENV}=", 1)) from None
+
 
 PhysicalOpt = Annotated[
     Path | None,
@@ -102,13 +145,7 @@ def sweep(
             "--out", help="Folder for results.parquet, heatmap.png, summary.md (resumable)."
         ),
     ],
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            help="Dask scheduler address (tcp://HOST:8786); default: a local process pool.",
-        ),
-    ] = None,
+    scheduler: SchedulerOpt = None,
     workers: Annotated[
         int | None,
         typer.Option("--workers", help="Local worker processes (default: the cores here)."),
@@ -117,10 +154,7 @@ def sweep(
         int | None,
         typer.Option("--chunk", help="Trials per chunk (default: sized to the workers, <= 32)."),
     ] = None,
-    connect_timeout: Annotated[
-        float,
-        typer.Option("--connect-timeout", help="How long to wait for the scheduler to answer [s]."),
-    ] = 10.0,
+    connect_timeout: ConnectTimeoutOpt = 10.0,
     physical: PhysicalOpt = None,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
@@ -135,7 +169,8 @@ def sweep(
     out_dir : Path
         The sweep folder; the same command again resumes.
     scheduler : str, optional
-        A Dask scheduler's address; default: a local process pool.
+        A Dask scheduler's address (default: DASK_SCHEDULER_ADDRESS, else a local process
+        pool; ``local``: the pool whatever the variable says).
     workers : int, optional
         Local worker processes (default: the cores here).
     chunk : int, optional
@@ -157,8 +192,9 @@ def sweep(
     from biobalance.io.out_path import check_out_dir
 
     require("pyarrow", "sweep", "sweep")  # results.parquet
+    scheduler, source = _scheduler(scheduler)
     if scheduler is not None:
-        require("distributed", "sweep", "sweep --scheduler")
+        require("distributed", "sweep", f"sweep ({source})")
     p, rob = _load(params, robot)
     overrides = {} if physical is None else {"physical": str(physical)}
     spec_obj = sw.load_spec(spec, p, rob, overrides)
@@ -166,8 +202,11 @@ def sweep(
     # would fail after the first chunk: a file in the way, no permission, no space.
     check_out_dir(out_dir, reuse=True)
     if scheduler is not None and workers is not None:
-        raise InputError("--workers is for the local pool; a scheduler's workers are its own")
-    client = sw.connect(scheduler, connect_timeout) if scheduler is not None else None
+        raise InputError(
+            f"--workers is for the local pool; a scheduler's workers are its own ({source} "
+            "names one; --scheduler local for the pool)"
+        )
+    client = _connect(scheduler, source, connect_timeout) if scheduler is not None else None
     n = workers or sw.default_workers()
     where = f"scheduler {scheduler}" if scheduler else f"{n} worker{'s' if n > 1 else ''}"
     bar = _LazyBar(f"sweep ({where})", "trials")
@@ -279,6 +318,8 @@ def tune(
     workers: Annotated[
         int | None, typer.Option("--workers", help="Robot tune: processes or threads.")
     ] = None,
+    scheduler: SchedulerOpt = None,
+    connect_timeout: ConnectTimeoutOpt = 10.0,
     duration: DurationOpt = None,
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
@@ -309,6 +350,11 @@ def tune(
         physical robot).
     workers : int, optional
         Threads of the robot tune.
+    scheduler : str, optional
+        A Dask scheduler's address: every evaluation's trials run on its workers (default:
+        DASK_SCHEDULER_ADDRESS, else this machine).
+    connect_timeout : float
+        Seconds to wait for the scheduler [s].
     duration : float, optional
         ``simulation.duration_s`` of each run [s].
     params, robot : Path, optional
@@ -332,6 +378,13 @@ def tune(
         )
         if v is not None
     }
+    scheduler, source = _scheduler(scheduler)
+    if scheduler is not None and workers is not None:
+        raise InputError(
+            f"--workers is for this machine; a scheduler's workers are its own ({source} "
+            "names one; --scheduler local for this machine)"
+        )
+    cluster = (scheduler, source, connect_timeout)
     if spec is not None or keys:
         _tune_robot(
             spec,
@@ -346,6 +399,7 @@ def tune(
             overwrite,
             params,
             robot,
+            cluster,
         )
         return
     ics = _floats(extra_ics, "--extra-ics")
@@ -377,7 +431,7 @@ def tune(
         bar.update(totals[0], totals[0])
         return result
 
-    result = _tune_into(out_dir, bar, search)
+    result = _tune_into(out_dir, bar, search, cluster)
     b = result["best"]
     outcomes = ", ".join(r["outcome"] for r in result["runs"]["tuned"])
     out.print(
@@ -390,22 +444,34 @@ def tune(
     out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
 
 
-def _tune_into(out_dir: Path, bar: _LazyBar, search: Callable[[], dict[str, Any]]) -> dict:
-    """Run a tune search under its progress bar, then write its folder (tune.json, report.md).
+def _tune_into(
+    out_dir: Path,
+    bar: _LazyBar,
+    search: Callable[[], dict[str, Any]],
+    cluster: tuple[str | None, str, float] = (None, "", 10.0),
+) -> dict:
+    """Run a tune search under its progress bar (its trials on the cluster, if one is
+    named), then write its folder (tune.json, report.md).
 
     Ctrl-C: one line, nothing written, exit 130 (the folder is cleared only after a search).
     """
     from biobalance.experiments import tune as tn
+    from biobalance.experiments.trials import on_cluster
     from biobalance.io.out_path import clear_run_folder
 
+    address, source, timeout = cluster
+    client = _connect(address, source, timeout) if address is not None else None
     try:
-        result = search()
+        with on_cluster(client):
+            result = search()
     except KeyboardInterrupt:
         bar.stop()
         err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
         raise typer.Exit(130) from None
     finally:
         bar.stop()
+        if client is not None:
+            client.close()
     clear_run_folder(out_dir)
     tn.write_tune(out_dir, result)
     return result
@@ -424,6 +490,7 @@ def _tune_robot(
     overwrite: bool,
     params: Path | None,
     robot: Path | None,
+    cluster: tuple[str | None, str, float] = (None, "", 10.0),
 ) -> None:
     """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`)."""
     from biobalance.config.extras import require
@@ -466,6 +533,7 @@ def _tune_robot(
         lambda: tn.tune_robot(
             p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
         ),
+        cluster,
     )
     if twin.physical_path is not None:
         out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)

@@ -44,8 +44,10 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from threading import Lock
 from typing import TYPE_CHECKING, Any
@@ -87,6 +89,7 @@ __all__ = [
     "Trial",
     "build_trial_plant",
     "default_threads",
+    "on_cluster",
     "physical_hardware",
     "robot_output",
     "robot_summary",
@@ -400,6 +403,7 @@ def run_trials(
     progress: Callable[[int], None] | None = None,
     threads: int | None = None,
     processes: int | None = None,
+    client: Any = None,
 ) -> list[Any]:
     """Run every trial and return ``output(k, trajectory, params)`` of each, in order.
 
@@ -427,6 +431,10 @@ def run_trials(
         ``"mujoco"`` engine only: worker processes (spawned), for what runs in the Python
         loop (which holds the GIL: a plant the compiled engines cannot run). Not with
         ``threads``.
+    client : distributed.Client, optional
+        A Dask client: the trials go to its cluster's workers in chunks, one thread each
+        (``threads`` and ``processes`` are then ignored). Without one, the client of an
+        enclosing :func:`on_cluster`, if any. ``output`` must then be picklable.
 
     Returns
     -------
@@ -434,6 +442,9 @@ def run_trials(
         One result per trial, in the trials' order.
     """
     items = [t if isinstance(t, Trial) else Trial(updates=t) for t in trials]
+    client = client if client is not None else _CLIENT.get()
+    if client is not None and items:
+        return _on_dask(base, robot, items, output, progress, engine, client)
     if engine == "batch":
         if output is not None or any(t.hardware is not None or t.sensing for t in items):
             raise ValueError("the batch engine returns summaries only, without the twin")
@@ -455,6 +466,86 @@ def run_trials(
                 progress(k + 1)
         return results
     return _pooled(base, robot, items, output, progress, n_workers, bool(processes))
+
+
+_CLIENT: ContextVar[Any] = ContextVar("biobalance_trials_client", default=None)
+
+
+@contextmanager
+def on_cluster(client: Any) -> Iterator[Any]:
+    """Run every :func:`run_trials` inside the block on a Dask cluster.
+
+    What calls the trial runner many times (``tune``'s searches: every generation, the
+    margins, the controller-off runs) then sends each batch of trials to the cluster without
+    being told about it::
+
+        with on_cluster(Client("tcp://HOST:8786")) as client:
+            result = tune_robot(p, robot, twin, budget=120)
+
+    Parameters
+    ----------
+    client : distributed.Client or None
+        The cluster's client (None: the block runs as without it).
+
+    Yields
+    ------
+    distributed.Client or None
+        The client.
+    """
+    token = _CLIENT.set(client)
+    try:
+        yield client
+    finally:
+        _CLIENT.reset(token)
+
+
+def _batch_chunk(base: Params, robot: Robot, updates: list) -> list:
+    """A chunk of the batch engine's trials on one thread (a Dask task)."""
+    from biobalance.sim.batch import run_batch
+
+    return run_batch(base, robot, updates, summarize, None, 1)
+
+
+def _on_dask(base, robot, items, output, progress, engine: str, client: Any) -> list:
+    """The trials in chunks on a Dask cluster (the base and the robot scattered once);
+    results in the trials' order."""
+    from distributed import as_completed
+
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
+    if engine == "batch" and (
+        output is not None or any(t.hardware is not None or t.sensing for t in items)
+    ):
+        raise ValueError("the batch engine returns summaries only, without the twin")
+    workers = max(1, len(client.scheduler_info().get("workers", {})))
+    size = max(1, min(32, math.ceil(len(items) / (4 * workers))))
+    indexed = list(enumerate(items))
+    work = [indexed[i : i + size] for i in range(0, len(indexed), size)]
+    # unique keys: a later call scattering equal objects must not share (and lose) these
+    base_f, robot_f = client.scatter([base, robot], broadcast=True, hash=False)
+    futures = {}
+    for chunk in work:
+        if engine == "batch":
+            fut = client.submit(
+                _batch_chunk, base_f, robot_f, [t.updates for _, t in chunk], pure=False
+            )
+        else:
+            fut = client.submit(_chunk, base_f, robot_f, chunk, output or _summary, pure=False)
+        futures[fut] = chunk
+    results: list[Any] = [None] * len(items)
+    done = 0
+    try:
+        for fut in as_completed(list(futures), loop=client.loop):
+            chunk = futures[fut]
+            for (k, _), r in zip(chunk, fut.result(), strict=True):
+                results[k] = r
+            done += len(chunk)
+            if progress is not None:
+                progress(done)
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+    return results
 
 
 def _pooled(base, robot, items, output, progress, n_workers: int, processes: bool) -> list:
