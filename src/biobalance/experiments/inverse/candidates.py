@@ -17,6 +17,7 @@ from typing import Any
 from biobalance.config.errors import InputError
 from biobalance.config.robot import Robot, load_robot
 from biobalance.experiments.paper import PAPER_GAINS
+from biobalance.sim.mujoco_plant import link_bodies
 
 __all__ = [
     "LINKS",
@@ -103,12 +104,9 @@ def robot_variant(robot: Robot, com_height_scale: float, com_x_m: float, folder:
 
 
 def _moving_mass(robot: Robot, scales: dict[str, float]) -> float:
-    bodies = [
-        int(robot.model.jnt_bodyid[robot.model.joint(j).id]) for j in ("ankle", "knee", "hip")
-    ]
+    """The mass above the feet [kg] once the candidate's ``mass_scale.<link>`` apply."""
+    bodies = link_bodies(robot.model)  # the bodies the ankle, knee and hip move
+    mass = robot.model.body_mass
     return float(
-        sum(
-            robot.model.body_mass[b] * scales[f"mass_scale.{n}"]
-            for b, n in zip(bodies, LINKS, strict=True)
-        )
+        sum(mass[b] * scales[f"mass_scale.{n}"] for b, n in zip(bodies, LINKS, strict=True))
     )
