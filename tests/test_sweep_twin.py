@@ -456,6 +456,23 @@ def test_a_deviation_as_a_file_as_axes_and_to_the_emulator_is_the_same_trial(spe
     assert not np.array_equal(logs[0][-1], nominal[-1])
 
 
+def test_a_deviation_file_in_the_earlier_spelling_reads_as_the_same_keys(spec_dir):
+    from biobalance.experiments.identify.deviation import read_deviation
+
+    earlier = (
+        "[deviation]\nmass_scale_trunk = 0.9\ntrunk_inertia_scale = 1.2\nsoft_scale = 1.1\n"
+        "stiff_scale = 0.95\nsensor_offset_deg_knee = -0.3\nslack_offset_deg_hip = 0.2\n"
+    )
+    now = (
+        "[deviation]\nmass_scale.trunk = 0.9\ninertia_scale.trunk = 1.2\n"
+        "spring_scale.soft = 1.1\nspring_scale.stiff = 0.95\nsensor_offset_deg.knee = -0.3\n"
+        "slack_offset_deg.hip = 0.2\n"
+    )
+    old = read_deviation(write(spec_dir, earlier, "earlier.toml"))
+    assert old == read_deviation(write(spec_dir, now, "now.toml"))
+    assert old.get("spring_scale.stiff") == 0.95 and old.get("mass_scale.feet") == 1.0
+
+
 def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, base, robot):
     write(spec_dir, DEVIATION, "identified.toml")
     other = write(spec_dir, "[deviation]\nspring_scale.stiff = 1.2\n", "other.toml")
