@@ -443,7 +443,9 @@ def test_tune_with_a_tiny_budget_reports_the_four_ics(tmp_path, base, robot):
     result = tn.tune(p, robot, budget=4, seed=3, popsize=2, margin_steps=1)
     assert result["evaluations"] == 4 and len(result["history"]) == 4
     best = result["best"]
-    assert best["cost"] == min(h["cost"] for h in result["history"])
+    # the best of the evaluations and the start (the paper's gains, a candidate too)
+    assert best["cost"] == min([result["paper"]["cost"], *(h["cost"] for h in result["history"])])
+    assert best["cost"] <= result["paper"]["cost"]
     for key, (lo, hi) in zip(("kp_ankle", "kp_knee"), tn.BOUNDS[:2], strict=True):
         assert math.exp(lo) <= best[key] <= math.exp(hi)
     assert [r["ic_rad"] for r in result["runs"]["tuned"]] == [0.01, -0.01, 0.02, -0.02]
@@ -475,11 +477,15 @@ def test_tune_cost_penalises_ics_that_do_not_sway():
     c, n = tn.cost([sway, sway], f_ref=3.0, duration=2.0)
     assert n == 2 and c == pytest.approx(1.0 + 0.5)
     c, n = tn.cost([sway, fell], f_ref=3.0, duration=2.0)
-    assert n == 1 and c == pytest.approx(tn.PENALTY * (2 - 0.25) + 1.5)
+    assert n == 1 and c == pytest.approx(tn.PENALTY * (3 - 0.25) + 1.5)
     # settled: graded by how much the ankle still moved against the paper's 0.75 deg band
     settled = {**sway, "outcome": "settled", "ankle_min_deg": 0.3, "ankle_max_deg": 0.675}
     c, n = tn.cost([settled, sway], f_ref=3.0, duration=2.0)
     assert n == 1 and c == pytest.approx(tn.PENALTY * (2 - 0.5) + 1.5)
+    # any fall, however late, costs more than any run that stood
+    late = {**fell, "t_end_s": 1.99}
+    still = {**settled, "ankle_min_deg": 0.5, "ankle_max_deg": 0.5}
+    assert tn.cost([late], 3.0, 2.0)[0] > tn.cost([still], 3.0, 2.0)[0]
 
 
 # --- the command line ---------------------------------------------------------------------
@@ -539,3 +545,21 @@ def test_cli_sweep_runs_and_prints_the_sway_fraction(tmp_path):
     assert len(rows) == 8  # 2 x 2 x 2 grid
     n_sway = sum(row["outcome"] == "sway" for row in rows)
     assert f"{n_sway / 8:.3f} ({n_sway} of 8)" in r.stdout, r.stdout
+
+
+def test_tune_never_reports_gains_worse_than_its_start(base, robot):
+    """2 s runs, a budget of 4: every set CMA-ES tries falls from all four angles, where the
+    paper's gains (the start) stand at two. A fall costs more than any run that stood, and
+    the start is a candidate: the result is the paper's gains, evaluation 0."""
+    pytest.importorskip("cma")
+    from biobalance.experiments import tune as tn
+
+    p = base.with_updates({"simulation.duration_s": 2.0})
+    result = tn.tune(p, robot, budget=4, seed=0, margin_steps=1)
+    falls = [sum(o == "fell" for o in h["outcomes"].values()) for h in result["history"]]
+    paper = [r["outcome"] for r in result["runs"]["paper"]]
+    tuned = [r["outcome"] for r in result["runs"]["tuned"]]
+    assert min(falls) > paper.count("fell")  # nothing tried does as well as the start
+    assert result["best_evaluation"] == 0 and tuned == paper
+    assert result["best"]["kp_ankle"] == result["paper"]["kp_ankle"]
+    assert "the start" in tn.report_markdown(result)

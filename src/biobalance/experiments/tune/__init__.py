@@ -17,11 +17,12 @@ zero), each run for ``simulation.duration_s``:
   the first term is 1 for effort equal to the paper's;
 - the second and third terms [deg]: how far the sway's range is from the paper's band, "from
   about 0.25 degrees to 1 degree and back" (Section 5), as in ``experiments.gain_search``;
-- ``PENALTY`` = 10 per initial condition that does not sway, times miss_i in [1, 2], which
+- ``PENALTY`` = 10 per initial condition that does not sway, times miss_i in [1, 3], which
   grades the failure so that CMA-ES sees a slope rather than a plateau: for a fall (or
-  divergence) 2 - t_end / duration (earlier is worse); for ``settled``
-  2 - min(1, (ankle_max - ankle_min) / 0.75 deg) (the less the ankle still moved in the
-  window, against the paper's 0.75 deg of sway, the worse).
+  divergence) 3 - t_end / duration in [2, 3] (earlier is worse, and a fall never cheaper
+  than a run that stood); for ``settled`` or ``decaying``
+  2 - min(1, (ankle_max - ankle_min) / 0.75 deg) in [1, 2] (the less the ankle still moved
+  in the window, against the paper's 0.75 deg of sway, the worse).
 
 Each IC's sway term is capped at ``SWAY_TERM_CAP`` = 5, so any gain set that sways
 everywhere (cost <= 5) costs less than any that does not (cost >= 10). ``--budget N`` is

@@ -86,9 +86,9 @@ def cost(summaries: Sequence[dict], f_ref: float, duration: float) -> tuple[floa
             moved = (s.get("ankle_max_deg") or 0.0) - (s.get("ankle_min_deg") or 0.0)
             penalty += PENALTY * (2.0 - min(1.0, max(0.0, moved / width)))
             continue
-        if outcome != "sway":
+        if outcome != "sway":  # a fall (or divergence): never cheaper than a run that stood
             frac = min(1.0, max(0.0, (s.get("t_end_s") or 0.0) / duration))
-            penalty += PENALTY * (2.0 - frac)
+            penalty += PENALTY * (3.0 - frac)
             continue
         effort = (mean_active_tension(s) or 0.0) / f_ref
         band = abs(s["ankle_min_deg"] - PAPER_SWAY_DEG[0]) + abs(

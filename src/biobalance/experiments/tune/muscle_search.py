@@ -100,6 +100,9 @@ def tune(
 ) -> dict[str, Any]:
     """Run CMA-ES from the paper's gains, then the margins of the best gain set.
 
+    The paper's gains are a candidate too: where no evaluated set costs less, they are the
+    result (``best_evaluation`` 0), so the tuned gains never do worse than the start.
+
     Parameters
     ----------
     base : Params
@@ -179,8 +182,14 @@ def tune(
     opts = _cma_options(seed, pop, BOUNDS, STDS, budget)
     es = cma.CMAEvolutionStrategy(paper.x(), SIGMA0, opts)
     history: list[dict] = []
-    best: dict | None = None
-    best_runs: list[dict] = []
+    # The starting point is a candidate: a search that finds nothing better reports the
+    # paper's gains (evaluation 0), never gains worse than where it started.
+    best: dict = {
+        "evaluation": 0,
+        "generation": 0,
+        **_row(paper, paper_runs, ics, *[paper_cost, paper_n]),
+    }
+    best_runs: list[dict] = paper_runs
     while len(history) + pop <= budget and not es.stop():
         xs = es.ask()
         points = [Gains.from_x(x) for x in xs]
@@ -192,13 +201,12 @@ def tune(
             row.update(_row(g, summaries, ics, c, n))
             history.append(row)
             costs.append(c)
-            if best is None or c < best["cost"]:
+            if c < best["cost"]:
                 best, best_runs = row, summaries
         es.tell(xs, costs)
         counted(len(points))
     # cma may stop before the budget; what is left of it is never evaluated
     retotal(done + n_margin_evaluations(margin_steps))
-    assert best is not None
     best_gains = Gains(best["kp_ankle"], best["kp_knee"], best["kd_over_kp"])
     qualifies = best["n_sway"] == len(ics)
     if not qualifies:
@@ -225,7 +233,8 @@ def tune(
             f"{PENALTY:g} * sum_(ICs not sway) miss + mean_(ICs sway) min({SWAY_TERM_CAP:g}, "
             "F/F_ref + |ankle_min_deg - 0.25| + |ankle_max_deg - 1.0|), F = mean active "
             "tension over the metric window [N], F_ref = the paper's gains' F; miss = "
-            "2 - t_end/duration for a fall, 2 - min(1, ankle range / 0.75 deg) if settled"
+            "3 - t_end/duration for a fall, 2 - min(1, ankle range / 0.75 deg) if settled or "
+            "decaying"
         ),
         "paper": {**asdict(paper), "kp_hip": 0.0, "cost": paper_cost, "n_sway": paper_n},
         "runs": {

@@ -16,6 +16,11 @@ from biobalance.report.format import fmt
 __all__ = ["report_markdown", "robot_report_markdown", "write_tune"]
 
 
+def _which(evaluation: int) -> str:
+    """Where the tuned gains came from: an evaluation, or the start (none did better)."""
+    return f"evaluation {evaluation}" if evaluation else "the start: no evaluation did better"
+
+
 def _f(v: Any) -> str:
     return fmt(v, 3, spec="g")
 
@@ -60,7 +65,7 @@ def report_markdown(r: dict[str, Any]) -> str:
         "|---|---:|---:|---:|---:|---:|---:|",
         f"| paper [App. A] | {p['kp_ankle']:.4g} | {p['kp_knee']:.4g} | 0 | "
         f"{p['kd_over_kp']:.3g} | {p['cost']:.4g} | {p['n_sway']} of {len(r['ics_rad'])} |",
-        f"| tuned (evaluation {r['best_evaluation']}) | {b['kp_ankle']:.4g} | "
+        f"| tuned ({_which(r['best_evaluation'])}) | {b['kp_ankle']:.4g} | "
         f"{b['kp_knee']:.4g} | 0 | {b['kd_over_kp']:.3g} | {b['cost']:.4g} | "
         f"{sum(x['outcome'] == 'sway' for x in r['runs']['tuned'])} of {len(r['ics_rad'])} |",
         "",
