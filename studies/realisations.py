@@ -49,10 +49,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params, load_params, muscle_gains
-from biobalance.config.robot import Robot, load_robot
+from biobalance.config.robot import load_robot
+from biobalance.experiments.reproduce.on_robot import run_row
 from biobalance.hardware.config import (
     HardwareConfig,
     example_path,
@@ -120,24 +120,11 @@ class Case:
     seed: int = 0
     tag: str = ""
     extra: dict = field(default_factory=dict, compare=False)
-    # What a report runs the study with (experiments.reproduce.on_robot): the gains, the
-    # parameters, robot and hardware actually used, and the ankle trace for its figure.
-    gains: tuple[tuple[float, float, float], float] | None = None  # (Kp diagonal, Kd/Kp [s])
-    base: Params | None = field(default=None, compare=False)  # None: load_params()
-    robot: Robot | None = field(default=None, compare=False)  # None: load_robot()
-    hardware: HardwareConfig | None = field(default=None, compare=False)  # None: the profile's
-    keep_trace: bool = False  # return t_s [s] and ankle_deg [deg] (true angle) of the run
-
-
-# Case fields that are objects, not values: left out of run_case's flat dict.
-_OBJECT_FIELDS = ("extra", "base", "robot", "hardware")
 
 
 def case_gains(c: Case) -> tuple[list[float], float]:
-    """The case's Kp diagonal [rad/rad] and Kd/Kp [s]: ``c.gains`` where given, else the
-    torque realisation's searched set, no Kd for ``servo_damped``, Kd = kd_s at the ankle."""
-    if c.gains is not None:
-        return [float(k) for k in c.gains[0]], float(c.gains[1])
+    """The case's Kp diagonal [rad/rad] and Kd/Kp [s]: the torque realisation's searched set,
+    no Kd for ``servo_damped``, Kd = kd_s at the ankle."""
     kp = list(TORQUE_KP) if c.realisation.startswith("torque") else list(c.kp)
     if c.realisation.startswith("torque"):
         kdr = TORQUE_KD_OVER_KP
@@ -155,7 +142,7 @@ def case_params(c: Case) -> Params:
         if c.push_N
         else []
     )
-    return (c.base or load_params()).with_updates(
+    return load_params().with_updates(
         {
             "controller.kp": kp,
             "controller.kd_over_kp": kdr,
@@ -176,7 +163,7 @@ def case_hardware(c: Case) -> tuple[HardwareConfig, HardwareConfig]:
     real = "torque" if c.realisation.startswith("torque") else "equilibrium"
     # with_realisation drops a file's [control] gains tuned for the other realisation; the
     # gains the case runs with are its params' (case_params), explicitly.
-    hw = with_realisation(c.hardware or load_hardware(example_path(c.profile)), real)
+    hw = with_realisation(load_hardware(example_path(c.profile)), real)
     ctl: dict[str, Any] = {}
     if c.pretension_m is not None:
         ctl["pretension_m"] = c.pretension_m
@@ -268,8 +255,7 @@ class DiscreteDampingTwin(Plant):
 
 def build_case_plant(c: Case, p: Params):
     belief, physical = case_hardware(c)
-    robot = c.robot or load_robot()
-    twin = ServoTwinPlant.build(robot, p, belief, sensing=c.sensing, physical=physical)
+    twin = ServoTwinPlant.build(load_robot(), p, belief, sensing=c.sensing, physical=physical)
     if c.joint_damping is not None:
         twin.emu.joint_damping = c.joint_damping
     scales = {f"mass_scale.{b}": s for b, s in zip(BODIES, c.mass_scale, strict=True) if s != 1}
@@ -297,47 +283,19 @@ def run_case(c: Case) -> dict[str, Any]:
     """
     t0 = time.perf_counter()
     p = case_params(c)
-    plant = build_case_plant(c, p)
-    traj = simulate(p, plant)
-    s = summarize(traj, p)
-    g = contact_summary(traj, c.friction)
-    q, _ = traj.true_state()
-    ankle = np.degrees(q[:, 0])
-    pulses = [col for col in traj.columns if col.startswith("pulse_")]
-    out = {f.name: getattr(c, f.name) for f in fields(c) if f.name not in _OBJECT_FIELDS}
+    traj = simulate(p, build_case_plant(c, p))
+    row = run_row(0, traj, p)  # what the reports' section "On the robot" keeps of a run
+    out = {f.name: getattr(c, f.name) for f in fields(c) if f.name != "extra"}
     out.update(c.extra)
     kp, kdr = case_gains(c)
-    out.update(
-        {
-            "kp_used": kp,
-            "kd_over_kp_used": kdr,
-            "command_rate_hz": traj.meta.get("command_rate_hz"),
-            "outcome": s["outcome"],
-            "stood": s["outcome"] != "fell" and s["outcome"] != "diverged",
-            "t_end_s": s["t_end_s"],
-            "ankle_min_deg": float(ankle.min()),
-            "ankle_max_deg": float(ankle.max()),
-            "ankle_mean_late_deg": s.get("ankle_mean_deg"),
-            "ankle_ptp_last_quarter_deg": s.get("ankle_peak_to_peak_last_quarter_deg"),
-            "ankle_rms_late_deg": float(
-                np.sqrt(np.mean((ankle[len(ankle) // 2 :] - ankle[len(ankle) // 2 :].mean()) ** 2))
-            ),
-            "feet_lifted": g["feet_lifted"],
-            "feet_lifted_at_s": g["feet_lifted_at_s"],
-            "feet_lifted_how": g["feet_lifted_how"],
-            "feet_slipped": g["feet_slipped"],
-            "feet_slipped_at_s": g["feet_slipped_at_s"],
-            "friction_ratio_max": g["friction_ratio_max"],
-            "pulse_range_us": float(np.ptp(traj.log[:, [traj.columns.index(x) for x in pulses]]))
-            if pulses
-            else None,
-            "wall_s": time.perf_counter() - t0,
-        }
+    out.update({"kp_used": kp, "kd_over_kp_used": kdr})
+    out.update({k: v for k, v in row.items() if k not in ("t_s", "ankle_deg")})
+    out["stood"] = row["outcome"] not in ("fell", "diverged")
+    out["ankle_ptp_last_quarter_deg"] = summarize(traj, p).get(
+        "ankle_peak_to_peak_last_quarter_deg"
     )
+    out["wall_s"] = time.perf_counter() - t0
     out["stands_feet_down"] = bool(out["stood"] and not out["feet_lifted"])
-    if c.keep_trace:
-        out["t_s"] = traj.t.copy()
-        out["ankle_deg"] = ankle
     return out
 
 
