@@ -129,8 +129,11 @@ def test_sigterm_while_writing_leaves_no_temporary_file(tmp_path):
 
 
 def test_a_folder_with_another_run_needs_overwrite_then_is_replaced_whole(tmp_path):
+    from biobalance.io.out_path import MARKER, write_marker
+
     out = tmp_path / "c"
     out.mkdir()
+    write_marker(out, "simulate")  # what makes it a run
     (out / "summary.json").write_text("{}")
     (out / "trajectory.png").write_bytes(b"old")
     (out / "ground_reaction.csv").write_text("old")
@@ -138,7 +141,66 @@ def test_a_folder_with_another_run_needs_overwrite_then_is_replaced_whole(tmp_pa
     assert (out / "trajectory.png").read_bytes() == b"old"
     r = run("simulate", "--out", str(out), *SHORT, "--feet", "contact", "--overwrite")
     assert r.returncode == 0, r.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "summary.json", "trajectory.csv"]
+    # nothing left beside it: no new or old folder, no lock file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]
+
+
+def test_overwrite_never_empties_a_folder_biobalance_did_not_write(tmp_path):
+    """A repository with a report.md: common file names do not make it a run."""
+    p = tmp_path / "p"
+    (p / ".git").mkdir(parents=True)
+    (p / "src").mkdir()
+    (p / ".git" / "HEAD").write_text("ref: refs/heads/main\n")
+    (p / "report.md").write_text("x\n")
+    one_error_line(run("simulate", "--out", str(p), *SHORT, "--overwrite"), "holds no")
+    assert (p / ".git" / "HEAD").read_text() == "ref: refs/heads/main\n"
+    assert sorted(x.name for x in p.iterdir()) == [".git", "report.md", "src"]
+
+
+def test_ctrl_c_during_an_overwrite_keeps_the_old_run(tmp_path):
+    """The new run is written beside the old one and swapped in at the end: interrupted
+    before (here: while writing its summary), the old run is still there, whole."""
+    import textwrap
+
+    from biobalance.io.out_path import MARKER, write_marker
+
+    out = tmp_path / "c"
+    out.mkdir()
+    write_marker(out, "simulate")
+    (out / "summary.json").write_text('{"old": true}')
+    script = textwrap.dedent(
+        f"""
+        import sys
+        import biobalance.io.run_folder as rf
+        real = rf.write_run
+        def interrupted(folder, *a, **k):
+            real(folder, *a, **k)
+            raise KeyboardInterrupt
+        rf.write_run = interrupted
+        from biobalance.cli.main import main
+        sys.argv = ["biobalance", "simulate", "--out", {str(out)!r}, "--overwrite",
+                    *{list(SHORT)!r}]
+        main()
+        """
+    )
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0
+    assert (out / "summary.json").read_text() == '{"old": true}'
+    assert sorted(x.name for x in out.iterdir()) == [MARKER, "summary.json"]
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["c"]  # no new folder left
+
+
+def test_a_second_writer_on_one_folder_is_refused(tmp_path):
+    from biobalance.io.out_path import claim_out_dir
+
+    out = tmp_path / "o"
+    first = claim_out_dir(out, command="simulate")  # another process, as far as flock goes
+    try:
+        one_error_line(run("simulate", "--out", str(out), *SHORT), "another biobalance process")
+    finally:
+        first.release()
+    assert not out.exists()
 
 
 def test_a_non_empty_folder_without_a_run_is_refused(tmp_path):
@@ -335,3 +397,32 @@ def test_readme_batch_parquet_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "runs/e/summary.json").read_text())
     assert s["engine"] == "batch" and (tmp_path / "runs/e/trajectory.parquet").exists()
+
+
+def test_identify_never_writes_over_an_input_or_an_existing_file(tmp_path):
+    import shutil
+
+    from biobalance.hardware.config import example_path
+
+    hw = tmp_path / "maestro.toml"
+    shutil.copy(example_path("maestro"), hw)
+    before = hw.read_bytes()
+    log = tmp_path / "log"
+    log.mkdir()
+    one_error_line(
+        run("identify", "--log", str(log), "--hardware", str(hw), "--out", str(hw)),
+        "is one of the inputs",
+    )
+    one_error_line(
+        run("identify", "--log", str(log), "--hardware", str(hw), "--out",
+            str(log / "trajectory.csv")),
+        "is one of the inputs",
+    )  # fmt: skip
+    assert hw.read_bytes() == before
+    (tmp_path / "id.toml").write_text("keep = 1\n")
+    one_error_line(
+        run("identify", "--log", str(log), "--hardware", str(hw), "--out",
+            str(tmp_path / "id.toml")),
+        "exists; give --overwrite",
+    )  # fmt: skip
+    assert (tmp_path / "id.toml").read_text() == "keep = 1\n"

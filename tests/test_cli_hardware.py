@@ -138,3 +138,43 @@ def test_run_says_the_effective_watchdog(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "sensor watchdog 20 ms on the wall clock; joint limit 25 deg" in r.stderr
+
+
+def _dry_run(log, *extra):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
+         str(example_path("maestro")), "--dry-run", "--log", str(log), "--duration", "0.02",
+         *extra],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+def test_run_log_refuses_an_existing_run_and_overwrite_replaces_it_whole(tmp_path):
+    from biobalance.io.out_path import MARKER, write_marker
+
+    log = tmp_path / "l"
+    log.mkdir()
+    write_marker(log, "simulate")  # a simulate folder: its summary must not stay beside
+    (log / "summary.json").write_text('{"stale": true}')
+    r = _dry_run(log)
+    assert r.returncode == 2 and "holds another run; give --overwrite" in r.stderr
+    assert (log / "summary.json").exists()
+    r = _dry_run(log, "--overwrite")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in log.iterdir()) == [MARKER, "timing.json", "trajectory.csv"]
+
+
+def test_run_log_refuses_a_folder_another_writer_holds(tmp_path):
+    from biobalance.io.out_path import claim_out_dir
+
+    held = claim_out_dir(tmp_path / "l", command="run", option="--log")
+    try:
+        r = _dry_run(tmp_path / "l")
+    finally:
+        held.release()
+    assert r.returncode == 2
+    assert r.stderr.strip().startswith("error: --log ") and "another biobalance process" in r.stderr
+    assert not (tmp_path / "l").exists()

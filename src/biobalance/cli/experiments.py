@@ -137,17 +137,22 @@ def diagnose(
     out.print(f"{len(rows)} runs, {kicked} with feet lifted or slipped; wrote {out_dir}/report.md")
 
 
+_CLAIMS: list = []  # the output folders this process writes: their locks, held to its end
+
+
 def _prepare(out_dir: Path, overwrite: bool, p) -> None:
-    """Refuse what would fail later (memory, the output folder), then empty an old run's
-    folder that ``--overwrite`` replaces; before any run starts."""
+    """Refuse what would fail later (memory, the output folder, a folder another process is
+    writing), then empty an old run's folder that ``--overwrite`` replaces (only a folder
+    biobalance marked as its own) and mark the folder; before any run starts."""
     import os
 
-    from biobalance.io.out_path import check_out_dir, clear_run_folder
+    from biobalance.io.out_path import claim_out_dir, clear_run_folder, write_marker
 
     # The runs in memory at once: one per worker thread of the trial runner.
     check_memory(p, runs=max(1, os.cpu_count() or 1))
-    check_out_dir(out_dir, overwrite=overwrite)
+    _CLAIMS.append(claim_out_dir(out_dir, command="experiment", overwrite=overwrite))
     clear_run_folder(out_dir)
+    write_marker(out_dir, "experiment")
 
 
 def _duration(duration: float | None) -> dict[str, float]:

@@ -22,7 +22,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from biobalance.cli.options import HardwareOpt, ParamsOpt
+from biobalance.cli.options import HardwareOpt, OverwriteOpt, ParamsOpt
 from biobalance.cli.rerun_options import RerunConnectOpt, RerunServeWebOpt, viewer_of
 from biobalance.config.errors import InputError
 
@@ -230,6 +230,7 @@ def run(
         typer.Option("--realtime", help="SCHED_FIFO, locked memory, one CPU, no GC in the loop."),
     ] = False,
     params: ParamsOpt = None,
+    overwrite: OverwriteOpt = False,
     excite: Annotated[
         str | None,
         typer.Option(
@@ -298,6 +299,11 @@ def run(
         realtime=realtime,
         max_overrun_fraction=max_overruns_pct / 100,
     )
+    from biobalance.io.out_path import claim_out_dir
+
+    # One writer per log folder, refused now; an old run only with --overwrite, replaced by
+    # a swap once the new log is complete (the new one is written beside it meanwhile).
+    claim = claim_out_dir(log, command="run", option="--log", overwrite=overwrite)
     if dry_run:
         line = hwlink.DryRunLine(sys.stdout)
     else:
@@ -315,7 +321,7 @@ def run(
             angles,
             None,  # the hardware file's realisation (bus.realisation_pulses)
             bus,
-            log,
+            claim.start(),
             opts,
             # The bumpless start ramps from the measured posture (safety.start_pulses: just
             # taut for the torque realisation, wound into the stiff springs for the
@@ -345,7 +351,7 @@ def run(
         )
         say(dog.line)
         # the follower starts before the loop takes its CPU (--realtime): it inherits neither
-        live = _follow_log(log, viewer) if viewer is not None else None
+        live = _follow_log(claim.path, viewer) if viewer is not None else None
         try:
             if realtime:
                 from biobalance.hardware.realtime import enter_realtime
@@ -359,6 +365,7 @@ def run(
         line.close()
         if adc_line is not None:
             adc_line.close()
+    claim.commit()  # the log is closed: it replaces the old run now (--overwrite)
     table = Table(title="loop timing")
     table.add_column("measure")
     table.add_column("value", justify="right")

@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from biobalance.cli.options import ParamsOpt
+from biobalance.cli.options import OverwriteOpt, ParamsOpt
 
 __all__ = ["identify", "register"]
 
@@ -50,6 +50,7 @@ def identify(
     ] = "knee,hip",
     robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
     params: ParamsOpt = None,
+    overwrite: OverwriteOpt = False,
 ) -> None:
     """Identify the robot's masses, springs, servo speed and offsets from its logs."""
     from biobalance.config.errors import InputError
@@ -63,6 +64,7 @@ def identify(
 
     if feet not in ("fixed", "contact"):
         raise InputError(f"identify: --feet '{feet}' must be fixed or contact")
+    _check_outputs(out, [hardware, robot, params], log, overwrite)
     hw = load_hardware(hardware)
     names = DEFAULT_FIT if fit is None else tuple(n.strip() for n in fit.split(",") if n.strip())
     logs = [load_log(p, hw) for p in log]
@@ -76,3 +78,29 @@ def identify(
         say(f"{e.name} = {e.value:.4g} +- {e.half_width_95:.2g}{tag}")
     for path in write_outputs(res, out, list(log)):
         say(f"wrote {path}")
+
+
+def _check_outputs(out: Path, inputs: list[Path | None], logs: list[Path], overwrite: bool):
+    """Refuse, before the fit, an output that would write over one of the inputs (a file
+    given, or a --log folder or the files of it that are read) and, without
+    ``--overwrite``, one that exists (the deviation file and its report, overlay and
+    residuals beside it)."""
+    from biobalance.config.errors import InputError
+    from biobalance.io.out_path import MARKER, check_out_file
+
+    tails = ("report.md", "overlay.png", "residuals.csv")
+    files = [out, *(out.with_name(f"{out.stem}_{tail}") for tail in tails)]
+    read = {q.resolve() for q in inputs if q is not None}
+    for d in logs:
+        read |= {d.resolve(), *((d / n).resolve() for n in ("trajectory.csv", "timing.json"))}
+        read |= {(d / n).resolve() for n in ("summary.json", MARKER)}
+    for f in files:
+        if f.resolve() in read:
+            raise InputError(f"identify: --out {out}: {f} is one of the inputs; choose another")
+    existing = [f for f in files if f.exists() or f.is_symlink()]
+    if existing and not overwrite:
+        raise InputError(
+            f"identify: --out {out}: {existing[0]} exists; give --overwrite to replace it or "
+            "choose another name"
+        )
+    check_out_file(out)

@@ -406,7 +406,7 @@ def simulate(
     """
     from biobalance.config.extras import require
     from biobalance.config.gains import gain_updates
-    from biobalance.io.out_path import check_out_dir, check_out_file, clear_run_folder
+    from biobalance.io.out_path import check_out_file, claim_out_dir
     from biobalance.io.run_folder import write_run
 
     updates = gain_updates(gains) if gains is not None else {}
@@ -439,7 +439,11 @@ def simulate(
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
     # Everything that can refuse the run does so before it runs (tests/test_cli_edges.py).
     check_memory(p)
-    check_out_dir(out_dir, overwrite=overwrite, need_bytes=log_bytes(p))
+    # One writer per folder (a second one is refused now); an old run is replaced whole, by
+    # a swap once the new one is written (io/out_path.py).
+    claim = claim_out_dir(
+        out_dir, command="simulate", overwrite=overwrite, need_bytes=log_bytes(p)
+    )
     if rerun_save is not None:
         check_out_file(rerun_save, option="--rerun-save")
         require("rerun", "viz", "simulate --rerun-save")
@@ -454,7 +458,7 @@ def simulate(
         err.print(excitation.describe(), highlight=False, markup=False)
     with err.status(f"simulating {p.simulation.duration_s:g} s ..."):
         traj, ran = _run(p, rob, hw, servo_options, engine, excitation, dev)
-    clear_run_folder(out_dir)
+    folder = claim.start()
     extra = None
     if hw is not None:
         from biobalance.hardware.stiffness import stiffness_budget, verdict
@@ -463,19 +467,20 @@ def simulate(
         budget = stiffness_budget(hw, rob)
         extra = {"stiffness_budget": budget.as_dict()}
         err.print(verdict(budget.ratio["ankle"]), highlight=False, markup=False)
-    summary = write_run(out_dir, traj, p, rob, ran, log_format.value, extra=extra)
-    if viewer is not None or rerun_save is not None:
-        from biobalance.report.rerun import record_run
-
-        record_run(traj, p, rob, save=rerun_save, viewer=viewer, hold=hold_until_interrupted)
+    summary = write_run(folder, traj, p, rob, ran, log_format.value, extra=extra)
     if plot:
         from biobalance.report.plots import plot_trajectory
 
         plot_trajectory(
             traj,
-            out_dir / "trajectory.png",
+            folder / "trajectory.png",
             f"initial q = {p.initial.q_rad} rad; outcome: {summary['outcome']}",
         )
+    claim.commit()  # the run is in place before a viewer holds the process
+    if viewer is not None or rerun_save is not None:
+        from biobalance.report.rerun import record_run
+
+        record_run(traj, p, rob, save=rerun_save, viewer=viewer, hold=hold_until_interrupted)
     print_summary(summary)
     out.print(
         f"wrote {out_dir}/trajectory.{log_format.value}, summary.json"

@@ -3,38 +3,55 @@ traceback after minutes of work.
 
 :func:`check_out_dir` is what every command that writes a folder calls first: the path must be
 (or be creatable as) a writable folder with room for what will be written, and a folder that
-already holds another run is refused unless the user asked to replace it (``--overwrite``);
-:func:`clear_run_folder` then replaces it whole, so no file of the old run stays beside the
-new ones.
+already holds another run is refused unless the user asked to replace it (``--overwrite``).
+A folder is "a run" only when it holds the :data:`MARKER` file that every writer puts in the
+folders it writes, never by common file names: a folder biobalance did not write (a
+repository, a thesis) is never emptied, ``--overwrite`` or not.
+
+:func:`claim_out_dir` is the writer's side: it checks the folder, takes its lock (one writer
+per folder: a second one is refused in one line) and, where an old run is to be replaced,
+gives a new folder beside it to write into; :meth:`OutDir.commit` swaps the new run in
+(one ``renameat2`` exchange where the system has it), so an interrupt leaves the old run or
+the new one, never neither. :func:`clear_run_folder` empties a marked folder in place, for
+writers that write where they were pointed.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import ctypes
 import errno
+import json
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 from biobalance.config.errors import InputError
 
-__all__ = ["RUN_FILES", "check_out_dir", "check_out_file", "clear_run_folder", "holds_run"]
+__all__ = [
+    "MARKER",
+    "OutDir",
+    "check_out_dir",
+    "check_out_file",
+    "claim_out_dir",
+    "clear_run_folder",
+    "holds_run",
+    "lock_path",
+    "write_marker",
+]
 
-# Files that mark a folder as some biobalance command's output (a run, an experiment, a tune).
-RUN_FILES = (
-    "summary.json",
-    "trajectory.csv",
-    "trajectory.parquet",
-    "report.md",
-    "tune.json",
-    "diagnose.csv",
-    "gain_search.csv",
-)
+#: The file every writer puts in the folders it writes: what makes a folder "a run" that
+#: ``--overwrite`` may replace.
+MARKER = ".biobalance-run"
 _SPACE_MARGIN = 1.10  # [estimate] 10 % above the estimated size, for figures and rounding
 
 
 def holds_run(folder: Path) -> bool:
-    """Whether ``folder`` holds the output of a biobalance command.
+    """Whether ``folder`` holds the output of a biobalance command (its :data:`MARKER`).
 
     Parameters
     ----------
@@ -44,9 +61,43 @@ def holds_run(folder: Path) -> bool:
     Returns
     -------
     bool
-        True when one of :data:`RUN_FILES` is in it.
+        True when the marker file is in it.
     """
-    return any((folder / name).exists() for name in RUN_FILES)
+    return (folder / MARKER).is_file()
+
+
+def write_marker(folder: Path, command: str) -> None:
+    """Mark ``folder`` as written by ``command`` (:data:`MARKER`, a small JSON file).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The folder (created if needed).
+    command : str
+        The command that writes it (``simulate``, ``run``, ...).
+    """
+    from biobalance import __version__
+    from biobalance.io.atomic import atomic_write
+
+    text = json.dumps({"written_by": "biobalance", "command": command, "version": __version__})
+    atomic_write(folder / MARKER, text + "\n")
+
+
+def lock_path(out: Path) -> Path:
+    """The lock file of an output folder: beside it, so that it outlives a swap.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder.
+
+    Returns
+    -------
+    pathlib.Path
+        ``<parent>/.<name>.lock``.
+    """
+    out = out.absolute()
+    return out.parent / f".{out.name}.lock"
 
 
 def _first_existing(path: Path) -> Path:
@@ -121,8 +172,8 @@ def check_out_dir(
     if out.is_dir() and not reuse and any(out.iterdir()):
         if not holds_run(out):
             raise InputError(
-                f"{option} {out}: folder is not empty and holds no biobalance run; "
-                "choose a new or empty folder"
+                f"{option} {out}: folder is not empty and holds no biobalance run (no "
+                f"{MARKER} file); choose a new or empty folder"
             )
         if not overwrite:
             raise InputError(
@@ -161,8 +212,8 @@ def check_out_file(path: Path, *, option: str = "--out", need_bytes: int = 0) ->
 
 
 def clear_run_folder(out: Path) -> None:
-    """Empty a folder that holds an old run (after :func:`check_out_dir` with ``overwrite``),
-    so that the new run's files are the only ones in it.
+    """Empty a folder that holds an old run (its :data:`MARKER`; after :func:`check_out_dir`
+    with ``overwrite``), so that the new run's files are the only ones in it.
 
     Parameters
     ----------
@@ -185,3 +236,209 @@ def clear_run_folder(out: Path) -> None:
         except OSError as exc:
             why = exc.strerror or exc
             raise InputError(f"{child}: cannot remove the old run's file ({why})") from None
+
+
+class OutDir:
+    """An output folder claimed by this process (:func:`claim_out_dir`).
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The folder the user named.
+    path : pathlib.Path
+        Where to write: ``out`` itself for a new or empty folder, else a new hidden folder
+        beside it that :meth:`commit` swaps in for the old run.
+    """
+
+    def __init__(self, out: Path, command: str, lock_fd: int) -> None:
+        self.out = out
+        self.command = command
+        self._lock_fd = lock_fd
+        self.path = out
+        self._staged = False
+        self._done = False
+        atexit.register(self.release)
+
+    def start(self) -> Path:
+        """Make the folder to write into, marked; where an old run is replaced, beside it.
+
+        Returns
+        -------
+        pathlib.Path
+            :attr:`path`.
+        """
+        out = self.out
+        try:
+            if out.is_dir() and any(out.iterdir()):  # an old run (check_out_dir said so)
+                self.path = Path(
+                    tempfile.mkdtemp(dir=out.absolute().parent, prefix=f".{out.name}.new-")
+                )
+                self._staged = True
+                # A run that never commits (an error, Ctrl-C) leaves no new folder behind.
+                atexit.register(self.abandon)
+            else:
+                out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{out}: cannot make the folder ({exc.strerror or exc})") from None
+        write_marker(self.path, self.command)
+        return self.path
+
+    def commit(self) -> None:
+        """Put the new run in place of the old one: one exchange of the two folders, then
+        the old one removed. Stop requests wait until both folders are where they belong."""
+        if self._done:
+            return
+        self._done = True
+        if not self._staged:
+            return
+        old = None
+        with _signals_held():
+            if _exchange(self.path, self.out):
+                old = self.path  # the old run now lies where the new one was written
+            else:
+                parent = self.out.absolute().parent
+                old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.out.name}.old-"))
+                os.rename(self.out, old / "run")
+                os.rename(self.path, self.out)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def abandon(self) -> None:
+        """Drop a new run that was not committed (the old one stays as it was)."""
+        if self._staged and not self._done:
+            self._done = True
+            shutil.rmtree(self.path, ignore_errors=True)
+
+    def release(self) -> None:
+        """Give the folder's lock back and remove its lock file (at the process's exit too).
+
+        The file is removed while still locked: a process that opened it meanwhile finds,
+        once it has the lock, that the path no longer names its file, and tries again."""
+        if self._lock_fd >= 0:
+            path = lock_path(self.out)
+            try:
+                if os.fstat(self._lock_fd).st_ino == os.stat(path).st_ino:
+                    path.unlink()
+            except OSError:
+                pass
+            os.close(self._lock_fd)
+            self._lock_fd = -1
+
+    @contextlib.contextmanager
+    def writing(self):
+        """:meth:`start`, then :meth:`commit` when the block ends well, :meth:`abandon` when
+        it raises (Ctrl-C included); the lock is released at the end.
+
+        Yields
+        ------
+        pathlib.Path
+            Where to write.
+        """
+        path = self.start()
+        try:
+            yield path
+        except BaseException:
+            self.abandon()
+            raise
+        else:
+            self.commit()
+        finally:
+            self.release()
+
+
+def claim_out_dir(
+    out: Path,
+    *,
+    command: str,
+    option: str = "--out",
+    overwrite: bool = False,
+    need_bytes: int = 0,
+) -> OutDir:
+    """Check an output folder (:func:`check_out_dir`) and take its lock: one writer per folder.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder.
+    command : str
+        The writing command, recorded in the :data:`MARKER`.
+    option : str
+        The option that named it, for messages.
+    overwrite : bool
+        Replace an old run (a folder with the marker).
+    need_bytes : int
+        The size of what will be written [bytes] (0: not checked).
+
+    Returns
+    -------
+    OutDir
+        Write under :meth:`OutDir.start`'s folder (or in :meth:`OutDir.writing`'s block).
+
+    Raises
+    ------
+    InputError
+        What :func:`check_out_dir` refuses, and a folder another process is writing.
+    """
+    check_out_dir(out, option=option, overwrite=overwrite, need_bytes=need_bytes)
+    fd = _lock(lock_path(out), option, out)
+    # Checked again under the lock: a writer that finished meanwhile may have left a run.
+    try:
+        check_out_dir(out, option=option, overwrite=overwrite, need_bytes=0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return OutDir(out, command, fd)
+
+
+def _lock(path: Path, option: str, out: Path) -> int:
+    import fcntl
+
+    for _ in range(3):
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise InputError(f"{option} {out}: cannot lock it ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise InputError(
+                f"{option} {out}: another biobalance process is writing this folder; wait "
+                "for it or choose another folder"
+            ) from None
+        try:  # the lock file still the one at the path (not one removed under us)
+            if os.fstat(fd).st_ino == os.stat(path).st_ino:
+                return fd
+        except OSError:
+            pass
+        os.close(fd)
+    raise InputError(f"{option} {out}: cannot lock it (its lock file keeps changing)")
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux renameat2 RENAME_EXCHANGE); False where the system
+    cannot (then nothing was done)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    rc = renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    return rc == 0
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM held back (delivered after the block) in the main thread."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "pthread_sigmask"
+    ):
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
