@@ -146,13 +146,12 @@ def _prepare(out_dir: Path, overwrite: bool, p) -> None:
     biobalance marked as its own) and mark the folder; before any run starts."""
     import os
 
-    from biobalance.io.out_path import claim_out_dir, clear_run_folder, write_marker
+    from biobalance.io.out_path import claim_out_dir, clear_run_folder
 
     # The runs in memory at once: one per worker thread of the trial runner.
     check_memory(p, runs=max(1, os.cpu_count() or 1))
     _CLAIMS.append(claim_out_dir(out_dir, command="experiment", overwrite=overwrite))
-    clear_run_folder(out_dir)
-    write_marker(out_dir, "experiment")
+    clear_run_folder(out_dir, "experiment")
 
 
 def _duration(duration: float | None) -> dict[str, float]:

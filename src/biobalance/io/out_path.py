@@ -211,31 +211,38 @@ def check_out_file(path: Path, *, option: str = "--out", need_bytes: int = 0) ->
     _check_space(base, need_bytes, option, path)
 
 
-def clear_run_folder(out: Path) -> None:
+def clear_run_folder(out: Path, command: str = "biobalance") -> None:
     """Empty a folder that holds an old run (its :data:`MARKER`; after :func:`check_out_dir`
-    with ``overwrite``), so that the new run's files are the only ones in it.
+    with ``overwrite``), so that the new run's files are the only ones in it, and mark it
+    (made if needed) as the writer's.
 
     Parameters
     ----------
     out : pathlib.Path
-        The folder; nothing happens when it does not exist or holds no run.
+        The folder; a folder that holds no run is never emptied.
+    command : str
+        The writing command, recorded in the marker.
 
     Raises
     ------
     InputError
-        When a file of the old run cannot be removed.
+        When a file of the old run cannot be removed, or the folder cannot be made.
     """
-    if not out.is_dir() or not holds_run(out):
-        return
-    for child in out.iterdir():
-        try:
-            if child.is_dir() and not child.is_symlink():
-                shutil.rmtree(child)
-            else:
-                child.unlink()
-        except OSError as exc:
-            why = exc.strerror or exc
-            raise InputError(f"{child}: cannot remove the old run's file ({why})") from None
+    if out.is_dir() and holds_run(out):
+        for child in out.iterdir():
+            try:
+                if child.is_dir() and not child.is_symlink():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+            except OSError as exc:
+                why = exc.strerror or exc
+                raise InputError(f"{child}: cannot remove the old run's file ({why})") from None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot make the folder ({exc.strerror or exc})") from None
+    write_marker(out, command)
 
 
 class OutDir:

@@ -1,0 +1,72 @@
+"""Output folders: the marker that makes a folder a run, the lock (one writer), and the
+replacement of an old run by a swap that leaves the old run or the new one, never neither."""
+
+from __future__ import annotations
+
+import pytest
+
+from biobalance.config.errors import InputError
+from biobalance.io.out_path import (
+    MARKER,
+    check_out_dir,
+    claim_out_dir,
+    clear_run_folder,
+    holds_run,
+    write_marker,
+)
+
+
+def test_common_file_names_do_not_make_a_run(tmp_path):
+    (tmp_path / "report.md").write_text("x")
+    (tmp_path / "summary.json").write_text("{}")
+    assert not holds_run(tmp_path)
+    with pytest.raises(InputError, match="holds no biobalance run"):
+        check_out_dir(tmp_path, overwrite=True)
+    clear_run_folder(tmp_path)  # never empties what it did not write
+    assert (tmp_path / "report.md").exists() and (tmp_path / "summary.json").exists()
+
+
+def test_clear_run_folder_marks_what_it_prepares(tmp_path):
+    out = tmp_path / "tune"
+    clear_run_folder(out, "tune")
+    assert holds_run(out)
+    (out / "tune.json").write_text("{}")
+    check_out_dir(out, overwrite=True)  # a run now: --overwrite may replace it
+    clear_run_folder(out, "tune")
+    assert sorted(p.name for p in out.iterdir()) == [MARKER]
+
+
+def _old_run(out):
+    out.mkdir()
+    write_marker(out, "simulate")
+    (out / "summary.json").write_text("old")
+
+
+def test_commit_swaps_the_new_run_in(tmp_path):
+    out = tmp_path / "run"
+    _old_run(out)
+    claim = claim_out_dir(out, command="simulate", overwrite=True)
+    with claim.writing() as folder:
+        assert folder != out and (out / "summary.json").read_text() == "old"
+        (folder / "summary.json").write_text("new")
+    assert (out / "summary.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_an_interrupt_before_the_swap_keeps_the_old_run(tmp_path):
+    out = tmp_path / "run"
+    _old_run(out)
+    claim = claim_out_dir(out, command="simulate", overwrite=True)
+    with pytest.raises(KeyboardInterrupt), claim.writing() as folder:
+        (folder / "summary.json").write_text("half")
+        raise KeyboardInterrupt
+    assert (out / "summary.json").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_one_writer_per_folder(tmp_path):
+    first = claim_out_dir(tmp_path / "o", command="simulate")
+    with pytest.raises(InputError, match="another biobalance process is writing"):
+        claim_out_dir(tmp_path / "o", command="simulate")
+    first.release()
+    claim_out_dir(tmp_path / "o", command="simulate").release()  # free again
