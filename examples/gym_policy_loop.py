@@ -12,13 +12,18 @@ Run: ``python examples/gym_policy_loop.py [--duration 2] [--seed 0]``.
 from __future__ import annotations
 
 import argparse
+import sys
 
-import gymnasium as gym
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-import biobalance.envs  # registers biobalance/Stand-v0, StandContact-v0, StandTwin-v0
+try:  # without the gym extra: one line saying what to install, no traceback
+    import biobalance.envs  # registers biobalance/Stand-v0, StandContact-v0, StandTwin-v0
+except ImportError as exc:
+    sys.exit(f"error: {exc}")
+import gymnasium as gym
+
 from biobalance.envs.stand import PaperController
 
 

@@ -14,11 +14,16 @@ Run: ``python examples/gym_vector_rollout.py [--envs 4] [--duration 1] [--seed 0
 from __future__ import annotations
 
 import argparse
+import sys
 
-import gymnasium as gym
 import numpy as np
 
-import biobalance.envs  # noqa: F401  (registers the ids)
+try:  # without the gym extra: one line saying what to install, no traceback
+    import biobalance.envs  # noqa: F401  (registers biobalance/Stand-v0 and the others)
+except ImportError as exc:
+    sys.exit(f"error: {exc}")
+import gymnasium as gym
+
 from biobalance.envs.stand import PaperController
 
 RANDOMIZE = {

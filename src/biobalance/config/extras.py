@@ -13,7 +13,7 @@ from types import ModuleType
 
 from biobalance.config.errors import InputError
 
-__all__ = ["EXTRAS", "require"]
+__all__ = ["DISTRIBUTIONS", "EXTRAS", "MissingExtraError", "require"]
 
 # extra -> what it is for (the modules each brings are named where they are required)
 EXTRAS = {
@@ -24,6 +24,16 @@ EXTRAS = {
     "data": "runs and sweeps as pandas DataFrames (pandas, pyarrow)",
     "docs": "the documentation site (mkdocs, mkdocstrings)",
 }
+
+
+# module -> the distribution pip installs it from, where the names differ
+DISTRIBUTIONS = {"serial": "pyserial", "usb": "pyusb", "rerun": "rerun-sdk", "cma": "cma"}
+
+
+class MissingExtraError(InputError, ImportError):
+    """An optional part is not installed: an :class:`InputError` (one line, exit 2, on the
+    command line) and an :class:`ImportError` (what ``try: import ... except ImportError``
+    and ``pytest.importorskip`` expect of a module that cannot be imported)."""
 
 
 def require(module: str, extra: str, what: str) -> ModuleType:
@@ -45,14 +55,17 @@ def require(module: str, extra: str, what: str) -> ModuleType:
 
     Raises
     ------
-    InputError
-        ``<what> needs <module>: pip install 'biobalance[<extra>]'``.
+    MissingExtraError
+        ``<what> needs <distribution>: pip install 'biobalance[<extra>]'`` (the name pip
+        knows: pyserial for ``serial``); an InputError and an ImportError.
     """
     if extra not in EXTRAS:
         raise ValueError(f"unknown extra {extra!r}")
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise InputError(
-            f"{what} needs {module.split('.')[0]}: pip install 'biobalance[{extra}]'"
+        top = module.split(".")[0]
+        name = DISTRIBUTIONS.get(top, top)
+        raise MissingExtraError(
+            f"{what} needs {name}: pip install 'biobalance[{extra}]'", name=top
         ) from None

@@ -35,7 +35,7 @@ IDS = {
 
 def register_envs() -> None:
     """Register :data:`IDS` with Gymnasium (done on import; repeated calls do nothing)."""
-    gym = require("gymnasium", "gym", "the Gymnasium environments")
+    gym = require("gymnasium", "gym", "biobalance.envs (the Gymnasium environments)")
     for env_id, plant in IDS.items():
         if env_id not in gym.registry:
             # No max_episode_steps: the environment truncates at simulation.duration_s itself.

@@ -82,7 +82,7 @@ from biobalance.trajectory import (
     stop_code,
 )
 
-gym = require("gymnasium", "gym", "the Gymnasium environments")
+gym = require("gymnasium", "gym", "biobalance.envs (the Gymnasium environments)")
 spaces = gym.spaces
 
 __all__ = [
