@@ -322,3 +322,15 @@ def test_a_slow_loop_ends_on_the_wall_clock(tmp_path):
 def test_run_options_refuse_values_outside_their_range(field, value):
     with pytest.raises(ValueError, match="RunOptions: "):
         RunOptions(**{"duration_s": 1.0, field: value})
+
+
+def test_timing_json_is_strict_json_when_no_sample_ran(tmp_path):
+    def read():
+        raise TimeoutError("no reply")
+
+    report = make_runner(tmp_path, read, Recorder()).run()
+    assert report.reason.startswith("sensor watchdog: no reading at start")
+    text = (tmp_path / "timing.json").read_text()
+    assert "NaN" not in text
+    timing = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in timing.json"))
+    assert timing["period_p50_ms"] is None and timing["samples"] == 0

@@ -582,6 +582,14 @@ def _report(reason, periods, steps, overruns) -> RunReport:
 
 
 def _json(report: RunReport) -> str:
+    """``timing.json``: strict JSON, a statistic with no samples behind it (NaN) is null."""
     import json
 
-    return json.dumps({k: v for k, v in report.__dict__.items()}, indent=2) + "\n"
+    def strict(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: strict(x) for k, x in v.items()}
+        return v
+
+    return json.dumps(strict(dict(report.__dict__)), indent=2, allow_nan=False) + "\n"
