@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_CHUNK_MAX",
+    "PARENT_POLL_S",
     "VERDICTS",
     "chunks",
     "connect",
@@ -38,6 +39,8 @@ __all__ = [
     "process_pool",
     "run_chunk",
     "serial",
+    "watch_parent",
+    "worker_pool",
 ]
 
 DEFAULT_CHUNK_MAX = 32  # trials per chunk at most, unless --chunk says otherwise
@@ -231,6 +234,58 @@ def serial(sweep: Sweep, robot: Robot, work: list[list[int]], threads: int | Non
         yield idx, run_chunk(sweep.base, robot, trials, threads, *_chunk_args(sweep))
 
 
+#: How often a worker checks that its parent is still alive [s].
+PARENT_POLL_S = 0.5
+
+
+def watch_parent(parent_pid: int) -> None:
+    """A worker's initializer: the worker ends itself once its parent process is gone.
+
+    A parent killed with SIGKILL (or by the OOM killer) runs no cleanup, and its pool's
+    workers would otherwise go on computing for nobody (and holding their memory). A daemon
+    thread checks every :data:`PARENT_POLL_S` whether the worker's parent is still
+    ``parent_pid`` (a dead parent's children are re-parented) and ends the process at once.
+
+    Parameters
+    ----------
+    parent_pid : int
+        The process that started the pool.
+    """
+    import os
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)  # no cleanup to run: the parent that wanted the results is gone
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """Local worker processes that exit with their parent (:func:`watch_parent`).
+
+    Parameters
+    ----------
+    workers : int
+        How many.
+
+    Returns
+    -------
+    concurrent.futures.ProcessPoolExecutor
+        Spawned processes: a fresh interpreter each, no threads inherited (rich's refresh
+        thread, numba's).
+    """
+    import multiprocessing
+    import os
+
+    ctx = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=watch_parent, initargs=(os.getpid(),)
+    )
+
+
 def process_pool(sweep: Sweep, robot: Robot, work: list[list[int]], workers: int) -> Stream:
     """Run the chunks on local worker processes, one thread each.
 
@@ -250,11 +305,7 @@ def process_pool(sweep: Sweep, robot: Robot, work: list[list[int]], workers: int
     (list of int, list of dict)
         A chunk's trial indices and their summaries, as chunks finish.
     """
-    import multiprocessing
-
-    # spawn: a fresh interpreter, no threads inherited (rich's refresh thread, numba's).
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with worker_pool(workers) as pool:
         todo = iter(work)
         running: dict[Future, list[int]] = {}
         try:
