@@ -15,6 +15,11 @@ and so do the compiled twin's loop and the identification replay.
 The servo table ``c`` is :meth:`~biobalance.hardware.pipeline.ServoArrays.table` (with the
 stall force); ``spring`` is :func:`~biobalance.hardware.pipeline.spring_row`. Device side:
 nothing of the loop, no MuJoCo.
+
+Each is ``inline="always"``: numba copies it into the compiled loops that call it, so a loop
+over the stages costs what one hand-written function did (without it the compiled twin's
+loop is ~5 % slower, ``benchmarks/bench_engine_loop.py``); called from Python it is an
+ordinary compiled function.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ __all__ = ["advance_servos", "pulse_angle", "springs_torque"]
 _RAD_PER_DEG = np.pi / 180.0  # numpy's radians(): x * (pi / 180)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def pulse_angle(c: np.ndarray, i: int, pulse_us: float) -> float:
     """The servo angle a pulse commands (``pipeline.pulse_to_servo_angle``).
 
@@ -63,7 +68,7 @@ def pulse_angle(c: np.ndarray, i: int, pulse_us: float) -> float:
     return (pulse_us - c[i, C_NEUTRAL]) / (c[i, C_DIRECTION] * c[i, C_US_PER_DEG])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def advance_servos(
     c: np.ndarray,
     servo: np.ndarray,
@@ -110,7 +115,7 @@ def advance_servos(
     clock[0] += dt
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def springs_torque(
     c: np.ndarray,
     spring: np.ndarray,

@@ -208,7 +208,7 @@ class CommandShaper:
         return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def shape_command(
     start: np.ndarray,
     last: np.ndarray,

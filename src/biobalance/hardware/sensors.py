@@ -219,7 +219,7 @@ class VelocityFilter:
         return qd
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def filter_velocity(
     state: np.ndarray, a: float, period_s: float, q: np.ndarray, qd: np.ndarray
 ) -> None:
@@ -250,7 +250,7 @@ def filter_velocity(
         qd[j] = state[1, j]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def pot_reading(pots: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
     """What calibrated potentiometers read at the angles q: each rounded to its counts.
 

@@ -209,7 +209,7 @@ class Disturbances:
         return q_meas, qd_meas
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def sensor_errors(
     k: int,
     q_true: np.ndarray,

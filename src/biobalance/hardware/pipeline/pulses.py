@@ -18,6 +18,11 @@ Each writes one pulse per servo [us] into ``out``, in the hardware file's servo 
 table ``c`` is :meth:`~biobalance.hardware.pipeline.ServoArrays.table` and ``spring``
 :func:`~biobalance.hardware.pipeline.spring_row`. IEEE double, no fast-math: the same
 operations in the same order give the same bytes wherever they run.
+
+Each is ``inline="always"``: numba copies it into the compiled loops that call it, so a loop
+over the stages costs what one hand-written function did (without it the compiled twin's
+loop is ~5 % slower, ``benchmarks/bench_engine_loop.py``); called from Python it is an
+ordinary compiled function.
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ __all__ = [
 _DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
     """The element's shortening that carries a tension (``spring.contraction``).
 
@@ -82,7 +87,7 @@ def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
     return travel + (f - fs) / stiff
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
     """Stages 6-8 for one servo: contraction -> horn angle -> servo angle -> pulse, clamped.
 
@@ -107,7 +112,7 @@ def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
     return min(max(raw, c[i, C_MIN]), c[i, C_MAX])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def torque_pulses(
     c: np.ndarray,
     spring: np.ndarray,
@@ -150,7 +155,7 @@ def torque_pulses(
         out[i] = pulse_of_contraction(c, i, wound)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def equilibrium_pulses(
     c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, out: np.ndarray
 ) -> None:
@@ -182,7 +187,7 @@ def equilibrium_pulses(
         out[i] = pulse_of_contraction(c, i, wound)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarray) -> None:
     """The pulses that stretch every wire ``stretch_m`` beyond just taut at the posture q.
 
@@ -204,7 +209,7 @@ def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarr
         out[i] = pulse_of_contraction(c, i, stretch_m + c[i, C_SIDE] * c[i, C_ARM] * q[j])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def grid_pulses(c: np.ndarray, pulses: np.ndarray, out: np.ndarray) -> None:
     """Each pulse rounded to its protocol's grid (``boards.PulseResolution.quantize``).
 
