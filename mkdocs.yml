@@ -82,22 +82,25 @@ plugins:
 nav:
   - Home: index.md
   - Tutorial: tutorial.ipynb
-  - Guides:
-      - The model: model.md
-      - Conventions (axes, signs, units): conventions.md
-      - Reproducing the paper: reproduce.md
+  # Tutorial, how-to guides (a task), explanation (why it is so), reference (what it is).
+  - How-to guides:
       - Robot files: robot.md
+      - Watch a run in Rerun: rerun.md
+      - Runs as data (pandas): data.md
+      - Sweeps and tuning: sweep.md
+      - Sweeps and tuning on a cluster (Dask, SLURM): cluster.md
+      - Gymnasium environments: gym.md
+      - On the robot (hardware): hardware.md
+      - Sim-to-real (identify): sim-to-real.md
+  - Explanation:
+      - The model: model.md
+      - Reproducing the paper: reproduce.md
       - Why the robot kicked (diagnose): diagnose.md
       - The actuator twin: twin.md
       - Making the robot stand (realisations): realisations.md
-      - On the robot (hardware): hardware.md
-      - Sim-to-real (identify): sim-to-real.md
-      - Sweeps and tuning: sweep.md
-      - Sweeps and tuning on a cluster (Dask, SLURM): cluster.md
-      - Rerun views: rerun.md
-      - Runs as data (pandas): data.md
-      - Gymnasium environments: gym.md
       - Architecture: architecture.md
+  - Reference:
+      - Conventions (axes, signs, units): conventions.md
       - The environment (lock, versions): environment.md
   - API reference:
       - api/index.md
