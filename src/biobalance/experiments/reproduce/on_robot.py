@@ -39,7 +39,7 @@ from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
 from biobalance.experiments.reproduce.physics import loop_numbers, robot_numbers
-from biobalance.experiments.reproduce.runs import FAILED
+from biobalance.experiments.reproduce.runs import FAILED, per_run
 from biobalance.hardware.config import (
     REALISATIONS,
     HardwareConfig,
@@ -218,18 +218,6 @@ class OnRobot:
         return [r for r in self.rows if r["realisation"] == realisation]
 
 
-def _ticks(progress: Callable[[], None]) -> Callable[[int], None]:
-    """``run_trials``' ``progress(n)`` as one call of ``progress()`` per finished run."""
-    done = [0]
-
-    def tick(n: int) -> None:
-        for _ in range(n - done[0]):
-            progress()
-        done[0] = n
-
-    return tick
-
-
 def run_row(k: int, traj: Trajectory, p: Params) -> dict[str, Any]:
     """What the section keeps of one run (a :func:`~biobalance.experiments.trials.run_trials`
     output).
@@ -341,10 +329,9 @@ def run_on_robot(
         for (real, _), t in zip(runs, trials, strict=True)
         if real == "equilibrium"
     ]
-    tick = None if progress is None else _ticks(progress)
     # the twin's compiled loop releases the GIL: the runs share the cores on threads
     results = run_trials(
-        p, robot, [*trials, *off], run_row, progress=tick, threads=default_threads()
+        p, robot, [*trials, *off], run_row, progress=per_run(progress), threads=default_threads()
     )
     results, off_results = results[: len(trials)], results[len(trials) :]
     rows = [

@@ -47,6 +47,7 @@ __all__ = [
     "by_ic",
     "like_for_like_gains",
     "matched_lean",
+    "per_run",
     "run_sampled",
     "run_sampled_off",
     "run_set",
@@ -70,8 +71,19 @@ PaperRun = tuple[float, Trajectory, dict[str, Any]]  # (initial ankle [rad], run
 Tick = Callable[[], None]
 
 
-def _ticks(progress: Tick | None) -> Callable[[int], None] | None:
-    """``run_trials``' ``progress(n)`` as one call of ``progress()`` per finished run."""
+def per_run(progress: Tick | None) -> Callable[[int], None] | None:
+    """A ``progress()`` called once per finished run as ``run_trials``' ``progress(n)``.
+
+    Parameters
+    ----------
+    progress : callable, optional
+        ``progress()``.
+
+    Returns
+    -------
+    callable or None
+        ``progress(n)`` (the trials run on one thread or one at a time: one call per run).
+    """
     return (lambda _n: progress()) if progress is not None else None
 
 
@@ -124,7 +136,7 @@ def run_set(
         return ic, traj, summary
 
     trials = [ic_updates(ic) for ic in PAPER_ICS_RAD]
-    runs = run_trials(p, robot, trials, keep, progress=_ticks(progress))
+    runs = run_trials(p, robot, trials, keep, progress=per_run(progress))
     plot_ankle_torque(
         [(f"initial ankle {ic:+.2f} rad", t) for ic, t, _ in runs],
         out / "ankle_torque.png",
@@ -160,7 +172,7 @@ def run_sampled(p: Params, robot: Robot, out: Path, progress: Tick | None = None
         robot,
         [ic_updates(PAPER_ICS_RAD[0])],
         lambda _k, traj, ps: _keep(out, traj, ps, robot, lambda _s: title),
-        progress=_ticks(progress),
+        progress=per_run(progress),
     )
     return summary
 
@@ -183,7 +195,7 @@ def run_sampled_off(p: Params, robot: Robot, progress: Tick | None = None) -> di
         The run's summary (nothing written).
     """
     base = p.with_updates({"simulation.muscles": "sampled", "controller.variant": "off"})
-    (summary,) = run_trials(base, robot, [ic_updates(PAPER_ICS_RAD[0])], progress=_ticks(progress))
+    (summary,) = run_trials(base, robot, [ic_updates(PAPER_ICS_RAD[0])], progress=per_run(progress))
     return summary
 
 
@@ -237,7 +249,7 @@ def run_variants(p: Params, robot: Robot, progress: Tick | None = None) -> list[
         return VariantRun(ic, variant, summary, traj.t.copy(), np.degrees(traj["q"][:, 0]))
 
     trials = [{"controller.variant": variant, **ic_updates(ic)} for ic, variant in cases]
-    return run_trials(p, robot, trials, keep, progress=_ticks(progress))
+    return run_trials(p, robot, trials, keep, progress=per_run(progress))
 
 
 def by_ic(runs: list[VariantRun]) -> dict[float, dict[str, dict[str, Any]]]:
