@@ -64,9 +64,28 @@ def test_an_interrupt_before_the_swap_keeps_the_old_run(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
+def held_elsewhere(out):
+    """The folder's lock as another process holds it (an open file of its own, locked)."""
+    import fcntl
+    import os
+
+    from biobalance.io.out_path import lock_path
+
+    fd = os.open(lock_path(out), os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return fd
+
+
 def test_one_writer_per_folder(tmp_path):
-    first = claim_out_dir(tmp_path / "o", command="simulate")
+    import os
+
+    fd = held_elsewhere(tmp_path / "o")
     with pytest.raises(InputError, match="another biobalance process is writing"):
         claim_out_dir(tmp_path / "o", command="simulate")
-    first.release()
+    os.close(fd)
     claim_out_dir(tmp_path / "o", command="simulate").release()  # free again
+
+
+def test_this_process_may_write_a_folder_again(tmp_path):
+    claim_out_dir(tmp_path / "o", command="simulate")  # never released: a finished command
+    claim_out_dir(tmp_path / "o", command="simulate").release()

@@ -40,6 +40,7 @@ __all__ = [
     "claim_out_dir",
     "clear_run_folder",
     "holds_run",
+    "lock_out_dir",
     "lock_path",
     "write_marker",
 ]
@@ -264,6 +265,7 @@ class OutDir:
         self.path = out
         self._staged = False
         self._done = False
+        _HELD[str(lock_path(out))] = self
         atexit.register(self.release)
 
     def start(self) -> Path:
@@ -329,6 +331,8 @@ class OutDir:
                 pass
             os.close(self._lock_fd)
             self._lock_fd = -1
+            if _HELD.get(str(path)) is self:
+                del _HELD[str(path)]
 
     @contextlib.contextmanager
     def writing(self):
@@ -396,9 +400,41 @@ def claim_out_dir(
     return OutDir(out, command, fd)
 
 
+def lock_out_dir(out: Path, option: str = "--out") -> OutDir:
+    """Take an output folder's lock only (a writer that manages its folder's content itself,
+    a resumable sweep): one writer per folder.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder.
+    option : str
+        The option that named it, for messages.
+
+    Returns
+    -------
+    OutDir
+        Holds the lock until :meth:`OutDir.release` or the process's end.
+
+    Raises
+    ------
+    InputError
+        A folder another process is writing.
+    """
+    return OutDir(out, "biobalance", _lock(lock_path(out), option, out))
+
+
+_HELD: dict[str, OutDir] = {}  # lock file -> this process's holder
+
+
 def _lock(path: Path, option: str, out: Path) -> int:
     import fcntl
 
+    # One owner per folder is one *process*: a command run again in this process (a test's,
+    # a notebook's) takes over the lock its earlier run still holds.
+    earlier = _HELD.pop(str(path), None)
+    if earlier is not None:
+        earlier.release()
     for _ in range(3):
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

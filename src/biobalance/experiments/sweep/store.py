@@ -190,9 +190,11 @@ def finished_ids(out: Path) -> dict[str, int]:
 def merge_parts(out: Path, spec_hash: str) -> Path:
     """Stream the part files, in trial order, into ``results.parquet``.
 
-    One part is in memory at a time; parts hold disjoint runs of consecutive trial indices
+    One part is in memory at a time; parts hold runs of consecutive trial indices
     (:func:`biobalance.experiments.sweep.executors.chunks`), so their names sort in trial
-    order. A column missing from a part is filled with nulls.
+    order. Runs with other chunk sizes (``--chunk``, or two sweeps on one folder) can leave
+    parts that overlap: each trial id is written once, from the first part that holds it. A
+    column missing from a part is filled with nulls.
 
     Parameters
     ----------
@@ -214,10 +216,18 @@ def merge_parts(out: Path, spec_hash: str) -> Path:
     ).with_metadata({_HASH_KEY: spec_hash})
     target = out / "results.parquet"
     tmp = out / f".results.parquet.{os.getpid()}.tmp"
+    seen: set[str] = set()  # one row per trial id, whatever chunks the parts were run in
     try:
         with pq.ParquetWriter(tmp, schema) as writer:
             for part in parts:
                 t = pq.read_table(part)
+                ids = t["trial_id"].to_pylist()
+                new = [i not in seen for i in ids]
+                if not all(new):  # a trial another part (another --chunk) already holds
+                    t = t.filter(pa.array(new, type=pa.bool_()))
+                seen.update(ids)
+                if len(t) == 0:
+                    continue
                 for name in schema.names:
                     if name not in t.column_names:
                         t = t.append_column(name, pa.nulls(len(t), schema.field(name).type))
@@ -257,6 +267,9 @@ def is_complete(path: Path, spec_hash: str, n: int) -> bool:
     return stored == spec_hash and meta.num_rows == n
 
 
+_LOCKS: list = []  # the sweep folders this process writes: their locks
+
+
 def prepare_folder(out: Path, sweep: Sweep) -> None:
     """Make ``out`` a folder of this sweep, or refuse one of another.
 
@@ -277,6 +290,10 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
         Where ``out`` holds a sweep of another spec hash, an unreadable ``sweep.json``, or
         other files.
     """
+    from biobalance.io.out_path import lock_out_dir
+
+    # One sweep per folder at a time (a second one is refused in one line); held to the end.
+    _LOCKS.append(lock_out_dir(out))
     meta = out / "sweep.json"
     if meta.exists():
         try:
