@@ -89,7 +89,7 @@ def test_a_tiny_robot_tune_starts_at_the_shipped_gains(robot, tmp_path):
 
 def test_the_start_must_lie_in_the_search_box(robot):
     twin, _ = twin_setup({"actuators": "servo", "hardware": str(MAESTRO)}, "test")
-    p = load_params().with_updates({"controller.kp": [5.0, 0.0, 0.0]})
+    p = load_params().with_updates({"controller.kp": [50.0, 0.0, 0.0]})
     with pytest.raises(InputError, match="outside the search box"):
         tn.tune_robot(p, robot, twin, budget=2)
 

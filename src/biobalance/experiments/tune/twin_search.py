@@ -54,7 +54,8 @@ __all__ = [
 # slip costs >= 10, any fall >= 20.
 
 ROBOT_ANKLE_DEG = 2.0  # the target's ankle bound: within +-2 deg
-ROBOT_BOUNDS = ((math.log(0.005), math.log(1.0)), (math.log(0.05), math.log(10.0)))
+# Kp_ankle up to 20: the compliant profile (springs below m g h) needs Kp of a few to stand
+ROBOT_BOUNDS = ((math.log(0.005), math.log(20.0)), (math.log(0.05), math.log(10.0)))
 ROBOT_STDS = (1.0, 1.0)  # x SIGMA0: a factor e^0.5 on each gain
 ROBOT_GAIN_NAMES = ("kp_ankle", "kd_over_kp")
 LIFT_MISS = 10.0
