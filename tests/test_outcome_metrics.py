@@ -5,6 +5,7 @@ non-finite log gives."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -64,6 +65,27 @@ def test_a_signal_that_does_not_move_has_no_crossings():
     assert amplitude_trend(np.full(100, 0.3), t) == (None, 0)
 
 
+# Signals whose hysteresis band is exactly +-1: 5 samples at +-8 and 16 at +-1 have mean 0
+# and standard deviation 4 (672 / 42 = 16), so h = 0.25 x 4 = 1. Samples exactly at -h or +h
+# are inside the band: they neither arm a crossing nor make one.
+AT_MINUS_H = [-8, 8, -1, 8, -8, 8, -1, 8, -8, 8] + [1] * 16 + [-1] * 14 + [-8, -8]
+AT_PLUS_H = [-8, 1, 8, -8, 8, -8, 8, -8, 8, -8, 8] + [1] * 15 + [-1] * 16
+
+
+def test_a_sample_exactly_at_minus_h_does_not_arm_a_crossing():
+    x = np.array(AT_MINUS_H, dtype=float)
+    assert (x.mean(), x.std()) == (0.0, 4.0)
+    # upward crossings at samples 1, 5 and 9 (the -1 at 2 and 6 arm nothing): 4 samples apart
+    assert sway_period(x, DT) == pytest.approx(4 * DT, rel=1e-12)
+
+
+def test_a_sample_exactly_at_plus_h_does_not_make_a_crossing():
+    x = np.array(AT_PLUS_H, dtype=float)
+    assert (x.mean(), x.std()) == (0.0, 4.0)
+    # crossings at 2, 4, 6, 8, 10: the +1 at 1 is not above h
+    assert sway_period(x, DT) == pytest.approx(2 * DT, rel=1e-12)
+
+
 # --- the amplitude trend -------------------------------------------------------------------
 
 
@@ -110,6 +132,53 @@ def test_exactly_two_cycles_are_fitted_cycle_by_cycle_and_sway():
     assert abs(rate) < 1e-9
     q = np.column_stack([x, np.zeros_like(t), np.zeros_like(t)])
     assert classify("completed", t, q, BAND, 2.4) == ("sway", rate)
+
+
+def test_the_trend_is_computed_in_double_precision_whatever_the_input():
+    t = np.arange(8001) * DT
+    x = (0.5 + 2.0 * np.exp(-t / 4.0) * np.sin(2 * np.pi * t / 0.7)).astype(np.float32)
+    assert amplitude_trend(x, t) == amplitude_trend(x.astype(float), t)
+    creep = (3.0 * np.exp(-t / 5.0)).astype(np.float32)
+    assert amplitude_trend(creep, t) == amplitude_trend(creep.astype(float), t)
+
+
+def _uneven(n: int) -> np.ndarray:
+    """Sample times that stretch: 1 ms apart at the start, 2 ms at the end."""
+    k = np.arange(n, dtype=float)
+    return 1e-3 * (k + 0.5 * k**2 / (n - 1))
+
+
+def test_each_cycle_is_placed_at_the_midpoint_of_its_first_and_last_sample():
+    """Unevenly sampled, so a cycle's midpoint is not its first sample shifted by a constant:
+    lambda is the slope of ln(peak-to-peak) against (t[first] + t[last]) / 2."""
+    t = _uneven(6001)
+    x = np.exp(-t / 3.0) * np.sin(2 * np.pi * t / 0.7)
+    rate, cycles = amplitude_trend(x, t)
+    x0 = x - x.mean()
+    h = 0.25 * x0.std()
+    ups, armed = [], False
+    for k, v in enumerate(x0):
+        if v < -h:
+            armed = True
+        elif armed and v > h:
+            ups.append(k)
+            armed = False
+    pairs = list(itertools.pairwise(ups))
+    mid = [0.5 * (t[a] + t[b - 1]) for a, b in pairs]
+    amp = [np.ptp(x[a:b]) for a, b in pairs]
+    assert cycles == len(pairs) >= 5
+    assert rate == pytest.approx(np.polyfit(mid, np.log(amp), 1)[0], rel=1e-12)
+
+
+def test_each_segment_is_placed_at_the_midpoint_of_its_first_and_last_sample():
+    t = _uneven(4003)  # segments of 1001 and 1000 samples
+    x = 3.0 * np.exp(-t / 5.0)
+    rate, cycles = amplitude_trend(x, t)
+    parts = np.array_split(np.arange(t.size), 4)
+    mid = [0.5 * (t[k[0]] + t[k[-1]]) for k in parts]
+    amp = [np.ptp(x[k]) for k in parts]
+    assert cycles == 0
+    assert rate == pytest.approx(np.polyfit(mid, np.log(amp), 1)[0], rel=1e-12)
 
 
 # --- classify's window edges ---------------------------------------------------------------

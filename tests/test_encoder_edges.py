@@ -1,0 +1,63 @@
+"""The vendor encoders at their edges: each range's first and last accepted value and the
+first refused one, each refusal naming what it refused, a non-default Mini SSC convention,
+the Pololu protocol's device byte, and the Maestro's baud register."""
+
+from __future__ import annotations
+
+import pytest
+
+from biobalance.hardware.pololu.maestro.commands import (
+    maestro_decode_position,
+    maestro_set_speed,
+)
+from biobalance.hardware.pololu.maestro_usb import BAUD_CLOCK_HZ, baud_from_spbrg
+from biobalance.hardware.pololu.minissc import minissc_position, minissc_value
+
+
+def test_set_speed_accepts_0_to_16383_and_refuses_past_them():
+    """Compact protocol: 0x87, channel, speed low 7 bits, high 7 bits [MAESTRO 5.e]."""
+    assert maestro_set_speed(1, 0) == bytes([0x87, 1, 0, 0])
+    assert maestro_set_speed(1, 0x3FFF) == bytes([0x87, 1, 0x7F, 0x7F])
+    for bad in (-1, 0x4000):
+        with pytest.raises(ValueError, match=rf"^speed must be in 0\.\.16383, got {bad}$"):
+            maestro_set_speed(1, bad)
+
+
+def test_set_speed_with_a_device_number_is_the_pololu_protocol():
+    """Pololu protocol: 0xAA, device, command without its top bit, then the data."""
+    assert maestro_set_speed(1, 5, device=12) == bytes([0xAA, 12, 0x07, 1, 5, 0])
+
+
+def test_a_get_position_reply_of_the_wrong_length_is_named():
+    assert maestro_decode_position(bytes([0x70, 0x17])) == 6000
+    with pytest.raises(ValueError, match=r"^a Get Position reply is 2 bytes, got 1$"):
+        maestro_decode_position(b"\x01")
+
+
+def test_minissc_refusals_name_the_servo_number_or_the_position():
+    assert minissc_position(254, 254) == bytes([0xFF, 254, 254])
+    with pytest.raises(ValueError, match=r"^servo number must be in 0\.\.254, got 255$"):
+        minissc_position(255, 0)
+    with pytest.raises(ValueError, match=r"^position must be in 0\.\.254, got 255$"):
+        minissc_position(0, 255)
+
+
+def test_minissc_value_uses_the_convention_it_is_given():
+    """127 + 127 (p - neutral) / range: 1600 us around 1400 +- 500 is 127 + 50.8 -> 178."""
+    assert minissc_value(1500) == 127
+    assert minissc_value(1600, neutral_us=1400.0, range_us=500.0) == 178
+    assert minissc_value(1600, neutral_us=1500.0, range_us=250.0) == 178
+    with pytest.raises(
+        ValueError, match=r"^pulse 2100 us is outside the Mini SSC span 1000\.\.2000 us$"
+    ):
+        minissc_value(2100)
+    with pytest.raises(ValueError, match=r"span 700\.\.1700 us$"):
+        minissc_value(1800, neutral_us=1200.0, range_us=500.0)
+
+
+def test_the_baud_register_is_the_clock_over_spbrg_plus_one():
+    assert BAUD_CLOCK_HZ == 12_000_000
+    assert baud_from_spbrg(0) == 0  # 0: no fixed baud rate (autodetect)
+    assert baud_from_spbrg(1) == 6_000_000
+    assert baud_from_spbrg(103) == 115_385  # 12 MHz / 104, rounded
+    assert baud_from_spbrg(1249) == 9600

@@ -1,0 +1,133 @@
+"""The pipelines' edges: what each refuses and why, a muscle without a moment arm, the
+pretension, a geared servo, and the torque chain's joint-angle correction, each against the
+hardware file's own numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biobalance.config.params import load_params, moment_arms
+from biobalance.hardware.config import example_path, load_hardware, moment_arm
+from biobalance.hardware.pipeline import (
+    PRETENSION_M,
+    equilibrium_contraction,
+    equilibrium_pulses,
+    joint_angle_correction,
+    joint_torques,
+    servo_angle,
+    servo_pulses,
+)
+
+JOINTS = ("ankle", "knee", "hip")
+MESSAGE = r"^equilibrium: need s_f \(6,\) finite and R \(6, 3\)$"
+
+
+@pytest.fixture(scope="module")
+def hw():
+    return load_hardware(example_path("maestro"))
+
+
+@pytest.fixture(scope="module")
+def arms() -> np.ndarray:
+    return moment_arms(load_params())
+
+
+@pytest.mark.parametrize("f", [equilibrium_contraction, equilibrium_pulses])
+def test_the_equilibrium_chain_refuses_each_bad_input_alone(hw, arms, f):
+    good = np.full(6, 1e-3)
+    f(hw, good, arms)  # fine
+    with pytest.raises(ValueError, match=MESSAGE):
+        f(hw, good[:5], arms)  # s_f of 5
+    with pytest.raises(ValueError, match=MESSAGE):
+        f(hw, good, arms[:, :2])  # R of (6, 2)
+    bad = good.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match=MESSAGE):
+        f(hw, bad, arms)  # s_f not finite
+
+
+def test_a_muscle_without_a_moment_arm_winds_only_the_travel_and_pretension(hw, arms):
+    """A zero arm in R: that muscle's s_f / |R| is taken as 0, not divided by zero."""
+    s_f = np.full(6, 2e-3)
+    base = equilibrium_contraction(hw, s_f, arms)
+    flat = arms.copy()
+    flat[4, 0] = 0.0  # ankle_pos has no arm
+    c = equilibrium_contraction(hw, s_f, flat)
+    assert np.all(np.isfinite(c))
+    ankle_pos = [i for i, s in enumerate(hw.servos) if (s.joint, s.side) == ("ankle", "pos")]
+    assert ankle_pos
+    np.testing.assert_allclose(c[ankle_pos], hw.spring.soft_travel_m + PRETENSION_M, rtol=1e-12)
+    others = [i for i in range(len(hw.servos)) if i not in ankle_pos]
+    np.testing.assert_array_equal(c[others], base[others])
+
+
+def test_the_pretension_adds_to_every_winding(hw, arms):
+    s_f = np.zeros(6)
+    c0 = equilibrium_contraction(hw, s_f, arms)
+    c1 = equilibrium_contraction(hw, s_f, arms, pretension_m=PRETENSION_M + 1e-3)
+    np.testing.assert_allclose(c1 - c0, 1e-3, rtol=1e-9)
+    np.testing.assert_allclose(c0, hw.spring.soft_travel_m + PRETENSION_M, rtol=1e-12)
+
+
+def test_the_pretension_reaches_the_pulses(hw, arms):
+    """The pulses wind each servo 1 mm further: its horn turns 1 mm / r further, in its own
+    direction, where no limit clamps it."""
+    s_f = np.zeros(6)
+    p0 = equilibrium_pulses(hw, s_f, arms)
+    p1 = equilibrium_pulses(hw, s_f, arms, pretension_m=PRETENSION_M + 1e-3)
+    for i, s in enumerate(hw.servos):
+        step = np.degrees(1e-3 / s.horn_radius_m) * s.us_per_deg * s.direction
+        if s.min_us < p0[i] + step < s.max_us and s.min_us < p0[i] < s.max_us:
+            assert p1[i] - p0[i] == pytest.approx(step, rel=1e-9), s.name
+
+
+def test_a_geared_servo_turns_its_shaft_by_the_ratio():
+    assert servo_angle(10.0, 2.0) == pytest.approx(20.0)
+    np.testing.assert_allclose(servo_angle(np.array([1.0, -3.0]), 0.5), [0.5, -1.5])
+    assert servo_angle(7.0) == 7.0  # GEAR_RATIO 1: the horn is on the shaft
+
+
+def test_joint_torques_refuses_the_wrong_number_of_tensions(hw):
+    n = len(hw.servos)
+    with pytest.raises(ValueError, match=rf"^joint_torques: need {n} tensions, got \({n - 1},\)$"):
+        joint_torques(hw, np.ones(n - 1))
+
+
+def test_joint_torques_sums_each_joints_wires(hw):
+    """A 10 N pull on every wire: each joint's pos and neg wires cancel; one pos wire alone
+    gives its joint +a x 10 N."""
+    n = len(hw.servos)
+    np.testing.assert_allclose(joint_torques(hw, np.full(n, 10.0)), 0.0, atol=1e-12)
+    for i, s in enumerate(hw.servos):
+        t = np.zeros(n)
+        t[i] = 10.0
+        want = np.zeros(3)
+        want[JOINTS.index(s.joint)] = (1 if s.side == "pos" else -1) * moment_arm(hw, s.joint) * 10
+        np.testing.assert_allclose(joint_torques(hw, t), want, rtol=1e-12, atol=1e-15)
+
+
+def test_the_joint_angle_correction_is_side_times_arm_times_angle(hw):
+    q = np.array([0.02, -0.03, 0.05])
+    corr = joint_angle_correction(hw, q)
+    for i, s in enumerate(hw.servos):
+        sign = 1.0 if s.side == "pos" else -1.0
+        j = JOINTS.index(s.joint)
+        assert corr[i] == pytest.approx(sign * moment_arm(hw, s.joint) * q[j], rel=1e-12)
+    np.testing.assert_array_equal(joint_angle_correction(hw, np.zeros(3)), 0.0)
+
+
+def test_the_corrected_torque_pulses_wind_the_correction_more(hw):
+    """servo_pulses with q: each unclamped servo's horn turns by the correction / r more."""
+    tau = np.array([0.02, 0.0, 0.0])
+    q = np.array([0.01, 0.0, -0.01])
+    p0 = servo_pulses(hw, tau)
+    p1 = servo_pulses(hw, tau, q)
+    corr = joint_angle_correction(hw, q)
+    moved = 0
+    for i, s in enumerate(hw.servos):
+        step = np.degrees(corr[i] / s.horn_radius_m) * s.us_per_deg * s.direction
+        if s.min_us < p0[i] < s.max_us and s.min_us < p1[i] < s.max_us:
+            assert p1[i] - p0[i] == pytest.approx(step, rel=1e-6, abs=1e-9), s.name
+            moved += step != 0.0
+    assert moved > 0
