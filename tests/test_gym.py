@@ -320,3 +320,19 @@ def test_the_vectorised_rollout_example_runs():
     assert r.returncode == 0, r.stderr
     lines = [line for line in r.stdout.splitlines() if line.startswith("env ")]
     assert len(lines) == 2 and all("completed" in line for line in lines)
+
+
+def test_render_human_without_a_display_says_rgb_array(monkeypatch):
+    """MuJoCo's viewer ends the process when GLFW has no display: the environment refuses
+    first, in one line naming the offscreen mode."""
+    from biobalance.config.errors import InputError
+    from biobalance.envs import render
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(render.sys, "platform", "linux")
+    assert not render.has_display()
+    env = gym.make("biobalance/Stand-v0", updates={"simulation.duration_s": 0.01}).unwrapped
+    env.render_mode = "human"  # as gym.make(..., render_mode="human") sets it
+    with pytest.raises(InputError, match="rgb_array"):
+        env.reset(seed=0)  # a human-mode reset draws the first frame

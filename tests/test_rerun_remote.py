@@ -5,6 +5,7 @@ log while it is written, and ``view`` on a machine without a display failing at 
 from __future__ import annotations
 
 import os
+import resource
 import socket
 import subprocess
 import sys
@@ -101,13 +102,17 @@ def test_connect_url_takes_what_a_user_types():
 def test_view_without_a_display_says_save_in_one_line_at_once(tmp_path):
     sim = run("simulate", "--duration", "0.05", "--out", str(tmp_path / "run"))
     assert sim.returncode == 0, sim.stderr
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.monotonic()
     r = run("view", str(tmp_path / "run"))
     took = time.monotonic() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--save" in lines[0] and "display" in lines[0], r.stderr
-    assert took < 10  # the interpreter's start and the imports; no viewer is tried
+    # the interpreter's start and the command line's imports only: no viewer, no rerun-sdk
+    assert cpu < 2.0 and took < 10, (cpu, took)
 
 
 def test_simulate_rerun_without_a_display_writes_nothing(tmp_path):

@@ -83,10 +83,10 @@ def view(
         Serve a web viewer from this process until Ctrl-C.
     """
     from biobalance.cli.rerun_options import hold_until_interrupted, viewer_of
-    from biobalance.report.rerun import record_run_folder
 
     spawn = save is None and connect is None and not serve_web
-    viewer = viewer_of(spawn, connect, serve_web, option="--connect")
+    viewer = viewer_of(spawn, connect, serve_web, option="--connect")  # before rerun loads
+    from biobalance.report.rerun import record_run_folder
     status = err.status(f"recording {run_dir} ...")
 
     def hold(url: str) -> None:

@@ -131,13 +131,13 @@ class Viewer:
         """
         from biobalance.config.extras import require
 
-        rr = require("rerun", "viz", "a Rerun recording")
-        if self.spawn and not has_display():
+        if self.spawn and not has_display():  # first: it needs no import, so it is quick
             raise InputError(
                 "no display here for the Rerun viewer (DISPLAY and WAYLAND_DISPLAY are unset): "
                 f"use {save_option} FILE.rrd and open it elsewhere with `rerun FILE.rrd`, or "
                 "serve it to a browser (--serve-web) or a viewer elsewhere (--connect URL)"
             )
+        rr = require("rerun", "viz", "a Rerun recording")
         if self.serve_web and not hasattr(rr, "RelayServerSink"):
             raise InputError(
                 f"a web viewer needs rerun-sdk >= 0.47 (this is {rr.__version__}): "
