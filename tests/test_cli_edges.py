@@ -283,7 +283,8 @@ def test_summary_records_the_engine_that_ran_and_gains_by_name(tmp_path):
     assert s["params"]["controller"]["kp"] == [12.5, 185.0, 0.0]
     assert s["params"]["controller"]["kd_over_kp"] == 0.2
     r = run("simulate", "--out", str(tmp_path / "b"), *SHORT, "--feet", "contact")
-    assert json.loads((tmp_path / "b" / "summary.json").read_text())["engine"] == "python"
+    # contact: the compiled MuJoCo loop
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["engine"] == "compiled"
     # sampled muscles: not the batch engine's case; the compiled MuJoCo loop's
     r = run("simulate", "--out", str(tmp_path / "d"), *SHORT, "--muscles", "sampled")
     assert r.returncode == 0, r.stderr

@@ -375,10 +375,9 @@ def cli(*args: str) -> subprocess.CompletedProcess:
         ["--push", "trunk,5,0,0.5"],
         ["--floor-accel", "soon,0.2,2"],
         ["--sensor-noise-deg", "0.1,0.1"],
-        ["--engine", "compiled", "--feet", "contact"],
         ["--push", "nobody,5,0,0.5,0.1"],
     ],
-    ids=["push-3-numbers", "floor-text", "noise-2-numbers", "compiled-contact", "push-body"],
+    ids=["push-3-numbers", "floor-text", "noise-2-numbers", "push-body"],
 )
 def test_cli_bad_disturbance_input_exits_2_with_one_error_line(tmp_path, args):
     out = tmp_path / "run"

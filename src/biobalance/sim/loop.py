@@ -46,6 +46,7 @@ from biobalance.trajectory import (
     COMPLETED,
     DIVERGED,
     FELL,
+    RUNNING,
     SLICES,
     STOP_NAMES,
     Trajectory,
@@ -54,12 +55,13 @@ from biobalance.trajectory import (
 )
 
 if TYPE_CHECKING:
-    from biobalance.control.controller import ControllerConfig
+    from biobalance.control.controller import ControllerConfig, Signals
     from biobalance.sim.plant import Plant
 
 __all__ = [
     "ENGINES",
     "EngineFallbackWarning",
+    "actuate",
     "choose_engine",
     "compiled_engine_problem",
     "n_samples",
@@ -282,11 +284,6 @@ def run_python(
         :data:`~biobalance.trajectory.COMPLETED`, ``FELL`` or ``DIVERGED``.
     """
     state, sig = initial_state(), new_signals()
-    n_base = len(COLUMNS)
-    mean = SLICES["tau_mean"]
-    extra = plant.extra_columns
-    n_extra = len(extra)
-    pitch = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else None
     xfrc = np.zeros((plant.model.nbody, 6)) if dist is not None else None
     for k in range(log.shape[0]):
         t = k * cfg.period
@@ -298,17 +295,76 @@ def run_python(
         q, qd = plant.digitise(q, qd)  # the potentiometers, where the plant models them
         controller_step(cfg, state, q, qd, sig)
         log_row(log[k], t, q, qd, sig)
-        plant.apply(sig)
-        if dist is not None:
-            fx, fz, a = dist.forces(t, xfrc)
-            plant.push(xfrc)
-            log[k, n_base + n_extra :] = (fx, fz, a, *q_true, *qd_true)
-        if n_extra:
-            plant.measure(log[k, n_base : n_base + n_extra])
-            if pitch is not None and abs(log[k, n_base + pitch]) > fall_rad:
-                code = FELL  # the whole robot tipped over its feet
-        # Every row's period is integrated, the last one's too, so that each row has its mean.
-        plant.advance(log[k, mean])
-        if code == FELL:
-            return k + 1, code
+        tipped = actuate(plant, sig, log[k], t, q_true, qd_true, fall_rad, dist, xfrc) == FELL
+        if code == FELL or tipped:  # a joint past the fall angle, or the feet tipped over
+            return k + 1, FELL
     return log.shape[0], COMPLETED
+
+
+def actuate(
+    plant: Plant,
+    sig: Signals,
+    row: np.ndarray,
+    t: float,
+    q_true: np.ndarray,
+    qd_true: np.ndarray,
+    fall_rad: float,
+    dist: Disturbances | None = None,
+    xfrc: np.ndarray | None = None,
+) -> int:
+    """A sample's second half, after the controller: the plant acts for one period.
+
+    The output is held (``plant.apply``), the disturbances' forces act (``plant.push``), the
+    plant's own columns are measured at the sample instant and the period is integrated
+    (``plant.advance``), its mean applied torque into the row. :func:`run_python` and the
+    Gymnasium environments (:mod:`biobalance.envs`) call it, so both step a plant alike.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    sig : Signals
+        The controller's sample (its ``tau`` or ``stretch_filt``).
+    row : numpy.ndarray
+        The sample's log row: :data:`~biobalance.trajectory.COLUMNS` (filled by
+        :func:`~biobalance.trajectory.log_row`), the plant's ``extra_columns``, then (with
+        ``dist``) the disturbance columns; the plant's and disturbance columns and
+        ``tau_mean_*`` are written here.
+    t : float
+        Sample time [s].
+    q_true, qd_true : numpy.ndarray, shape (3,)
+        The true state at the sample [rad, rad/s] (logged with ``dist``).
+    fall_rad : float
+        Fall angle [rad]: with contact, the feet's pitch beyond it is a fall.
+    dist : Disturbances, optional
+        Pushes and floor motion.
+    xfrc : numpy.ndarray, shape (nbody, 6), optional
+        Scratch for the forces (with ``dist``).
+
+    Returns
+    -------
+    int
+        :data:`~biobalance.trajectory.FELL` when the feet tipped past the fall angle, else
+        :data:`~biobalance.trajectory.RUNNING`; the period is integrated either way (every
+        row has its mean torque, the last one's too).
+    """
+    n_base, n_extra = len(COLUMNS), len(plant.extra_columns)
+    plant.apply(sig)
+    if dist is not None:
+        assert xfrc is not None
+        fx, fz, a = dist.forces(t, xfrc)
+        plant.push(xfrc)
+        row[n_base + n_extra :] = (fx, fz, a, *q_true, *qd_true)
+    code = RUNNING
+    if n_extra:
+        plant.measure(row[n_base : n_base + n_extra])
+        pitch = _pitch_column(plant)
+        if pitch is not None and abs(row[n_base + pitch]) > fall_rad:
+            code = FELL  # the whole robot tipped over its feet
+    plant.advance(row[SLICES["tau_mean"]])
+    return code
+
+
+def _pitch_column(plant: Plant) -> int | None:
+    extra = plant.extra_columns
+    return extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else None
