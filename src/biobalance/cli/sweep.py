@@ -324,6 +324,13 @@ def tune(
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
+    resume: Annotated[
+        bool,
+        typer.Option(
+            "--resume",
+            help="Go on from an interrupted tune's kept evaluations (the same options).",
+        ),
+    ] = False,
 ) -> None:
     """Tune the gains with CMA-ES: the paper's model to sway from every initial condition, or
     (with the twin: --spec or --actuators servo --hardware) the robot to stand.
@@ -426,12 +433,24 @@ def tune(
         totals[0] = n
         bar.update(bar.bar.tasks[0].completed, n)
 
+    from biobalance.experiments.tune.checkpoint import checkpoint_path, checkpointing
+
+    saved = checkpoint_path(out_dir)
+
     def search() -> dict[str, Any]:
-        result = tn.tune(p, rob, ics, budget, seed, popsize, progress=bar.advance, total=new_total)
+        with checkpointing(saved, resume) as cp:
+            searching.append(cp)
+            if cp.resumed:
+                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
+            result = tn.tune(
+                p, rob, ics, budget, seed, popsize, progress=bar.advance, total=new_total
+            )
         bar.update(totals[0], totals[0])
         return result
 
-    result = _tune_into(out_dir, bar, search, cluster)
+    searching: list = []
+    result = _tune_into(out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved))
+    saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
     b = result["best"]
     outcomes = ", ".join(r["outcome"] for r in result["runs"]["tuned"])
     out.print(
@@ -444,11 +463,25 @@ def tune(
     out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
 
 
+def _best_so_far(searching: list, saved: Path) -> str:
+    """The line an interrupted tune ends with: its best gain set so far, and how to go on."""
+    cp = searching[-1] if searching else None
+    if cp is None or cp.best is None:
+        return ""
+    b = cp.best
+    return (
+        f"; best so far after {b['evaluations']} gain sets: Kp = ({b['kp_ankle']:.4g}, "
+        f"{b['kp_knee']:.4g}, 0), Kd/Kp = {b['kd_over_kp']:.3g}, cost {b['cost']:.4g}; "
+        f"{len(cp.done)} trials kept in {saved}: the same command with --resume goes on"
+    )
+
+
 def _tune_into(
     out_dir: Path,
     bar: _LazyBar,
     search: Callable[[], dict[str, Any]],
     cluster: tuple[str | None, str, float] = (None, "", 10.0),
+    interrupted: Callable[[], str] = lambda: "",
 ) -> dict:
     """Run a tune search under its progress bar (its trials on the cluster, if one is
     named), then write its folder (tune.json, report.md).
@@ -466,7 +499,11 @@ def _tune_into(
             result = search()
     except KeyboardInterrupt:
         bar.stop()
-        err.print(f"interrupted: nothing written to {out_dir}", markup=False, highlight=False)
+        err.print(
+            f"interrupted: nothing written to {out_dir}{interrupted()}",
+            markup=False,
+            highlight=False,
+        )
         raise typer.Exit(130) from None
     finally:
         bar.stop()

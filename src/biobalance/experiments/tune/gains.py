@@ -154,7 +154,21 @@ def evaluate(
     list of list of dict
         Per point, its summaries in IC order.
     """
+    from biobalance.experiments.tune import checkpoint
+
     trials = [ic_trial(g, ic) for g in points for ic in ics]
-    flat = run_trials(base, robot, trials, engine="batch", threads=threads) if trials else []
+    cp = checkpoint.active()
+    if cp is None:
+        flat = run_trials(base, robot, trials, engine="batch", threads=threads) if trials else []
+    else:  # a tune's checkpoint: run what it does not hold yet, keep it before using it
+        keys = [cp.key(base, robot, t) for t in trials]
+        todo = [i for i, k in enumerate(keys) if cp.get(k) is None]
+        ran = (
+            run_trials(base, robot, [trials[i] for i in todo], engine="batch", threads=threads)
+            if todo
+            else []
+        )
+        cp.add([(keys[i], s) for i, s in zip(todo, ran, strict=True)])
+        flat = [cp.get(k) for k in keys]
     n = len(ics)
     return [flat[k * n : (k + 1) * n] for k in range(len(points))]

@@ -14,6 +14,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
+from biobalance.experiments.tune import checkpoint
 from biobalance.experiments.tune.cma_options import SIGMA0, _cma_options
 from biobalance.experiments.tune.cost import (
     PENALTY,
@@ -190,6 +191,8 @@ def tune(
         **_row(paper, paper_runs, ics, *[paper_cost, paper_n]),
     }
     best_runs: list[dict] = paper_runs
+    if (cp := checkpoint.active()) is not None:
+        cp.best = {**best, "evaluations": 0}
     while len(history) + pop <= budget and not es.stop():
         xs = es.ask()
         points = [Gains.from_x(x) for x in xs]
@@ -203,6 +206,8 @@ def tune(
             costs.append(c)
             if c < best["cost"]:
                 best, best_runs = row, summaries
+        if (cp := checkpoint.active()) is not None:
+            cp.best = {**best, "evaluations": len(history)}  # what an interrupt reports
         es.tell(xs, costs)
         counted(len(points))
     # cma may stop before the budget; what is left of it is never evaluated
