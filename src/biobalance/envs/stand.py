@@ -68,14 +68,12 @@ from biobalance.envs.render import RENDER_MODES, FrameRenderer, Viewer
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
 from biobalance.sim.disturbances import Disturbances
 from biobalance.sim.factory import build_plant
-from biobalance.sim.loop import n_samples
+from biobalance.sim.loop import actuate, n_samples
 from biobalance.sim.unknowns import Deviation, physical_hardware, scale_bodies
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
-    FELL,
     RUNNING,
-    SLICES,
     STOP_NAMES,
     Trajectory,
     log_row,
@@ -286,7 +284,6 @@ class StandEnv(gym.Env):
         self._dist_on = p.disturbances.active()
         extra = self.plant.extra_columns
         self.columns = (*COLUMNS, *extra, *(DISTURBANCE_COLUMNS if self._dist_on else ()))
-        self._pitch = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else None
 
     def _episode_plant(self, draw: Draw | None) -> None:
         """A fresh plant for the episode's parameters, the draw's unknowns applied."""
@@ -440,18 +437,11 @@ class StandEnv(gym.Env):
         sig.gain[:] = np.nan  # the policy's own (the body never sees it)
         body_step(self.cfg, self._state, self._q, self._qd, u, sig)
         log_row(log[k], t, self._q, self._qd, sig)
-        self.plant.apply(sig)
-        n_base, n_extra = len(COLUMNS), len(self.plant.extra_columns)
-        if self._dist is not None:
-            fx, fz, a = self._dist.forces(t, self._xfrc)
-            self.plant.push(self._xfrc)
-            log[k, n_base + n_extra :] = (fx, fz, a, *self._q_true, *self._qd_true)
-        code = RUNNING
-        if n_extra:
-            self.plant.measure(log[k, n_base : n_base + n_extra])
-            if self._pitch is not None and abs(log[k, n_base + self._pitch]) > self.fall_rad:
-                code = FELL  # the whole robot tipped over its feet
-        self.plant.advance(log[k, SLICES["tau_mean"]])  # and the torque it applied
+        # the plant acts for the period as in simulate's loop (FELL: the feet tipped over)
+        code = actuate(
+            self.plant, sig, log[k], t, self._q_true, self._qd_true, self.fall_rad,
+            self._dist, self._xfrc,
+        )  # fmt: skip
         self._k = k + 1
         q_true, qd_true = self.plant.sense()
         if code == RUNNING:
