@@ -164,3 +164,12 @@ def test_push_and_long_specs_load_on_their_profiles(robot):
     assert push["compliant-push.toml"] == push["robot-push.toml"]  # the same pushes on both
     s = sw.load_spec(sweeps / "compliant-long.toml", load_params(), robot)
     assert s.base.simulation.duration_s == 60.0 and len(s.trials) == 4
+
+
+def test_compliant_stiffness_spec_scales_the_springs_across_a_ratio_of_one(robot):
+    s = sw.load_spec(
+        ROOT / "examples" / "sweeps" / "compliant-stiffness.toml", load_params(), robot
+    )
+    ratio = stiffness_budget(s.twin.hardware, robot).ratio["ankle"]
+    scales = s.spec.grid["spring_scale"]
+    assert min(scales) * ratio < 0.5 and max(scales) * ratio > 1.5 and s.twin.controller_off
