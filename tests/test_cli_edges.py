@@ -427,3 +427,20 @@ def test_identify_never_writes_over_an_input_or_an_existing_file(tmp_path):
         "exists; give --overwrite",
     )  # fmt: skip
     assert (tmp_path / "id.toml").read_text() == "keep = 1\n"
+
+
+def test_sizes_are_checked_before_anything_is_allocated_or_written(tmp_path):
+    """A duration of 1e9 s in a sweep spec or to tune, and animate --fps 1e9: one line each,
+    exit 2, and the sweep leaves no sweep.json or parts/ behind."""
+    spec = (Path(__file__).resolve().parents[1] / "examples/sweeps/gains.toml").read_text()
+    assert "simulation.duration_s = 20.0" in spec
+    big = tmp_path / "big.toml"
+    big.write_text(spec.replace("simulation.duration_s = 20.0", "simulation.duration_s = 1e9"))
+    one_error_line(run("sweep", "--spec", str(big), "--out", str(tmp_path / "s")), "memory")
+    assert not (tmp_path / "s").exists()
+    one_error_line(run("tune", "--duration", "1e9", "--out", str(tmp_path / "t")), "memory")
+    assert not (tmp_path / "t").exists()
+    one_error_line(
+        run("animate", str(tmp_path), "--fps", "1e9", "--out", str(tmp_path / "a.gif")), "--fps"
+    )
+    assert not (tmp_path / "a.gif").exists()

@@ -178,3 +178,10 @@ def test_run_log_refuses_a_folder_another_writer_holds(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().startswith("error: --log ") and "another biobalance process" in r.stderr
     assert not (tmp_path / "l").exists()
+
+
+def test_run_refuses_a_rerun_save_it_cannot_write_before_the_robot_runs(tmp_path):
+    (tmp_path / "afile").write_text("")
+    r = _dry_run(tmp_path / "l", "--rerun-save", str(tmp_path / "afile" / "x.rrd"))
+    assert r.returncode == 2 and r.stderr.startswith("error: --rerun-save"), r.stderr
+    assert not (tmp_path / "l").exists()  # nothing ran

@@ -81,9 +81,17 @@ def animate(
     Prints ``wrote FILE (N frames at FPS fps, HOW)``; warnings go to stderr
     (:func:`biobalance.report.animation.animate`).
     """
+    import math
+
+    from biobalance.config.errors import InputError
     from biobalance.io.out_path import check_out_file
     from biobalance.report.animation import animate as run
 
+    # Sizes before any frame is allocated: --fps 1e9 would ask for billions of frames.
+    if not (math.isfinite(fps) and 0 < fps <= 240):
+        raise InputError(f"animate: --fps {fps:g} is not in (0, 240] frames/s")
+    if not (math.isfinite(speed) and 0.01 <= speed <= 100):
+        raise InputError(f"animate: --speed {speed:g} is not in [0.01, 100]")
     check_out_file(out_file)  # before any frame is drawn
 
     columns = progress_columns("frames")

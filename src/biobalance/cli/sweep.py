@@ -25,6 +25,7 @@ from biobalance.cli.options import (
     OverwriteOpt,
     ParamsOpt,
     RobotOpt,
+    check_memory,
     progress_columns,
 )
 from biobalance.config.errors import InputError
@@ -198,6 +199,8 @@ def sweep(
     p, rob = _load(params, robot)
     overrides = {} if physical is None else {"physical": str(physical)}
     spec_obj = sw.load_spec(spec, p, rob, overrides)
+    # Before anything is written: a run too long for memory (a duration of 1e9 s) is one line.
+    check_memory(spec_obj.base, option=f"{spec}: simulation.duration_s")
     # The sweep manages its folder itself (resume, "holds another sweep"); here only what
     # would fail after the first chunk: a file in the way, no permission, no space.
     check_out_dir(out_dir, reuse=True)
@@ -417,6 +420,7 @@ def tune(
     if popsize is not None and popsize < 2:
         raise InputError("--popsize must be at least 2")
     p, rob = _load(params, robot, {} if duration is None else {"simulation.duration_s": duration})
+    check_memory(p)  # a --duration too long for memory, before CMA-ES starts
     for ic in ics:
         p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
     from biobalance.config.extras import require
@@ -557,6 +561,7 @@ def _tune_robot(
         raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
     if duration is not None:
         p = p.with_updates({"simulation.duration_s": duration})
+    check_memory(p)  # a --duration too long for memory, before CMA-ES starts
     for ic in ics:
         p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
     require("cma", "sweep", "tune")

@@ -88,8 +88,8 @@ def open_serial(port: str | None, hw: HardwareConfig):
     except (serial.SerialException, OSError, ValueError) as exc:
         if "exclusively lock" in str(exc):
             raise InputError(
-                f"{port}: in use by another process (another run, calibrate or "
-                "maestro-settings has it open); stop it first"
+                f"{port}: in use by another process (another run or calibrate has it "
+                "open); stop it first"
             ) from None
         raise InputError(f"{port}: cannot open serial port ({exc})") from None
 
