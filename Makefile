@@ -15,7 +15,7 @@ TOOLS  := .tools
 UV     := $(TOOLS)/bin/uv
 export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: install test check lint reproduce bench docs lock test-latest test-lowest clean
+.PHONY: install test check lint reproduce bench mutate docs lock test-latest test-lowest clean
 
 $(UV):
 	test -x $(TOOLS)/bin/python || $(PYTHON) -m venv $(TOOLS)
@@ -53,6 +53,17 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_trial.py
 
+# Mutation testing (mutmut; what it mutates and with which tests: setup.cfg): small bugs put
+# into the safety, control and verdict code one at a time, each run against the tests that call
+# it; then the kill rate per module and the survivors not listed as equivalent
+# (tests/mutation/equivalent.toml, docs/testing.md); nonzero exit when the score is below 95 %
+# or a survivor is not listed. Long: 2090 of the 2968 mutants outside the runner and the
+# safety module took 35 min on a loaded 2-core machine, and each runner mutant runs the loop.
+mutate: $(STAMP)
+	rm -rf mutants && mkdir mutants
+	$(BIN)/mutmut run --max-children 2 > mutants/run.log 2>&1 || { tail -40 mutants/run.log; exit 1; }
+	$(BIN)/python tests/mutation/kill_rate.py
+
 # The docs site (mkdocs.yml) into site/: warnings are errors; the tutorial notebook is executed.
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict --site-dir site
@@ -81,4 +92,4 @@ test-lowest: | $(UV)
 	$(MAKE) --no-print-directory check BIN=.venv-lowest/bin
 
 clean:
-	rm -rf $(VENV) .venv-latest .venv-lowest $(TOOLS) results build site src/*.egg-info
+	rm -rf $(VENV) .venv-latest .venv-lowest $(TOOLS) results build site mutants src/*.egg-info

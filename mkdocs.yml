@@ -102,6 +102,7 @@ nav:
   - Reference:
       - Conventions (axes, signs, units): conventions.md
       - The environment (lock, versions): environment.md
+      - Testing (goldens, mutation testing): testing.md
   - API reference:
       - api/index.md
       - biobalance: api/biobalance.md

@@ -7,7 +7,11 @@ from __future__ import annotations
 import pytest
 
 from biobalance.hardware.pololu.maestro.commands import (
+    maestro_decode_errors,
     maestro_decode_position,
+    maestro_error_names,
+    maestro_off,
+    maestro_reply,
     maestro_set_speed,
 )
 from biobalance.hardware.pololu.maestro_usb import BAUD_CLOCK_HZ, baud_from_spbrg
@@ -61,3 +65,38 @@ def test_the_baud_register_is_the_clock_over_spbrg_plus_one():
     assert baud_from_spbrg(1) == 6_000_000
     assert baud_from_spbrg(103) == 115_385  # 12 MHz / 104, rounded
     assert baud_from_spbrg(1249) == 9600
+
+
+def test_a_get_errors_reply_of_the_wrong_length_is_named():
+    assert maestro_decode_errors(bytes([0x01, 0x02])) == 0x0201
+    with pytest.raises(ValueError, match=r"^a Get Errors reply is 2 bytes, got 3$"):
+        maestro_decode_errors(b"\x00\x00\x00")
+
+
+def test_the_emulators_reply_is_low_byte_then_high_byte():
+    assert maestro_reply(6000) == bytes([0x70, 0x17])
+    assert maestro_reply(0xABCD) == bytes([0xCD, 0xAB])
+    assert maestro_decode_position(maestro_reply(0x1FFF)) == 0x1FFF
+
+
+def test_error_names_name_the_known_bits_and_number_the_rest_of_sixteen():
+    """Bits 0-8 have names [MAESTRO 4.e]; 9-15 are numbered; nothing past bit 15 exists."""
+    names = maestro_error_names(0xFFFF)
+    assert names[:2] == ["serial_signal", "serial_overrun"] and len(names) == 16
+    assert names[9:] == [f"bit {i}" for i in range(9, 16)]
+    assert maestro_error_names(1 << 15) == ["bit 15"]
+    assert maestro_error_names((1 << 16) | 1) == ["serial_signal"]
+    assert maestro_error_names(0) == []
+
+
+def test_off_is_a_target_of_zero_in_either_protocol():
+    assert maestro_off(3) == bytes([0x84, 3, 0, 0])
+    assert maestro_off(3, device=12) == bytes([0xAA, 12, 0x04, 3, 0, 0])
+
+
+def test_minissc_value_refuses_a_pulse_that_is_not_finite_and_a_range_that_is_not_positive():
+    with pytest.raises(ValueError, match=r"^pulse must be finite, got nan$"):
+        minissc_value(float("nan"))
+    with pytest.raises(ValueError, match=r"^range_us must be > 0, got 0.0$"):
+        minissc_value(1500.0, range_us=0.0)
+    assert minissc_value(1500.25, range_us=0.5) == 190  # 127 + 127 x 0.25 / 0.5 = 190.5: to even

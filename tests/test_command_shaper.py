@@ -1,0 +1,127 @@
+"""The command shaper alone (safety.CommandShaper: the start ramp, then the step limit), by
+hand arithmetic, both directions of the limit, and what it counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biobalance.hardware.safety import CommandShaper
+
+
+def test_the_ramp_goes_from_the_start_to_the_target_in_n_commands():
+    shaper = CommandShaper(np.array([1500.0, 1500.0]), None, 25)
+    sent = np.array([shaper(np.array([1900.0, 1100.0])) for _ in range(30)])
+    k = np.arange(1, 31)
+    want_up = 1500.0 + 400.0 * np.minimum(k / 25.0, 1.0)
+    np.testing.assert_allclose(sent[:, 0], want_up, rtol=1e-12)
+    np.testing.assert_allclose(sent[:, 1], 3000.0 - want_up, rtol=1e-12)
+    assert shaper.step_limited == 0 and shaper.last_step_limited == 0
+
+
+@pytest.mark.parametrize("ramp", [0, 1])
+def test_without_a_ramp_the_first_command_is_the_target(ramp):
+    shaper = CommandShaper(np.array([1500.0]), None, ramp)
+    assert shaper(np.array([1800.0]))[0] == 1800.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["up", "down"])
+def test_the_step_limit_holds_each_command_within_max_step_either_way(sign):
+    shaper = CommandShaper(np.array([1500.0, 1500.0]), 50.0, 0)
+    target = np.array([1500.0 + sign * 500.0, 1500.0 + sign * 20.0])
+    first = shaper(target)
+    assert first.tolist() == [1500.0 + sign * 50.0, 1500.0 + sign * 20.0]
+    assert (shaper.last_step_limited, shaper.step_limited) == (1, 1)
+    sent = [first] + [shaper(target) for _ in range(11)]
+    a = np.array([s[0] for s in sent])
+    np.testing.assert_allclose(a[:10], 1500.0 + sign * 50.0 * np.arange(1, 11))
+    assert a[-1] == 1500.0 + sign * 500.0  # reached after 10 steps, then held there
+    assert shaper.step_limited == 9 and shaper.last_step_limited == 0
+
+
+def test_a_step_of_exactly_max_step_is_not_held():
+    shaper = CommandShaper(np.array([1500.0]), 50.0, 0)
+    assert shaper(np.array([1550.0]))[0] == 1550.0
+    assert shaper.last_step_limited == 0
+    assert shaper(np.array([1500.0]))[0] == 1500.0
+    assert shaper.step_limited == 0
+
+
+def test_the_ramp_and_the_limit_together():
+    """Ramp of 4 to +400 us (100 us a command) under a 60 us limit: the limit wins."""
+    shaper = CommandShaper(np.array([1000.0]), 60.0, 4)
+    sent = [float(shaper(np.array([1400.0]))[0]) for _ in range(8)]
+    assert sent == [1060.0, 1120.0, 1180.0, 1240.0, 1300.0, 1360.0, 1400.0, 1400.0]
+    assert shaper.step_limited == 6
+
+
+def test_integer_start_pulses_keep_fractions_of_a_microsecond():
+    """Start given as integers: the shaper still works in floats (the last command is not
+    truncated to whole microseconds before the next step is limited)."""
+    shaper = CommandShaper([1500, 1500], 0.3, 0)
+    first = shaper(np.array([1500.5, 1499.5]))
+    second = shaper(np.array([1500.5, 1499.5]))
+    np.testing.assert_allclose(first, [1500.3, 1499.7], rtol=1e-12)
+    np.testing.assert_allclose(second, [1500.5, 1499.5], rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["maestro", "pololu-ssc"])
+def test_the_slack_pulses_leave_every_wire_just_taut(name):
+    """At its slack pulse, with its joint at 0, each wire's tension is zero, and a quarter
+    degree more winding makes it pull (the pulse is the taut point, not somewhere slack)."""
+    from biobalance.hardware.config import example_path, load_hardware
+    from biobalance.hardware.pipeline import pulse_to_servo_angle, spring_tension
+    from biobalance.hardware.safety import slack_pulses
+
+    hw = load_hardware(example_path(name))
+    pulses = slack_pulses(hw)
+    assert pulses.shape == (len(hw.servos),) and pulses.dtype == float
+    for s, p in zip(hw.servos, pulses, strict=True):
+        assert s.min_us <= p <= s.max_us
+        angle = float(pulse_to_servo_angle(s, p))
+        assert spring_tension(hw, s, angle, 0.0) == pytest.approx(0.0, abs=1e-9), s.name
+        assert spring_tension(hw, s, angle + 0.25, 0.0) > 0.0, s.name
+
+
+def _maestro_boards(n_boards: int, timeouts: list[float | None]):
+    """The Maestro example with its board's serial timeout replaced, as a validated file."""
+    from biobalance.hardware.config import example_path, load_hardware, validate_hardware
+
+    data = load_hardware(example_path("maestro")).model_dump()
+    assert len(data["boards"]) == n_boards
+    for b, t in zip(data["boards"], timeouts, strict=True):
+        b["serial_timeout_s"] = t
+    return validate_hardware(data)
+
+
+def test_the_device_watchdog_verdict_line_by_line():
+    """Each verdict's flags (is it on; could it be) and its whole line."""
+    from biobalance.hardware.config import example_path, load_hardware
+    from biobalance.hardware.safety import device_watchdog
+
+    on = device_watchdog(_maestro_boards(1, [0.5]))
+    assert (on.ok, on.can_have) == (True, True)
+    assert on.line == "device watchdog: serial timeout 'maestro' 0.5 s (hardware file)"
+    # Declared in the file: the USB reader is not asked.
+    assert device_watchdog(_maestro_boards(1, [0.5]), lambda b: 9.0).line.endswith(
+        "0.5 s (hardware file)"
+    )
+    usb = device_watchdog(_maestro_boards(1, [None]), lambda b: 0.25 if b.name else None)
+    assert (usb.ok, usb.can_have) == (True, True) and usb.line.endswith("'maestro' 0.25 s (USB)")
+    off = device_watchdog(_maestro_boards(1, [0.0]))
+    assert (off.ok, off.can_have) == (False, True)
+    assert off.line == (
+        "device watchdog: board 'maestro': serial timeout off (hardware file): "
+        "if this process dies the servos keep their last pulse"
+    )
+    unknown = device_watchdog(_maestro_boards(1, [None]))
+    assert unknown.ok is False and unknown.can_have is True
+    assert "board 'maestro': serial timeout unknown (not in the file, no USB)" in unknown.line
+    ssc_hw = load_hardware(example_path("pololu-ssc"))
+    ssc = device_watchdog(ssc_hw)
+    names = ", ".join(b.name for b in ssc_hw.boards)
+    assert ssc.ok is False and ssc.can_have is False
+    assert ssc.line == (
+        f"device watchdog: boards {names} (8-servo controllers) have no serial timeout: "
+        "if this process dies the servos keep their last pulse"
+    )
