@@ -225,3 +225,54 @@ def test_a_served_web_viewer_answers_browsers(tmp_path):
         taken = Viewer(serve_web=True, bind="127.0.0.1", grpc_port=s.getsockname()[1])
         with pytest.raises(InputError, match="in use"):
             record_run(traj, p, robot, viewer=taken)
+
+
+def _transforms(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """An entity's times [s] and quaternions (x, y, z, w) in a recording."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        store = RrdReader(path).stream().collect()
+    t, quat = [], []
+    for chunk in store.stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        t += [v.total_seconds() for v in batch.column(names.index("time")).to_pylist()]
+        (qname,) = [n for n in names if n.endswith("quaternion")]
+        quat += [v[0] for v in batch.column(names.index(qname)).to_pylist()]
+    order = np.argsort(t)
+    return np.array(t)[order], np.array(quat, dtype=float)[order]
+
+
+def test_view_robot_file_draws_the_mjcf_with_rerun_s_loader(tmp_path):
+    pytest.importorskip("rerun.mjcf")
+    sim = run("simulate", "--duration", "0.1", "--ic-ankle", "0.05", "--out", str(tmp_path / "r"))
+    assert sim.returncode == 0, sim.stderr
+    rrd = tmp_path / "r.rrd"
+    r = run("view", str(tmp_path / "r"), "--save", str(rrd), "--robot-file")
+    assert r.returncode == 0, r.stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        paths = {c.entity_path for c in RrdReader(rrd).stream().collect().stream()}
+    # the file's own geoms, as Rerun's loader names them, and no drawing of biobalance's
+    assert any(p.endswith("visual_geometries/shanks/shank_left") for p in paths), paths
+    assert "/robot/shanks" not in paths
+    t, quat = _transforms(rrd, "/robot/joints/ankle")
+    logged = np.loadtxt(tmp_path / "r" / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(t) == logged.shape[0]
+    # a hinge about +y by q: quaternion (0, sin q/2, 0, cos q/2)
+    angle = 2 * np.arctan2(quat[:, 1], quat[:, 3])
+    np.testing.assert_allclose(angle, logged[:, 1], atol=1e-6)
+
+
+def test_view_robot_file_keeps_the_default_drawing_where_the_feet_move(tmp_path):
+    sim = run("simulate", "--duration", "0.05", "--feet", "contact", "--out", str(tmp_path / "c"))
+    assert sim.returncode == 0, sim.stderr
+    rrd = tmp_path / "c.rrd"
+    r = run("view", str(tmp_path / "c"), "--save", str(rrd), "--robot-file")
+    assert r.returncode == 0, r.stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        paths = {c.entity_path for c in RrdReader(rrd).stream().collect().stream()}
+    assert "/robot/shanks" in paths and "/robot/joints/ankle" not in paths

@@ -63,6 +63,14 @@ def view(
             "http://THIS-HOST:9090 (and Rerun's gRPC on 9876), until Ctrl-C.",
         ),
     ] = False,
+    robot_file: Annotated[
+        bool,
+        typer.Option(
+            "--robot-file",
+            help="Draw the robot from its own MJCF or URDF file with Rerun's loader (feet "
+            "fixed; a run whose feet move keeps the default drawing).",
+        ),
+    ] = False,
 ) -> None:
     """Open a run in the Rerun viewer: every signal over time [SI units], the robot in 3-D.
 
@@ -81,12 +89,15 @@ def view(
         A listening viewer's URL.
     serve_web : bool
         Serve a web viewer from this process until Ctrl-C.
+    robot_file : bool
+        The robot drawn by Rerun's own MJCF/URDF loader, where that works.
     """
     from biobalance.cli.rerun_options import hold_until_interrupted, viewer_of
 
     spawn = save is None and connect is None and not serve_web
     viewer = viewer_of(spawn, connect, serve_web, option="--connect")  # before rerun loads
     from biobalance.report.rerun import record_run_folder
+
     status = err.status(f"recording {run_dir} ...")
 
     def hold(url: str) -> None:
@@ -94,6 +105,8 @@ def view(
         hold_until_interrupted(url)
 
     with status:
-        written = record_run_folder(run_dir, save=save, viewer=viewer, hold=hold)
+        written = record_run_folder(
+            run_dir, save=save, viewer=viewer, hold=hold, robot_file=robot_file
+        )
     where = "the Rerun viewer" if connect is None else connect
     out.print(f"wrote {written}" if written else f"sent {run_dir} to {where}")

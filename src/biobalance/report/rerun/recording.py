@@ -30,6 +30,7 @@ from biobalance.report.rerun.entities import (
     blueprint,
 )
 from biobalance.report.rerun.robot_3d import _log_geometry, _send_poses
+from biobalance.report.rerun.robot_file import robot_tree, send_joints
 from biobalance.report.rerun.viewer import Viewer
 
 if TYPE_CHECKING:
@@ -52,6 +53,7 @@ def send_log(
     columns: Sequence[str],
     rows: np.ndarray,
     kinematics: Kinematics | None = None,
+    tree: Any = None,
 ) -> None:
     """Send a block of a log's rows: every column as a time series, the robot's pose.
 
@@ -71,6 +73,9 @@ def send_log(
         The robot's forward kinematics; given, each body's world pose is sent per row
         (needs ``q_ankle``, ``q_knee``, ``q_hip``, and uses the foot pose when logged). The
         true angles (``q_true_*``) are drawn when the log has them: the robot's own motion.
+    tree : rerun.mjcf.MjcfTree or rerun.urdf.UrdfTree, optional
+        Instead: the robot file as Rerun's loader drew it; each joint's transform is sent
+        per row (:func:`~biobalance.report.rerun.robot_file.send_joints`).
     """
     rr = _rerun()
     rows = np.asarray(rows, dtype=float)
@@ -91,7 +96,9 @@ def send_log(
             rec.send_columns(
                 f"muscles/force/total/{m}", indexes=times, columns=rr.Scalars.columns(scalars=total)
             )
-    if kinematics is not None:
+    if tree is not None:
+        send_joints(rec, tree, columns, rows, times)
+    elif kinematics is not None:
         _send_poses(rec, columns, rows, kinematics, times)
 
 
@@ -108,6 +115,7 @@ def open_recording(
     spawn: bool = False,
     name: str = "biobalance run",
     viewer: Viewer | None = None,
+    robot_file: bool = False,
 ) -> Recorder:
     """Start a recording: its sinks, the blueprint, the series' names, the robot's geometry.
 
@@ -126,6 +134,10 @@ def open_recording(
         The recording's name in the viewer.
     viewer : Viewer, optional
         The live destinations: a spawned viewer, a viewer elsewhere, a served web viewer.
+    robot_file : bool
+        Draw the robot from its own MJCF or URDF file with Rerun's loader, where that works
+        (:mod:`~biobalance.report.rerun.robot_file`; feet fixed), instead of biobalance's
+        drawing of its geoms; elsewhere the latter.
 
     Returns
     -------
@@ -165,13 +177,19 @@ def open_recording(
     web_url = viewer.start_web()
     rec.send_recording_name(name)
     _static_series(rec, columns)
-    kin = None
-    if robot is not None:
+    kin = tree = None
+    if robot is not None and robot_file:
+        tree = robot_tree(robot, columns)
+        if tree is not None:
+            tree.log_to_recording(rec)
+    if robot is not None and tree is None:
         from biobalance.report.animation.kinematics import Kinematics
 
         kin = Kinematics(robot)
         _log_geometry(rec, kin)
-    return Recorder(rec, list(columns), kin, save, tmp, web_url)
+    recorder = Recorder(rec, list(columns), kin, save, tmp, web_url)
+    recorder.tree = tree
+    return recorder
 
 
 class Recorder:
@@ -202,6 +220,7 @@ class Recorder:
     ) -> None:
         self.rec, self.columns, self.kinematics = rec, columns, kinematics
         self.save, self.tmp, self.web_url = save, tmp, web_url
+        self.tree: Any = None  # the robot file as Rerun's loader drew it (open_recording)
 
     def send(self, rows: np.ndarray) -> None:
         """Send a block of rows (:func:`send_log`).
@@ -211,7 +230,7 @@ class Recorder:
         rows : numpy.ndarray, shape (n, len(columns))
             The next rows of the log, SI units.
         """
-        send_log(self.rec, self.columns, rows, self.kinematics)
+        send_log(self.rec, self.columns, rows, self.kinematics, self.tree)
 
     def close(self, hold: Callable[[str], None] | None = None) -> Path | None:
         """Flush the stream; the ``.rrd`` file (if any) appears under its name whole.
@@ -263,9 +282,16 @@ def _record(
     name: str,
     viewer: Viewer | None = None,
     hold: Callable[[str], None] | None = None,
+    robot_file: bool = False,
 ) -> Path | None:
     recorder = open_recording(
-        columns, robot=robot, save=save, spawn=spawn, name=name, viewer=viewer
+        columns,
+        robot=robot,
+        save=save,
+        spawn=spawn,
+        name=name,
+        viewer=viewer,
+        robot_file=robot_file,
     )
     try:
         recorder.send(rows)
@@ -329,6 +355,7 @@ def record_run_folder(
     spawn: bool = False,
     viewer: Viewer | None = None,
     hold: Callable[[str], None] | None = None,
+    robot_file: bool = False,
 ) -> Path | None:
     """An existing run folder as a recording.
 
@@ -347,6 +374,9 @@ def record_run_folder(
         Other live destinations (a viewer elsewhere, a served web viewer).
     hold : callable, optional
         With a served web viewer: called with its address once the run is sent.
+    robot_file : bool
+        Draw the robot from its file with Rerun's loader where that works
+        (:func:`open_recording`).
 
     Returns
     -------
@@ -378,4 +408,4 @@ def record_run_folder(
         rows = np.column_stack([rows, gdata[:, 1:]])
     outcome = run.summary.get("outcome", "")
     name = f"{Path(run_dir).name} ({outcome})" if outcome else Path(run_dir).name
-    return _record(columns, rows, run.robot, save, spawn, name, viewer, hold)
+    return _record(columns, rows, run.robot, save, spawn, name, viewer, hold, robot_file)
