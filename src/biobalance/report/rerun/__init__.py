@@ -25,8 +25,12 @@ ends a command with one line.
 
 Modules: :mod:`~biobalance.report.rerun.entities` (column -> entity path, the blueprint),
 :mod:`~biobalance.report.rerun.robot_3d` (the robot's geometry and poses),
-:mod:`~biobalance.report.rerun.recording` (open, send, close; a run or a run folder in one
-call) and :mod:`~biobalance.report.rerun.emulator_stream` (``emulate --rerun``). Every name
+:mod:`~biobalance.report.rerun.robot_file` (the robot drawn by Rerun's own MJCF/URDF loader),
+:mod:`~biobalance.report.rerun.viewer` (where a recording goes: a viewer here or elsewhere, a
+served web viewer), :mod:`~biobalance.report.rerun.recording` (open, send, close; a run or a
+run folder in one call), :mod:`~biobalance.report.rerun.follow` (a log streamed as it is
+written: ``run --rerun``) and :mod:`~biobalance.report.rerun.emulator_stream`
+(``emulate --rerun``). Every name
 in ``__all__`` is importable from ``biobalance.report.rerun`` itself.
 """
 
