@@ -121,6 +121,18 @@ def test_simulate_rerun_without_a_display_writes_nothing(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+def test_a_viewer_elsewhere_that_does_not_answer_is_refused_before_the_run(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # nothing listens there once closed
+    out = tmp_path / "run"
+    r = run("simulate", "--duration", "0.05", "--out", str(out), "--rerun-connect", str(port))
+    assert r.returncode == 2
+    (line,) = r.stderr.strip().splitlines()
+    assert "no Rerun viewer answers" in line and f"127.0.0.1:{port}" in line
+    assert not out.exists()
+
+
 def test_simulate_sends_the_run_to_a_viewer_elsewhere(tmp_path, remote_viewer):
     url, rrd, proc = remote_viewer
     r = run("simulate", "--duration", "0.2", "--out", str(tmp_path / "run"), "--rerun-connect", url)

@@ -21,6 +21,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from biobalance.config.errors import InputError
 
@@ -126,8 +127,8 @@ class Viewer:
         Raises
         ------
         InputError
-            Without rerun-sdk (the ``viz`` extra); a native viewer without a display; a web
-            viewer with an SDK too old for it.
+            Without rerun-sdk (the ``viz`` extra); a native viewer without a display; a
+            viewer elsewhere that does not answer; a web viewer with an SDK too old for it.
         """
         from biobalance.config.extras import require
 
@@ -138,6 +139,8 @@ class Viewer:
                 "serve it to a browser (--serve-web) or a viewer elsewhere (--connect URL)"
             )
         rr = require("rerun", "viz", "a Rerun recording")
+        if self.connect is not None:
+            _answers(self.connect)
         if self.serve_web and not hasattr(rr, "RelayServerSink"):
             raise InputError(
                 f"a web viewer needs rerun-sdk >= 0.47 (this is {rr.__version__}): "
@@ -194,6 +197,21 @@ class Viewer:
         )
         host = socket.gethostname() if self.bind in ("0.0.0.0", "::") else self.bind
         return f"http://{host}:{self.web_port}/?url=rerun%2Bhttp://{host}:{self.grpc_port}/proxy"
+
+
+def _answers(url: str, timeout_s: float = 3.0) -> None:
+    """Refuse a viewer URL nothing listens at (before a run, instead of Rerun's own errors
+    after it)."""
+    parsed = urlsplit(url.replace("rerun+", "", 1).replace("rerun://", "https://", 1))
+    host = parsed.hostname or "127.0.0.1"
+    port = parsed.port or (443 if parsed.scheme == "https" else GRPC_PORT)
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise InputError(
+            f"{url}: no Rerun viewer answers at {host}:{port} ({exc.strerror or exc}); "
+            "start one there (`rerun`) or check the address"
+        ) from None
 
 
 def _port_free(bind: str, port: int, what: str) -> None:
