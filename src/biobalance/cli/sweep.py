@@ -424,11 +424,12 @@ def tune(
     for ic in ics:
         p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
     from biobalance.config.extras import require
-    from biobalance.io.out_path import check_out_dir
+    from biobalance.io.out_path import claim_out_dir
 
     require("cma", "sweep", "tune")
-    # Before CMA-ES spends minutes: the folder tune.json and report.md will go to.
-    check_out_dir(out_dir, overwrite=overwrite)
+    # Before CMA-ES spends minutes: the folder tune.json and report.md will go to, locked for
+    # this tune (another writer is refused now, not after the search).
+    claim = claim_out_dir(out_dir, command="tune", overwrite=overwrite)
     bar = _LazyBar("tune (CMA-ES)", "gain sets")
     totals = [tn.n_evaluations(budget, popsize)]
     bar.update(0, totals[0])
@@ -453,7 +454,9 @@ def tune(
         return result
 
     searching: list = []
-    result = _tune_into(out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved))
+    result = _tune_into(
+        out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved), claim
+    )
     saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
     b = result["best"]
     outcomes = ", ".join(r["outcome"] for r in result["runs"]["tuned"])
@@ -486,6 +489,7 @@ def _tune_into(
     search: Callable[[], dict[str, Any]],
     cluster: tuple[str | None, str, float] = (None, "", 10.0),
     interrupted: Callable[[], str] = lambda: "",
+    claim=None,
 ) -> dict:
     """Run a tune search under its progress bar (its trials on the cluster, if one is
     named), then write its folder (tune.json, report.md).
@@ -513,8 +517,12 @@ def _tune_into(
         bar.stop()
         if client is not None:
             client.close()
-    clear_run_folder(out_dir)
-    tn.write_tune(out_dir, result)
+    if claim is None:
+        clear_run_folder(out_dir, "tune")
+        tn.write_tune(out_dir, result)
+    else:  # written beside an old run and swapped in whole (io/out_path.py)
+        with claim.writing() as folder:
+            tn.write_tune(folder, result)
     return result
 
 
@@ -537,7 +545,7 @@ def _tune_robot(
     from biobalance.config.extras import require
     from biobalance.experiments import tune as tn
     from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
-    from biobalance.io.out_path import check_out_dir
+    from biobalance.io.out_path import claim_out_dir
 
     ics = _floats(extra_ics, "--extra-ics")
     if budget < 2:
@@ -565,7 +573,7 @@ def _tune_robot(
     for ic in ics:
         p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
     require("cma", "sweep", "tune")
-    check_out_dir(out_dir, overwrite=overwrite)
+    claim = claim_out_dir(out_dir, command="tune", overwrite=overwrite)
     bar = _LazyBar("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
     bar.update(0, 1 + pop * (budget // pop))
@@ -576,6 +584,7 @@ def _tune_robot(
             p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
         ),
         cluster,
+        claim=claim,
     )
     if twin.physical_path is not None:
         out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
