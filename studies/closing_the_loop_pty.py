@@ -13,7 +13,8 @@ For every set, initial ankle angle and noise seed, one run as a user types it:
 
     biobalance emulate --hardware HW --link L --physical TRUTH --params P --feet contact \
         --ic-ankle IC --sensor-noise-deg 0.1,0.1,0.1 --noise-seed S --record-truth DIR/truth &
-    biobalance run --hardware RUN_HW --port L --duration D --watchdog-ms 1000 --log DIR/run
+    biobalance run --hardware RUN_HW --port L --duration D --watchdog-ms 500 \
+        --max-overruns-pct 100 --log DIR/run
 
 The emulator's ``HW`` is ``--hardware`` (examples/hardware/maestro.toml), what the deviation
 ``TRUTH`` deviates from; ``run``'s ``RUN_HW`` is ``--run-hardware`` (default the same; a
@@ -72,7 +73,8 @@ def one_run(args, hw: Path, folder: Path, ic: float, seed: int) -> dict:
     try:
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(hw), "--port", str(link), "--duration",
-             repr(args.duration), "--watchdog-ms", "1000", "--log", str(folder / "run")],
+             repr(args.duration), "--watchdog-ms", "500", "--max-overruns-pct", "100",
+             "--log", str(folder / "run")],
             capture_output=True, text=True, timeout=args.duration + 120,
         )  # fmt: skip
     finally:
