@@ -225,7 +225,21 @@ class EmulatedRobot:
         apply_joint_limits(plant.model, plant)
         plant.model.opt.disableflags |= UNUSED_STAGES
         plant.reset(q0, np.zeros(3))
-        return cls(hw, plant, joint_damping, stall_torque_N_m)
+        robot = cls(hw, plant, joint_damping, stall_torque_N_m)
+        robot._warm()
+        return robot
+
+    def _warm(self) -> None:
+        """Compile (or load from numba's cache) the servo and spring stages now, on scratch
+        copies: a served robot's first tick must not be the one that loads them (a pty
+        emulator's clock runs from its first tick)."""
+        n = len(self.hw.servos)
+        clock, commanded = self.clock.copy(), np.full(n, np.nan)
+        powered, target, angle = np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n)
+        advance_servos(self.table, self.servo, 1e-3, clock, commanded, powered, target, angle)
+        springs_torque(
+            self.table, self.spring, angle, powered, np.zeros(3), np.empty(n), np.empty(3)
+        )
 
     @property
     def q(self) -> np.ndarray:
