@@ -89,3 +89,17 @@ def test_one_writer_per_folder(tmp_path):
 def test_this_process_may_write_a_folder_again(tmp_path):
     claim_out_dir(tmp_path / "o", command="simulate")  # never released: a finished command
     claim_out_dir(tmp_path / "o", command="simulate").release()
+
+
+def test_every_run_folder_written_is_marked(tmp_path):
+    """write_run (simulate, reproduce's and diagnose's runs, emulate --record-truth) marks its
+    folder: what it wrote can be replaced with --overwrite later, nothing else."""
+    from biobalance.config.params import load_params
+    from biobalance.config.robot import load_robot
+    from biobalance.io.run_folder import write_run
+    from biobalance.sim.loop import simulate
+
+    p = load_params().with_updates({"simulation.duration_s": 0.05})
+    robot = load_robot()
+    write_run(tmp_path / "run", simulate(p, robot), p, robot)
+    assert holds_run(tmp_path / "run")

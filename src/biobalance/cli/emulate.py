@@ -339,6 +339,9 @@ def _write_truth(recorder, out: Path, rob) -> None:
         "truncated": recorder.truncated,
         "stand_ankle_deg": STAND_ANKLE_DEG,
     }
+    from biobalance.io.out_path import write_marker
+
+    write_marker(out, "emulate")  # biobalance's run folder: --overwrite may replace it later
     write_run(out, traj, recorder.p, rob, engine="emulator truth", extra={"verdict": verdict})
     how = (
         f"stands (not fallen, feet down, |ankle| <= {s['ankle_abs_max_deg']:.2f} deg)"

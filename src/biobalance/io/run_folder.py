@@ -19,6 +19,7 @@ from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.io.atomic import atomic_write
+from biobalance.io.out_path import holds_run, write_marker
 from biobalance.io.trajectory_csv import table_chunks
 from biobalance.trajectory import Trajectory
 
@@ -144,6 +145,8 @@ def write_run(
         summary["suspension_tension_mean_N"] = float(tension.mean())
     summary.update(floor)
     summary.update(extra or {})
+    if not holds_run(out):  # a folder biobalance wrote: --overwrite may replace it later
+        write_marker(out, "biobalance")
     if fmt == "parquet":
         from biobalance.io.trajectory_parquet import write_trajectory_parquet
 
