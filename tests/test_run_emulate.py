@@ -331,9 +331,12 @@ def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, 
     assert r.stderr.splitlines()[0].startswith(want)
     data = read_log(tmp_path / "log" / "trajectory.csv")
     # 0.04 s of wall time: 40 samples, fewer where this machine stalled
-    assert 10 <= data.shape[0] == json.loads((tmp_path / "log" / "timing.json").read_text())[
-        "samples"
-    ] <= 40
+    assert (
+        10
+        <= data.shape[0]
+        == json.loads((tmp_path / "log" / "timing.json").read_text())["samples"]
+        <= 40
+    )
 
 
 def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):

@@ -441,9 +441,7 @@ def simulate(
     check_memory(p)
     # One writer per folder (a second one is refused now); an old run is replaced whole, by
     # a swap once the new one is written (io/out_path.py).
-    claim = claim_out_dir(
-        out_dir, command="simulate", overwrite=overwrite, need_bytes=log_bytes(p)
-    )
+    claim = claim_out_dir(out_dir, command="simulate", overwrite=overwrite, need_bytes=log_bytes(p))
     if rerun_save is not None:
         check_out_file(rerun_save, option="--rerun-save")
         require("rerun", "viz", "simulate --rerun-save")
