@@ -180,8 +180,15 @@ class StiffnessBudget:
         return all(r > 1.0 for r in self.ratio.values())
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready: ``realisation``, ``rest_stretch_m``, and per joint ``passive_N_m_per_rad``,
-        ``toppling_N_m_per_rad``, ``ratio`` (None for an infinite ratio)."""
+        """The budget as plain values (``summary.json``'s ``stiffness_budget``).
+
+        Returns
+        -------
+        dict
+            ``realisation``, ``rest_stretch_m`` [m], and under ``joints`` per joint
+            ``passive_N_m_per_rad``, ``toppling_N_m_per_rad`` and ``ratio`` (None for an
+            infinite ratio).
+        """
         ratio = self.ratio
         return {
             "realisation": self.realisation,
