@@ -177,13 +177,13 @@ def run(
     ] = 30.0,
     watchdog_ms: Annotated[
         float,
-        typer.Option("--watchdog-ms", help="Stop after this long without a sensor reading [ms]."),
+        typer.Option("--watchdog-ms", help="Stop after this long [ms] without a sensor reading."),
     ] = 50.0,
     max_overruns_pct: Annotated[
         float,
         typer.Option(
             "--max-overruns-pct",
-            help="Stop (a fault) once more than this % of the samples started a period late.",
+            help="Stop (a fault) once more than this share [%] of the samples started late.",
         ),
     ] = 10.0,
     gain_scale: Annotated[
