@@ -16,10 +16,8 @@ The servo table ``c`` is :meth:`~biobalance.hardware.pipeline.ServoArrays.table`
 stall force); ``spring`` is :func:`~biobalance.hardware.pipeline.spring_row`. Device side:
 nothing of the loop, no MuJoCo.
 
-Each is ``inline="always"``: numba copies it into the compiled loops that call it, so a loop
-over the stages costs what one hand-written function did (without it the compiled twin's
-loop is ~5 % slower, ``benchmarks/bench_engine_loop.py``); called from Python it is an
-ordinary compiled function.
+Each is ``inline="always"``, as the pulse stages are (:mod:`biobalance.hardware.pipeline.pulses`
+says why).
 """
 
 from __future__ import annotations
