@@ -202,10 +202,14 @@ def test_a_second_ctrl_c_during_the_hold_cannot_escape(tmp_path):
             pass
 
     out = Recorder(on_slack=hold)
+    # what the process had before the run (Python's default_int_handler, or SIG_IGN where the
+    # suite was started in the background of a non-interactive shell)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     report = make(tmp_path, out, read=read, duration_s=5.0).run()  # no KeyboardInterrupt
     assert report.reason == "interrupted (Ctrl-C)"
     assert out.events[-2:] == ["slack_and_off", "off"]  # the stop ran to its end, once
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    after = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    assert after == before  # restored
 
 
 def test_a_fault_at_start_touches_no_servo(tmp_path):
