@@ -344,7 +344,8 @@ def simulate(
             "--engine",
             help="auto (batch where it can, else compiled, else python), batch (closed-form "
             "fixed-feet chain, the fastest; equal to MuJoCo to round-off, not to the bit), "
-            "compiled (MuJoCo: fixed feet without disturbances, or the actuator twin), or "
+            "compiled (MuJoCo in one compiled loop: the muscles or the actuator twin, any feet "
+            "and disturbances), or "
             "python (anything; the reference).",
         ),
     ] = Engine.auto,
