@@ -278,8 +278,8 @@ def excitation_log(cwd: Path) -> None:
         r = run_cli(
             ["biobalance", "run", "--hardware", "examples/hardware/maestro.toml", "--port",
              str(link), "--command-rate", "50", "--watchdog-ms", "500", "--max-overruns-pct", "100",
-             "--excite", "both",
-             "--duration", "2", "--log", "runs/excite"],
+             "--excite", "both",  # 2.2 s of wall time: >= 2 s of samples where the loop stalls
+             "--duration", "2.2", "--log", "runs/excite"],
             cwd,
         )  # fmt: skip
     finally:
