@@ -154,7 +154,7 @@ def evaluate(
     list of list of dict
         Per point, its summaries in IC order.
     """
-    from biobalance.experiments.tune import checkpoint
+    import biobalance.experiments.tune.checkpoint as checkpoint
 
     trials = [ic_trial(g, ic) for g in points for ic in ics]
     cp = checkpoint.active()

@@ -10,11 +10,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
+import biobalance.experiments.tune.checkpoint as checkpoint
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
-from biobalance.experiments.tune import checkpoint
 from biobalance.experiments.tune.cma_options import SIGMA0, _cma_options
 from biobalance.experiments.tune.cost import (
     PENALTY,

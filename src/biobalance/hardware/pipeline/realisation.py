@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from biobalance.hardware.config import REALISATIONS, ControlConfig, HardwareConfig
-from biobalance.hardware.pipeline import pulses
+from biobalance.hardware.pipeline.pulses import equilibrium_pulses as equilibrium_kernel
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.torque import servo_pulses
 
@@ -132,7 +132,7 @@ def equilibrium_pulses(
     if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
         raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
     out = np.empty(a.joint_index.size)
-    pulses.equilibrium_pulses(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
+    equilibrium_kernel(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
     return out
 
 
