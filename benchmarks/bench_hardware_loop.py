@@ -108,7 +108,7 @@ def controller_step_time(hw, n: int = 20000) -> dict:
     ``python``: controller_step + ``link.pulses_for`` (pipeline.command_pulses) +
     CommandShaper + the driver's frame (ServoLink.send to a NullPort): the reference path.
     ``compiled``: hardware/fast_step.py's one call (the same plus the log row), what the
-    runner uses; tests/test_fast_step.py checks the two agree to the bit.
+    runner uses; tests/hardware/test_fast_step.py checks the two agree to the bit.
     """
     p = _params(hw)
     arms = np.array(p.muscles.moment_arms_m, dtype=float)

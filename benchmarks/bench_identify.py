@@ -38,7 +38,8 @@ SEEDS = (7, 12)  # draw(SEED, 20, FIT): near the model, and far from it
 
 def main() -> None:
     hw, p, rob = load_hardware(example_path("maestro")), load_params(), load_robot()
-    ex = Excitation("both")  # what tests/test_identify.py excites the emulated robot with
+    # what tests/experiments/test_identify.py excites the emulated robot with
+    ex = Excitation("both")
     t = np.arange(0, ex.duration_s, 1e-3)
     pulses = np.array([ex.pulses(hw, (k // 20) * 0.02) for k in range(t.size)])
     log = RunLog(Path("bench"), t, np.zeros((t.size, 3)), pulses)

@@ -43,7 +43,7 @@ Measured on the 2-core Intel Xeon development VM, load 1-2 (other sessions),
 Where a compiled trial's time goes (``time.thread_time``, in one process): MuJoCo is ~90 % of
 the kernel (per sample the contact columns' ``mj_forward`` at the sample instant and two 0.5 ms
 plant steps; the first reuses that forward's position and velocity stages, and MuJoCo's island
-and midphase stages are off: both leave every number as it was, tests/test_twin_engine.py);
+and midphase stages are off: both leave every number as it was, tests/sim/test_twin_engine.py);
 the kernel's own arithmetic (controller, pipeline every 8th sample, 20 servos, springs, the
 run's command shaping, the row) a few per cent. Per sweep trial, building the plant (~8 ms) and
 its summary (~9 ms) add ~5 %.

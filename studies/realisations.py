@@ -32,7 +32,7 @@ From the repository's root:
     python -m studies.realisations robust --out results/realisations --n 200
     python -m studies.realisations long --out results/realisations
 
-``long`` prints the table of docs/realisations.md section 4 (tests/test_studies.py
+``long`` prints the table of docs/realisations.md section 4 (tests/docs/test_studies.py
 checks that the page quotes it).
 """
 

@@ -2,7 +2,7 @@
 
 Each case is one CLI command a user can type. ``record.py`` ran every case on the flat layout
 (commit 284afc4) and stored the sha256 of every file it wrote in ``baseline.json``;
-``tests/test_golden.py`` runs the same commands on today's code and requires the same bytes.
+``tests/golden/test_golden.py`` runs the same commands on today's code and requires the same bytes.
 Files whose content legitimately depends on where or when they were written (absolute paths,
 wall-clock times, figures whose PNG encoder stamps metadata) are normalised or skipped, as
 ``digest`` says; JSON numbers are hashed to the trajectories' ten significant digits. The

@@ -16,7 +16,7 @@ the plain three-link chain of :class:`biobalance.sim.batch.Chain` (the robot as 
 compiled it) the accelerations are written out in closed form, vectorised over the samples;
 any other robot goes through MuJoCo's own inverse dynamics (``mj_rnePostConstraint``'s
 ``cfrc_int`` of the feet) one sample at a time, which is also what
-``tests/test_ground_closed_form.py`` checks the closed form against. The centre of pressure
+``tests/sim/test_ground_closed_form.py`` checks the closed form against. The centre of pressure
 on the floor (z = 0) is where the moment of F vanishes:
 
     x_cop = -M_O,y / F_z   (= c_x - (M_c,y + c_z F_x) / F_z about any point c)

@@ -438,7 +438,7 @@ def simulate(
 
         p = with_sensor_offsets(p, dev)
     _check_initial(p, (ic_ankle, ic_knee, ic_hip))
-    # Everything that can refuse the run does so before it runs (tests/test_cli_edges.py).
+    # Everything that can refuse the run does so before it runs (tests/cli/test_cli_edges.py).
     check_memory(p)
     # One writer per folder (a second one is refused now); an old run is replaced whole, by
     # a swap once the new one is written (io/out_path.py).
@@ -520,7 +520,7 @@ def _run(
     ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
     muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
     (`simulate` as fast as its engine; it agrees with the MuJoCo engines to round-off,
-    tests/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
+    tests/sim/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
     choice (the compiled MuJoCo loop or the twin, else the Python loop; the Python loop, with
     the reason in the label, where the compiled engine failed its start-up check)."""
     if engine == Engine.auto and hw is None and _batch_can_run(p, rob):

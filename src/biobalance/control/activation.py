@@ -58,7 +58,7 @@ def _discretize(rho_rad_s: float, period_s: float) -> tuple[tuple, tuple]:
     # and integrating exp(A t) B over [0, T] gives
     #     Bd = [1 - e^(-rho T) (1 + rho T),  rho^2 T e^(-rho T)]
     # (the first is the step response of the module docstring), exact without a matrix
-    # exponential (tests/test_batch.py checks it against scipy's expm of Van Loan's matrix).
+    # exponential (tests/sim/test_batch.py checks it against scipy's expm of Van Loan's matrix).
     r, t = rho_rad_s, period_s
     e = np.exp(-r * t)
     ad = ((e * (1.0 + r * t), e * t), (-(r**2) * t * e, e * (1.0 - r * t)))

@@ -36,7 +36,7 @@ Each step is one controller period of the plant through the :class:`~biobalance.
 protocol (``build_plant``), in the order :func:`~biobalance.sim.loop.run_python` uses, and the
 body's blocks are the same compiled functions :func:`~biobalance.control.controller.controller_step`
 calls. So :class:`PaperController`, the paper's controller run as a policy, reproduces
-``simulate``'s log to the bit (``tests/test_gym.py``); :meth:`StandEnv.trajectory` is the log.
+``simulate``'s log to the bit (``tests/envs/test_gym.py``); :meth:`StandEnv.trajectory` is the log.
 """
 
 from __future__ import annotations

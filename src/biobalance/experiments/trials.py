@@ -16,7 +16,7 @@ Two engines:
 - ``"batch"``: summaries only, through :func:`biobalance.sim.batch.run_batch` (the compiled
   closed-form fixed-feet engine on every core, MuJoCo in the same pool for what it does not
   model); also understands ``mass_scale.<body>`` and ``inertia_scale.<body>`` updates.
-  It agrees with ``"mujoco"`` to round-off (tests/test_batch.py), not to the bit.
+  It agrees with ``"mujoco"`` to round-off (tests/sim/test_batch.py), not to the bit.
 
 The robot's unknowns (the physical robot against what the pipeline believes) are keys of a
 trial's updates beside the parameters, for the ``"mujoco"`` engine, in the one vocabulary of

@@ -7,7 +7,7 @@ A *servo bus* is one serial line and the servo controllers on it. Each vendor mo
 :mod:`biobalance.hardware.boards` picks the driver a hardware file's boards need. Another
 controller means one new vendor module and one branch in :mod:`~biobalance.hardware.boards`.
 
-The contract every driver keeps (tested per vendor in tests/test_pololu.py):
+The contract every driver keeps (tested per vendor in tests/hardware/test_pololu.py):
 
 * a servo is addressed by a *key*, an integer the vendor defines (a Maestro channel, an
   8-servo controller's servo number);

@@ -15,7 +15,7 @@ Its stages are the ones every loop calls, not copies: the pulses are
 :mod:`biobalance.hardware.pipeline.pulses` (what ``pipeline.command_pulses`` calls), the ramp
 and step limit :func:`~biobalance.hardware.safety.shape_command` (what ``CommandShaper``
 calls). What it adds is the vendor frame's bytes (:func:`frame_plan`, :func:`_encode`), which
-tests/test_fast_step.py checks byte for byte against the drivers' own ``frame`` for the
+tests/hardware/test_fast_step.py checks byte for byte against the drivers' own ``frame`` for the
 Maestro (compact and Pololu protocol, single and multiple targets) and the 8-servo
 controller (Pololu and Mini SSC mode).
 

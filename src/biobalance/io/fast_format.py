@@ -9,7 +9,7 @@ the exact product does; otherwise ``a * 10**s`` is formed exactly as a sum of do
 (Dekker's two-product), so the digits are the exactly rounded ones. Where even that is not
 decisive (a value within 1e-9 of a rounding tie, a magnitude outside [1e-35, 1e9], NaN,
 infinity) the value is left to Python's own ``%`` operator, so every byte is Python's
-(tests/test_io_format.py compares millions of values with Python's ``%``, the independent
+(tests/io/test_io_format.py compares millions of values with Python's ``%``, the independent
 reference). Large tables are cut into blocks of rows formatted on every core at once (the
 kernel releases the GIL) and handed over in order (:func:`format_rows_chunks`), so a file is
 written while the rest is formatted; the bytes do not depend on the blocks.

@@ -25,8 +25,8 @@ plant's own function); and the mean of the applied torque over the period's plan
 (``tau_mean_*``), the last row's period included.
 
 It is a composition, not a copy: every stage is the numba function the Python plants call,
-on the same arrays, so tests/test_engines.py and tests/test_twin_engine.py, which require the
-same bytes from both engines, test the composition (the order of the stages, the
+on the same arrays, so tests/sim/test_engines.py and tests/sim/test_twin_engine.py, which require
+the same bytes from both engines, test the composition (the order of the stages, the
 disturbances, MuJoCo's steps).
 
 Where the time goes (a 20 s trial with contact, benchmarks/bench_twin.py): MuJoCo, almost
@@ -128,7 +128,7 @@ _MJ_FORWARD = types.ExternalFunction("mj_forward", types.void(types.voidptr, typ
 # period starts from the same qpos and qvel, so its position and velocity stages (kinematics,
 # collision, constraint rows: about half of a step) would recompute the same numbers:
 # mj_forwardSkip(mjSTAGE_VEL) and the integrator alone give the same bytes for less
-# (tests/test_twin_engine.py checks them against the Python twin's plain mj_step).
+# (tests/sim/test_twin_engine.py checks them against the Python twin's plain mj_step).
 _MJ_FORWARD_SKIP = types.ExternalFunction(
     "mj_forwardSkip", types.void(types.voidptr, types.voidptr, types.intc, types.intc)
 )
@@ -429,8 +429,8 @@ def run_compiled(
     -------
     tuple of int
         The rows filled and the stop code, as :func:`~biobalance.sim.loop.run_python`
-        returns them for this plant (the same bytes, tests/test_engines.py and
-        tests/test_twin_engine.py).
+        returns them for this plant (the same bytes, tests/sim/test_engines.py and
+        tests/sim/test_twin_engine.py).
     """
     if isinstance(plant, ServoTwinPlant):
         mp, servos = plant.plant, _servo_stage(plant)

@@ -75,7 +75,7 @@ JOINT_LIMITS_DEG = ((-50.0, 50.0), (-120.0, 50.0), (-50.0, 120.0))
 # robot's joints and feet form one kinematic tree on one floor, so there is one island and
 # the solver solves the same rows. The midphase is a bounding-volume tree over the geoms of a
 # body pair; the feet have two boxes against one floor plane, so every pair is tested
-# either way. tests/test_twin_engine.py runs the twin with and without these flags and
+# either way. tests/sim/test_twin_engine.py runs the twin with and without these flags and
 # requires the same bytes.
 UNUSED_STAGES = int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
 

@@ -4,8 +4,8 @@
 (as ``sim.compiled`` does).
 
 An identification replays a log dozens of times; the Python loop over ``EmulatedRobot`` takes
-~50 us per emulated millisecond, this kernel a few. ``tests/test_identify.py`` checks that
-both give the same angles.
+~50 us per emulated millisecond, this kernel a few. ``tests/experiments/test_identify.py``
+checks that both give the same angles.
 """
 
 from __future__ import annotations

@@ -149,7 +149,8 @@ def equilibrium_gains(hw: HardwareConfig) -> tuple[list[float], float, str]:
     if ctl.realisation == "equilibrium" and ctl.kp is not None and ctl.kd_over_kp is not None:
         return [float(k) for k in ctl.kp], float(ctl.kd_over_kp), "the hardware file's [control]"
     shipped = load_hardware(example_path(EQUILIBRIUM_PROFILE)).control
-    if shipped.kp is None or shipped.kd_over_kp is None:  # tests/test_realisation.py checks
+    # tests/hardware/test_realisation.py checks
+    if shipped.kp is None or shipped.kd_over_kp is None:
         raise RuntimeError(f"the shipped {EQUILIBRIUM_PROFILE}.toml has no [control] gains")
     source = f"the shipped {EQUILIBRIUM_PROFILE}.toml's [control]"
     return [float(k) for k in shipped.kp], float(shipped.kd_over_kp), source

@@ -5,12 +5,12 @@ noise) and returns one ``reduce(trajectory, params)`` per trial, in order (for e
 :func:`biobalance.analysis.outcome.summarize`). It is the engine for gain searches and
 robustness sweeps; :func:`biobalance.sim.loop.simulate` stays the reference (MuJoCo) and the
 engine for everything else (contact, cable, pushes, the actuator twin).
-``tests/test_batch.py`` checks the two against each other.
+``tests/sim/test_batch.py`` checks the two against each other.
 
 The plant (feet fixed, SPEC 4) is the serial planar chain feet -> shanks -> thighs -> trunk,
 written out in closed form from the robot model's own numbers as MuJoCo compiled them (body
 masses ``body_mass``, COM offsets ``body_ipos``, pitch inertias ``body_inertia[:, 1]``, joint
-offsets ``body_pos``; the derivation of ``tests/test_plant.py``):
+offsets ``body_pos``; the derivation of ``tests/sim/test_plant.py``):
 
     M(q) qdd + C(q, qd) qd + g(q) = tau_muscles(q, qd, s_f)
 
@@ -31,7 +31,7 @@ out (MuJoCo skips clamped actuators). The step h is ``simulation.plant_timestep_
 itself, called inside the compiled kernel, and the loop (sense, stop checks, log row, hold)
 is that of :func:`biobalance.sim.loop.run_python`.
 
-It agrees with MuJoCo to round-off (~1e-15 deg over a 20 s sway; tests/test_batch.py
+It agrees with MuJoCo to round-off (~1e-15 deg over a 20 s sway; tests/sim/test_batch.py
 states the tolerances and what they catch), because it integrates the same discrete
 equations; per core it runs ~10x as many controller steps per second as the compiled MuJoCo
 loop (three links written out, no general-purpose engine).

@@ -1,0 +1,466 @@
+"""``biobalance run`` against ``biobalance emulate`` over a real pseudo-terminal, and the
+runner's safety: every stop sends the servos to slack and off and keeps the log.
+
+This machine's scheduler stalls processes for tens of milliseconds at times (measured by
+benchmarks/bench_hardware_loop.py), so these tests give the runner a watchdog of 1 s: they
+test behaviour, not real-time performance (that is the benchmark's job).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from emulator_process import CLI, MAESTRO, SSC, start_emulator, stop_emulator
+
+from biobalance.trajectory import COLUMNS
+
+# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
+pytestmark = pytest.mark.realtime
+
+
+def run_args(link: Path, log: Path, *extra: str) -> list[str]:
+    return [
+        *CLI,
+        "run",
+        "--hardware",
+        str(MAESTRO),
+        "--port",
+        str(link),
+        "--log",
+        str(log),
+        "--command-rate",
+        "50",
+        "--watchdog-ms",
+        "500",  # the most --watchdog-ms takes: this machine stalls at times
+        # behaviour, not real-time performance: a loaded machine's late samples do not stop
+        "--max-overruns-pct",
+        "100",
+        *extra,
+    ]
+
+
+def read_log(path: Path) -> np.ndarray:
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[: len(COLUMNS)] == list(COLUMNS)
+    assert header[-2:] == ["period_s", "step_s"]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    assert data.shape[1] == len(header)  # every row complete
+    return data
+
+
+def test_run_against_emulator_keeps_the_robot_up(tmp_path):
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link, "--ic-ankle", "0.01")
+    try:
+        # Limit at the project's fall angle (45 deg, params simulation.fall_angle_deg): with
+        # the paper's gains the emulated robot shakes by about +-15 deg (the servo path's
+        # slack zone and lag; docs/hardware.md), and a scheduler stall of this machine
+        # can add to that. "Staying up" means not falling.
+        r = subprocess.run(
+            run_args(link, tmp_path / "log", "--duration", "3", "--joint-limit-deg", "45"),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        emu_err = stop_emulator(emu)
+    assert r.returncode == 0, r.stderr
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    # 3 s of wall time: 3000 samples, fewer by what this shared machine's stalls took
+    assert data.shape[0] >= 1500  # (a load average of 8 on 2 cores took 40 %)
+    q_deg = np.degrees(data[:, 1:4])
+    assert np.abs(q_deg).max() < 45.0  # stayed up
+    assert abs(q_deg[0, 0] - np.degrees(0.01)) < 0.3  # the emulator's pot answers the IC
+    pulses = data[:, len(COLUMNS) : len(COLUMNS) + 20]
+    assert np.all((pulses >= 1000) & (pulses <= 2000))  # the example file's pulse limits
+    timing = json.loads((tmp_path / "log" / "timing.json").read_text())
+    assert timing["reason"] == "completed" and timing["samples"] == data.shape[0]
+    assert "0 malformed or unknown" in emu_err
+    assert "0 servos powered at the end" in emu_err  # the runner's stop switched all off
+
+
+def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
+    link = tmp_path / "robot.tty"
+    # the emulator's 8 s count from its own start: the runner's start-up (2-3 s, more on a
+    # loaded machine) must leave it samples to run before the line goes
+    emu = start_emulator(link, "--duration", "8")
+    r = subprocess.run(
+        # a wide joint limit: the runner must still be running when it is killed
+        run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    stop_emulator(emu, ends_itself=True)
+    assert r.returncode == 1
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("stopped: serial error")
+    timing = json.loads((tmp_path / "log" / "timing.json").read_text())
+    assert timing["extra"]["stop_latency_ms"] < 100.0
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    assert data.shape[0] == timing["samples"] > 100  # every sample run is on disk
+    assert data[-1, 0] < 8.0  # it stopped when the emulator went, not at 30 s
+
+
+@pytest.mark.parametrize(
+    ("sig", "reason"),
+    [(signal.SIGTERM, "terminated (SIGTERM)"), (signal.SIGINT, "interrupted (Ctrl-C)")],
+)
+def test_signals_stop_safely(tmp_path, sig, reason):
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link)
+    try:
+        run = subprocess.Popen(
+            run_args(link, tmp_path / "log", "--duration", "60"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        csv = tmp_path / "log" / "trajectory.csv"
+        t_end = time.monotonic() + 60
+        while not (csv.exists() and csv.stat().st_size > 20_000):  # running for a while
+            assert run.poll() is None and time.monotonic() < t_end, run.stderr
+            time.sleep(0.05)
+        run.send_signal(sig)
+        _, stderr = run.communicate(timeout=30)
+    finally:
+        emu_err = stop_emulator(emu)
+    assert run.returncode == 1
+    assert stderr.strip().splitlines()[-1] == f"stopped: {reason}"
+    assert "0 servos powered at the end" in emu_err  # slack, then off
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    assert data.shape[0] == json.loads((tmp_path / "log" / "timing.json").read_text())["samples"]
+
+
+def test_joint_limit_stops_at_once(tmp_path):
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link, "--ic-ankle", "0.6")  # 34 deg, beyond the 30 deg limit
+    try:
+        r = subprocess.run(
+            run_args(link, tmp_path / "log", "--duration", "5"),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        stop_emulator(emu)
+    assert r.returncode == 1
+    assert "stopped: joint limit: ankle at +34." in r.stderr
+
+
+def test_watchdog_stops_when_no_sensor_answers(tmp_path):
+    master, slave = os.openpty()  # a port where nobody answers
+    try:
+        r = subprocess.run(
+            [
+                *CLI,
+                "run",
+                "--hardware",
+                str(MAESTRO),
+                "--port",
+                os.ttyname(slave),
+                "--log",
+                str(tmp_path / "log"),
+                "--duration",
+                "5",
+                "--command-rate",
+                "50",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert r.returncode == 1
+    assert "stopped: sensor watchdog: no reading at start" in r.stderr
+    assert (tmp_path / "log" / "trajectory.csv").exists()
+
+
+def test_dry_run_prints_bytes_and_opens_nothing(tmp_path):
+    r = subprocess.run(
+        [
+            *CLI,
+            "run",
+            "--hardware",
+            str(MAESTRO),
+            "--dry-run",
+            "--duration",
+            "0.1",
+            "--command-rate",
+            "50",
+            "--log",
+            str(tmp_path / "log"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    # 0.1 s at 50 Hz: 5 command updates (fewer where a stall of this machine took part of
+    # the 0.1 s of wall time), then slack pulses, then 20 "off" targets.
+    samples = json.loads((tmp_path / "log" / "timing.json").read_text())["samples"]
+    sets = [ln for ln in lines if " 9f " in f" {ln.split('B', 1)[1]} "]
+    assert len(sets) == (samples + 19) // 20 + 1 and 2 <= len(sets) <= 6
+    offs = [ln for ln in lines if ln.rstrip().endswith("00 00") and " 84 " in ln]
+    assert len(offs) == 20
+    assert lines.index(sets[-1]) < lines.index(offs[0])  # slack first, then off
+
+
+def test_infeasible_command_rate_is_refused_with_the_highest_feasible(tmp_path):
+    r = subprocess.run(
+        [
+            *CLI,
+            "run",
+            "--hardware",
+            str(SSC),
+            "--port",
+            "/dev/null",
+            "--duration",
+            "1",
+            "--command-rate",
+            "1000",
+            "--log",
+            str(tmp_path / "log"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line and line.startswith("error: run: 1000 Hz of servo commands")
+    best = int(line.rsplit("--command-rate ", 1)[1].split()[0])
+    # 20 servos x 6 bytes (Pololu mode) = 120 B per update at 38400 baud: 32 updates/s.
+    assert best == 32
+    assert not (tmp_path / "log").exists()
+
+
+def test_unreachable_port_exits_2(tmp_path):
+    r = subprocess.run(
+        [
+            *CLI,
+            "run",
+            "--hardware",
+            str(MAESTRO),
+            "--port",
+            "/dev/nonexistent",
+            "--duration",
+            "1",
+            "--command-rate",
+            "50",
+            "--log",
+            str(tmp_path / "l"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2
+    assert r.stderr.startswith("error: /dev/nonexistent: cannot open serial port")
+    assert not (tmp_path / "l").exists()
+
+
+def LOG(tmp_path: Path) -> list[str]:  # noqa: N802
+    return ["--log", str(tmp_path / "log")]
+
+
+@pytest.mark.parametrize("hardware", [MAESTRO, SSC], ids=["maestro", "pololu-ssc"])
+def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, hardware):
+    r = subprocess.run(
+        [
+            *CLI,
+            "run",
+            "--hardware",
+            str(hardware),
+            "--dry-run",
+            "--duration",
+            "0.04",
+            *LOG(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    # Worked out by hand: Maestro 43 B per update, 6 B each way per sample at 1000 Hz on
+    # 11520 B/s -> 128.4 updates/s -> every 8th sample, 125 Hz; SSC 120 B on 3840 B/s ->
+    # 32 /s -> every 32nd sample, 31.25 Hz.
+    want = "command rate 125 Hz" if hardware == MAESTRO else "command rate 31.25 Hz"
+    assert r.stderr.splitlines()[0].startswith(want)
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    # 0.04 s of wall time: 40 samples, fewer where this machine stalled
+    assert (
+        10
+        <= data.shape[0]
+        == json.loads((tmp_path / "log" / "timing.json").read_text())["samples"]
+        <= 40
+    )
+
+
+def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link, "--ic-ankle", "0.01", hardware=SSC)
+    adc = link.with_name(link.name + ".adc")
+    try:
+        t_end = time.monotonic() + 30
+        while not adc.is_symlink():
+            assert time.monotonic() < t_end, "no A/D line"
+            time.sleep(0.05)
+        r = subprocess.run(
+            [
+                *CLI,
+                *("run", "--hardware", str(SSC), "--port", str(link)),
+                *("--adc-port", str(adc), *LOG(tmp_path), "--duration", "0.5"),
+                # This tests the path (servo line + A/D line), not balance: at the 31 Hz this
+                # line allows the paper's gains shake the emulated robot (docs/hardware.md).
+                # 500 Hz: two round trips a sample over ptys keep it on a loaded machine.
+                *("--watchdog-ms", "500", "--joint-limit-deg", "89", "--rate", "500"),
+                *("--max-overruns-pct", "100"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        emu_err = stop_emulator(emu)
+    assert r.returncode == 0, r.stderr
+    assert "have no serial timeout" in r.stderr  # the SSC has no device watchdog: said
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    assert data.shape[0] >= 125  # of 250: 0.5 s of wall time, less this machine's stalls
+    # The 14-bit A/D reading of the emulated pot gives back the initial ankle angle.
+    assert abs(np.degrees(data[0, 1]) - np.degrees(0.01)) < 0.1
+    assert "0 servos powered at the end" in emu_err
+
+
+def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(tmp_path):
+    """The device-side watchdog: ``run`` is killed with SIGKILL mid-run, so no
+    safe stop of ours runs; the Maestro's serial timeout (maestro.toml: 0.5 s) must switch
+    every servo off by itself."""
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link)
+    runner = subprocess.Popen(
+        # a wide joint limit: the runner must still be running when it is killed
+        run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    log = tmp_path / "log" / "trajectory.csv"
+    t_end = time.monotonic() + 60
+    # Commanding for a while (past the bumpless start's 0.5 s ramp): servos are powered.
+    while not (log.is_file() and log.read_text().count("\n") > 1500):
+        assert runner.poll() is None, runner.communicate()[1]
+        assert time.monotonic() < t_end, "the runner never logged 1.5 s"
+        time.sleep(0.1)
+    runner.send_signal(signal.SIGKILL)
+    runner.wait(timeout=10)
+    time.sleep(1.5)  # the 0.5 s timeout, with margin for this VM's stalls
+    stderr = " ".join(stop_emulator(emu).split())  # rich wraps long lines
+    assert " 0 servos powered at the end" in stderr, stderr
+
+
+def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
+    """Hardware in the loop: ``run`` drives ``emulate`` (the twin's physics, feet on
+    the floor, joint limits) through the Maestro profile at its serial budget, with the
+    equilibrium-point realisation and the gains of its [control] section (the shipped
+    default, nothing overridden): the robot stands 10 s with the ankle within 5 deg, where the
+    paper's torque realisation falls in the twin (tests/hardware/test_realisation.py). The emulator
+    adds 0.1 deg rms of noise to every potentiometer reading, as the twin's studies do, and
+    records its truth (``--record-truth``): the robot stands by the twin's own verdict (feet
+    down), and the run's log (what came over the line) is the truth plus the pots' noise and
+    rounding, sqrt(0.1^2 + 0.264^2 / 12) = 0.125 deg rms."""
+    hw = MAESTRO
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(
+        link, "--ic-ankle", "0.01", "--sensor-noise-deg", "0.1,0.1,0.1", "--record-truth",
+        str(tmp_path / "truth"), hardware=hw,
+    )  # fmt: skip
+    try:
+        r = subprocess.run(
+            [*CLI, "run", "--hardware", str(hw), "--port", str(link), "--log",
+             str(tmp_path / "log"), "--duration", "10", "--watchdog-ms", "500",
+             "--max-overruns-pct", "100"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        emu_err = stop_emulator(emu)
+    assert r.returncode == 0, r.stderr
+    assert "gains from maestro.toml [control] (equilibrium realisation)" in " ".join(
+        r.stderr.split()
+    )
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    assert data.shape[0] >= 5000  # 10 s of wall time, less what this machine's stalls took
+    ankle_deg = np.degrees(data[:, 1])
+    assert np.abs(ankle_deg).max() <= 5.0, (ankle_deg.min(), ankle_deg.max())
+    verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
+    assert verdict["stands"] and not verdict["feet_lifted"], verdict
+    # From the first command to the stop's slack command: the whole run (10 s of wall time),
+    # not the collapse after the off.
+    assert verdict["controlled_s"] >= 9.5, verdict
+    assert "the robot over the" in emu_err and "stands" in emu_err
+    header = (tmp_path / "truth" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    truth = np.loadtxt(tmp_path / "truth" / "trajectory.csv", delimiter=",", skiprows=1,
+                       usecols=(header.index("t"), header.index("q_ankle")))  # fmt: skip
+    # The log against the truth at the shift (whole ms) that aligns them best, on the
+    # runner's own clock (its log's t counts samples; a stall of the machine delays them).
+    period = data[:, -2]
+    t_log = np.cumsum(period) - period[0]
+    errs = {}
+    for shift in np.arange(-0.05, 0.0505, 0.001):
+        q_true = np.interp(t_log + shift, truth[:, 0], np.degrees(truth[:, 1]))
+        inside = (t_log + shift > 0.5) & (t_log + shift < truth[-1, 0] - 0.1)
+        errs[shift] = ankle_deg[inside] - q_true[inside]
+    e = min(errs.values(), key=lambda x: float(np.mean(x**2)))
+    assert abs(e.mean()) < 0.03, e.mean()  # no bias on the nominal robot
+    assert 0.125 * 0.85 < e.std() < 0.125 * 1.3, e.std()  # the pots' noise and rounding
+
+
+def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
+    """The SSC profile's A/D line loses every other reply after its 300th: each lost reply
+    costs the line's 0.1 s timeout. The watchdog (90 ms) judges on the wall clock after the
+    read, so the first lost reply stops the run within 0.2 s, the servos go to slack and
+    off, and ``run`` exits 1; judged before the read it never fired, and the 5 s run went on
+    blind for minutes and ended "completed"."""
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(
+        link, "--ic-ankle", "0.01", "--lose-adc-replies-after", "300", hardware=SSC
+    )
+    adc = link.with_name(link.name + ".adc")
+    try:
+        t_end = time.monotonic() + 30
+        while not adc.is_symlink():
+            assert time.monotonic() < t_end, "no A/D line"
+            time.sleep(0.05)
+        r = subprocess.run(
+            [
+                *CLI,
+                *("run", "--hardware", str(SSC), "--port", str(link)),
+                *("--adc-port", str(adc), *LOG(tmp_path), "--duration", "5"),
+                *("--watchdog-ms", "90", "--joint-limit-deg", "89", "--max-overruns-pct", "100"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        emu_err = " ".join(stop_emulator(emu).split())
+    assert r.returncode == 1, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("stopped: sensor watchdog: no reading for"), last
+    timing = json.loads((tmp_path / "log" / "timing.json").read_text())
+    data = read_log(tmp_path / "log" / "trajectory.csv")
+    assert data.shape[0] == timing["samples"] <= 300  # the configure read is the 1st reply
+    # The last good reading, on the loop's clock: the periods summed from its first sample.
+    t_last_good = float(np.sum(data[1:, -2]))
+    assert timing["extra"]["stopped_at_s"] - t_last_good < 0.2, timing["extra"]
+    assert "0 servos powered at the end" in emu_err, emu_err
