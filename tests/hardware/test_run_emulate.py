@@ -21,8 +21,8 @@ from emulator_process import CLI, MAESTRO, SSC, start_emulator, stop_emulator
 
 from biobalance.trajectory import COLUMNS
 
-# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
-pytestmark = pytest.mark.realtime
+# Wall-clock loops over a pseudo-terminal run alone, not beside other tests (make test):
+# each is marked realtime; a refusal before any loop starts is not.
 
 
 def run_args(link: Path, log: Path, *extra: str) -> list[str]:
@@ -55,6 +55,7 @@ def read_log(path: Path) -> np.ndarray:
     return data
 
 
+@pytest.mark.realtime
 def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.01")
@@ -86,6 +87,7 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     assert "0 servos powered at the end" in emu_err  # the runner's stop switched all off
 
 
+@pytest.mark.realtime
 def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     link = tmp_path / "robot.tty"
     # the emulator's 8 s count from its own start: the runner's start-up (2-3 s, more on a
@@ -113,6 +115,7 @@ def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     ("sig", "reason"),
     [(signal.SIGTERM, "terminated (SIGTERM)"), (signal.SIGINT, "interrupted (Ctrl-C)")],
 )
+@pytest.mark.realtime
 def test_signals_stop_safely(tmp_path, sig, reason):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link)
@@ -139,6 +142,7 @@ def test_signals_stop_safely(tmp_path, sig, reason):
     assert data.shape[0] == json.loads((tmp_path / "log" / "timing.json").read_text())["samples"]
 
 
+@pytest.mark.realtime
 def test_joint_limit_stops_at_once(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.6")  # 34 deg, beyond the 30 deg limit
@@ -185,6 +189,7 @@ def test_watchdog_stops_when_no_sensor_answers(tmp_path):
     assert (tmp_path / "log" / "trajectory.csv").exists()
 
 
+@pytest.mark.realtime
 def test_dry_run_prints_bytes_and_opens_nothing(tmp_path):
     r = subprocess.run(
         [
@@ -274,6 +279,7 @@ def LOG(tmp_path: Path) -> list[str]:  # noqa: N802
     return ["--log", str(tmp_path / "log")]
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("hardware", [MAESTRO, SSC], ids=["maestro", "pololu-ssc"])
 def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, hardware):
     r = subprocess.run(
@@ -307,6 +313,7 @@ def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, 
     )
 
 
+@pytest.mark.realtime
 def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.01", hardware=SSC)
@@ -342,6 +349,7 @@ def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
     assert "0 servos powered at the end" in emu_err
 
 
+@pytest.mark.realtime
 def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(tmp_path):
     """The device-side watchdog: ``run`` is killed with SIGKILL mid-run, so no
     safe stop of ours runs; the Maestro's serial timeout (maestro.toml: 0.5 s) must switch
@@ -369,6 +377,7 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
     assert " 0 servos powered at the end" in stderr, stderr
 
 
+@pytest.mark.realtime
 def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
     """Hardware in the loop: ``run`` drives ``emulate`` (the twin's physics, feet on
     the floor, joint limits) through the Maestro profile at its serial budget, with the
@@ -425,6 +434,7 @@ def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
     assert 0.125 * 0.85 < e.std() < 0.125 * 1.3, e.std()  # the pots' noise and rounding
 
 
+@pytest.mark.realtime
 def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     """The SSC profile's A/D line loses every other reply after its 300th: each lost reply
     costs the line's 0.1 s timeout. The watchdog (90 ms) judges on the wall clock after the
