@@ -1,8 +1,9 @@
-"""Behaviour recorded before the package was restructured (issue 8).
+"""Golden outputs: what each CLI command a user can type writes, byte for byte.
 
-Each case is one CLI command a user can type. ``record.py`` ran every case on the flat layout
-(commit 284afc4) and stored the sha256 of every file it wrote in ``baseline.json``;
-``tests/golden/test_golden.py`` runs the same commands on today's code and requires the same bytes.
+Each case is one CLI command. ``record.py`` ran every case (first on the package's earlier flat
+layout, commit 284afc4; re-recorded only for documented, intended changes) and stored the
+sha256 of every file it wrote in ``baseline.json``; ``tests/golden/test_golden.py`` runs the
+same commands on today's code and requires the same bytes.
 Files whose content legitimately depends on where or when they were written (absolute paths,
 wall-clock times, figures whose PNG encoder stamps metadata) are normalised or skipped, as
 ``digest`` says; JSON numbers are hashed to the trajectories' ten significant digits. The
