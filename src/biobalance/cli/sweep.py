@@ -410,6 +410,7 @@ def tune(
             params,
             robot,
             cluster,
+            resume,
         )
         return
     ics = _floats(extra_ics, "--extra-ics")
@@ -476,9 +477,14 @@ def _best_so_far(searching: list, saved: Path) -> str:
     if cp is None or cp.best is None:
         return ""
     b = cp.best
+    gains = (
+        f"Kp = ({b['kp_ankle']:.4g}, {b['kp_knee']:.4g}, 0)"
+        if "kp_knee" in b
+        else f"Kp ankle {b['kp_ankle']:.4g}"  # the robot tune's gains (knee, hip 0)
+    )
     return (
-        f"; best so far after {b['evaluations']} gain sets: Kp = ({b['kp_ankle']:.4g}, "
-        f"{b['kp_knee']:.4g}, 0), Kd/Kp = {b['kd_over_kp']:.3g}, cost {b['cost']:.4g}; "
+        f"; best so far after {b['evaluations']} gain sets: {gains}, Kd/Kp = "
+        f"{b['kd_over_kp']:.3g}, cost {b['cost']:.4g}; "
         f"{len(cp.done)} trials kept in {saved}: the same command with --resume goes on"
     )
 
@@ -540,8 +546,10 @@ def _tune_robot(
     params: Path | None,
     robot: Path | None,
     cluster: tuple[str | None, str, float] = (None, "", 10.0),
+    resume: bool = False,
 ) -> None:
-    """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`)."""
+    """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`), its
+    runs kept as they are made (``--resume``, the same checkpoint as the muscle tune's)."""
     from biobalance.config.extras import require
     from biobalance.experiments import tune as tn
     from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
@@ -577,15 +585,24 @@ def _tune_robot(
     bar = _LazyBar("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
     bar.update(0, 1 + pop * (budget // pop))
+    from biobalance.experiments.tune.checkpoint import checkpoint_path, checkpointing
+
+    saved = checkpoint_path(out_dir)
+    searching: list = []
+
+    def search() -> dict[str, Any]:
+        with checkpointing(saved, resume) as cp:
+            searching.append(cp)
+            if cp.resumed:
+                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
+            return tn.tune_robot(
+                p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
+            )
+
     result = _tune_into(
-        out_dir,
-        bar,
-        lambda: tn.tune_robot(
-            p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
-        ),
-        cluster,
-        claim=claim,
+        out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved), claim=claim
     )
+    saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
     if twin.physical_path is not None:
         out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
     for which in ("start", "best"):

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+import biobalance.experiments.tune.checkpoint as checkpoint
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
@@ -210,9 +211,21 @@ def evaluate_robot(
     """
     from biobalance.experiments.trials import default_threads, robot_output
 
-    trials = [twin.trial({**g.updates(), **ic_updates(ic)}) for g in points for ic in ics]
+    updates = [{**g.updates(), **ic_updates(ic)} for g in points for ic in ics]
+    trials = [twin.trial(u) for u in updates]
     n = workers or default_threads()
-    flat = run_trials(base, robot, trials, robot_output(twin.stand_ankle_deg), threads=n)
+    output = robot_output(twin.stand_ankle_deg)
+    cp = checkpoint.active()
+    if cp is None:
+        flat = run_trials(base, robot, trials, output, threads=n) if trials else []
+    else:  # a tune's checkpoint: run what it does not hold yet, keep it before using it
+        # keyed by what decides a run: the twin's record (its files' hashes, the deviation)
+        # and the trial's updates
+        keys = [cp.key(base, robot, {"twin": twin.record(), "updates": u}) for u in updates]
+        todo = [i for i, key in enumerate(keys) if cp.get(key) is None]
+        ran = run_trials(base, robot, [trials[i] for i in todo], output, threads=n) if todo else []
+        cp.add([(keys[i], s) for i, s in zip(todo, ran, strict=True)])
+        flat = [cp.get(key) for key in keys]
     k = len(ics)
     return [flat[i * k : (i + 1) * k] for i in range(len(points))]
 
@@ -319,6 +332,8 @@ def tune_robot(
     history: list[dict] = []
     best = {**asdict(start), "cost": start_cost, "n_met": start_met, "evaluation": 0}
     best_runs = start_runs
+    if (cp := checkpoint.active()) is not None:
+        cp.best = {**best, "evaluations": 0}  # what an interrupt reports
     while len(history) + pop <= budget and not es.stop():
         xs = es.ask()
         points = [RobotGains.from_x(x) for x in xs]
@@ -344,6 +359,8 @@ def tune_robot(
             if cst < best["cost"]:
                 best = {**asdict(g), "cost": cst, "n_met": met, "evaluation": row["evaluation"]}
                 best_runs = summaries
+        if (cp := checkpoint.active()) is not None:
+            cp.best = {**best, "evaluations": len(history)}
         es.tell(xs, costs)
         tick(len(points))
     # SPEC 7: the same runs with the controller off say whether a stand is the controller's
