@@ -1,12 +1,15 @@
 """One owner per port and per link: a serial port is opened exclusively (a second ``run`` on
-it is refused in one line), and ``emulate --link`` never replaces, takes over or deletes a
-path it did not create."""
+it is refused in one line), ``emulate --link`` never replaces, takes over or deletes a path
+it did not create, and its lock file (``hardware/link_lock.py``) refuses a second emulator
+while a killed one's leaves the next emulator free."""
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -14,6 +17,7 @@ from biobalance.config.errors import InputError
 from biobalance.hardware import link as hwlink
 from biobalance.hardware.config import example_path, load_hardware
 from biobalance.hardware.emulator import server
+from biobalance.hardware.link_lock import link_lock_path
 
 MAESTRO = example_path("maestro")
 
@@ -89,7 +93,81 @@ def test_a_second_emulator_on_one_link_is_refused(tmp_path):
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
         assert r.returncode == 2, r.stderr
-        assert "refusing to replace it" in r.stderr and "Traceback" not in r.stderr
+        line = r.stderr.strip()
+        assert "\n" not in line, line
+        assert line.startswith(f"error: {link}: in use by another emulator (pid {os.getpid()})")
         assert os.readlink(link) == os.ttyname(slave)  # still the first one's
     finally:
         server._close([server._Line(link, master, slave, None, server.OutputFifo())])
+
+
+def _close(link, master, slave):
+    server._close([server._Line(link, master, slave, None, server.OutputFifo())])
+
+
+def test_a_second_run_on_an_emulator_link_is_refused(tmp_path):
+    link = tmp_path / "robot.tty"
+    master, slave = server.open_link(link)
+    hw = load_hardware(MAESTRO)
+    try:
+        first = hwlink.open_serial(str(link), hw)  # the first run, on the link's path
+        try:
+            with pytest.raises(InputError, match=f"{link}: in use by another process"):
+                hwlink.open_serial(str(link), hw)
+        finally:
+            first.close()
+    finally:
+        _close(link, master, slave)
+    assert not link.is_symlink() and not link_lock_path(link).exists()  # nothing left
+
+
+def _killed_emulator(link):
+    """A process that makes the link and is then killed with SIGKILL (no clean-up of its
+    own); forked, so that it starts in milliseconds."""
+    ready_r, ready_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: hold the link until killed
+        try:
+            server.open_link(link)
+            os.write(ready_w, b"ready")
+            time.sleep(60)
+        finally:
+            os._exit(1)
+    os.close(ready_w)
+    try:
+        assert os.read(ready_r, 5) == b"ready"
+        target = os.readlink(link)
+        with pytest.raises(InputError, match=f"in use by another emulator \\(pid {pid}\\)"):
+            server.open_link(link)  # refused while it lives
+    finally:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        os.close(ready_r)
+    assert os.readlink(link) == target and link_lock_path(link).is_file()  # left behind
+    return target
+
+
+def test_a_killed_emulators_link_is_refused_by_run_and_free_for_the_next_emulator(tmp_path):
+    link = tmp_path / "robot.tty"
+    target = _killed_emulator(link)
+    t0 = time.monotonic()
+    with pytest.raises(InputError, match=f"no longer running \\(to {target}\\)"):
+        hwlink.open_serial(str(link), load_hardware(MAESTRO))
+    assert time.monotonic() - t0 < 0.1  # a free lock is seen at once, not waited for
+    master, slave = server.open_link(link)  # the kernel released the dead one's flock
+    try:
+        assert os.readlink(link) == os.ttyname(slave)
+        with pytest.raises(InputError, match="in use by another emulator"):
+            server.open_link(link)
+    finally:
+        _close(link, master, slave)
+    assert not link.is_symlink() and not link_lock_path(link).exists()
+
+
+def test_a_stale_lock_file_never_lets_the_emulator_replace_another_path(tmp_path):
+    link = tmp_path / "by-id-link"
+    link.symlink_to(tmp_path / "the-real-device")
+    link_lock_path(link).write_text("999999 /dev/pts/999")  # free, naming another target
+    with pytest.raises(InputError, match="refusing to replace it"):
+        server.open_link(link)
+    assert os.readlink(link) == str(tmp_path / "the-real-device")

@@ -32,6 +32,7 @@ from biobalance.config.params import JOINTS
 from biobalance.hardware import boards, pipeline, safety
 from biobalance.hardware.bus import SerialPort, checked_int, write_all
 from biobalance.hardware.config import HardwareConfig, PotentiometerConfig
+from biobalance.hardware.link_lock import stale_link
 from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
 from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 from biobalance.hardware.pololu.wire import request_reply
@@ -69,12 +70,19 @@ def open_serial(port: str | None, hw: HardwareConfig):
     -------
     serial.Serial
         The open port, locked for this process (a port another process holds is refused).
-        InputError (exit 2) for no port, one in use, or one that cannot be opened.
+        InputError (exit 2) for no port, one in use, an emulator's link whose emulator is
+        gone (:func:`biobalance.hardware.link_lock.stale_link`), or one that cannot be opened.
     """
     serial = require("serial", "hardware", "the robot's serial line")
 
     if not port:
         raise InputError("run: no serial port: give --port or serial.port in the hardware file")
+    gone = stale_link(port)
+    if gone is not None:  # its pty's name may since be another terminal's: never open it
+        raise InputError(
+            f"{port}: a link left by an emulator that is no longer running (to {gone}); "
+            "start the emulator again or remove the link"
+        )
     try:
         # exclusive: a lock on the device (flock), so a second run or calibrate on the same
         # port is refused instead of driving the servos beside the first.
@@ -644,7 +652,7 @@ def angle_reader(
     zero = np.array([p.counts_at_zero for p in pots])
     scale = np.radians([p.sign * p.deg_per_count for p in pots])
     full = np.array([float(p.full_scale) for p in pots])
-    velocity = VelocityFilter(period_s, hw.control.velocity_filter_s)
+    velocity = VelocityFilter.of(period_s, hw.control)
 
     def read() -> tuple[np.ndarray, np.ndarray]:
         counts = source.read_counts()
@@ -653,6 +661,6 @@ def angle_reader(
             j = int(np.argmax(at_rail))
             raise TimeoutError(f"{JOINTS[j]} potentiometer reads {counts[j]:g} (at a rail)")
         q = (counts - zero) * scale
-        return q, velocity.update(q)
+        return velocity.estimate(q)
 
     return read

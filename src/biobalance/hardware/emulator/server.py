@@ -27,6 +27,7 @@ from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.emulator.adc import AdcHandler, adc_link_path
 from biobalance.hardware.emulator.handler import LineHandler, RobotPhysics
 from biobalance.hardware.emulator.pot_noise import PotNoise
+from biobalance.hardware.link_lock import LinkLock
 
 __all__ = [
     "OUTPUT_FIFO_BYTES",
@@ -121,38 +122,52 @@ class OutputFifo:
 
 
 def open_link(link: Path) -> tuple[int, int]:
-    """A pty pair whose slave end a symlink points to.
+    """A pty pair whose slave end a symlink points to, the link locked for this process.
 
     Parameters
     ----------
     link : Path
-        The symlink to create. Anything already there (a symlink included: another
-        emulator's, or a ``/dev/serial/by-id`` link) is refused and left untouched; the
-        symlink is made in one step (``symlink`` fails on an existing name), so two
-        emulators racing for one link cannot both have it.
+        The symlink to create. Its lock file (:mod:`biobalance.hardware.link_lock`) is held
+        until :func:`_close`: a second emulator on the link is refused. Anything already there
+        (a symlink included: a ``/dev/serial/by-id`` link) is refused and left untouched,
+        except the link of an emulator that was killed (its lock file free, naming the pty
+        the link points to), which is replaced. The symlink is made in one step (``symlink``
+        fails on an existing name).
 
     Returns
     -------
     tuple of int
         (master fd, slave fd); the master is non-blocking, the slave raw.
     """
-    if link.exists() or link.is_symlink():
-        raise InputError(_in_use(link))
-    master, slave = os.openpty()
+    lock = LinkLock.take(link)
     try:
-        tty.setraw(slave)  # no line discipline: bytes pass untouched
-        os.set_blocking(master, False)
-        link.parent.mkdir(parents=True, exist_ok=True)
-        os.symlink(os.ttyname(slave), link)
-    except FileExistsError:
-        os.close(master)
-        os.close(slave)
-        raise InputError(_in_use(link)) from None
-    except OSError as exc:
-        os.close(master)
-        os.close(slave)
-        raise InputError(f"{link}: cannot make the link ({exc.strerror or exc})") from None
+        if link.is_symlink() and os.readlink(link) == lock.previous_target():
+            link.unlink()  # a killed emulator's own link: its lock was free
+        if link.exists() or link.is_symlink():
+            raise InputError(_in_use(link))
+        master, slave = os.openpty()
+        try:
+            tty.setraw(slave)  # no line discipline: bytes pass untouched
+            os.set_blocking(master, False)
+            link.parent.mkdir(parents=True, exist_ok=True)
+            os.symlink(os.ttyname(slave), link)
+        except FileExistsError:
+            os.close(master)
+            os.close(slave)
+            raise InputError(_in_use(link)) from None
+        except OSError as exc:
+            os.close(master)
+            os.close(slave)
+            raise InputError(f"{link}: cannot make the link ({exc.strerror or exc})") from None
+        lock.record(os.ttyname(slave))
+    except BaseException:
+        lock.release()
+        raise
+    _LOCKS[master] = lock
     return master, slave
+
+
+_LOCKS: dict[int, LinkLock] = {}  # a served pty's master fd -> its link's lock
 
 
 def _in_use(link: Path) -> str:
@@ -337,6 +352,7 @@ def _close(lines: list[_Line]) -> None:
             ours = os.ttyname(ln.slave)
         except OSError:
             ours = None
+        lock = _LOCKS.pop(ln.master, None)
         os.close(ln.master)
         os.close(ln.slave)
         try:
@@ -344,3 +360,5 @@ def _close(lines: list[_Line]) -> None:
                 ln.link.unlink()
         except OSError:
             pass
+        if lock is not None:  # after the link: a lock file always outlives its link
+            lock.release()
