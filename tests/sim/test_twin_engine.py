@@ -24,6 +24,7 @@ from biobalance.sim.twin import ServoOptions
 ROBOT = load_robot()
 MAESTRO = load_hardware("examples/hardware/maestro.toml")
 SSC = load_hardware("examples/hardware/pololu-ssc.toml")
+COMPLIANT = "examples/hardware/maestro-compliant.toml"
 
 
 def _both(p, hw, opts=None, realisation=None):
@@ -144,6 +145,30 @@ def test_compiled_twin_with_sensing_gives_the_python_twins_bytes(name):
     assert np.all(qd[0] == 0.0)
     want = alpha * qd[:-1] + (1 - alpha) * np.diff(q, axis=0) / T
     assert np.allclose(qd[1:], want, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("predict_s", [0.0, 0.03])
+def test_compiled_twin_with_the_kalman_estimate_gives_the_python_twins_bytes(predict_s):
+    # the compliant profile's estimate (hardware/sensors.py: the alpha-beta tracker), with and
+    # without the prediction ahead: the controller's angle is the estimate, not the reading
+    from biobalance.config.params import JOINTS
+    from biobalance.trajectory import COLUMNS
+
+    hw = load_hardware(COMPLIANT)
+    hw = hw.model_copy(update={"control": hw.control.model_copy(update={"predict_s": predict_s})})
+    assert hw.control.velocity_estimate == "kalman"
+    p = load_params().with_updates(
+        {"simulation.duration_s": 0.5, **_NOISY, **hw.control.gain_updates()}
+    )
+    pa, a, code_a = _run_sensing(p, hw, "equilibrium", "python")
+    pb, b, code_b = _run_sensing(p, hw, "equilibrium", "compiled")
+    assert code_a == code_b
+    assert a.shape == b.shape and a.shape[0] > 100
+    assert np.array_equal(a, b, equal_nan=True)
+    assert np.array_equal(pa.velocity.state, pb.velocity.state)
+    q = b[:, [COLUMNS.index(f"q_{j}") for j in JOINTS]]
+    step = np.radians(0.264)  # the Maestro's pots: the estimate leaves their count grid
+    assert not np.allclose(q / step, np.round(q / step), atol=1e-6, rtol=0)
 
 
 def test_auto_picks_the_compiled_twin_with_sensing():

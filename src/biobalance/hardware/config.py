@@ -268,6 +268,23 @@ class ControlConfig(_Section):
     # potentiometers (sensors.VelocityFilter) [s], either realisation. 0.005 s is the value
     # the runner always used [estimate: passes the ~1-2 Hz sway, cuts 10-bit steps].
     velocity_filter_s: Annotated[_Float, Field(gt=0, le=1)] = 0.005
+    # How the controller's velocity (and angle) is estimated from the potentiometers
+    # (hardware/sensors.py): "difference", the filtered difference above, the paper's form
+    # (its angle is the reading); "kalman", the steady-state Kalman filter of a
+    # constant-velocity model (an alpha-beta tracker) whose angle and velocity are both
+    # estimates, its gains from the two noise levels below.
+    velocity_estimate: Literal["difference", "kalman"] = "difference"
+    # "kalman" only: the reading's error the filter assumes [deg rms]. [estimate] 0.13 deg:
+    # 0.1 deg rms noise (the twin's studies) and a 10-bit pot's rounding, 0.264 / sqrt(12) =
+    # 0.076 deg, added in quadrature.
+    estimate_noise_deg: Annotated[_Float, Field(gt=0, le=10)] = 0.13
+    # "kalman" only: the motion's white acceleration the filter assumes [rad/s^2]. [estimate]
+    # A 1 deg sway at 1 Hz accelerates 0.0175 x (2 pi)^2 = 0.69 rad/s^2 at its peak; 5 is a
+    # few times that, so that a push is tracked within tens of ms.
+    estimate_accel_rad_s2: Annotated[_Float, Field(gt=0, le=1e4)] = 5.0
+    # The controller acts on the angle predicted this far ahead, x + predict_s v [s], to make
+    # up for the command interval and the servos' lag (0: the paper's, no prediction).
+    predict_s: Annotated[_Float, Field(ge=0, le=0.5)] = 0.0
     # The controller gains this realisation was tuned with on this robot, given here because
     # their meaning depends on the realisation: with "equilibrium" Kp scales how far the
     # servos move the springs' rest length [rad of joint command per rad of error], not a

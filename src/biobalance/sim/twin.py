@@ -269,7 +269,7 @@ class ServoTwinPlant(Plant):
                     np.radians([pots[j].sign * pots[j].deg_per_count for j in JOINTS]),
                 ]
             )
-            self.velocity = VelocityFilter(period, hw.control.velocity_filter_s)
+            self.velocity = VelocityFilter.of(period, hw.control)
         self.plant = emu.plant
         self.model = emu.plant.model
         self.command_every = command_every
@@ -378,7 +378,7 @@ class ServoTwinPlant(Plant):
         self._q_read = None  # the controller's first reading: the posture the start ramps from
         self.shaper = None  # made at the first command (_shaped)
         if self.sensing:
-            self.velocity = VelocityFilter(self.period, self.hw.control.velocity_filter_s)
+            self.velocity = VelocityFilter.of(self.period, self.hw.control)
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`~biobalance.sim.plant.Plant.sense` of the robot."""
@@ -406,7 +406,7 @@ class ServoTwinPlant(Plant):
         qq = np.empty(3)
         pot_reading(self.pots, q, qq)
         self._q_read = qq
-        return qq, self.velocity.update(qq)
+        return self.velocity.estimate(qq)
 
     def apply(self, sig: Signals) -> None:
         """Turn the sample's torque into servo pulses (when a command is due) and send them.
