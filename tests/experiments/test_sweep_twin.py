@@ -510,7 +510,7 @@ def test_spec_physical_key_relative_to_the_spec_and_the_cli_override(spec_dir, b
         ("[deviation]\nstiff = 1.1\n", "'deviation.stiff': unknown parameter"),
         (
             "[deviation]\nstiff_scale = -1.0\n",
-            "'deviation.spring_scale.stiff': a scale must be > 0",
+            r"'deviation.stiff_scale' \(spring_scale.stiff\): a scale must be > 0",
         ),
         ("[deviation]\nslack_error_deg = [0.1, 0.2]\n", "2 slack errors for 20 servos"),
         ("spring_scale.stiff = 1.1\n", "no \\[deviation\\] table"),

@@ -26,6 +26,7 @@ identification and the Gymnasium environments' per-episode randomisation
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -44,6 +45,8 @@ __all__ = [
     "HARDWARE_SCALES",
     "JOINT_OFFSETS",
     "MODEL_BODIES",
+    "OFFSET_LIMIT_DEG",
+    "SCALE_RANGE",
     "SLACK_KEY",
     "SPRING_KEYS",
     "Deviation",
@@ -51,9 +54,23 @@ __all__ = [
     "nominal",
     "physical_hardware",
     "scale_bodies",
+    "value_problem",
 ]
 
 BODY_SCALES = ("mass_scale", "inertia_scale", "com_scale")
+#: [convention] The range of every scale (mass, inertia, COM offset, springs, servo speed): a
+#: factor of 10 either way of the files. The priors the deviations are drawn and identified
+#: in are +-20-30 % (``experiments.identify.deviation.PRIORS``; identify's search box is 1.5x
+#: them), so this leaves a robot 30 times their room, while a units slip in a file (g for kg
+#: or mm for m: x1000, cm for m: x100, deg for rad: x57) lands outside it. A robot 10 times
+#: heavier or stiffer than its files is another robot: its robot or hardware file is wrong.
+SCALE_RANGE = (0.1, 10.0)
+#: The largest offset [deg], exclusive, of a sensor or a servo's slack: no joint of the robot
+#: turns 90 deg from upright (a limb there lies flat; ``run --joint-limit-deg`` is at most
+#: 90), and a hobby servo's 180 deg of travel is +-90 deg about its neutral. With the
+#: hardware file at hand, :func:`physical_hardware` holds each one tighter: the slack angle
+#: inside its servo's pulse range, the potentiometer's zero inside its reading range.
+OFFSET_LIMIT_DEG = 90.0
 MODEL_BODIES = ("feet", "shanks", "thighs", "trunk")  # the robot's four bodies (robot.xml)
 HARDWARE_SCALES = ("spring_scale", "servo_speed_scale")
 SPRING_KEYS = ("spring_scale.soft", "spring_scale.stiff")
@@ -83,6 +100,46 @@ def kind_of(key: str) -> str | None:
         return "hardware"
     if (kind == SLACK_KEY and name) or (kind in JOINT_OFFSETS and name):
         return "hardware"
+    return None
+
+
+def value_problem(key: str, value: Any) -> str | None:
+    """What is wrong with a value of one of the unknowns, if anything.
+
+    Parameters
+    ----------
+    key : str
+        One of the unknowns (module docstring).
+    value : Any
+        Its value as given (a file's, an axis's).
+
+    Returns
+    -------
+    str or None
+        None for a finite number in the key's physical range (a scale in
+        :data:`SCALE_RANGE`, an offset within +-:data:`OFFSET_LIMIT_DEG`); else the reason,
+        for a message that names the key and where it was given. A bool (TOML's ``true``)
+        is not a number.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"{value!r} is not a number"
+    if not math.isfinite(value):
+        return f"{value!r} is not a finite number"
+    if nominal(key) == 0.0:
+        if not abs(value) < OFFSET_LIMIT_DEG:
+            return (
+                f"{value:g} deg is not within +-{OFFSET_LIMIT_DEG:g} deg (no joint or servo "
+                "turns that far from its rest)"
+            )
+        return None
+    lo, hi = SCALE_RANGE
+    if value <= 0:
+        return "a scale must be > 0"
+    if not lo <= value <= hi:
+        return (
+            f"{value:g} is not in [{lo:g}, {hi:g}] (a scale of the files' value: beyond a "
+            "factor of 10 the robot or hardware file itself is wrong)"
+        )
     return None
 
 
@@ -346,6 +403,9 @@ def physical_hardware(belief: HardwareConfig, dev: Deviation) -> HardwareConfig:
         )
         for s, e in zip(servos, listed, strict=True)
     )
+    for i, (was, now) in enumerate(zip(belief.servos, servos, strict=True)):
+        if now.slack_angle_deg != was.slack_angle_deg:
+            _check_slack(now, _slack_keys(dev, i, now))
     pots = tuple(
         # reads q + b: counts(q) of the real pot = believed counts(q + b)
         p.model_copy(
@@ -356,6 +416,14 @@ def physical_hardware(belief: HardwareConfig, dev: Deviation) -> HardwareConfig:
         )
         for p in belief.potentiometers
     )
+    for p in pots:
+        if not 0 < p.counts_at_zero < p.full_scale:  # the upright posture read at a rail
+            b = dev.get(f"sensor_offset_deg.{p.joint}")
+            raise InputError(
+                f"'sensor_offset_deg.{p.joint}' = {b:g} deg: the {p.joint} potentiometer "
+                f"would read the upright posture at {p.counts_at_zero:.0f} counts, outside "
+                f"its reading range 0-{p.full_scale}"
+            )
     spring, sm = belief.spring, belief.servo_model
     both = dev.get("spring_scale")
     return belief.model_copy(
@@ -373,3 +441,29 @@ def physical_hardware(belief: HardwareConfig, dev: Deviation) -> HardwareConfig:
             "potentiometers": pots,
         }
     )
+
+
+def _slack_keys(dev: Deviation, i: int, servo) -> str:
+    """The keys that move servo ``i``'s slack angle, for a message."""
+    keys = [f"{SLACK_KEY}[{i}]"] if dev.slack_error_deg and dev.slack_error_deg[i] else []
+    keys += [
+        k
+        for k in (f"{SLACK_KEY}.{servo.name}", f"slack_offset_deg.{servo.joint}")
+        if dev.get(k) != 0.0
+    ]
+    return ", ".join(f"'{k}'" for k in keys)
+
+
+def _check_slack(servo, keys: str) -> None:
+    """A servo's real slack angle must be one it can turn to: inside its pulse range (the
+    hardware file's ``min_us``-``max_us``). Past it the servo could never take up its wire's
+    slack: the wire is off its spool, not miscalibrated."""
+    from biobalance.hardware.pipeline.stages import pulse_from_servo_angle, servo_angle
+
+    pulse = float(pulse_from_servo_angle(servo, servo_angle(servo.slack_angle_deg)))
+    if not servo.min_us <= pulse <= servo.max_us:
+        raise InputError(
+            f"{keys}: servo '{servo.name}' would take up its wire's slack at "
+            f"{servo.slack_angle_deg:.4g} deg, "
+            f"a pulse of {pulse:.0f} us outside its range {servo.min_us:g}-{servo.max_us:g} us"
+        )

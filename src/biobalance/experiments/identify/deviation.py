@@ -28,7 +28,6 @@ A file in the earlier spelling (``mass_scale_trunk``, ``trunk_inertia_scale``,
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +46,7 @@ from biobalance.sim.unknowns import (
     nominal,
     physical_hardware,
     scale_bodies,
+    value_problem,
 )
 
 __all__ = [
@@ -251,7 +251,8 @@ def read_deviation(path: Path) -> Deviation:
     Raises
     ------
     InputError
-        Unreadable, unknown names, non-finite values.
+        Unreadable, unknown names, a value that is not a finite number in its physical
+        range (:func:`biobalance.sim.unknowns.value_problem`; a bool is not a number).
 
     Notes
     -----
@@ -279,15 +280,19 @@ def read_deviation(path: Path) -> Deviation:
         key = canonical(k)
         if kind_of(key) is None:
             raise InputError(f"{path}: 'deviation.{k}': unknown parameter")
-        if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v):
-            raise InputError(f"{path}: 'deviation.{k}': must be a finite number")
+        problem = value_problem(key, v)  # a finite number in its physical range, no bool
+        if problem is not None:  # the name as the file spells it, and as the key it reads as
+            said = f"'deviation.{k}'" + ("" if key == k else f" ({key})")
+            raise InputError(f"{path}: {said}: {problem}")
         values[key] = float(v)
     if isinstance(slack, dict):
         slack = []
-    if not isinstance(slack, list) or not all(
-        isinstance(e, int | float) and math.isfinite(e) for e in slack
-    ):
+    if not isinstance(slack, list):
         raise InputError(f"{path}: 'deviation.slack_error_deg': must be a list of numbers")
+    for i, e in enumerate(slack):
+        problem = value_problem(SLACK_KEY, e)
+        if problem is not None:
+            raise InputError(f"{path}: 'deviation.slack_error_deg[{i}]': {problem}")
     return Deviation(values, tuple(float(e) for e in slack))
 
 
@@ -312,8 +317,11 @@ def load_physical(path: Path, hw: HardwareConfig, where: str = "physical") -> De
     Raises
     ------
     InputError
-        One line naming the file: missing, unreadable, unknown names, non-finite values,
-        the wrong number of slack errors, a scale <= 0.
+        One line naming the file and the key: missing, unreadable, unknown names, values
+        outside their physical range (:func:`~biobalance.sim.unknowns.value_problem`; with the
+        hardware file, a slack outside its servo's travel or a potentiometer's zero off its
+        rails: :func:`~biobalance.sim.unknowns.physical_hardware`), the wrong number of slack
+        errors.
     """
     if not path.is_file():
         raise InputError(f"{where}: 'physical': no such file {path}")

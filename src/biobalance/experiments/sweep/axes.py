@@ -26,7 +26,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.experiments.paper import ic_updates
 from biobalance.experiments.trials import HARDWARE_SCALES, MODEL_BODIES, SLACK_KEY
-from biobalance.sim.unknowns import JOINT_OFFSETS, SPRING_KEYS
+from biobalance.sim.unknowns import JOINT_OFFSETS, SPRING_KEYS, value_problem
 
 __all__ = [
     "BODIES",
@@ -290,6 +290,14 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _in_range(key: str, value: Any) -> None:
+    """An unknown's value inside its physical range (:func:`~biobalance.sim.unknowns.value_problem`
+    names it)."""
+    problem = value_problem(key, value)
+    if problem is not None:
+        raise InputError(problem)
+
+
 def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) -> None:
     """Check one axis value as ``biobalance simulate --params`` would check it.
 
@@ -303,7 +311,9 @@ def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) ->
         The axis.
     value : Any
         One of its values (a scale must be a number > 0, an element or ``ic`` a finite
-        number; the plant step must still divide the controller's sample period).
+        number, one of the robot's unknowns inside its physical range,
+        :func:`biobalance.sim.unknowns.value_problem`; the plant step must still divide the
+        controller's sample period).
 
     Raises
     ------
@@ -315,10 +325,13 @@ def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) ->
     if axis.kind in ("body_scale", "stiffness_scale", "unknown") and not slack:
         if not (_is_number(value) and value > 0):
             raise InputError(f"{value!r}: a scale must be a number > 0")
+        if axis.kind != "stiffness_scale":  # the robot's unknowns: their physical range
+            _in_range(axis.key, value)
         return
     if slack:
         if not _is_number(value):
             raise InputError(f"{value!r}: an offset must be a finite number [deg]")
+        _in_range(axis.key, value)
         return
     if axis.kind in ("element", "ic") and not _is_number(value):
         raise InputError(f"{value!r}: must be a finite number")

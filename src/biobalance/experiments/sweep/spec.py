@@ -430,6 +430,33 @@ def _check_values(
             raise InputError(f"{where} = {v!r}: {_strip_override(str(exc))}") from None
 
 
+def _check_on_hardware(
+    p: Params,
+    axes: dict[str, Axis],
+    checked: Mapping[str, Iterable[Any]],
+    twin: TwinSetup,
+    where: str,
+    servos: tuple[str, ...],
+) -> None:
+    """Every checked value of a hardware unknown's axis (a range's ends: the checks are of
+    intervals) applied to the twin's hardware, on its physical robot's deviation, as a
+    trial applies it: a slack outside its servo's travel or a potentiometer's zero off its
+    rails is refused before the sweep, not in its middle
+    (:func:`~biobalance.sim.unknowns.physical_hardware`)."""
+    from biobalance.experiments.trials import trial_deviation
+    from biobalance.sim.unknowns import physical_hardware
+
+    for key, values in checked.items():
+        if axes[key].kind not in ("unknown", "slack_all"):
+            continue
+        for v in values:
+            trial = twin.trial(trial_updates(p, axes, {key: v}, servos))
+            try:
+                physical_hardware(twin.hardware, trial_deviation(trial))
+            except InputError as exc:
+                raise InputError(f"{where}.{key}' = {v!r}: {exc}") from None
+
+
 def _grid(spec: SweepSpec, p: Params, axes: dict[str, Axis], where: str) -> TrialSet:
     for key, values in spec.grid.items():
         if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
@@ -648,6 +675,16 @@ def load_spec(
         ranges = _expand(spec.random, servos)
         axes = _check_axes(spec, p, where, list(ranges), ctx)
         trials = _random(spec, p, axes, where, ranges, servos)
+    if twin is not None:
+        if spec.grid is not None:
+            section, checked = "grid", dict(spec.grid)
+        else:
+            section = "random"
+            checked = {
+                k: (r.choices if isinstance(r, Choice) else [r.low, r.high])
+                for k, r in ranges.items()
+            }
+        _check_on_hardware(p, axes, checked, twin, f"{where}: '{section}", servos)
     if spec.map is not None:
         _check_map(spec.map, spec, where, trials.columns, twin)
     spec_hash = _hash_spec(spec, p, robot, twin)
