@@ -6,6 +6,10 @@ that a test comparing the package against them can fail.
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -38,3 +42,17 @@ def spec_muscle_gains() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 @pytest.fixture(scope="session")
 def robot():
     return load_robot()
+
+
+def pytest_collection_modifyitems(config, items):
+    """In a mutant's run of ``make mutate`` (mutmut sets MUTANT_UNDER_TEST to the mutant's
+    name): the tests that call the mutated function in order of their duration in mutmut's
+    stats run, fastest first, so a mutant that one fast test kills stops there (mutmut runs
+    with -x). Any other run keeps pytest's order."""
+    if "__mutmut_" not in os.environ.get("MUTANT_UNDER_TEST", ""):
+        return
+    stats = Path("mutmut-stats.json")  # mutmut runs the tests inside its mutants/ folder
+    if not stats.is_file():
+        return
+    duration = json.loads(stats.read_text()).get("duration_by_test", {})
+    items.sort(key=lambda item: duration.get(item.nodeid, 0.0))

@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.control.controller import (
     Signals,
@@ -482,7 +483,7 @@ class Runner:
             report.extra["stopped_at_s"] = t_noticed - st["t_origin"]
         try:
             atomic_write(self.log_dir / "timing.json", _json(report))
-        except OSError as exc:
+        except (OSError, InputError) as exc:  # atomic_write says an OSError as InputError
             report.reason += f"; timing.json not written ({exc})"
         return report
 

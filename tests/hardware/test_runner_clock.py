@@ -1,0 +1,514 @@
+"""The hardware loop on a virtual clock: ``time.perf_counter`` and ``time.sleep`` of the runner
+and its log replaced by a clock that moves only when slept on (and by a microsecond a reading),
+so every sample's schedule, the watchdog's and the overrun judge's times, the timing report and
+``timing.json`` are exact numbers, the same on a loaded machine as on an idle one.
+
+Expected values come from the loop's contract (docs/hardware.md, the runner's docstring): a
+sample every 1 / rate_hz on the schedule, --duration of wall time, the watchdog's limit on the
+time between good readings, an overrun a sample that starts more than a period late (the
+schedule then re-anchored), judged after the first second against max_overrun_fraction."""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import signal
+import types
+
+import numpy as np
+import pytest
+
+import biobalance.hardware.run_log as run_log
+import biobalance.hardware.runner as runner_mod
+from biobalance.config.params import load_params
+from biobalance.hardware.runner import FaultError, Runner, RunOptions, fault_reason, wait_until
+
+TICK = 1e-6  # [s] what each clock reading costs
+
+
+class Clock:
+    """perf_counter and sleep on virtual time."""
+
+    def __init__(self, t: float = 100.0) -> None:
+        self.t = t
+        self.sleeps: list[float] = []
+
+    def perf_counter(self) -> float:
+        self.t += TICK
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        assert dt >= 0
+        self.sleeps.append(dt)
+        self.t += dt
+
+
+class Gc:
+    """The garbage collector's switches, real; its full collections, skipped (each walks the
+    whole process, a tenth of a second with numba and MuJoCo loaded), and counted."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.isenabled, self.enable, self.disable = gc.isenabled, gc.enable, gc.disable
+
+    def collect(self) -> None:
+        self.calls.append("collect")
+
+    def freeze(self) -> None:
+        self.calls.append("freeze")
+
+    def unfreeze(self) -> None:
+        self.calls.append("unfreeze")
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    c = Clock()
+    fake = types.SimpleNamespace(perf_counter=c.perf_counter, sleep=c.sleep)
+    monkeypatch.setattr(runner_mod, "time", fake)
+    monkeypatch.setattr(run_log, "time", fake)
+    c.gc = Gc()
+    monkeypatch.setattr(runner_mod, "gc", c.gc)
+    return c
+
+
+class Recorder:
+    def __init__(self, clock=None, fail_after=None, note=None, raises=None) -> None:
+        self.sent: list[np.ndarray] = []
+        self.events: list[str] = []
+        self.clock, self.fail_after, self.note, self.raises = clock, fail_after, note, raises
+        self.t_stop = None
+
+    def send(self, pulses) -> None:
+        if self.fail_after is not None and len(self.sent) >= self.fail_after:
+            raise OSError(5, "Input/output error")
+        self.sent.append(np.array(pulses, dtype=float))
+        self.events.append("send")
+
+    def slack_and_off(self):
+        self.events.append("slack_and_off")
+        if self.clock is not None:
+            self.t_stop = self.clock.t
+        if self.raises is not None:
+            raise self.raises
+        return self.note
+
+
+PARAMS = load_params()
+
+
+def make(tmp_path, read, out, n_servos=2, pulses=None, **opts) -> Runner:
+    options = RunOptions(**{"duration_s": 0.2, "watchdog_s": 0.05, **opts})
+    base = np.full(n_servos, 1500.0)
+    return Runner(
+        PARAMS,
+        [f"s{i}" for i in range(n_servos)],
+        read,
+        (lambda sig: base + sig.tau[:n_servos]) if pulses is None else pulses,
+        out,
+        tmp_path,
+        options,
+    )
+
+
+def still():
+    return np.zeros(3), np.zeros(3)
+
+
+def rows_of(tmp_path):
+    return np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
+
+
+def header_of(tmp_path):
+    return (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+
+
+def test_a_completed_run_has_one_sample_a_period_for_its_duration(tmp_path, clock):
+    out = Recorder()
+    report = make(tmp_path, still, out, duration_s=0.2).run()
+    assert report.reason == "completed" and report.ok
+    assert report.samples == 200 and report.overruns == 0
+    assert out.events == ["send"] * 200 + ["slack_and_off"]
+    rows = rows_of(tmp_path)
+    assert rows.shape[0] == 200
+    np.testing.assert_allclose(rows[:, 0], 1e-3 * np.arange(200), rtol=0, atol=1e-12)
+    # the period column: 1 ms but the first (from configure's clock reading), within the ticks
+    np.testing.assert_allclose(rows[1:, -2], 1e-3, atol=50 * TICK)
+    assert 0 < rows[0, -2] < 1e-3
+    assert report.period_p50_ms == pytest.approx(1.0, abs=0.05)
+    assert report.period_p99_ms == pytest.approx(1.0, abs=0.05)
+    assert report.period_max_ms == pytest.approx(1.0, abs=0.05)
+    assert 0 < report.step_p50_us <= report.step_p99_us < 50
+    # the step time column is what the report's statistics are taken over
+    assert report.step_p50_us == pytest.approx(np.percentile(rows[:, -1], 50) * 1e6, rel=1e-6)
+    assert report.step_p99_us == pytest.approx(np.percentile(rows[:, -1], 99) * 1e6, rel=1e-6)
+    # the pulses sent each sample are in the log, in the servos' columns
+    header = header_of(tmp_path)
+    i = header.index("pulse_s0")
+    assert header[i : i + 2] == ["pulse_s0", "pulse_s1"]
+    assert header[i + 2 :] == [
+        "pulses_clamped",
+        "pulses_step_limited",
+        "t_sent_s",
+        "period_s",
+        "step_s",
+    ]
+    np.testing.assert_array_equal(rows[:, i : i + 2], np.array(out.sent))
+    # each command's write time, from the first sample: after its own sample's start
+    assert np.all(rows[:, -3] >= rows[:, 0]) and np.all(rows[:, -3] < rows[:, 0] + 1e-3)
+    assert report.extra["stopped_at_s"] == pytest.approx(0.2, abs=1e-3)
+    assert (
+        report.extra["step_path"] == "python (to_pulses is the caller's, not the hardware file's)"
+    )
+    assert report.clamped_pulses == 0 and report.step_limited_pulses == 0
+
+
+def test_timing_json_holds_the_report(tmp_path, clock):
+    report = make(tmp_path, still, Recorder(), duration_s=0.05).run()
+    text = (tmp_path / "timing.json").read_text()
+    assert text.endswith("}\n") and text.startswith('{\n  "reason": "completed",\n')
+    timing = json.loads(text)
+    assert timing == {
+        "reason": "completed",
+        "samples": 50,
+        "period_p50_ms": report.period_p50_ms,
+        "period_p99_ms": report.period_p99_ms,
+        "period_max_ms": report.period_max_ms,
+        "overruns": 0,
+        "step_p50_us": report.step_p50_us,
+        "step_p99_us": report.step_p99_us,
+        "clamped_pulses": 0,
+        "step_limited_pulses": 0,
+        "extra": report.extra,
+    }
+    assert set(report.extra) == {"step_path", "stop_latency_ms", "stopped_at_s"}
+
+
+def test_a_run_longer_in_samples_than_its_wall_time_ends_on_the_wall_clock(tmp_path, clock):
+    """Reads of 2.5 ms at 1000 Hz: every sample after the first starts over a period late, and
+    the schedule is re-anchored each time; a 0.5 s run (under a second: not judged) ends after
+    0.5 s of (virtual) wall time with about 0.5 / 2.5 ms = 200 samples, not after 500."""
+
+    def slow():
+        clock.sleep(0.0025)
+        return still()
+
+    report = make(tmp_path, slow, Recorder(), duration_s=0.5).run()
+    assert report.ok, report.reason
+    assert 195 <= report.samples <= 201
+    assert report.overruns >= report.samples - 2
+    assert report.period_p50_ms == pytest.approx(2.5, abs=0.05)
+    assert report.extra["stopped_at_s"] == pytest.approx(0.5, abs=3e-3)
+
+
+def test_a_loop_that_cannot_keep_up_is_a_timing_fault_after_its_first_second(tmp_path, clock):
+    def slow():
+        clock.sleep(0.0025)
+        return still()
+
+    report = make(tmp_path, slow, Recorder(clock), duration_s=3.0).run()
+    assert report.reason.startswith("timing: "), report.reason
+    m = report.overruns
+    # judged from the first sample at or after 1 s: about 1 / 2.5 ms = 400 samples in, each
+    # but sample 0 late
+    assert 395 <= m <= 402
+    assert report.reason == (
+        f"timing: {m} of {m} samples started over a period late (more than 10 %): the "
+        "loop cannot keep 1000 Hz"
+    )
+    assert report.extra["stopped_at_s"] == pytest.approx(1.0, abs=3e-3)
+
+
+def test_overruns_within_the_fraction_are_allowed_and_past_it_stop(tmp_path, clock):
+    """A sample in 20 stalls for 2.5 ms: 5 % of samples late."""
+    calls = {"n": 0}
+
+    def stalls():
+        calls["n"] += 1
+        if calls["n"] % 20 == 0:
+            clock.sleep(0.0025)
+        return still()
+
+    report = make(tmp_path, stalls, Recorder(), duration_s=1.5).run()
+    assert report.ok, report.reason
+    assert 60 <= report.overruns <= 75
+    calls["n"] = 0
+    report = make(tmp_path, stalls, Recorder(), duration_s=1.5, max_overrun_fraction=0.04).run()
+    assert report.reason.startswith("timing: ") and "(more than 4 %)" in report.reason
+    assert report.extra["stopped_at_s"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_the_watchdog_stops_a_watchdog_period_after_the_last_good_reading(tmp_path, clock):
+    calls = {"n": 0, "t_last": None}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] > 50:  # the warm-up read and 49 samples
+            raise TimeoutError("no reply")
+        calls["t_last"] = clock.t
+        return still()
+
+    out = Recorder(clock)
+    report = make(tmp_path, read, out, duration_s=1.0, watchdog_s=0.02).run()
+    assert report.reason == "sensor watchdog: no reading for 21 ms (limit 20 ms; no reply)"
+    assert report.samples == 49 and rows_of(tmp_path).shape[0] == 49
+    assert out.t_stop - calls["t_last"] == pytest.approx(0.021, abs=1e-4)
+    assert out.events == ["send"] * 49 + ["slack_and_off"]
+
+
+def test_a_late_reading_counts_as_a_missing_one(tmp_path, clock):
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == 30:
+            clock.sleep(0.03)  # a reply that comes, but 30 ms late
+        return still()
+
+    report = make(tmp_path, read, Recorder(), duration_s=1.0, watchdog_s=0.02).run()
+    assert report.reason == (
+        "sensor watchdog: 31 ms between readings (limit 20 ms): a late reply or a stalled loop"
+    )
+    assert report.samples == 28
+    calls["n"] = 0
+    report = make(tmp_path, read, Recorder(), duration_s=0.1, watchdog_s=0.035).run()
+    # about 29 ms lost (the stall began one sample in), and the schedule re-anchored
+    assert report.ok and report.samples in (70, 71)
+    assert report.overruns == 1
+
+
+def test_a_failed_first_reading_is_a_start_fault(tmp_path, clock):
+    def read():
+        raise TimeoutError("silent")
+
+    out = Recorder()
+    report = make(tmp_path, read, out).run()
+    assert report.reason == "sensor watchdog: no reading at start (silent)"
+    assert report.samples == 0 and out.events == ["slack_and_off"]
+    assert "stopped_at_s" not in report.extra
+    assert math.isnan(report.period_p50_ms) and math.isnan(report.period_max_ms)
+    assert math.isnan(report.step_p99_us)
+    assert json.loads((tmp_path / "timing.json").read_text())["period_max_ms"] is None
+
+
+def test_a_command_every_nth_sample(tmp_path, clock):
+    out = Recorder()
+    report = make(tmp_path, still, out, duration_s=0.1, command_rate_hz=250.0).run()
+    assert report.samples == 100 and len(out.sent) == 25
+    rows = rows_of(tmp_path)
+    i = header_of(tmp_path).index("pulse_s0")
+    sent_at = rows[:, -3]
+    # the command's pulse is held in the log until the next command, and so is its time
+    for k in range(100):
+        np.testing.assert_array_equal(rows[k, i : i + 2], out.sent[k // 4])
+        assert sent_at[k] == sent_at[4 * (k // 4)]
+    assert len(set(sent_at)) == 25
+
+
+def test_a_stop_request_ends_the_run_at_the_next_sample(tmp_path, clock):
+    calls = {"n": 0}
+    out = Recorder()
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == 10:
+            r.request_stop("first")
+            r.request_stop("second")  # only the first reason is kept
+        return still()
+
+    r = make(tmp_path, read, out, duration_s=1.0)
+    report = r.run()
+    assert report.reason == "first" and report.samples == 9
+
+
+def test_signals_ask_for_a_stop_and_the_old_handlers_come_back(tmp_path, clock):
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == 5:
+            signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+        if calls["n"] == 6:
+            signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
+        return still()
+
+    report = make(tmp_path, read, Recorder(), duration_s=1.0).run()
+    assert report.reason == "terminated (SIGTERM)"
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    calls["n"] = 5
+    report = make(tmp_path, read, Recorder(), duration_s=1.0).run()
+    assert report.reason == "interrupted (Ctrl-C)"
+
+
+def test_the_joint_limit_names_the_joint_and_its_angle(tmp_path, clock):
+    def read():
+        return np.radians([0.0, -30.5, 31.0]), np.zeros(3)
+
+    report = make(tmp_path, read, Recorder(), joint_limit_deg=30.0).run()
+    assert report.reason == "joint limit: knee at -30.5 deg (limit 30)"
+    report = make(tmp_path, lambda: (np.radians([0, 0, 30.0]), np.zeros(3)), Recorder()).run()
+    assert report.ok  # at the limit is inside it
+
+
+def test_clamped_pulses_count_targets_at_or_beyond_a_limit(tmp_path, clock):
+    lo, hi = np.array([1000.0, 1000.0, 1000.0]), np.array([2000.0, 2000.0, 2000.0])
+    r = make(
+        tmp_path,
+        still,
+        Recorder(),
+        n_servos=3,
+        pulses=lambda sig: np.array([1000.0, 1500.0, 2000.0]),
+        duration_s=0.01,
+    )
+    r.limits = (lo, hi)
+    report = r.run()
+    assert report.clamped_pulses == 20  # 10 commands x 2 servos at a limit
+    rows = rows_of(tmp_path)
+    assert np.all(rows[:, -5] == 2)
+
+
+def test_the_step_limit_and_the_ramp_are_counted(tmp_path, clock):
+    out = Recorder()
+    r = Runner(
+        PARAMS,
+        ["a"],
+        still,
+        lambda sig: np.array([1600.0]),
+        out,
+        tmp_path,
+        RunOptions(duration_s=0.01, watchdog_s=0.05, max_step_us=30.0),
+        posture_pulses=lambda q: np.array([1500.0]),
+    )
+    report = r.run()
+    assert [p[0] for p in out.sent[:5]] == [1530.0, 1560.0, 1590.0, 1600.0, 1600.0]
+    assert report.step_limited_pulses == 3
+    assert list(rows_of(tmp_path)[:5, -4]) == [1, 1, 1, 0, 0]
+    out = Recorder()
+    r = Runner(
+        PARAMS,
+        ["a"],
+        still,
+        lambda sig: np.array([1600.0]),
+        out,
+        tmp_path / "ramp",
+        RunOptions(duration_s=0.01, watchdog_s=0.05, start_ramp_s=0.004, command_rate_hz=500),
+        posture_pulses=lambda q: np.array([1500.0]),
+    )
+    (tmp_path / "ramp").mkdir()
+    r.run()
+    # 4 ms at 500 Hz: a ramp of 2 commands, then the target
+    assert [p[0] for p in out.sent] == [1550.0, 1600.0, 1600.0, 1600.0, 1600.0]
+
+
+def test_a_serial_error_stops_the_run_and_the_rows_logged_stay(tmp_path, clock):
+    out = Recorder(fail_after=30)
+    report = make(tmp_path, still, out, duration_s=1.0).run()
+    assert report.reason == "serial error: [Errno 5] Input/output error"
+    assert report.samples == 30 and rows_of(tmp_path).shape[0] == 30
+    assert out.events[-1] == "slack_and_off"
+
+
+def test_the_log_is_written_every_flush_every_rows(tmp_path, clock):
+    calls = {"n": 0, "lines": []}
+
+    def read():
+        calls["n"] += 1
+        calls["lines"].append(len((tmp_path / "trajectory.csv").read_text().splitlines()))
+        return still()
+
+    make(tmp_path, read, Recorder(), duration_s=0.03, flush_every=10).run()
+    # before sample k's read: the header and the rows of the whole blocks of 10 before it
+    lines = calls["lines"][1:]  # (the first is configure's)
+    assert lines == [1 + 10 * (k // 10) for k in range(30)]
+
+
+def test_what_the_stop_says_is_added_to_the_reason(tmp_path, clock):
+    report = make(tmp_path, still, Recorder(note="servo 3 did not answer"), duration_s=0.01).run()
+    assert report.reason == "completed; servo 3 did not answer" and not report.ok
+    gone = Recorder(raises=OSError(19, "No such device"))
+    report = make(tmp_path, still, gone, duration_s=0.01).run()
+    assert report.reason == (
+        "completed; servos could not be sent to slack (serial error: [Errno 19] No such device)"
+    )
+
+
+def test_a_timing_json_that_cannot_be_written_is_said(tmp_path, clock):
+    (tmp_path / "timing.json").mkdir()  # a folder where the file goes
+    report = make(tmp_path, still, Recorder(), duration_s=0.01).run()
+    assert report.reason == (
+        f"completed; timing.json not written ({tmp_path / 'timing.json'}: cannot write (Is a "
+        "directory))"
+    )
+
+
+def test_the_safe_stop_runs_once(tmp_path, clock):
+    out = Recorder(note="held")
+    r = make(tmp_path, still, out, duration_s=0.01)
+    report = r.run()
+    assert report.reason == "completed; held" and r.state == "stopped"
+    assert r.safe_stop("again") == "completed; held" == r.deactivate("and again")
+    assert out.events.count("slack_and_off") == 1
+
+
+def test_activate_only_from_inactive(tmp_path, clock):
+    r = make(tmp_path, still, Recorder(), duration_s=0.01)
+    with pytest.raises(RuntimeError, match=r"^activate: the runner is unconfigured, not inactive$"):
+        r.activate()
+    r.configure()
+    assert r.state == "inactive"
+    r.activate()
+    assert r.state == "active"
+    with pytest.raises(RuntimeError, match=r"^activate: the runner is active, not inactive$"):
+        r.activate()
+    r.safe_stop("x")
+
+
+def test_fault_reason_per_kind_of_exception():
+    assert fault_reason(FaultError("joint limit: x")) == "joint limit: x"
+    assert fault_reason(ConnectionError("gone")) == "serial error: gone"
+    assert fault_reason(KeyboardInterrupt()) == "interrupted (Ctrl-C)"
+    assert fault_reason(SystemExit(3)) == "exit requested (3)"
+    assert fault_reason(ZeroDivisionError("division by zero")) == (
+        "ZeroDivisionError: division by zero"
+    )
+    import termios
+
+    assert fault_reason(termios.error(5, "I/O")) == "serial error: (5, 'I/O')"
+
+
+def test_wait_until_sleeps_then_spins_the_last_0_3_ms(clock):
+    wait_until(clock.t + 0.01)
+    assert clock.sleeps == [pytest.approx(0.01 - 3e-4 - TICK, abs=1e-9)]
+    t = clock.t
+    wait_until(t - 1.0)  # a deadline past: at once, no sleep
+    assert len(clock.sleeps) == 1 and clock.t == t + TICK
+    clock.sleeps.clear()
+    target = clock.t + 2e-4
+    wait_until(target)  # under the spin margin: no sleep at all
+    assert clock.sleeps == [] and target <= clock.t < target + 2 * TICK
+
+
+def test_the_collector_is_frozen_for_the_loop_and_off_with_realtime(tmp_path, clock):
+    seen = []
+
+    def read():
+        seen.append(gc.isenabled())
+        return still()
+
+    was = gc.isenabled()
+    gc.enable()
+    try:
+        make(tmp_path, read, Recorder(), duration_s=0.005).run()
+        assert clock.gc.calls == ["collect", "freeze", "unfreeze"] and all(seen)
+        assert gc.isenabled()
+        seen.clear()
+        make(tmp_path, read, Recorder(), duration_s=0.005, realtime=True).run()
+        assert seen == [True] + [False] * 5  # configure's read, then the loop's
+        assert gc.isenabled()  # back on after the run
+        gc.disable()
+        make(tmp_path, read, Recorder(), duration_s=0.005).run()
+        assert not gc.isenabled()  # a collector that was off stays off
+    finally:
+        (gc.enable if was else gc.disable)()
