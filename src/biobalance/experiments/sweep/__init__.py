@@ -225,7 +225,10 @@ def run_sweep(
         if progress is not None:
             progress(finished, total)
         for idx, summaries in stream:
-            write_parquet(out / "parts" / part_name(idx), chunk_table(sweep, idx, summaries))
+            try:
+                write_parquet(out / "parts" / part_name(idx), chunk_table(sweep, idx, summaries))
+            except InputError as exc:  # a full disk: what is saved stays whole, and resumes
+                raise InputError(_saved(exc, out, finished, total)) from None
             finished += len(idx)
             if progress is not None:
                 progress(finished, total)
@@ -234,8 +237,19 @@ def run_sweep(
             own_client.close()
     results = out / "results.parquet"
     if pending or not is_complete(results, sweep.spec_hash, total):
-        merge_parts(out, sweep.spec_hash)
+        try:
+            merge_parts(out, sweep.spec_hash)
+        except InputError as exc:
+            raise InputError(_saved(exc, out, total, total)) from None
     return _finish(out, sweep, n_run=len(pending), n_resumed=total - len(pending), robot=robot)
+
+
+def _saved(exc: InputError, out: Path, finished: int, total: int) -> str:
+    """A failed write's line, with what is kept and how to go on."""
+    return (
+        f"{exc}: {finished} of {total} trials are saved in {out}; free the space and run the "
+        "same command again to resume"
+    )
 
 
 def _finish(

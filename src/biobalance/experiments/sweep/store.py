@@ -120,15 +120,32 @@ def write_parquet(path: Path, table: Any) -> None:
         The Parquet file.
     table : pyarrow.Table
         Its content.
+
+    Raises
+    ------
+    InputError
+        The file cannot be written (a full disk, no permission), naming it; the temporary
+        file is removed, so the folder holds the part whole or not at all.
     """
     _, pq = arrow()
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         pq.write_table(table, tmp)
         os.replace(tmp, path)
+    except OSError as exc:  # pyarrow's IO errors are OSErrors too
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write ({_reason(exc)})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _reason(exc: OSError) -> str:
+    """An OSError's reason in a few words ("No space left on device")."""
+    if exc.strerror:
+        return exc.strerror
+    text = str(exc).strip()
+    return text.splitlines()[-1] if text else type(exc).__name__
 
 
 def read_table(path: Path, columns: Sequence[str]) -> Any:
@@ -233,6 +250,9 @@ def merge_parts(out: Path, spec_hash: str) -> Path:
                         t = t.append_column(name, pa.nulls(len(t), schema.field(name).type))
                 writer.write_table(t.select(schema.names).cast(schema))
         os.replace(tmp, target)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"{target}: cannot write ({_reason(exc)})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -308,7 +328,10 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
             )
     elif out.exists() and any(out.iterdir()):
         raise InputError(f"{out}: exists and is not a sweep folder (no sweep.json); use another")
-    (out / "parts").mkdir(parents=True, exist_ok=True)
+    try:
+        (out / "parts").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out / 'parts'}: cannot make the folder ({_reason(exc)})") from None
     for stale in (out / "parts").glob(".*.tmp"):
         stale.unlink(missing_ok=True)
     for stale in out.glob(".*.tmp"):
