@@ -22,10 +22,13 @@ $(UV):
 	$(TOOLS)/bin/python -m pip install --quiet uv==$(UV_VERSION)
 
 # The locked set exactly (uv pip sync removes what the lock does not list), then the package
-# itself, editable, with no dependency of its own resolution.
+# itself, editable, with no dependency of its own resolution. Compiled to bytecode at install,
+# as pip does and uv does not by default: where PYTHONDONTWRITEBYTECODE is set (container
+# images often set it) every process would otherwise compile scipy, cma, matplotlib, ... from
+# source again, about half the CPU time of a short CLI command, and the suite runs ~200.
 $(STAMP): pyproject.toml $(LOCK) | $(UV)
 	$(UV) venv --quiet --allow-existing --python $(PYTHON) $(VENV)
-	$(UV) pip sync --quiet --python $(BIN)/python $(LOCK)
+	$(UV) pip sync --quiet --compile-bytecode --python $(BIN)/python $(LOCK)
 	$(UV) pip install --quiet --python $(BIN)/python --no-deps -e .
 	touch $(STAMP)
 
@@ -40,6 +43,7 @@ test: $(STAMP)
 check:
 	$(BIN)/ruff check src tests benchmarks studies
 	$(BIN)/lint-imports
+	$(BIN)/python -m compileall -q -j 0 src  # the package's own bytecode, for the same reason
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
 	$(BIN)/python -m pytest -q -m realtime
 
@@ -78,7 +82,7 @@ lock: | $(UV)
 test-latest: | $(UV)
 	rm -rf .venv-latest
 	$(UV) venv --quiet --python $(PYTHON) .venv-latest
-	$(UV) pip install --quiet --python .venv-latest/bin/python --upgrade -e '.[$(EXTRAS)]'
+	$(UV) pip install --quiet --compile-bytecode --python .venv-latest/bin/python --upgrade -e '.[$(EXTRAS)]'
 	$(MAKE) --no-print-directory check BIN=.venv-latest/bin
 
 # The suite on the lowest versions the ranges allow for the direct dependencies.
@@ -87,7 +91,7 @@ test-lowest: | $(UV)
 	$(UV) venv --quiet --python $(PYTHON) .venv-lowest
 	$(UV) pip compile --quiet --resolution lowest-direct --all-extras \
 		--python .venv-lowest/bin/python pyproject.toml -o .venv-lowest/requirements.txt
-	$(UV) pip sync --quiet --python .venv-lowest/bin/python .venv-lowest/requirements.txt
+	$(UV) pip sync --quiet --compile-bytecode --python .venv-lowest/bin/python .venv-lowest/requirements.txt
 	$(UV) pip install --quiet --python .venv-lowest/bin/python --no-deps -e .
 	$(MAKE) --no-print-directory check BIN=.venv-lowest/bin
 
