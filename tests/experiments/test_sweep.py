@@ -100,6 +100,15 @@ def counted(monkeypatch):
             ["random.disturbances.noise_seed", "real-valued"],
         ),
         ("[random]\nn = 0\nseed = 0\nic = [0.0, 0.01]\n", ["random.n"]),
+        # a TOML bool is not a number: not n = 1, not seed = 0, not a range's end
+        ("[random]\nn = true\nseed = 0\nic = [0.0, 0.01]\n", ["random.n", "valid integer"]),
+        ("[random]\nn = 2\nseed = false\nic = [0.0, 0.01]\n", ["random.seed"]),
+        ("[random]\nn = 2\nseed = 0\nkp_ankle = [true, 9.0]\n", ["random.kp_ankle.low"]),
+        ("[random]\nn = 2\nseed = 0\nic = {choices = [false]}\n", ["random.ic.choices"]),
+        (
+            '[grid]\nic = [0.01]\nkp_ankle = [1.0]\n[map]\nx = "ic"\ny = "kp_ankle"\nbins = true\n',
+            ["map.bins"],
+        ),
         ("[random]\nn = 4\nseed = 0\nbananas = 3\nic = [0.0, 0.01]\n", ["random"]),
         (
             '[grid]\nic = [0.01]\nkp_ankle = [1.0]\n[map]\nx = "ic"\ny = "kp_knee"\n',

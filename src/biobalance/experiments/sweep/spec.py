@@ -67,7 +67,8 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+# strict: a TOML bool (true) is not the number 1
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False, strict=True)]
 
 
 class Range(_Strict):
@@ -113,8 +114,8 @@ class RandomSpec(_Strict):
     """``[random]``: ``n`` trials drawn with ``seed``, one :class:`Range` or :class:`Choice`
     per axis."""
 
-    n: Annotated[int, Field(ge=1, le=10_000_000)]
-    seed: Annotated[int, Field(ge=0)]
+    n: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]
+    seed: Annotated[int, Field(ge=0, strict=True)]
     # Each trial draws its own disturbances.noise_seed, so that sensor noise differs between
     # trials (set false to keep the base's seed).
     vary_noise_seed: bool = True
@@ -131,7 +132,7 @@ class MapSpec(_Strict):
         "sway", "decaying", "growing", "settled", "too_short", "fell", "diverged", "stands"
     ] = "sway"
     metric: str | None = None  # if set: the mean of this metric instead of a fraction
-    bins: Annotated[int, Field(ge=1, le=200)] = 10  # per axis, for [random] sweeps
+    bins: Annotated[int, Field(ge=1, le=200, strict=True)] = 10  # per axis, for [random] sweeps
 
 
 class SweepSpec(_Strict):

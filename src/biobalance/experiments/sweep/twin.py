@@ -77,7 +77,9 @@ class TwinKeys(BaseModel):
     sensing: bool = False
     realisation: Literal["torque", "equilibrium"] | None = None
     stall: bool = True
-    stand_ankle_deg: Annotated[float, Field(gt=0, allow_inf_nan=False)] = STAND_ANKLE_DEG
+    stand_ankle_deg: Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)] = (
+        STAND_ANKLE_DEG  # strict: a TOML bool is not a number
+    )
     controller_off: bool = True
 
 
