@@ -111,3 +111,78 @@ def test_run_refuses_a_file_timeout_that_rounds_to_zero(tmp_path):
     line = r.stderr.strip()
     assert "\n" not in line and "rounds to 0 in the device's 10 ms units" in line, line
     assert not (tmp_path / "log").exists()
+
+
+def _run_on_a_bare_pty(tmp_path):
+    """``run`` through the command line on a pty nothing answers: it prints what the device
+    watchdog is, then stops at the first missing reading (exit 1)."""
+    import os
+
+    from typer.testing import CliRunner
+
+    from biobalance.cli.main import app
+
+    master, slave = os.openpty()
+    try:
+        return CliRunner().invoke(
+            app,
+            ["run", "--hardware", str(MAESTRO), "--port", os.ttyname(slave), "--duration",
+             "0.2", "--log", str(tmp_path / "log")],
+        )  # fmt: skip
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def _no_pyusb(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "usb.core", None)  # import usb.core fails
+
+
+def _no_device(monkeypatch):
+    import usb.core
+
+    monkeypatch.setattr(usb.core, "find", lambda **kw: iter(()))
+
+
+def _no_backend(monkeypatch):
+    import usb.core
+
+    def find(**kw):
+        raise usb.core.NoBackendError("No backend available")
+
+    monkeypatch.setattr(usb.core, "find", find)
+
+
+@pytest.mark.parametrize("no_usb", [_no_pyusb, _no_device, _no_backend])
+def test_run_without_usb_never_claims_the_devices_timeout(monkeypatch, tmp_path, no_usb):
+    """No pyusb, no Maestro on USB, no libusb: run says the file's 0.5 s, unverified, and
+    nothing of what the device holds."""
+    no_usb(monkeypatch)
+    r = _run_on_a_bare_pty(tmp_path)
+    assert r.exit_code == 1, r.output  # the bare pty never answers: the watchdog stops it
+    dog = next(line for line in r.stderr.splitlines() if line.startswith("device watchdog"))
+    assert dog == (
+        "device watchdog: 'maestro' 0.5 s by the hardware file, not read from the device "
+        "(no USB access): unverified"
+    )
+
+
+def test_run_with_usb_says_what_the_device_holds(monkeypatch, tmp_path):
+    """The same run with a Maestro on USB (the fake one, Pololu's request table) set to
+    0.5 s: the line is the device's, read over USB."""
+    import usb.core
+
+    from tests.stand_ins import FakeMaestro
+
+    fake = FakeMaestro()
+    fake.mem[6:8] = (50).to_bytes(2, "little")  # 50 x 10 ms
+    monkeypatch.setattr(usb.core, "find", lambda **kw: iter([fake]))
+    r = _run_on_a_bare_pty(tmp_path)
+    assert r.exit_code == 1, r.output
+    dog = next(line for line in r.stderr.splitlines() if line.startswith("device watchdog"))
+    assert dog == (
+        "device watchdog: 'maestro' switches its servos off 0.5 s after the last command "
+        "(read from the device over USB)"
+    )
