@@ -117,7 +117,7 @@ def figure(results: dict[str, dict[str, Any]], path: Path) -> None:
     ax.set_xlabel(f"push on the trunk for {PUSH_S:g} s [N] (+ forward)")
     ax.set_ylabel("largest |ankle| of the run [deg] (8 = fell)")
     ax.set_title("Push recovery in the twin, contact feet: o recovers, x falls or lifts its feet")
-    ax.legend(loc="upper center", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=8)
     ax.set_ylim(0, 8.5)
     save_png(fig, path)
 

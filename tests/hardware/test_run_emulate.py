@@ -474,3 +474,59 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     t_last_good = float(np.sum(data[1:, -2]))
     assert timing["extra"]["stopped_at_s"] - t_last_good < 0.2, timing["extra"]
     assert "0 servos powered at the end" in emu_err, emu_err
+
+
+COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("perturb", [None, 1])
+def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_path, perturb):
+    """The compliant profile (ankle springs 0.80 m g h: it falls with the controller off) over
+    the pseudo-terminal: ``run`` with the profile's own [control] (the equilibrium realisation,
+    its gains, the Kalman estimate of the pots) drives ``emulate --feet contact`` for 20 s of
+    wall time from the paper's +0.02 rad, 0.1 deg rms noise on every pot, the nominal robot and
+    one with hidden deviations (``--perturb``); the emulator's own truth says it stood, feet
+    down, all the while it was driven. The same robot in the twin with the controller off
+    falls (in-process, the deviations from the emulator's ``--truth``): balanced by the
+    controller, not held by the springs."""
+    from biobalance.config.params import load_params
+    from biobalance.config.robot import load_robot
+    from biobalance.experiments.identify.deviation import load_physical
+    from biobalance.experiments.trials import Trial, robot_output, run_trials
+    from biobalance.hardware.config import load_hardware
+
+    link = tmp_path / "robot.tty"
+    extra = (
+        []
+        if perturb is None
+        else ["--perturb", str(perturb), "--truth", str(tmp_path / "dev.json")]
+    )
+    emu = start_emulator(
+        link, "--feet", "contact", "--ic-ankle", "0.02", "--sensor-noise-deg", "0.1,0.1,0.1",
+        "--record-truth", str(tmp_path / "truth"), *extra, hardware=COMPLIANT,
+    )  # fmt: skip
+    try:
+        r = subprocess.run(
+            [*CLI, "run", "--hardware", str(COMPLIANT), "--port", str(link), "--log",
+             str(tmp_path / "log"), "--duration", "20", "--watchdog-ms", "500",
+             "--max-overruns-pct", "100"],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        emu_err = stop_emulator(emu)
+    assert r.returncode == 0, r.stderr
+    verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
+    assert verdict["stands"] and not verdict["feet_lifted"], (verdict, emu_err)
+    assert verdict["controlled_s"] >= 19.5, verdict  # driven the whole run, not a short one
+    # the same robot, the controller off: the twin's verdict on the emulator's deviations
+    hw = load_hardware(COMPLIANT)
+    dev = None if perturb is None else load_physical(tmp_path / "dev.json", hw, "test")
+    off = Trial(
+        {"initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": 20.0,
+         "plant.feet": "contact", "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
+         "controller.variant": "off", **hw.control.gain_updates()},
+        hw, sensing=True, deviation=dev,
+    )  # fmt: skip
+    s = run_trials(load_params(), load_robot(), [off], robot_output(), threads=1)[0]
+    assert s["fell"], s["outcome"]
