@@ -131,3 +131,79 @@ def test_the_corrected_torque_pulses_wind_the_correction_more(hw):
             assert p1[i] - p0[i] == pytest.approx(step, rel=1e-6, abs=1e-9), s.name
             moved += step != 0.0
     assert moved > 0
+
+
+# --- each servo's constants as the stages' table ---------------------------------------------
+
+from biobalance.hardware.config import taut_angle_deg  # noqa: E402
+from biobalance.hardware.pipeline import servo_arrays as sa  # noqa: E402
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row  # noqa: E402
+
+MUSCLE_ORDER = ("hip_pos", "hip_neg", "knee_pos", "knee_neg", "ankle_pos", "ankle_neg")  # SPEC 2
+
+
+@pytest.mark.parametrize("example", ["maestro", "pololu-ssc", "maestro-compliant"])
+def test_the_servo_table_holds_each_servos_file_values_in_file_order(example):
+    hw = load_hardware(example_path(example))
+    t = ServoArrays.of(hw).table()
+    assert t.shape == (len(hw.servos), 15)
+    for row, s in zip(t, hw.servos, strict=True):
+        same_side = [x for x in hw.servos if (x.joint, x.side) == (s.joint, s.side)]
+        assert row[sa.C_JOINT] == JOINTS.index(s.joint)
+        assert row[sa.C_MUSCLE] == MUSCLE_ORDER.index(f"{s.joint}_{s.side}")
+        assert row[sa.C_SIDE] == (1.0 if s.side == "pos" else -1.0)
+        assert row[sa.C_N_MOTORS] == len(same_side)
+        assert row[sa.C_ARM] == moment_arm(hw, s.joint)
+        assert row[sa.C_HORN] == s.horn_radius_m
+        assert row[sa.C_TAUT] == taut_angle_deg(hw, s)
+        assert row[sa.C_NEUTRAL] == s.neutral_us
+        assert row[sa.C_US_PER_DEG] == s.us_per_deg
+        assert row[sa.C_DIRECTION] == s.direction
+        assert (row[sa.C_MIN], row[sa.C_MAX]) == (s.min_us, s.max_us)
+        assert (row[sa.C_STEP], row[sa.C_ORIGIN], row[sa.C_STALL]) == (0.0, 0.0, np.inf)
+    a = ServoArrays.of(hw)
+    for name in ("side_sign", "n_motors", "direction", "moment_arm_m"):
+        assert getattr(a, name).dtype == np.float64, name
+
+
+def test_the_table_takes_each_servos_grid_and_stall_force():
+    hw = load_hardware(example_path("maestro"))
+    n = len(hw.servos)
+    t = ServoArrays.of(hw).table(np.arange(n) + 10.0, 0.25, np.full(n, 1500.0))
+    np.testing.assert_array_equal(t[:, sa.C_STALL], np.arange(n) + 10.0)
+    assert np.all(t[:, sa.C_STEP] == 0.25) and np.all(t[:, sa.C_ORIGIN] == 1500.0)
+    shared = ServoArrays.of(hw).pipeline_table
+    assert not shared.flags.writeable
+    np.testing.assert_array_equal(shared, ServoArrays.of(hw).table())
+    assert ServoArrays.of(hw).pipeline_table is shared
+
+
+def test_the_arrays_are_cached_per_description_object():
+    hw = load_hardware(example_path("maestro"))
+    a = ServoArrays.of(hw)
+    assert ServoArrays.of(hw) is a
+    other = load_hardware(example_path("maestro"))
+    assert ServoArrays.of(other) is not a  # an equal description, another object
+    sa._CACHE.clear()
+    assert ServoArrays.of(hw) is not a  # forgotten: built again
+    many = [load_hardware(example_path("maestro")) for _ in range(17)]
+    sa._CACHE.clear()
+    for cfg in many[:16]:
+        ServoArrays.of(cfg)
+    assert len(sa._CACHE) == 16
+    ServoArrays.of(many[16])
+    assert len(sa._CACHE) == 1  # at 16 descriptions the cache starts again
+    sa._CACHE[id(hw)] = (other, a)  # an id reused by another object is not a hit
+    assert ServoArrays.of(hw) is not a
+
+
+def test_the_spring_row_is_the_files_spring_and_pretension():
+    hw = load_hardware(example_path("maestro"))
+    sp = hw.spring
+    assert spring_row(hw).tolist() == [
+        sp.soft_N_per_m,
+        sp.stiff_N_per_m,
+        sp.soft_travel_m,
+        hw.control.pretension_m,
+    ]
+    assert spring_row(hw, 0.004)[3] == 0.004 and spring_row(hw, 0.0)[3] == 0.0

@@ -512,3 +512,212 @@ def test_the_collector_is_frozen_for_the_loop_and_off_with_realtime(tmp_path, cl
         assert not gc.isenabled()  # a collector that was off stays off
     finally:
         (gc.enable if was else gc.disable)()
+
+
+# --- the joint limit on both paths, the stop, a full disk ------------------------------------
+
+import os  # noqa: E402
+
+from biobalance.config.params import JOINTS  # noqa: E402
+from biobalance.hardware import link, safety  # noqa: E402
+from biobalance.hardware.config import (  # noqa: E402
+    example_path,
+    load_hardware,
+    validate_hardware,
+    with_realisation,
+)
+
+
+class BytePort:
+    """A serial port that keeps every write (no replies)."""
+
+    timeout = 0.0
+
+    def __init__(self) -> None:
+        self.writes: list[bytes] = []
+
+    def write(self, data) -> int:
+        self.writes.append(bytes(data))
+        return len(data)
+
+    def read(self, n: int = 1) -> bytes:
+        return b""
+
+
+def ramp(joint: int, sign: float, deg_per_sample: float = 0.1):
+    """A reading that walks one joint away from zero, ``deg_per_sample`` a call."""
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        q = np.zeros(3)
+        q[joint] = sign * math.radians(deg_per_sample * calls["n"])
+        return q, np.zeros(3)
+
+    return read
+
+
+def servo_link_runner(tmp_path, hw, read, compiled=True, **opts):
+    port = BytePort()
+    r = Runner(
+        PARAMS,
+        [s.name for s in hw.servos],
+        read,
+        None,  # the hardware file's realisation
+        link.ServoLink(hw, port, settle_s=0.0),
+        tmp_path,
+        RunOptions(**{"duration_s": 1.0, "watchdog_s": 0.05, "compiled": compiled, **opts}),
+        posture_pulses=lambda q: safety.posture_pulses(hw, q),
+        pulse_limits_us=(
+            np.array([s.min_us for s in hw.servos]),
+            np.array([s.max_us for s in hw.servos]),
+        ),
+    )
+    return r, port
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["python", "compiled"])
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["positive", "negative"])
+@pytest.mark.parametrize("joint", [0, 1, 2], ids=list(JOINTS))
+def test_each_joint_stops_at_the_limit_either_way_on_either_path(
+    tmp_path, clock, joint, sign, compiled
+):
+    """0.1 deg a reading: the 300th reading (the 299th sample, after configure's) is at
+    30.0 deg, inside; the 301st, 30.1 deg, is past the limit and stops the run unlogged."""
+    hw = load_hardware(example_path("maestro"))
+    r, _ = servo_link_runner(tmp_path, hw, ramp(joint, sign), compiled=compiled)
+    report = r.run()
+    assert report.extra["step_path"].startswith("compiled" if compiled else "python (")
+    s = "+" if sign > 0 else "-"
+    assert report.reason == f"joint limit: {JOINTS[joint]} at {s}30.1 deg (limit 30)"
+    assert report.samples == 299
+    q = np.degrees(rows_of(tmp_path)[:, 1:4])
+    np.testing.assert_allclose(q[-1, joint], sign * 30.0, atol=1e-6)
+
+
+def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, clock):
+    for realisation in ("equilibrium", "torque"):
+        hw = with_realisation(load_hardware(example_path("maestro")), realisation)
+        got = {}
+        for compiled in (True, False):
+
+            def read(calls={"n": 0}):  # noqa: B006 (one counter per run)
+                calls["n"] += 1
+                t = 1e-3 * calls["n"]
+                q = np.radians(8.0) * np.sin(2 * np.pi * np.array([2.0, 3.0, 5.0]) * t)
+                return q, 10.0 * q
+
+            where = tmp_path / f"{realisation}-{compiled}"
+            r, port = servo_link_runner(
+                where,
+                hw,
+                read,
+                compiled,
+                duration_s=0.2,
+                command_rate_hz=250.0,
+                max_step_us=20.0,
+                start_ramp_s=0.02,
+            )
+            where.mkdir()
+            report = r.run()
+            assert report.ok, report.reason
+            got[compiled] = (port.writes, rows_of(where)[:, :-3], report)
+        (w1, rows1, r1), (w0, rows0, r0) = got[True], got[False]
+        assert r1.extra["step_path"] == "compiled"
+        assert r0.extra["step_path"] == "python (no compiled step for this output)"
+        assert r1.samples == r0.samples == 200
+        assert w1 == w0 and len(w1) > 50  # 50 commands, then the safe stop's writes
+        np.testing.assert_array_equal(rows1, rows0)
+        assert r1.step_limited_pulses == r0.step_limited_pulses > 0
+        assert r1.clamped_pulses == r0.clamped_pulses
+
+
+def test_a_fault_at_start_touches_no_servo(tmp_path, clock):
+    def no_sensor():
+        raise TimeoutError("no reply")
+
+    r, port = servo_link_runner(tmp_path, load_hardware(example_path("maestro")), no_sensor)
+    report = r.run()
+    assert report.reason == "sensor watchdog: no reading at start (no reply)"
+    assert port.writes == []  # never commanded: not powered, not moved, not switched off
+
+
+def test_a_mini_ssc_stop_says_its_servos_stay_powered(tmp_path, clock):
+    data = load_hardware(example_path("pololu-ssc")).model_dump()
+    for b in data["boards"]:
+        b["protocol"], b["minissc_range_deg"] = "minissc", 90
+    mini = validate_hardware(data)
+    r, _ = servo_link_runner(tmp_path, mini, still, duration_s=0.01)
+    assert r.run().reason.startswith("completed; 20 servos cannot be switched off (Mini SSC mode")
+
+
+def test_a_second_ctrl_c_during_the_hold_cannot_escape(tmp_path, clock):
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == 30:
+            os.kill(os.getpid(), signal.SIGINT)  # the first Ctrl-C, mid-run
+        return still()
+
+    class Holding(Recorder):
+        def slack_and_off(self):  # the second Ctrl-C, and a SIGTERM, while servos settle
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+            self.events.append("held")
+            return super().slack_and_off()
+
+    out = Holding()
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    report = make(tmp_path, read, out, duration_s=1.0).run()  # no KeyboardInterrupt
+    assert report.reason == "interrupted (Ctrl-C)" and report.samples == 29
+    assert out.events[-2:] == ["held", "slack_and_off"]
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def test_a_disk_that_fills_mid_run_stops_safely_with_whole_rows(tmp_path, clock, monkeypatch):
+    class FillingLog(run_log.CsvLog):
+        flushes = 0
+
+        def flush(self):
+            FillingLog.flushes += 1
+            if FillingLog.flushes == 3:  # the disk is full from the third write on
+                full = os.open("/dev/full", os.O_WRONLY)
+                os.dup2(full, self.fd)
+                os.close(full)
+            super().flush()
+
+    monkeypatch.setattr(runner_mod, "CsvLog", FillingLog)
+    out = Recorder()
+    report = make(tmp_path, still, out, duration_s=1.0).run()
+    assert report.reason == (
+        "log: disk full ([Errno 28] No space left on device): 200 rows on disk in "
+        "trajectory.csv, 100 lost"
+    )
+    assert out.events[-1] == "slack_and_off" and len(out.sent) == 300  # servos stopped
+    assert rows_of(tmp_path).shape == (200, len(header_of(tmp_path)))  # whole rows only
+    assert json.loads((tmp_path / "timing.json").read_text())["reason"] == report.reason
+
+
+@pytest.mark.parametrize("limit_deg", [10.0, 45.0])
+def test_the_limit_is_the_option_given(tmp_path, clock, limit_deg):
+    r = make(tmp_path, ramp(1, -1.0), Recorder(), joint_limit_deg=limit_deg, duration_s=1.0)
+    report = r.run()
+    assert report.reason == f"joint limit: knee at -{limit_deg + 0.1:.1f} deg (limit {limit_deg:g})"
+    assert report.samples == round(10 * limit_deg) - 1
+
+
+def test_a_gap_shorter_than_the_watchdog_is_ridden_through(tmp_path, clock):
+    """Readings missing for 20 samples, the watchdog at 50 ms: the run completes, the silent
+    samples unlogged, the failed reads retried every sample."""
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if 100 < calls["n"] <= 120:
+            raise TimeoutError("no reply")
+        return still()
+
+    report = make(tmp_path, read, Recorder(), duration_s=0.3, watchdog_s=0.05).run()
+    assert report.ok, report.reason
+    assert report.samples == 300 - 20 and calls["n"] == 301
