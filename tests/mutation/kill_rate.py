@@ -6,17 +6,21 @@ the score is killed / (mutants - equivalent ones). Each ``[[equivalent]]`` table
 ``reason`` and either the ``mutants`` it covers by name, or ``replace``: pairs (old, new) such
 that a survivor whose diff changes one line, the new line being the old with one ``old``
 replaced by ``new``, is that kind (in the ``modules`` named, by prefix, where given). Each
-survivor that is not listed is printed with its diff. Exit status 1 when the score is below
-:data:`TARGET` or an unlisted survivor remains.
+survivor that is not listed is printed with its diff, and the run's wall time (from the
+``started`` and ``finished`` stamps ``make mutate`` writes into the mutants folder). Exit
+status 1 when the score is below :data:`TARGET`, an unlisted survivor remains, or mutants were
+left unchecked (an interrupted run).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
 import tomllib
 from collections import Counter, defaultdict
+from datetime import UTC, datetime
 from pathlib import Path
 
 TARGET = 0.95
@@ -24,6 +28,7 @@ EQUIVALENT = Path(__file__).with_name("equivalent.toml")
 MUTMUT = str(Path(sys.executable).with_name("mutmut"))
 KILLED = ("killed", "timeout")
 UNTESTED = ("skipped", "not checked", "caught by type check")
+MUTANTS = Path("mutants")  # setup.cfg's mutants_dir
 
 
 def module_of(mutant: str) -> str:
@@ -63,23 +68,41 @@ def main() -> int:
             c["survived"] += 1
             unlisted.append((name, st))
     total: Counter = Counter()
-    head = ("module", "mutants", "killed", "equiv.", "survived", "score")
+    head = ("module", "mutants", "killed", "equiv.", "survived", "score", "not run")
     print(f"{head[0]:48s} " + " ".join(f"{h:>8s}" for h in head[1:]))
     for mod, c in sorted(per.items()):
         total.update(c)
         print(f"{mod:48s} {c['mutants']:8d} {c['killed']:8d} {c['equivalent']:8d} "
-              f"{c['survived']:8d} {_score(c):8.1%}")  # fmt: skip
+              f"{c['survived']:8d} {_score(c):8.1%} {c['untested']:8d}")  # fmt: skip
     print(f"{'all':48s} {total['mutants']:8d} {total['killed']:8d} {total['equivalent']:8d} "
-          f"{total['survived']:8d} {_score(total):8.1%}")  # fmt: skip
+          f"{total['survived']:8d} {_score(total):8.1%} {total['untested']:8d}")  # fmt: skip
     print(f"killed {total['killed']} of {total['mutants']} mutants "
           f"({total['killed'] / max(total['mutants'], 1):.1%}); "
           f"mutation score (equivalent ones set aside) {_score(total):.1%}")  # fmt: skip
     stale = sorted(listed - set(status))
     if stale:
         print(f"equivalent.toml names {len(stale)} mutant(s) this run did not make: {stale[:5]}")
+    took = _wall_time()
+    if took:
+        print(took)
     for name, st in unlisted:
         print(f"\n{st}: {name}\n  " + "\n  ".join(_diff(name)))
-    return 0 if _score(total) >= TARGET and not unlisted else 1
+    ok = _score(total) >= TARGET and not unlisted and not total["untested"]
+    return 0 if ok else 1
+
+
+def _wall_time() -> str | None:
+    """The run's wall time, from the stamps ``make mutate`` writes (epoch seconds)."""
+    try:
+        t0 = int((MUTANTS / "started").read_text())
+        t1 = int((MUTANTS / "finished").read_text())
+    except (OSError, ValueError):
+        return None
+    when = datetime.fromtimestamp(t0, UTC).strftime("%Y-%m-%d %H:%M UTC")
+    return (
+        f"mutmut run: {(t1 - t0) / 60:.1f} min wall time, started {when}, on "
+        f"{os.cpu_count()} CPU cores"
+    )
 
 
 _PATHS: dict[str, Path] = {}
