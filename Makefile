@@ -59,13 +59,14 @@ bench: $(STAMP)
 
 # Mutation testing (mutmut; what it mutates and with which tests: setup.cfg): small bugs put
 # into the safety, control and verdict code one at a time, each run against the tests that call
-# it; then the kill rate per module and the survivors not listed as equivalent
-# (tests/mutation/equivalent.toml, docs/testing.md); nonzero exit when the score is below 95 %
-# or a survivor is not listed. Long: 2090 of the 2968 mutants outside the runner and the
-# safety module took 35 min on a loaded 2-core machine, and each runner mutant runs the loop.
+# it; then the kill rate per module, the run's wall time and the survivors not listed as
+# equivalent (tests/mutation/equivalent.toml, docs/testing.md); nonzero exit when the score is
+# below 95 %, a survivor is not listed or a mutant was not run. About half an hour on a 2-core
+# machine (docs/testing.md); niced, as it keeps both cores busy.
 mutate: $(STAMP)
-	rm -rf mutants && mkdir mutants
-	$(BIN)/mutmut run --max-children 2 > mutants/run.log 2>&1 || { tail -40 mutants/run.log; exit 1; }
+	rm -rf mutants && mkdir mutants && date +%s > mutants/started
+	nice -n 15 $(BIN)/mutmut run --max-children 2 > mutants/run.log 2>&1 || { tail -40 mutants/run.log; exit 1; }
+	date +%s > mutants/finished
 	$(BIN)/python tests/mutation/kill_rate.py
 
 # The docs site (mkdocs.yml) into site/: warnings are errors; the tutorial notebook is executed.
