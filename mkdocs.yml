@@ -98,6 +98,7 @@ nav:
       - Why the robot kicked (diagnose): diagnose.md
       - The actuator twin: twin.md
       - Making the robot stand (realisations): realisations.md
+      - The compliant robot (balanced by the controller): compliant-robot.md
       - Architecture: architecture.md
   - Reference:
       - Conventions (axes, signs, units): conventions.md
