@@ -103,3 +103,17 @@ def test_every_run_folder_written_is_marked(tmp_path):
     robot = load_robot()
     write_run(tmp_path / "run", simulate(p, robot), p, robot)
     assert holds_run(tmp_path / "run")
+
+
+def test_a_path_that_is_not_utf8_is_refused_before_anything_is_made(tmp_path):
+    import os
+    from pathlib import Path
+
+    from biobalance.io.out_path import check_out_file
+
+    odd = Path(os.fsdecode(os.path.join(os.fsencode(tmp_path), b"r\xe9sultats")))  # latin-1
+    for check in (check_out_dir, check_out_file):
+        with pytest.raises(InputError, match=r"--out .*r\\xe9sultats: the path is not UTF-8"):
+            check(odd)
+        check(tmp_path / "résultats")  # a UTF-8 name is fine
+    assert list(tmp_path.iterdir()) == []

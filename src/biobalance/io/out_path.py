@@ -101,6 +101,17 @@ def lock_path(out: Path) -> Path:
     return out.parent / f".{out.name}.lock"
 
 
+def _check_utf8(path: Path, option: str) -> None:
+    """Refuse a path that is not UTF-8 text (bytes the file system takes, but no name):
+    Parquet files (pyarrow) and the JSON records name their files in UTF-8, so a run
+    written there could not be read back or named."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        shown = str(path).encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+        raise InputError(f"{option} {shown}: the path is not UTF-8 text; choose another") from None
+
+
 def _first_existing(path: Path) -> Path:
     path = path.absolute()
     while not path.exists() and path != path.parent:
@@ -163,8 +174,9 @@ def check_out_dir(
     InputError
         One line: a file (or a file on the way) where the folder should be, a folder that
         cannot be written, a full disk, or a folder holding another run without
-        ``overwrite`` (or a non-empty folder that holds no run).
+        ``overwrite`` (or a non-empty folder that holds no run), a path that is not UTF-8.
     """
+    _check_utf8(out, option)
     if out.exists() and not out.is_dir():
         raise InputError(f"{option} {out}: is a file, not a folder")
     base = _first_existing(out)
@@ -201,8 +213,9 @@ def check_out_file(path: Path, *, option: str = "--out", need_bytes: int = 0) ->
     ------
     InputError
         One line: a folder where the file should be, a file on the way to its folder, a
-        folder that cannot be written, or a full disk.
+        folder that cannot be written, a full disk, or a path that is not UTF-8.
     """
+    _check_utf8(path, option)
     if path.is_dir():
         raise InputError(f"{option} {path}: is a folder, not a file")
     base = _first_existing(path.parent)

@@ -261,9 +261,19 @@ def read_deviation(path: Path) -> Deviation:
     (:data:`EARLIER_NAMES`) as theirs.
     """
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read a deviation file ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")  # TOML and JSON are UTF-8, whatever the locale
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"{path}: deviation file is not UTF-8 text (byte {raw[exc.start]:#04x} at offset "
+            f"{exc.start})"
+        ) from None
+    try:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
-    except (OSError, ValueError) as exc:
+    except (ValueError, RecursionError) as exc:
         raise InputError(f"{path}: cannot read a deviation file ({exc})") from None
     table = data.get("deviation")
     if not isinstance(table, dict):
