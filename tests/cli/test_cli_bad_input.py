@@ -75,3 +75,21 @@ def test_a_non_utf8_output_path_is_one_line(tmp_path, capsys, monkeypatch, args)
     option = args[-1]
     _refused([*args, out], capsys, monkeypatch, f"{option} ", "run\\xff", "not UTF-8 text")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "says"),
+    [
+        ("--duration", "nan", "emulate: --duration nan s is not in (0, 86400] s"),
+        ("--duration", "-1", "emulate: --duration -1 s is not in (0, 86400] s"),
+        ("--duration", "inf", "emulate: --duration inf s is not in (0, 86400] s"),
+        ("--joint-damping", "-5", "emulate: --joint-damping -5 is not in [0, 100] N m s/rad"),
+    ],
+)
+def test_emulate_refuses_a_duration_or_damping_out_of_range(
+    tmp_path, capsys, monkeypatch, option, value, says
+):
+    link = tmp_path / "robot.tty"
+    argv = ["emulate", "--hardware", MAESTRO, "--link", str(link), option, value]
+    _refused(argv, capsys, monkeypatch, f"error: {says}")
+    assert list(tmp_path.iterdir()) == []  # no link, no lock file
