@@ -125,3 +125,12 @@ def test_an_interrupted_robot_tune_resumes_to_the_same_result(tmp_path, monkeypa
         resumed = tn.tune_robot(p, robot, twin, **args)
     assert sum(counted) == n_full - 12  # only what was missing ran
     assert json.dumps(resumed, sort_keys=True) == json.dumps(full, sort_keys=True)
+
+
+def test_a_checkpoint_line_cut_short_by_sigkill_runs_again(tmp_path):
+    """SIGKILL in the middle of an append leaves a last line cut short: the trials before it
+    resume, that one runs again."""
+    saved = tmp_path / "cp.jsonl"
+    saved.write_text('{"key": "a", "summary": {"outcome": "sway"}}\n{"key": "b", "summ')
+    with checkpointing(saved, resume=True) as cp:
+        assert cp.resumed == 1 and cp.get("a") == {"outcome": "sway"} and cp.get("b") is None
