@@ -249,3 +249,38 @@ def test_channel_home_and_limits_edges():
         ):
             MaestroUsb(fake, 6).write(channels={4: ChannelSettings(0.0, lo, hi)})
         assert fake.requests == []  # refused before anything was written
+
+
+# Each parameter's size in bytes, from Pololu's protocol.h (the SET request carries it in
+# wIndex's high byte, the GET request as wLength): a request of another size reads or writes
+# the neighbouring parameter's bytes.
+SIZES = {3: 1, 4: 2, 6: 2} | {
+    base + 9 * c: size for c in range(24) for base, size in ((30, 2), (32, 1), (33, 1))
+}
+
+
+class StrictMaestro(FakeMaestro):
+    """The fake Maestro, refusing a request whose size is not its parameter's."""
+
+    def ctrl_transfer(self, bm_request_type, b_request, w_value=0, w_index=0, data=None):
+        if b_request == 0x81:
+            assert data == SIZES[w_index], f"GET of parameter {w_index}: {data} bytes"
+        if b_request == 0x82:
+            size, parameter = w_index >> 8, w_index & 0xFF
+            assert size == SIZES[parameter], f"SET of parameter {parameter}: {size} bytes"
+        return super().ctrl_transfer(bm_request_type, b_request, w_value, w_index, data)
+
+
+def test_every_request_has_its_parameters_size():
+    fake = StrictMaestro()
+    dev = MaestroUsb(fake, 24)
+    dev.write(
+        serial_mode="uart-fixed-baud",
+        baud=9600,
+        serial_timeout_s=1.0,
+        channels={c: ChannelSettings(0.0, 992.0, 2000.0) for c in range(24)},
+    )
+    st = dev.read()
+    assert (st.serial_mode, st.baud, st.serial_timeout_s) == ("uart-fixed-baud", 9600, 1.0)
+    assert set(st.channels.values()) == {ChannelSettings(0.0, 992.0, 2000.0)}
+    assert dev.serial_timeout_s() == 1.0

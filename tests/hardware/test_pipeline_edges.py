@@ -207,3 +207,12 @@ def test_the_spring_row_is_the_files_spring_and_pretension():
         hw.control.pretension_m,
     ]
     assert spring_row(hw, 0.004)[3] == 0.004 and spring_row(hw, 0.0)[3] == 0.0
+
+
+def test_the_torque_report_counts_motors_as_whole_numbers():
+    from biobalance.hardware.pipeline import torque_to_servos
+
+    hw = load_hardware(example_path("maestro"))
+    r = torque_to_servos(hw, [0.02, -0.01, 0.005])
+    want = [sum((x.joint, x.side) == (s.joint, s.side) for x in hw.servos) for s in hw.servos]
+    assert r.n_motors.dtype.kind == "i" and r.n_motors.tolist() == want
