@@ -67,6 +67,7 @@ def test_emulate_refuses_an_existing_symlink_and_leaves_it(tmp_path):
     with pytest.raises(InputError, match=r"exists \(a symlink to .*refusing to replace it"):
         server.open_link(link)
     assert os.readlink(link) == str(target)  # untouched
+    assert not link_lock_path(link).exists()  # and no lock file left beside it
 
 
 def test_emulate_removes_only_a_link_that_is_still_its_own(tmp_path):
