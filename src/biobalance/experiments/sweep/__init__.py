@@ -247,8 +247,8 @@ def run_sweep(
 def _saved(exc: InputError, out: Path, finished: int, total: int) -> str:
     """A failed write's line, with what is kept and how to go on."""
     return (
-        f"{exc}: {finished} of {total} trials are saved in {out}; free the space and run the "
-        "same command again to resume"
+        f"{exc}: {finished} of {total} trials are saved in {out}; once it can be written "
+        "(space freed), run the same command again to resume"
     )
 
 
