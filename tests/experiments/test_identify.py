@@ -447,3 +447,26 @@ def test_noise_floor_is_white_noise_or_a_count_over_sqrt_12():
     dithered = np.round((smooth + rng.normal(0.0, 0.3, smooth.shape)) / step) * step
     expect = np.sqrt(0.3**2 + step**2 / 12)
     assert noise_floor([log(dithered)], knee, np.array([step])) == pytest.approx(expect, rel=0.03)
+
+
+def test_identify_gives_the_same_answer_on_one_thread_and_on_several():
+    """The replays ``identify`` runs at once (``workers``: the Jacobian's columns, the phase
+    grids, the multi-start's screening, the line scans) are independent: one thread and three
+    must give the same fit, to the bit. A 2 s excitation of a robot with deviated springs and
+    servo speed. (The far-twin tests above run the multi-start and the line scans on the
+    default, one thread per CPU.)"""
+    hw, p, rob = load_hardware(MAESTRO), load_params(), load_robot()
+    ex = Excitation("steps", settle_s=0.5)
+    t = np.arange(0, 2.0, 1e-3)
+    pulses = np.array([ex.pulses(hw, (k // 20) * 0.02) for k in range(t.size)])
+    fit = ("spring_scale.stiff", "servo_speed_scale")
+    log = RunLog(Path("x"), t, np.zeros((t.size, 3)), pulses, (t // 0.02) * 0.02 + 2e-4)
+    q = replay(log, hw, p, rob, draw(11, len(hw.servos), fit), 0.009)
+    q = q + np.random.default_rng(5).normal(0.0, 0.1, q.shape)
+    clean = RunLog(Path("x"), t, q, pulses, log.t_sent_s)
+    one, three = (identify([clean], hw, p, rob, fit, max_nfev=8, workers=w) for w in (1, 3))
+    assert one.estimates == three.estimates and one.latch_phase_s == three.latch_phase_s
+    assert one.rms_deg == three.rms_deg and one.evaluations == three.evaluations
+    assert np.array_equal(one.fitted_deg[0], three.fitted_deg[0])
+    with pytest.raises(InputError, match="workers must be at least 1"):
+        identify([clean], hw, p, rob, fit, workers=0)

@@ -82,7 +82,10 @@ the ratio asks the practical question: is the unexplained part small beside the 
 from __future__ import annotations
 
 import math
+import os
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -329,6 +332,7 @@ def identify(
     joints: tuple[str, ...] = FIT_JOINTS,
     phase_step_s: float = 0.004,
     max_nfev: int = 40,
+    workers: int | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Fit the deviations ``names`` to the logs by output error.
@@ -353,6 +357,11 @@ def identify(
         Coarse grid step of the servo-frame phase search [s] (then refined to 1 ms).
     max_nfev : int
         Most least-squares iterations' residual evaluations (scipy's ``max_nfev``).
+    workers : int, optional
+        Replays run at once, in threads: the Jacobian's columns (scipy's ``workers``), the
+        phase grids, the multi-start's screening and the line scans. The replay kernel
+        releases the GIL, so they run in parallel; the result does not depend on it (every
+        replay is independent and deterministic). None: one per CPU.
     progress : callable, optional
         Called with a one-line note after each stage.
 
@@ -375,10 +384,22 @@ def identify(
         raise InputError(f"identify: joints must be some of {', '.join(JOINTS)}")
     cols = [JOINTS.index(j) for j in joints]
     say = progress or (lambda _msg: None)
+    n_workers = max(1, os.cpu_count() or 1) if workers is None else int(workers)
+    if n_workers < 1:
+        raise InputError(f"identify: workers must be at least 1, not {workers}")
+    with ThreadPoolExecutor(n_workers) as pool:
+        return _identify(logs, hw, p, robot, names, feet, joints, cols, phase_step_s, max_nfev,
+                         pool.map if n_workers > 1 else map, say)  # fmt: skip
+
+
+def _identify(logs, hw, p, robot, names, feet, joints, cols, phase_step_s, max_nfev, pmap, say):
+    """:func:`identify`'s stages, with ``pmap`` (a map-like callable) for independent replays."""
     count = {"n": 0}
+    counting = threading.Lock()
 
     def sim(dev: Deviation, k: int, phase: float) -> np.ndarray:
-        count["n"] += 1
+        with counting:
+            count["n"] += 1
         return replay(logs[k], hw, p, robot, dev, phase, feet=feet)
 
     nominal = Deviation()
@@ -388,12 +409,16 @@ def identify(
     def find_phases(dev: Deviation, step_s: float) -> None:
         for k, log in enumerate(logs):
             grid = np.arange(0.0, period, step_s)
-            errs = [np.nanmean((sim(dev, k, ph) - log.q_deg)[:, cols] ** 2) for ph in grid]
+
+            def err(ph, k=k, log=log):
+                return np.nanmean((sim(dev, k, ph) - log.q_deg)[:, cols] ** 2)
+
+            errs = list(pmap(err, grid))
             phases[k] = float(grid[int(np.nanargmin(errs))])
 
-    def blocks(x: np.ndarray) -> list[np.ndarray]:
-        dev = _deviation(names, x)
-        return [(sim(dev, k, phases[k]) - log.q_deg)[:, cols] for k, log in enumerate(logs)]
+    def blocks(x: np.ndarray, ph: list[float] | None = None) -> list[np.ndarray]:
+        dev, ph = _deviation(names, x), phases if ph is None else ph
+        return [(sim(dev, k, ph[k]) - log.q_deg)[:, cols] for k, log in enumerate(logs)]
 
     def flat(parts: list[np.ndarray]) -> np.ndarray:
         r = np.concatenate([e.ravel() for e in parts])
@@ -413,6 +438,7 @@ def identify(
                 max_nfev=nfev,
                 xtol=STOP_TOL,
                 ftol=STOP_TOL,
+                workers=pmap,
             )
         except (ValueError, np.linalg.LinAlgError) as exc:
             raise InputError(f"identify: the fit diverged ({exc})") from None
@@ -446,10 +472,11 @@ def identify(
     # 1. The nominal model at each phase of a coarse grid (all logs alike): the report's
     #    nominal rms, and the phase the fit from the nominal model starts at.
     grid = np.arange(0.0, period, phase_step_s)
-    costs = []
-    for ph in grid:
-        phases[:] = [float(ph)] * len(logs)
-        costs.append(float(np.mean(residual(np.zeros(n)) ** 2)))
+
+    def nominal_cost(ph: float) -> float:
+        return float(np.mean(flat(blocks(np.zeros(n), [float(ph)] * len(logs))) ** 2))
+
+    costs = list(pmap(nominal_cost, grid))
     rms0 = math.sqrt(min(costs))
     phases[:] = [float(grid[int(np.argmin(costs))])] * len(logs)
     best = refine(np.zeros(n))
@@ -459,11 +486,13 @@ def identify(
     #    a Sobol set over the prior box and the phase, each start's sensor offsets profiled
     #    out, short fits from the MULTI_KEEP best.
     if not explained(best):
-        screened = []
-        for u in qmc.Sobol(n + 1, scramble=True, seed=0).random(MULTI_STARTS):
-            phases[:] = [1e-3 * math.floor(u[n] * period * 1e3)] * len(logs)
+
+        def screen(u):
+            ph = [1e-3 * math.floor(u[n] * period * 1e3)] * len(logs)
             x0 = 2.0 * u[:n] - 1.0
-            screened.append((*_profile_offsets(names, joints, x0, blocks(x0)), list(phases)))
+            return (*_profile_offsets(names, joints, x0, blocks(x0, ph)), ph)
+
+        screened = list(pmap(screen, qmc.Sobol(n + 1, scramble=True, seed=0).random(MULTI_STARTS)))
         for x0, _, ph in sorted(screened, key=lambda s: s[1])[:MULTI_KEEP]:
             best = min(best, short_fit(x0, ph), key=lambda f: f[0].cost)
         say(f"multi-start: {MULTI_STARTS} starts, {MULTI_KEEP} short fits: rms "
@@ -475,15 +504,17 @@ def identify(
             break
         phases[:] = best[1]
         cost, y = SCAN_GAIN * float(best[0].cost), None
+        trials = []
         for i, name in enumerate(names):
             if name.startswith("sensor_offset_deg."):
                 continue
             for v in np.linspace(-BOUND_FACTOR, BOUND_FACTOR, SCAN_POINTS):
                 trial = best[0].x.copy()
                 trial[i] = v
-                trial, c = _profile_offsets(names, joints, trial, blocks(trial))
-                if c < cost:
-                    cost, y = c, trial
+                trials.append(trial)
+        for trial, c in pmap(lambda t: _profile_offsets(names, joints, t, blocks(t)), trials):
+            if c < cost:  # in the scan's order, as one at a time
+                cost, y = c, trial
         if y is None:
             break
         best = min(best, short_fit(y, best[1]), key=lambda f: f[0].cost)
