@@ -300,3 +300,38 @@ def test_the_drivers_settings_are_checked():
             Maestro(Port(b""), channels=6, limits={ch: (1000.0, 2000.0)})
     m = Maestro(Port(b""), device_number=0, channels=1, limits={0: (1000.0, 2000.0)})
     assert (m.device_number, m.channels) == (0, 1)
+
+
+def test_a_port_without_a_timeout_attribute_or_a_short_write_is_a_pololu_error():
+    class Bare:
+        def write(self, data):
+            return len(data)
+
+    with pytest.raises(PololuError, match=r"^Get Errors: the port has no read timeout"):
+        request_reply(Bare(), b"\xa1", "Get Errors")
+
+    class Short(Port):
+        def write(self, data) -> int:
+            super().write(data)
+            return len(data) - 1
+
+    with pytest.raises(PololuError, match=r"^short write: 1 of 2 bytes went out$") as e:
+        request_reply(Short(b"\x00\x00"), b"\x90\x01", "Get Position")
+    assert not isinstance(e.value, PololuTimeoutError)
+
+
+def test_after_a_complete_packet_for_another_board_the_decoder_is_idle():
+    from biobalance.hardware.pololu.ssc import SscDecoder
+
+    d = SscDecoder(pololu_servos={0})
+    assert d.feed(bytes([0x80, 1, 2, 7, 5])) == []  # servo 7: another board's, complete
+    assert counts(d) == (0, 0, 5, 0)
+    assert d.feed(bytes([0x05])) == []  # a stray data byte where a command byte is due
+    assert counts(d) == (0, 1, 5, 0)
+    d = SscDecoder(minissc_servos={0})
+    assert d.feed(bytes([0xFF, 3, 100, 0x05])) == [] and counts(d) == (0, 1, 3, 0)
+
+
+def test_bytes_per_update_adds_every_run():
+    m = Maestro(Port(b""), channels=12, limits={c: (1000.0, 2000.0) for c in (0, 2, 3, 5, 6)})
+    assert m.bytes_per_update() == 4 + (3 + 2 * 2) + (3 + 2 * 2)  # [0], [2, 3], [5, 6]

@@ -273,3 +273,15 @@ def test_mini_ssc_servo_numbers_and_the_180_degree_range():
         1400.0 - 508.0,
         1400.0,
     ]
+
+
+def test_a_mini_ssc_window_follows_the_boards_own_neutral_and_range():
+    """Positions v whose pulse 1400 + (v - 127) 254 / 127 = 1400 + 2 (v - 127) lies in
+    1300..1500 us: 77..177 (by the nominal 1500 +- 500 it would be 77..127)."""
+    board = SscBoard(1, 0, "minissc", 8, neutral_us=1400.0, range_us=254.0)
+    c = SscChain(Port(), [board], limits={2: (1300.0, 1500.0)})
+    assert c.wire_of(2)[2] == (77, 177)
+    wide = SscBoard(1, 0, "minissc", 8, wide=True)  # 1500 +- 1000 us: 7.87 us a step
+    c = SscChain(Port(), [wide], limits={2: (1000.0, 2000.0)})
+    assert c.wire_of(2)[2] == (64, 190)  # 127 -+ 63.5 -> 64..190
+    assert c.set_pulses({2: 2500.0}) == bytes([0xFF, 10, 190])  # the wide number, 8 + 2
