@@ -271,11 +271,96 @@ def test_a_late_reading_counts_as_a_missing_one(tmp_path, clock):
         "sensor watchdog: 31 ms between readings (limit 20 ms): a late reply or a stalled loop"
     )
     assert report.samples == 28
-    calls["n"] = 0
-    report = make(tmp_path, read, Recorder(), duration_s=0.1, watchdog_s=0.035).run()
-    # about 29 ms lost (the stall began one sample in), and the schedule re-anchored
-    assert report.ok and report.samples in (70, 71)
-    assert report.overruns == 1
+
+
+def test_a_stall_moves_the_schedule_and_the_run_still_ends_on_the_wall_clock(tmp_path, clock):
+    """A read of sample 9 that takes 10.3 ms: sample 10 starts 9.3 ms late (one overrun), the
+    schedule moves by that much, and the loop stops at the first sample due within half a
+    period of the 100 ms end: k T + 9.3 ms >= 99.5 ms, k = 91, so samples 0..90 ran."""
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == 11:  # configure's read, then samples 0..9
+            clock.sleep(0.0103)
+        return still()
+
+    report = make(tmp_path, read, Recorder(), duration_s=0.1, watchdog_s=0.02).run()
+    assert report.ok and report.overruns == 1
+    assert report.samples == 91
+    assert report.period_max_ms == pytest.approx(10.3, abs=0.05)  # sample 9 to sample 10
+
+
+def test_the_first_period_is_not_a_period(tmp_path, clock):
+    """Two samples: one period between them (1 ms), not the time from configure to the first."""
+    report = make(tmp_path, still, Recorder(), duration_s=0.002).run()
+    assert report.samples == 2
+    assert report.period_p50_ms == pytest.approx(1.0, abs=0.01)
+    assert report.period_p50_ms == report.period_max_ms
+
+
+def test_an_excitation_reference_replaces_the_controllers_pulses(tmp_path, clock):
+    seen = []
+
+    def ref(t):
+        seen.append(t)
+        return np.array([1500.0 + 1e3 * t, 1400.0])
+
+    out = Recorder()
+    r = make(tmp_path, still, out, duration_s=0.01, command_rate_hz=500.0)
+    r.reference = ref
+    report = r.run()
+    assert report.extra["step_path"] == "python (an excitation reference)"
+    # on the wall clock from the first sample: 0, 2, 4, 6, 8 ms
+    np.testing.assert_allclose(seen, [0.0, 0.002, 0.004, 0.006, 0.008], atol=5e-5)
+    np.testing.assert_allclose([p[0] for p in out.sent], 1500.0 + 1e3 * np.array(seen))
+    assert all(p[1] == 1400.0 for p in out.sent)
+
+
+class Realising(Recorder):
+    """An output with the hardware file's realisation and, maybe, a compiled step."""
+
+    def __init__(self, compiled_step=None) -> None:
+        super().__init__()
+        self.arms = []
+        if compiled_step is not None:
+            self.compiled_step = compiled_step
+
+    def realisation_pulses(self, sig, arms):
+        self.arms.append(arms)
+        return np.array([1500.0, 1500.0]) + sig.tau[:2]
+
+
+def test_the_outputs_realisation_runs_with_the_muscles_moment_arms(tmp_path, clock):
+    out = Realising()
+    r = Runner(PARAMS, ["a", "b"], still, None, out, tmp_path, RunOptions(duration_s=0.005))
+    report = r.run()
+    assert report.extra["step_path"] == "python (no compiled step for this output)"
+    want = np.array(PARAMS.muscles.moment_arms_m, dtype=float)
+    assert all(np.array_equal(a, want) and a.dtype == np.float64 for a in out.arms)
+    assert len(out.sent) == 5
+
+    def no_encoding(*args):
+        raise ValueError("no compiled encoding for this bus")
+
+    out = Realising(no_encoding)
+    r = Runner(PARAMS, ["a", "b"], still, None, out, tmp_path, RunOptions(duration_s=0.005))
+    assert r.run().extra["step_path"] == "python (no compiled encoding for this bus)"
+    calls = []
+
+    def wrong_type(*args):
+        calls.append(args)
+        raise TypeError("not a frame encoder")
+
+    out = Realising(wrong_type)
+    opts = RunOptions(duration_s=0.005, max_step_us=7.0, start_ramp_s=0.004)
+    r = Runner(PARAMS, ["a", "b"], still, None, out, tmp_path, opts)
+    assert r.run().extra["step_path"] == "python (not a frame encoder)"
+    ((cfg, arms, start, step, ramp, limits, n_columns),) = calls
+    np.testing.assert_array_equal(arms, want)
+    np.testing.assert_array_equal(start, [1500.0, 1500.0])  # no posture: the first command
+    assert (step, ramp, limits, n_columns) == (7.0, 4, None, len(r.columns))
+    assert cfg.period == 1e-3
 
 
 def test_a_failed_first_reading_is_a_start_fault(tmp_path, clock):

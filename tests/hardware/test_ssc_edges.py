@@ -285,3 +285,28 @@ def test_a_mini_ssc_window_follows_the_boards_own_neutral_and_range():
     c = SscChain(Port(), [wide], limits={2: (1000.0, 2000.0)})
     assert c.wire_of(2)[2] == (64, 190)  # 127 -+ 63.5 -> 64..190
     assert c.set_pulses({2: 2500.0}) == bytes([0xFF, 10, 190])  # the wide number, 8 + 2
+
+
+def test_a_chain_at_its_edges_is_accepted():
+    # a Pololu-mode board's last servo number at 127; adjacent blocks in either order
+    SscChain(Port(), [(1, 120, "pololu", 8)], limits={})
+    SscChain(Port(), [(1, 16, "pololu", 8), (1, 8, "pololu", 8)], limits={})
+    SscChain(Port(), [(1, 32, "minissc", 8), (1, 16, "minissc", 8)], limits={})
+
+
+def test_a_bad_limit_or_target_names_its_servo():
+    with pytest.raises(ValueError, match=r"^channel 3: pulse limits must be finite with min"):
+        SscChain(Port(), [(1, 0, "pololu", 8)], limits={3: (2000.0, 1000.0)})
+    c = SscChain(Port(), [(1, 0, "pololu", 8)], limits={3: (1000.0, 2000.0)})
+    with pytest.raises(ValueError, match=r"^channel 3: target is NaN$"):
+        c.frame({3: float("nan")})
+    assert c.power_on_first is True
+    c = SscChain(Port(), [(1, 0, "pololu", 8)], limits={}, power_on_first=False)
+    assert c.power_on_first is False
+
+
+def test_a_mini_ssc_position_by_the_boards_own_neutral():
+    board = SscBoard(1, 0, "minissc", 8, neutral_us=1400.0, range_us=254.0)
+    c = SscChain(Port(), [board], limits={2: (1000.0, 2000.0)})
+    # 127 + 127 (1450 - 1400) / 254 = 152
+    assert c.set_pulses({2: 1450.0}) == bytes([0xFF, 2, 152])
