@@ -69,9 +69,11 @@ mutate: $(STAMP)
 	date +%s > mutants/finished
 	$(BIN)/python tests/mutation/kill_rate.py
 
-# The docs site (mkdocs.yml) into site/: warnings are errors; the tutorial notebook is executed.
+# The docs site (Sphinx, docs/conf.py) into site/, from a fresh read of every page (-E): every
+# warning is an error (-W), all of them reported in one run (--keep-going); the tutorial
+# notebook is executed (docs/docs-build.md).
 docs: $(STAMP)
-	$(BIN)/mkdocs build --strict --site-dir site
+	$(BIN)/sphinx-build -E -W --keep-going -q -b html docs site
 
 # Resolve the newest versions the ranges allow today, for every platform and Python the
 # package supports, into the lock (then run `make test` before committing it).

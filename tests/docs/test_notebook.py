@@ -1,8 +1,8 @@
 """The tutorial notebook, ``notebooks/from_paper_to_robot.ipynb``, runs from top to bottom.
 
 It is committed without outputs and executed here (nbclient, the venv's kernel) and by the docs
-build (mkdocs-jupyter), so a change to the package that breaks it fails the suite, and the
-figures in the docs are those of the current code.
+build (myst-nb, docs/conf.py), so a change to the package that breaks it fails the suite, and
+the figures in the docs are those of the current code.
 """
 
 from __future__ import annotations

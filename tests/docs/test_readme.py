@@ -389,8 +389,9 @@ PLANS: dict[str, Plan] = {
     ),
     "make docs": Plan(
         NOT_RUN,
-        "mkdocs build --strict of the whole site, executing the tutorial notebook "
-        "(tests/docs/test_notebook.py runs the notebook; test_make_docs_builds_strict)",
+        "sphinx-build -W of the whole site, executing the tutorial notebook "
+        "(tests/docs/test_notebook.py runs the notebook; test_make_docs_builds_strict, "
+        "tests/docs/test_site.py)",
     ),
     "biobalance simulate --out runs/a --ic-ankle -0.01 --duration 20 --plot": Plan(
         files=tuple(f"runs/a/{f}" for f in (*SIM, "trajectory.png")),
@@ -680,8 +681,12 @@ def test_the_all_extra_is_every_extra_a_user_installs():
 
 
 def test_make_docs_builds_strict():
-    """`make docs`: mkdocs with warnings as errors (what it builds is the docs CI's)."""
-    assert make_recipe("docs") == ["mkdocs build --strict --site-dir site"]
+    """`make docs`: Sphinx from a fresh read (-E), every warning an error (-W), all of them
+    reported (--keep-going), into the ignored site/ (what it builds is the docs CI's)."""
+    (recipe,) = make_recipe("docs")
+    assert recipe.split() == ["sphinx-build", "-E", "-W", "--keep-going", "-q", "-b", "html",
+                              "docs", "site"]  # fmt: skip
+    assert "site/" in (ROOT / ".gitignore").read_text().splitlines()
 
 
 def test_readme_points_at_nothing_outside_the_repository():

@@ -2,11 +2,11 @@
 
 Importing this package registers (the ``gym`` extra, ``pip install 'biobalance[gym]'``):
 
-=============================  ==============================================================
-``biobalance/Stand-v0``        feet welded to the ground (the paper's plant, Section 2.1.1)
-``biobalance/StandContact-v0`` feet on the floor with contact (they may lift, slide, tip)
-``biobalance/StandTwin-v0``    the actuator twin: torques through Fig. 5's servos and springs
-=============================  ==============================================================
+==============================  ==============================================================
+``biobalance/Stand-v0``         feet welded to the ground (the paper's plant, Section 2.1.1)
+``biobalance/StandContact-v0``  feet on the floor with contact (they may lift, slide, tip)
+``biobalance/StandTwin-v0``     the actuator twin: torques through Fig. 5's servos and springs
+==============================  ==============================================================
 
 ::
 

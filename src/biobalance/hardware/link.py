@@ -349,8 +349,8 @@ class AdcPots:
     """Potentiometers on other A/D hardware, over the A/D line (an ``AngleSource``).
 
     The exchange is the emulator's (:class:`biobalance.hardware.emulator.AdcHandler`, ASCII
-    lines): request ``r <ch> <ch> <ch>\n``, reply the readings, decimal, space-separated,
-    ``\n``-terminated. ``biobalance emulate`` serves it on ``<link>.adc``.
+    lines): request ``r <ch> <ch> <ch>\\n``, reply the readings, decimal, space-separated,
+    ``\\n``-terminated. ``biobalance emulate`` serves it on ``<link>.adc``.
 
     Parameters
     ----------

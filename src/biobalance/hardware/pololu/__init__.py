@@ -17,16 +17,16 @@ Sources, cited per command as:
     5.c "Command Protocols" (compact, Pololu and Mini SSC protocols; the 0xAA start byte, the
     device number, default 12), 5.e "Serial Servo Commands", 5.f "Serial Script Commands",
     4.b/4.e "Errors" (the bits of the error register).
-[SSC] *Pololu Serial 8-Servo Controller User's Guide* (the same command set as the *Pololu Micro
-    Serial Servo Controller User's Guide*): "Mini SSC II mode" and "Pololu mode", with its
-    "Command 0: Set Parameters" ... "Command 5: Set Neutral", and the servo-number setting that
-    lets several boards share one line.
-[FORUM] Pololu staff answers on forum.pololu.com that restate [SSC] with numbers: "Pololu protocol
-    - 8 servo serial controller" and "Pololu mode for servo controller" (what commands 2-5 do;
-    8-bit step = range x 0.5 us), "Understanding Pololu Mode" (absolute range 500-5500), "Setting
-    Servo Numbers" (servo-number blocks), "New user, just need a few pointers" (the Set
-    Parameters data byte 0x4F), "Micro servo controller" (Mini SSC cannot switch servos off;
-    servo number + 8 gives the 180-degree range), "Pololu Micro Serial Servo Controller - 180
+[SSC] *Pololu Serial 8-Servo Controller User's Guide* (the same command set as the
+    *Pololu Micro Serial Servo Controller User's Guide*): "Mini SSC II mode" and "Pololu mode",
+    with its "Command 0: Set Parameters" ... "Command 5: Set Neutral", and the servo-number
+    setting that lets several boards share one line.
+[FORUM] Pololu staff answers on forum.pololu.com that restate [SSC] with numbers:
+    "Pololu protocol - 8 servo serial controller" and "Pololu mode for servo controller" (what
+    commands 2-5 do; 8-bit step = range x 0.5 us), "Understanding Pololu Mode" (absolute range
+    500-5500), "Setting Servo Numbers" (servo-number blocks), "New user, just need a few pointers"
+    (the Set Parameters data byte 0x4F), "Micro servo controller" (Mini SSC cannot switch servos
+    off; servo number + 8 gives the 180-degree range), "Pololu Micro Serial Servo Controller - 180
     degrees" (Mini SSC pulses span 500-2500 us).
 """
 
