@@ -69,11 +69,12 @@ mutate: $(STAMP)
 	date +%s > mutants/finished
 	$(BIN)/python tests/mutation/kill_rate.py
 
-# The docs site (Sphinx, docs/conf.py) into site/, from a fresh read of every page (-E): every
-# warning is an error (-W), all of them reported in one run (--keep-going); the tutorial
-# notebook is executed (docs/docs-build.md).
+# The docs site (Sphinx, docs/conf.py) into site/html/, from a fresh read of every page (-E):
+# every warning is an error (-W), all of them reported in one run (--keep-going); the tutorial
+# notebook is executed (docs/docs-build.md). The build's own files stay in site/ too: its
+# doctrees, and the notebook's outputs, which myst-nb keeps beside the output folder.
 docs: $(STAMP)
-	$(BIN)/sphinx-build -E -W --keep-going -q -b html docs site
+	$(BIN)/sphinx-build -E -W --keep-going -q -b html -d site/doctrees docs site/html
 
 # Resolve the newest versions the ranges allow today, for every platform and Python the
 # package supports, into the lock (then run `make test` before committing it).

@@ -685,7 +685,7 @@ def test_make_docs_builds_strict():
     reported (--keep-going), into the ignored site/ (what it builds is the docs CI's)."""
     (recipe,) = make_recipe("docs")
     assert recipe.split() == ["sphinx-build", "-E", "-W", "--keep-going", "-q", "-b", "html",
-                              "docs", "site"]  # fmt: skip
+                              "-d", "site/doctrees", "docs", "site/html"]  # fmt: skip
     assert "site/" in (ROOT / ".gitignore").read_text().splitlines()
 
 
