@@ -806,3 +806,56 @@ def test_a_gap_shorter_than_the_watchdog_is_ridden_through(tmp_path, clock):
     report = make(tmp_path, read, Recorder(), duration_s=0.3, watchdog_s=0.05).run()
     assert report.ok, report.reason
     assert report.samples == 300 - 20 and calls["n"] == 301
+
+
+def test_a_non_finite_reading_stops_either_path_with_the_pipelines_own_error(tmp_path, clock):
+    hw = load_hardware(example_path("maestro"))
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        q = np.zeros(3)
+        if calls["n"] > 20:
+            q[1] = np.nan  # a broken potentiometer's reading
+        return q, np.zeros(3)
+
+    reasons = {}
+    for compiled in (True, False):
+        calls["n"] = 0
+        where = tmp_path / str(compiled)
+        where.mkdir()
+        r, _ = servo_link_runner(where, hw, read, compiled=compiled)
+        report = r.run()
+        reasons[compiled] = report.reason
+        # sample 19 reads the NaN; its command is from the filter's state before the update,
+        # still finite; sample 20's is not
+        assert report.samples == 20 and report.extra["step_path"].startswith(
+            "compiled" if compiled else "python"
+        )
+    assert reasons[True] == reasons[False]
+    assert reasons[True].startswith("ValueError: ") and "finite" in reasons[True]
+
+
+def test_configure_takes_the_outputs_compiled_step(tmp_path, clock):
+    hw = load_hardware(example_path("maestro"))
+    r, _ = servo_link_runner(tmp_path, hw, still)
+    r.configure()
+    assert r.step_path == "compiled" and r.fast is not None and r.state == "inactive"
+    r.safe_stop("done")
+    r, _ = servo_link_runner(tmp_path / "py", hw, still, compiled=False)
+    (tmp_path / "py").mkdir()
+    r.configure()
+    assert r.step_path == "python (no compiled step for this output)" and r.fast is None
+    r.safe_stop("done")
+
+
+def test_a_non_finite_input_the_python_stages_accept_is_still_a_fault(tmp_path, clock):
+    hw = load_hardware(example_path("maestro"))
+    r, _ = servo_link_runner(tmp_path, hw, lambda: (np.array([0.0, np.nan, 0.0]), np.zeros(3)))
+    r.configure()
+    seen = []
+    r.to_pulses = lambda sig: seen.append(sig.stretch_filt.copy())  # raises nothing
+    with pytest.raises(FaultError, match=r"^compiled step: the pipeline's input is not finite$"):
+        r.activate()
+    assert len(seen) == 1  # asked once, with the sample's signals
+    r.safe_stop("done")

@@ -310,3 +310,22 @@ def test_a_mini_ssc_position_by_the_boards_own_neutral():
     c = SscChain(Port(), [board], limits={2: (1000.0, 2000.0)})
     # 127 + 127 (1450 - 1400) / 254 = 152
     assert c.set_pulses({2: 1450.0}) == bytes([0xFF, 2, 152])
+
+
+def test_a_frames_device_id_and_servo_number_are_7_bit():
+    assert set_8bit(127, 127, 0)[:4] == bytes([0x80, 127, 0x03, 127])
+    with pytest.raises(ValueError, match=r"^device ID must be in 0\.\.127, got 128$"):
+        set_8bit(128, 0, 0)
+    with pytest.raises(ValueError, match=r"^servo number must be in 0\.\.127, got 128$"):
+        set_8bit(1, 128, 0)
+
+
+def test_absolute_positions_are_250_to_2750_us_and_device_0_is_allowed():
+    from biobalance.hardware.pololu.ssc import ssc_pololu_set_absolute as absolute
+
+    assert absolute(0, 0, 250.0) == bytes([0x80, 0, 0x04, 0, 0x03, 0x74])  # 500 half-us
+    assert absolute(1, 0, 2750.0) == bytes([0x80, 1, 0x04, 0, 0x2A, 0x7C])  # 5500
+    with pytest.raises(ValueError, match=r"^absolute position 249\.5 us is outside 250\.\.2750 us"):
+        absolute(1, 0, 249.5)
+    with pytest.raises(ValueError, match=r"^absolute position must be finite, got nan$"):
+        absolute(1, 0, float("nan"))
