@@ -22,12 +22,20 @@ controller off) and the fraction standing with the controller off::
         [--out docs/figures/compliant_design_stand_map.png]
 
 prints the table of docs/compliant-robot.md ("Which hardware") and draws the map.
+
+``--sensors`` instead asks what a better angle sensor buys: the nominal robot from the four
+angles, 20 s, the sensor's noise (0-0.3 deg rms) and resolution (the Maestro's 10-bit pots,
+0.264 deg/count, or a 14-bit encoder, 0.0165 deg/count) against the two velocity estimates;
+the Kalman filter is told each sensor's error (noise and rounding in quadrature)::
+
+    nice -n 15 .venv/bin/python -m studies.compliant_design --sensors
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -121,6 +129,72 @@ def figure(cells: dict[tuple[float, float], dict[str, int]], draws: int, path: P
     save_png(fig, path)
 
 
+NOISE_DEG = (0.0, 0.05, 0.1, 0.2, 0.3)
+RESOLUTION_DEG = {"10-bit pot": 0.264, "14-bit encoder": 270.0 / 16383}  # [estimate] 270 deg
+ICS = (0.01, -0.01, 0.02, -0.02)  # [SPEC 5]
+
+
+def sensor_row(noise_deg: float, step_deg: float, estimate: str) -> dict[str, Any]:
+    """The nominal robot from the four angles with one sensor and one velocity estimate."""
+    from biobalance.hardware.config import load_hardware
+    from biobalance.sim.twin import ServoOptions
+
+    hw = load_hardware(ROOT / "examples" / "hardware" / "maestro-compliant.toml")
+    # the twin reads a pot through its counts at zero and its step (sensors.pot_reading): a
+    # finer sensor is the same 270 deg over more counts, centred at upright
+    pots = tuple(
+        pot
+        if step_deg == pot.deg_per_count
+        else pot.model_copy(
+            update={"deg_per_count": step_deg, "counts_at_zero": 135.0 / step_deg - 0.5}
+        )
+        for pot in hw.potentiometers
+    )
+    err = max(math.hypot(noise_deg, step_deg / math.sqrt(12.0)), 1e-3)
+    control = hw.control.model_copy(
+        update={"velocity_estimate": estimate, "estimate_noise_deg": err}
+    )
+    hw = hw.model_copy(update={"potentiometers": pots, "control": control})
+    trials = [
+        Trial(
+            {
+                "initial.q_rad": [ic, 0.0, 0.0],
+                "simulation.duration_s": 20.0,
+                "plant.feet": "contact",
+                "disturbances.sensor_noise_deg": [noise_deg] * 3,
+                **hw.control.gain_updates(),
+            },
+            hw,
+            ServoOptions(stall=True),
+            sensing=True,
+        )
+        for ic in ICS
+    ]
+    res = run_trials(load_params(), load_robot(), trials, robot_output(), threads=1)
+    amp = [0.5 * s["ankle_peak_to_peak_last_quarter_deg"] for s in res if s["stands"]]
+    return {
+        "stands": sum(s["stands"] for s in res),
+        "sway": sum(s["outcome"] == "sway" for s in res),
+        "amp": (min(amp), max(amp)) if amp else None,
+    }
+
+
+def sensors_table() -> None:
+    """Print the sensor table (module docstring, ``--sensors``)."""
+    print("| sensor | noise [deg rms] | estimate | stands | sway (sustained) | amplitude [deg] |")
+    print("|---|---:|---|---|---|---|")
+    for name, step in RESOLUTION_DEG.items():
+        for noise in NOISE_DEG:
+            for estimate in ("difference", "kalman"):
+                r = sensor_row(noise, step, estimate)
+                amp = "-" if r["amp"] is None else f"{r['amp'][0]:.2f}-{r['amp'][1]:.2f}"
+                print(
+                    f"| {name} ({step:.4g} deg/count) | {noise:g} | {estimate} | "
+                    f"{r['stands']}/4 | {r['sway']}/4 | {amp} |",
+                    flush=True,
+                )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the table and draw the map (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -128,7 +202,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", type=Path, default=ROOT / "docs" / "figures" / "compliant_design_stand_map.png"
     )
+    ap.add_argument("--sensors", action="store_true", help="the sensor table instead")
     args = ap.parse_args(argv)
+    if args.sensors:
+        sensors_table()
+        return 0
     cells = measure(args.draws)
     n_runs = 2 * args.draws * len(cells)
     print(
