@@ -13,8 +13,11 @@ forward (+) or backward (-) on the trunk's centre of mass for 0.1 s at 5 s of a 
     nice -n 15 .venv/bin/python -m studies.push_recovery \
         [--out docs/figures/push_recovery_compliant_vs_stiff.png]
 
-prints the table of docs/compliant-robot.md ("Pushes") and draws the figure: the largest
-|ankle| over the run against the push, a cross where the robot did not recover.
+prints the table of docs/compliant-robot.md ("Pushes"), each push's verdict with the largest
+|ankle| of its two runs [deg], and draws the figure: the largest |ankle| over the run against
+the push, a cross where the robot did not recover. ``--no-stall`` runs the same with servos
+that never stall (the twin's ``stall`` off), to see how much of the limit is the servos'
+stall torque.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ PUSH_AT_S, PUSH_S, RUN_S = 5.0, 0.1, 10.0
 NOISE_DEG = 0.1  # [estimate] the twin studies' sensor noise
 
 
-def push_trials(path: Path, signed: list[float]) -> list[Trial]:
+def push_trials(path: Path, signed: list[float], stall: bool = True) -> list[Trial]:
     """One trial per (push, initial angle) on the profile at ``path``."""
     hw = load_hardware(path)
     out = []
@@ -65,7 +68,7 @@ def push_trials(path: Path, signed: list[float]) -> list[Trial]:
                 ],
                 **hw.control.gain_updates(),
             }
-            out.append(Trial(u, hw, ServoOptions(stall=True), sensing=True))
+            out.append(Trial(u, hw, ServoOptions(stall=stall), sensing=True))
     return out
 
 
@@ -79,13 +82,13 @@ def largest_recovered(forces: list[float], ok: dict[float, bool]) -> float:
     return best
 
 
-def measure() -> dict[str, dict[str, Any]]:
+def measure(stall: bool = True) -> dict[str, dict[str, Any]]:
     """Every profile's runs: per signed push, recovered from both angles and the max |ankle|."""
     p, robot = load_params(), load_robot()
     signed = [-f for f in reversed(FORCES_N)] + list(FORCES_N)
     out = {}
     for name, path in PROFILES.items():
-        res = run_trials(p, robot, push_trials(path, signed), robot_output(), threads=1)
+        res = run_trials(p, robot, push_trials(path, signed, stall), robot_output(), threads=1)
         ok, peak = {}, {}
         for k, f in enumerate(signed):
             pair = res[len(ICS) * k : len(ICS) * (k + 1)]
@@ -130,10 +133,13 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         default=ROOT / "docs" / "figures" / "push_recovery_compliant_vs_stiff.png",
     )
+    ap.add_argument("--no-stall", action="store_true", help="servos that never stall")
     args = ap.parse_args(argv)
-    results = measure()
+    results = measure(stall=not args.no_stall)
     for name, r in results.items():
-        cells = " ".join(f"{f:+g}:{'ok' if r['ok'][f] else 'x'}" for f in r["signed"])
+        cells = " ".join(
+            f"{f:+g}:{'ok' if r['ok'][f] else 'x'}({r['peak'][f]:.1f})" for f in r["signed"]
+        )
         print(f"{name}: recovers up to {r['backward']:g} N backward, {r['forward']:g} N forward")
         print(f"    {cells}")
     figure(results, args.out)

@@ -603,10 +603,14 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
     tq_lift = [r for r in tq if not _feet_down(r)]
     eq_up = [r for r in eq if _stood(r)]
     eq_down = [r for r in eq_up if _feet_down(r)]
+    estimate = (
+        "Kalman filter of the pots"
+        if hw.control.velocity_estimate == "kalman"
+        else f"{hw.control.velocity_filter_s * 1e3:g} ms velocity filter"
+    )
     sensing = (
         f"the robot's sensing (each potentiometer's resolution from {runs.hardware_name}, "
-        f"{runs.noise_deg:g} deg rms noise, the runner's {hw.control.velocity_filter_s * 1e3:g} "
-        "ms velocity filter)"
+        f"{runs.noise_deg:g} deg rms noise, the runner's {estimate})"
         if runs.sensing
         else f"ideal angles plus {runs.noise_deg:g} deg rms noise ({runs.hardware_name} has no "
         "potentiometer on every joint, so its sensing is not modelled)"
