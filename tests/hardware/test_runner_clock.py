@@ -162,6 +162,7 @@ def test_a_completed_run_has_one_sample_a_period_for_its_duration(tmp_path, cloc
         report.extra["step_path"] == "python (to_pulses is the caller's, not the hardware file's)"
     )
     assert report.clamped_pulses == 0 and report.step_limited_pulses == 0
+    assert not rows[:, -5].any() and not rows[:, -4].any()  # no limits, no step limit
 
 
 def test_timing_json_holds_the_report(tmp_path, clock):
