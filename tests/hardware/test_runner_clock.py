@@ -860,3 +860,47 @@ def test_a_non_finite_input_the_python_stages_accept_is_still_a_fault(tmp_path, 
         r.activate()
     assert len(seen) == 1  # asked once, with the sample's signals
     r.safe_stop("done")
+
+
+def test_the_watchdogs_times_are_said_in_whole_milliseconds(tmp_path, clock):
+    """A silence of 20.48 ms is said as 20 ms, a gap of 40.48 ms as 40 ms (rounded, not
+    scaled by anything but 1000)."""
+    calls = {"n": 0}
+
+    def silent():
+        calls["n"] += 1
+        if calls["n"] > 10:
+            clock.sleep(0.01948)  # each lost reply costs this, after a sample's 1 ms
+            raise TimeoutError("no reply")
+        return still()
+
+    report = make(tmp_path, silent, Recorder(), duration_s=1.0, watchdog_s=0.02).run()
+    assert report.reason == "sensor watchdog: no reading for 20 ms (limit 20 ms; no reply)"
+    calls["n"] = 0
+
+    def late():
+        calls["n"] += 1
+        if calls["n"] == 10:
+            clock.sleep(0.03948)  # the reply, late
+        return still()
+
+    report = make(tmp_path, late, Recorder(), duration_s=1.0, watchdog_s=0.04).run()
+    assert report.reason == (
+        "sensor watchdog: 40 ms between readings (limit 40 ms): a late reply or a stalled loop"
+    )
+
+
+def test_overruns_exactly_at_the_fraction_are_allowed(tmp_path, clock):
+    """A stall in every 4th sample's read makes the next sample late: at sample 4m the m-th
+    overrun, exactly a quarter of the samples; a fraction of 0.25 allows it ("more than")."""
+    calls = {"n": 0}
+
+    def stalls():
+        calls["n"] += 1
+        if calls["n"] > 1 and (calls["n"] - 1) % 4 == 0:  # the reads of samples 3, 7, ...
+            clock.sleep(0.0025)
+        return still()
+
+    report = make(tmp_path, stalls, Recorder(), duration_s=1.5, max_overrun_fraction=0.25).run()
+    assert report.ok, report.reason
+    assert report.overruns == report.samples // 4 and report.overruns > 250
