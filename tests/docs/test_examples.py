@@ -142,7 +142,7 @@ def test_robot_gains_spec_draws_the_gains_around_the_shipped_ones(tmp_path):
 
 
 def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
-    """robot-identified.toml (docs/sim-to-real.md, "Closing the loop"): its [grid] runs
+    """robot-identified.toml (docs/identification.md, "Closing the loop"): its [grid] runs
     through the CLI (cut to one initial angle, one noise draw, 0.5 s), every gain pair of the
     grid once."""
     spec = EXAMPLES / "sweeps" / "robot-identified.toml"
@@ -162,7 +162,7 @@ def test_robot_identified_spec_runs_its_gain_grid(tmp_path):
 
 
 def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds():
-    """examples/deviations/stand-in.toml (docs/sim-to-real.md, "Closing the loop"): the robot
+    """examples/deviations/stand-in.toml (docs/identification.md, "Closing the loop"): the robot
     the shipped gains are checked on must lie beyond the ranges of the Monte Carlo on which
     they were chosen (robot-robust.toml, read here, not the PRIORS table alone: its
     spring_scale scales both springs, so a stiff spring beyond it is beyond the draws), and
@@ -197,7 +197,7 @@ def test_stand_in_deviation_lies_beyond_the_monte_carlo_inside_identify_bounds()
 
 
 def test_ankle_bias_deviation_is_a_whole_draw_inside_identify_bounds():
-    """examples/deviations/ankle-bias.toml (docs/sim-to-real.md, "Closing the loop", second
+    """examples/deviations/ankle-bias.toml (docs/identification.md, "Closing the loop", second
     robot): every unknown of a Monte Carlo draw (all 14 scales and offsets the deviation
     format has, and one slack error per servo), each inside identify's search box
     (1.5 x PRIORS' half ranges; slack errors within 1.5 x the Monte Carlo's +-1 deg)."""

@@ -51,7 +51,7 @@ def test_the_long_runs_give_the_table_the_page_quotes():
     "script", ["closing_the_loop.py", "closing_the_loop_pty.py", "calibrate_over_pty.py"]
 )
 def test_the_closing_the_loop_scripts_start_and_find_what_they_import(script):
-    """Their numbers need a sweep's results or a pseudo-terminal's minutes (docs/sim-to-real.md
+    """Their numbers need a sweep's results or a pseudo-terminal's minutes (docs/identification.md
     gives the commands; tests/hardware/test_calibrate_emulate.py runs calibrate_over_pty.py): here
     each script's options, and every name it imports from the package (inside its functions too),
     which the package's changes could break."""

@@ -138,7 +138,7 @@ def _cli_json(args):
 
 
 def test_pipeline_cli_equilibrium_chain_by_hand(tmp_path):
-    """docs/hardware.md, "The equilibrium realisation", worked out by hand on
+    """docs/servo-pipeline.md, "The equilibrium realisation", worked out by hand on
     test_hardware_config's round-number file: ankle arm a = 0.05 sin 30 = 0.025 m, soft travel
     5 mm, stiff 5000 N/m, soft 200 N/m (F_s = 1 N), horn r = 10 mm, slack angles 30 (pos) and
     31 (neg) deg, 1500 us + direction x 10 us/deg; pretension 2 mm."""

@@ -1,9 +1,9 @@
-"""The runner's safety layers (docs/hardware.md, "Safety layers"), in-process and fast:
+"""The runner's safety layers (docs/servo-pipeline.md, "Safety layers"), in-process and fast:
 bumpless start, step limit, clamp counting, the lifecycle and its one safe stop (idempotent,
 under a second signal), commanded-only stops, a full disk, the device-side watchdog check,
 and the serial budget that the example files' comments state.
 
-Expected numbers are worked out by hand from the equations in docs/hardware.md, not taken
+Expected numbers are worked out by hand from the equations in docs/servo-pipeline.md, not taken
 from the code.
 """
 
