@@ -31,6 +31,8 @@ extensions = [
 ]
 
 root_doc = "index"
+# Text stays as typed: "--feet" is an option, not an en dash, and quotes stay straight.
+smartquotes = False
 exclude_patterns = ["_build", "_ext", "**/.ipynb_checkpoints"]
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
 

@@ -49,7 +49,9 @@ def _options_table(records: list[tuple[str, str]]) -> nodes.table:
     group += nodes.colspec(colwidth=70)
     head = nodes.thead()
     group += head
-    head += nodes.row("", *(nodes.entry("", nodes.paragraph(text=t)) for t in ("option", "")))
+    head += nodes.row(
+        "", *(nodes.entry("", nodes.paragraph(text=t)) for t in ("option", "what it sets"))
+    )
     body = nodes.tbody()
     group += body
     for opts, help_text in records:
