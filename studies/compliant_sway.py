@@ -84,6 +84,7 @@ ROWS = (
     Row("Kalman, ankle Kp 4", {"kp": (4.0, 0.0, 0.0)}),
     Row("Kalman, Kd/Kp 0.2 s", {"kd_over_kp": 0.2}),
     Row("Kalman, Kd/Kp 0.8 s", {"kd_over_kp": 0.8}),
+    Row("Kalman, the loop at 500 Hz (run --rate 500)", {}, {"controller.rate_hz": 500.0}),
 )
 
 

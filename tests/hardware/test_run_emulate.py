@@ -489,7 +489,14 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     one with hidden deviations (``--perturb``); the emulator's own truth says it stood, feet
     down, all the while it was driven. The same robot in the twin with the controller off
     falls (in-process, the deviations from the emulator's ``--truth``): balanced by the
-    controller, not held by the springs."""
+    controller, not held by the springs.
+
+    The loop samples at 500 Hz (``run --rate 500``). A robot its springs do not hold needs the
+    loop to keep time: the runner re-anchors a late sample instead of bursting through it, so
+    on a loaded machine the controller's filters, which assume samples T apart, run slow. On
+    the shared 2-core machine at 1 kHz the robot stood where the loop's mean period was 1.2 ms
+    and fell where it was 1.55-2.4 ms; at 500 Hz the mean period stays near 2.0 ms, and the
+    twin at 500 Hz sways as at 1 kHz (docs/compliant-robot.md, "Over the pseudo-terminal")."""
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
     from biobalance.experiments.identify.deviation import load_physical
@@ -509,13 +516,14 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     try:
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(COMPLIANT), "--port", str(link), "--log",
-             str(tmp_path / "log"), "--duration", "20", "--watchdog-ms", "500",
-             "--max-overruns-pct", "100"],
+             str(tmp_path / "log"), "--duration", "20", "--rate", "500", "--watchdog-ms",
+             "500", "--max-overruns-pct", "100"],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
         emu_err = stop_emulator(emu)
-    assert r.returncode == 0, r.stderr
+    # a fall stops the run at the joint limit; the emulator's last line says how late it ran
+    assert r.returncode == 0, (r.stderr[-300:], emu_err[-300:])
     verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
     assert verdict["stands"] and not verdict["feet_lifted"], (verdict, emu_err)
     assert verdict["controlled_s"] >= 19.5, verdict  # driven the whole run, not a short one
@@ -525,7 +533,7 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     off = Trial(
         {"initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": 20.0,
          "plant.feet": "contact", "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
-         "controller.variant": "off", **hw.control.gain_updates()},
+         "controller.variant": "off", "controller.rate_hz": 500.0, **hw.control.gain_updates()},
         hw, sensing=True, deviation=dev,
     )  # fmt: skip
     s = run_trials(load_params(), load_robot(), [off], robot_output(), threads=1)[0]
