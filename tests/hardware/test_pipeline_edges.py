@@ -216,3 +216,17 @@ def test_the_torque_report_counts_motors_as_whole_numbers():
     r = torque_to_servos(hw, [0.02, -0.01, 0.005])
     want = [sum((x.joint, x.side) == (s.joint, s.side) for x in hw.servos) for s in hw.servos]
     assert r.n_motors.dtype.kind == "i" and r.n_motors.tolist() == want
+
+
+def test_the_torque_chain_refuses_anything_but_three_finite_torques_and_keeps_them_float():
+    from biobalance.hardware.pipeline import torque_to_servos
+
+    hw = load_hardware(example_path("maestro"))
+    r = torque_to_servos(hw, [0, 0, 1])  # integers: newton-metres all the same
+    assert r.tau_N_m.dtype == np.float64 and r.tau_N_m.tolist() == [0.0, 0.0, 1.0]
+    for bad in ([1, 2], [0.0, np.inf, 0.0]):
+        with pytest.raises(
+            ValueError,
+            match=r"^tau must be three finite numbers \(ankle, knee, hip\), got \[",
+        ):
+            servo_pulses(hw, bad)
