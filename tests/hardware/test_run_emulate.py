@@ -57,15 +57,23 @@ def read_log(path: Path) -> np.ndarray:
 
 @pytest.mark.realtime
 def test_run_against_emulator_keeps_the_robot_up(tmp_path):
+    """Hardware in the loop: ``run`` drives ``emulate`` (the twin's physics, joint limits)
+    through the Maestro profile at its serial budget, with the equilibrium-point realisation
+    and the gains of its [control] section (the shipped default, nothing overridden), where the
+    paper's torque realisation falls in the twin (tests/hardware/test_realisation.py): the
+    robot stands 5 s with the ankle within 5 deg. The emulator adds 0.1 deg rms of noise to
+    every potentiometer reading, as the twin's studies do, and records its truth
+    (``--record-truth``): the robot stands by the twin's own verdict (feet down), and the
+    run's log (what came over the line) is the truth plus the pots' noise and rounding,
+    sqrt(0.1^2 + 0.264^2 / 12) = 0.125 deg rms."""
     link = tmp_path / "robot.tty"
-    emu = start_emulator(link, "--ic-ankle", "0.01")
+    emu = start_emulator(
+        link, "--ic-ankle", "0.01", "--sensor-noise-deg", "0.1,0.1,0.1", "--record-truth",
+        str(tmp_path / "truth"),
+    )  # fmt: skip
     try:
-        # Limit at the project's fall angle (45 deg, params simulation.fall_angle_deg): with
-        # the paper's gains the emulated robot shakes by about +-15 deg (the servo path's
-        # slack zone and lag; docs/hardware.md), and a scheduler stall of this machine
-        # can add to that. "Staying up" means not falling.
         r = subprocess.run(
-            run_args(link, tmp_path / "log", "--duration", "3", "--joint-limit-deg", "45"),
+            run_args(link, tmp_path / "log", "--duration", "5"),
             capture_output=True,
             text=True,
             timeout=120,
@@ -73,18 +81,45 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     finally:
         emu_err = stop_emulator(emu)
     assert r.returncode == 0, r.stderr
+    assert "gains from maestro.toml [control] (equilibrium realisation)" in " ".join(
+        r.stderr.split()
+    )
     data = read_log(tmp_path / "log" / "trajectory.csv")
-    # 3 s of wall time: 3000 samples, fewer by what this shared machine's stalls took
-    assert data.shape[0] >= 1500  # (a load average of 8 on 2 cores took 40 %)
+    # 5 s of wall time: 5000 samples, fewer by what this shared machine's stalls took
+    assert data.shape[0] >= 2500  # (a load average of 8 on 2 cores took 40 %)
     q_deg = np.degrees(data[:, 1:4])
-    assert np.abs(q_deg).max() < 45.0  # stayed up
-    assert abs(q_deg[0, 0] - np.degrees(0.01)) < 0.3  # the emulator's pot answers the IC
+    assert np.abs(q_deg[:, 0]).max() <= 5.0, (q_deg[:, 0].min(), q_deg[:, 0].max())
+    # the emulator's pot answers the IC: within half a count (0.13 deg) and 3.5 sigma of its
+    # 0.1 deg noise
+    assert abs(q_deg[0, 0] - np.degrees(0.01)) < 0.5
     pulses = data[:, len(COLUMNS) : len(COLUMNS) + 20]
     assert np.all((pulses >= 1000) & (pulses <= 2000))  # the example file's pulse limits
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     assert timing["reason"] == "completed" and timing["samples"] == data.shape[0]
     assert "0 malformed or unknown" in emu_err
     assert "0 servos powered at the end" in emu_err  # the runner's stop switched all off
+    verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
+    assert verdict["stands"] and not verdict["feet_lifted"], verdict
+    # From the first command to the stop's slack command: the whole run (5 s of wall time),
+    # not the collapse after the off.
+    assert verdict["controlled_s"] >= 4.5, verdict
+    assert "the robot over the" in emu_err and "stands" in emu_err
+    header = (tmp_path / "truth" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    truth = np.loadtxt(tmp_path / "truth" / "trajectory.csv", delimiter=",", skiprows=1,
+                       usecols=(header.index("t"), header.index("q_ankle")))  # fmt: skip
+    # The log against the truth at the shift (whole ms) that aligns them best, on the
+    # runner's own clock (its log's t counts samples; a stall of the machine delays them).
+    ankle_deg = q_deg[:, 0]
+    period = data[:, -2]
+    t_log = np.cumsum(period) - period[0]
+    errs = {}
+    for shift in np.arange(-0.05, 0.0505, 0.001):
+        q_true = np.interp(t_log + shift, truth[:, 0], np.degrees(truth[:, 1]))
+        inside = (t_log + shift > 0.5) & (t_log + shift < truth[-1, 0] - 0.1)
+        errs[shift] = ankle_deg[inside] - q_true[inside]
+    e = min(errs.values(), key=lambda x: float(np.mean(x**2)))
+    assert abs(e.mean()) < 0.03, e.mean()  # no bias on the nominal robot
+    assert 0.125 * 0.85 < e.std() < 0.125 * 1.3, e.std()  # the pots' noise and rounding
 
 
 @pytest.mark.realtime
@@ -375,63 +410,6 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
     time.sleep(1.5)  # the 0.5 s timeout, with margin for this VM's stalls
     stderr = " ".join(stop_emulator(emu).split())  # rich wraps long lines
     assert " 0 servos powered at the end" in stderr, stderr
-
-
-@pytest.mark.realtime
-def test_the_equilibrium_realisation_stands_in_the_loop_over_a_pty(tmp_path):
-    """Hardware in the loop: ``run`` drives ``emulate`` (the twin's physics, feet on
-    the floor, joint limits) through the Maestro profile at its serial budget, with the
-    equilibrium-point realisation and the gains of its [control] section (the shipped
-    default, nothing overridden): the robot stands 10 s with the ankle within 5 deg, where the
-    paper's torque realisation falls in the twin (tests/hardware/test_realisation.py). The emulator
-    adds 0.1 deg rms of noise to every potentiometer reading, as the twin's studies do, and
-    records its truth (``--record-truth``): the robot stands by the twin's own verdict (feet
-    down), and the run's log (what came over the line) is the truth plus the pots' noise and
-    rounding, sqrt(0.1^2 + 0.264^2 / 12) = 0.125 deg rms."""
-    hw = MAESTRO
-    link = tmp_path / "robot.tty"
-    emu = start_emulator(
-        link, "--ic-ankle", "0.01", "--sensor-noise-deg", "0.1,0.1,0.1", "--record-truth",
-        str(tmp_path / "truth"), hardware=hw,
-    )  # fmt: skip
-    try:
-        r = subprocess.run(
-            [*CLI, "run", "--hardware", str(hw), "--port", str(link), "--log",
-             str(tmp_path / "log"), "--duration", "10", "--watchdog-ms", "500",
-             "--max-overruns-pct", "100"],
-            capture_output=True, text=True, timeout=300,
-        )  # fmt: skip
-    finally:
-        emu_err = stop_emulator(emu)
-    assert r.returncode == 0, r.stderr
-    assert "gains from maestro.toml [control] (equilibrium realisation)" in " ".join(
-        r.stderr.split()
-    )
-    data = read_log(tmp_path / "log" / "trajectory.csv")
-    assert data.shape[0] >= 5000  # 10 s of wall time, less what this machine's stalls took
-    ankle_deg = np.degrees(data[:, 1])
-    assert np.abs(ankle_deg).max() <= 5.0, (ankle_deg.min(), ankle_deg.max())
-    verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
-    assert verdict["stands"] and not verdict["feet_lifted"], verdict
-    # From the first command to the stop's slack command: the whole run (10 s of wall time),
-    # not the collapse after the off.
-    assert verdict["controlled_s"] >= 9.5, verdict
-    assert "the robot over the" in emu_err and "stands" in emu_err
-    header = (tmp_path / "truth" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
-    truth = np.loadtxt(tmp_path / "truth" / "trajectory.csv", delimiter=",", skiprows=1,
-                       usecols=(header.index("t"), header.index("q_ankle")))  # fmt: skip
-    # The log against the truth at the shift (whole ms) that aligns them best, on the
-    # runner's own clock (its log's t counts samples; a stall of the machine delays them).
-    period = data[:, -2]
-    t_log = np.cumsum(period) - period[0]
-    errs = {}
-    for shift in np.arange(-0.05, 0.0505, 0.001):
-        q_true = np.interp(t_log + shift, truth[:, 0], np.degrees(truth[:, 1]))
-        inside = (t_log + shift > 0.5) & (t_log + shift < truth[-1, 0] - 0.1)
-        errs[shift] = ankle_deg[inside] - q_true[inside]
-    e = min(errs.values(), key=lambda x: float(np.mean(x**2)))
-    assert abs(e.mean()) < 0.03, e.mean()  # no bias on the nominal robot
-    assert 0.125 * 0.85 < e.std() < 0.125 * 1.3, e.std()  # the pots' noise and rounding
 
 
 @pytest.mark.realtime
