@@ -335,3 +335,18 @@ def test_after_a_complete_packet_for_another_board_the_decoder_is_idle():
 def test_bytes_per_update_adds_every_run():
     m = Maestro(Port(b""), channels=12, limits={c: (1000.0, 2000.0) for c in (0, 2, 3, 5, 6)})
     assert m.bytes_per_update() == 4 + (3 + 2 * 2) + (3 + 2 * 2)  # [0], [2, 3], [5, 6]
+
+
+def test_a_maestro_decoder_has_24_channels_unless_told():
+    d = MaestroDecoder()
+    assert d.feed(bytes([0x90, 23])) == [Command("get_position", "compact", None, 23)]
+    assert d.feed(bytes([0x90, 24])) == [] and counts(d) == (2, 2, 0, 0)
+
+
+def test_a_mini_ssc_position_is_0_to_254():
+    from biobalance.hardware.pololu.minissc import minissc_pulse
+
+    assert minissc_pulse(0) == 1000.0 and minissc_pulse(254) == 2000.0
+    for bad in (-1, 255):
+        with pytest.raises(ValueError, match=rf"^position must be in 0\.\.254, got {bad}$"):
+            minissc_pulse(bad)
