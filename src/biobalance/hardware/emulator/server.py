@@ -261,24 +261,23 @@ def serve(
         (str or None), adc_errors, adc_lost.
     """
     handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
+    # Before any link appears (a client may start sending the moment one does): see
+    # runner.Runner.run, keep garbage collections short in the real-time loop.
+    gc.collect()
+    gc.freeze()
     if adc_link is None and any(p.source == "adc" for p in hw.potentiometers):
         adc_link = adc_link_path(link)
     # The A/D line first: a client waits for the servo line's link to appear (tests, `run`
     # after `emulate &`), so that link must mean both are ready.
     adc_lines = []
-    if adc_link is not None:
-        adc_lines = [
-            _Line(
-                adc_link,
-                *open_link(adc_link),
-                AdcHandler(hw, robot, pot_noise, adc_lose_after),
-                OutputFifo(),
-            )
-        ]
     try:
+        if adc_link is not None:
+            adc = AdcHandler(hw, robot, pot_noise, adc_lose_after)
+            adc_lines = [_Line(adc_link, *open_link(adc_link), adc, OutputFifo())]
         lines = [_Line(link, *open_link(link), handler, OutputFifo()), *adc_lines]
     except BaseException:
         _close(adc_lines)
+        gc.unfreeze()
         raise
     stop = {"flag": False}
 
@@ -290,8 +289,6 @@ def serve(
     late_max, late_ticks = 0.0, 0
     t0 = time.perf_counter()
     k = 0
-    gc.collect()
-    gc.freeze()  # see runner.Runner.run: keep garbage collections short in the real-time loop
     by_fd = {ln.master: ln for ln in lines}
     try:
         if on_ready is not None:
