@@ -85,6 +85,12 @@ ROWS = (
     Row("Kalman, Kd/Kp 0.2 s", {"kd_over_kp": 0.2}),
     Row("Kalman, Kd/Kp 0.8 s", {"kd_over_kp": 0.8}),
     Row("Kalman, the loop at 500 Hz (run --rate 500)", {}, {"controller.rate_hz": 500.0}),
+    # `biobalance tune --spec examples/sweeps/compliant-long.toml --duration 60 --budget 28`'s
+    # best gains (its cost: the smallest max |ankle| + late rms sway that stands)
+    Row(
+        "Kalman, tune's gains: ankle Kp 1.938, Kd/Kp 0.6424 s",
+        {"kp": (1.938, 0.0, 0.0), "kd_over_kp": 0.6424},
+    ),
 )
 
 
