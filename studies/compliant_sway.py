@@ -9,7 +9,7 @@ file's ``[control]`` section (the velocity estimate, the prediction, the co-cont
 equilibrium realisation, the ankle/hip split, the gains). docs/compliant-robot.md shows the
 table this prints::
 
-    nice -n 15 .venv/bin/python -m studies.compliant_sway            # 60 s runs, ~3 min
+    nice -n 15 .venv/bin/python -m studies.compliant_sway            # 60 s runs, ~20 min
     nice -n 15 .venv/bin/python -m studies.compliant_sway --duration 20
 
 Amplitude = half the ankle's peak-to-peak over the last quarter of the metric window
