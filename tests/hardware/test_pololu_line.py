@@ -350,3 +350,22 @@ def test_a_mini_ssc_position_is_0_to_254():
     for bad in (-1, 255):
         with pytest.raises(ValueError, match=rf"^position must be in 0\.\.254, got {bad}$"):
             minissc_pulse(bad)
+
+
+def test_a_lone_start_byte_before_an_unknown_command_leaves_the_decoder_idle():
+    d = MaestroDecoder()
+    assert d.feed(bytes([0xAA, 0x80, 0x05])) == []
+    assert counts(d) == (1, 2, 0, 0)  # the baud byte; the unknown command, the stray data byte
+
+
+def test_the_8_servo_decoder_restarts_at_its_start_byte():
+    from biobalance.hardware.pololu.ssc import SscDecoder
+
+    d = SscDecoder()
+    got = d.feed(bytes([0x80, 1, 4, 0, 0x80, 1, 4, 2, 0x17, 0x38]))  # the first cut short
+    assert got == [Command("set_target", "pololu", 1, 2, 1500.0, 3000)]
+    assert counts(d) == (6, 4, 0, 0)
+    d = SscDecoder()
+    got = d.feed(bytes([0x80, 9, 4, 0, 0x17, 0x38, 0x80, 1, 4, 3, 0x17, 0x38]))  # device 9's
+    assert got == [Command("set_target", "pololu", 1, 3, 1500.0, 3000)]
+    assert counts(d) == (6, 0, 6, 0)
