@@ -56,6 +56,8 @@ autodoc_default_options = {"member-order": "bysource"}
 # with thousands of them, copying the toctree into every page would dominate the build.
 toc_object_entries = False
 autodoc_typehints = "none"  # numpydoc's Parameters sections give the types, with units
+autodoc_use_type_comments = False  # the package annotates; reading every function's source for
+# type comments would only cost time
 numpydoc_show_class_members = False  # members are documented by autodoc, once
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
@@ -68,3 +70,17 @@ html_title = "biobalance"
 html_static_path: list[str] = []
 html_show_sourcelink = False
 html_copy_source = False
+
+
+def setup(app):
+    """Drop numpydoc's signature-from-docstring lookup.
+
+    It gives a signature to an object that has none of its own (a C function) from the first
+    line of its docstring; every object documented here has its own, and the lookup renders
+    each docstring a second time, a tenth of the build.
+    """
+    import numpydoc.numpydoc
+
+    for listener in list(app.events.listeners["autodoc-process-signature"]):
+        if listener.handler is numpydoc.numpydoc.mangle_signature:
+            app.disconnect(listener.id)

@@ -13,8 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from docutils import nodes
-from docutils.parsers.rst import Directive
 from sphinx.application import Sphinx
+from sphinx.util.docutils import SphinxDirective
 
 __all__ = ["CliReference", "setup"]
 
@@ -62,9 +62,13 @@ def _options_table(records: list[tuple[str, str]]) -> nodes.table:
     return table
 
 
-def _command_section(command: Any, ctx: Any, document: nodes.document) -> nodes.section:
+def _command_section(command: Any, ctx: Any, directive: SphinxDirective) -> nodes.section:
     path = ctx.command_path
-    section = nodes.section(ids=[nodes.make_id(path)], names=[nodes.fully_normalize_name(path)])
+    anchor = nodes.make_id(path)  # "biobalance-run": a page links to cli.md#biobalance-run
+    section = nodes.section(ids=[anchor], names=[nodes.fully_normalize_name(path)])
+    directive.env.get_domain("std").note_hyperlink_target(
+        anchor, directive.env.docname, anchor, path
+    )
     section += nodes.title(text=path)
     section += nodes.literal_block(text=command.get_usage(ctx).strip())
     if command.help:
@@ -79,19 +83,19 @@ def _command_section(command: Any, ctx: Any, document: nodes.document) -> nodes.
         if sub is None or sub.hidden:
             continue
         sub_ctx = sub.context_class(sub, info_name=name, parent=ctx)
-        section += _command_section(sub, sub_ctx, document)
-    document.note_implicit_target(section, section)
+        section += _command_section(sub, sub_ctx, directive)
+    directive.state.document.note_implicit_target(section, section)
     return section
 
 
-class CliReference(Directive):
+class CliReference(SphinxDirective):
     """``{biobalance-cli}``: one section per command, nested as the commands are."""
 
     has_content = False
 
     def run(self) -> list[nodes.Node]:
         command, ctx = _root_command()
-        return [_command_section(command, ctx, self.state.document)]
+        return [_command_section(command, ctx, self)]
 
 
 def setup(app: Sphinx) -> dict[str, Any]:

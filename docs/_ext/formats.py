@@ -18,12 +18,15 @@ list.
 
 from __future__ import annotations
 
+import ast
 import fnmatch
+import functools
 import importlib
 import inspect
 import re
 import types
 import typing
+from pathlib import Path
 from typing import Annotated, Any, Literal, get_args, get_origin
 
 import annotated_types
@@ -151,13 +154,23 @@ def type_text(annotation: Any, metadata: list[Any] | None = None) -> str:
     return f"{text} ({', '.join(bounds)})" if bounds else text
 
 
+@functools.cache
+def _class_sources(module: str) -> dict[str, str]:
+    """Each top-level class's source in ``module``, its file parsed once."""
+    path = inspect.getsourcefile(importlib.import_module(module))
+    text = Path(path).read_text() if path else ""
+    lines = text.splitlines(keepends=True)
+    return {
+        node.name: "".join(lines[node.lineno - 1 : node.end_lineno])
+        for node in ast.parse(text).body
+        if isinstance(node, ast.ClassDef)
+    }
+
+
 def _comment_meanings(model: type[BaseModel]) -> dict[str, str]:
     """Each field's comment in the model's source: the lines above it, or the one beside it."""
     meanings: dict[str, str] = {}
-    try:
-        source = inspect.getsource(model)
-    except (OSError, TypeError):
-        return meanings
+    source = _class_sources(model.__module__).get(model.__name__, "")
     above: list[str] = []
     for line in source.splitlines():
         stripped = line.strip()
