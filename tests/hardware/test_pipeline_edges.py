@@ -230,3 +230,19 @@ def test_the_torque_chain_refuses_anything_but_three_finite_torques_and_keeps_th
             match=r"^tau must be three finite numbers \(ankle, knee, hip\), got \[",
         ):
             servo_pulses(hw, bad)
+
+
+def test_command_pulses_passes_the_joint_angles_to_the_torque_realisation(hw):
+    from biobalance.control.controller import new_signals
+    from biobalance.hardware.pipeline import command_pulses
+
+    sig = new_signals()
+    sig.tau[:] = [0.02, -0.01, 0.005]
+    q = np.radians([3.0, -2.0, 1.0])
+    np.testing.assert_array_equal(
+        command_pulses(hw, "torque", sig, None, q), servo_pulses(hw, sig.tau, q)
+    )
+    np.testing.assert_array_equal(
+        command_pulses(hw, "torque", sig, None), servo_pulses(hw, sig.tau)
+    )
+    assert not np.array_equal(servo_pulses(hw, sig.tau, q), servo_pulses(hw, sig.tau))

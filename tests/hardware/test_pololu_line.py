@@ -369,3 +369,9 @@ def test_the_8_servo_decoder_restarts_at_its_start_byte():
     got = d.feed(bytes([0x80, 9, 4, 0, 0x17, 0x38, 0x80, 1, 4, 3, 0x17, 0x38]))  # device 9's
     assert got == [Command("set_target", "pololu", 1, 3, 1500.0, 3000)]
     assert counts(d) == (6, 0, 6, 0)
+
+
+def test_after_a_complete_command_a_data_byte_is_an_error():
+    d = MaestroDecoder()
+    assert d.feed(bytes([0x90, 1, 0x05])) == [Command("get_position", "compact", None, 1)]
+    assert counts(d) == (2, 1, 0, 0)
