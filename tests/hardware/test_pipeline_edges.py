@@ -246,3 +246,18 @@ def test_command_pulses_passes_the_joint_angles_to_the_torque_realisation(hw):
         command_pulses(hw, "torque", sig, None), servo_pulses(hw, sig.tau)
     )
     assert not np.array_equal(servo_pulses(hw, sig.tau, q), servo_pulses(hw, sig.tau))
+
+
+def test_command_pulses_passes_the_pretension_to_the_equilibrium_realisation(hw, arms):
+    from biobalance.control.controller import new_signals
+    from biobalance.hardware.pipeline import command_pulses
+
+    sig = new_signals()
+    sig.stretch_filt[:] = [1e-3, -1e-3, 2e-3, 0.0, -5e-4, 5e-4]
+    wound = command_pulses(hw, "equilibrium", sig, arms, pretension_m=0.003)
+    np.testing.assert_array_equal(wound, equilibrium_pulses(hw, sig.stretch_filt, arms, 0.003))
+    default = command_pulses(hw, "equilibrium", sig, arms)
+    np.testing.assert_array_equal(
+        default, equilibrium_pulses(hw, sig.stretch_filt, arms, PRETENSION_M)
+    )
+    assert not np.array_equal(wound, default)
