@@ -473,8 +473,9 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     loop to keep time: the runner re-anchors a late sample instead of bursting through it, so
     on a loaded machine the controller's filters, which assume samples T apart, run slow. On
     the shared 2-core machine at 1 kHz the robot stood where the loop's mean period was 1.2 ms
-    and fell where it was 1.55-2.4 ms; at 500 Hz the mean period stays near 2.0 ms, and the
-    twin at 500 Hz sways as at 1 kHz (docs/compliant-robot.md, "Over the pseudo-terminal")."""
+    and fell where it was 1.55-2.4 ms; at 500 Hz the mean period was 2.0 ms in most runs, and
+    the twin at 500 Hz sways as at 1 kHz (docs/compliant-robot.md, "Over the pseudo-terminal",
+    which also gives the one fall, at a mean period of 2.9 ms)."""
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
     from biobalance.experiments.identify.deviation import load_physical
