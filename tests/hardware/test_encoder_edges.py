@@ -100,3 +100,15 @@ def test_minissc_value_refuses_a_pulse_that_is_not_finite_and_a_range_that_is_no
     with pytest.raises(ValueError, match=r"^range_us must be > 0, got 0.0$"):
         minissc_value(1500.0, range_us=0.0)
     assert minissc_value(1500.25, range_us=0.5) == 190  # 127 + 127 x 0.25 / 0.5 = 190.5: to even
+
+
+def test_set_multiple_targets_refuses_no_targets_and_channels_past_127():
+    from biobalance.hardware.pololu.maestro.commands import maestro_set_multiple_targets
+
+    assert maestro_set_multiple_targets(127, [1500.0]) == bytes([0x9F, 1, 127, 0x70, 0x2E])
+    with pytest.raises(ValueError, match=r"^Set Multiple Targets needs at least one target$"):
+        maestro_set_multiple_targets(0, [])
+    with pytest.raises(ValueError, match=r"^first channel must be in 0\.\.127, got 128$"):
+        maestro_set_multiple_targets(128, [1500.0])
+    with pytest.raises(ValueError, match=r"^number of targets must be in 1\.\.1, got 2$"):
+        maestro_set_multiple_targets(127, [1500.0, 1500.0])
