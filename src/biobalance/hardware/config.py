@@ -281,7 +281,8 @@ class ControlConfig(_Section):
     # "kalman" only: the motion's white acceleration the filter assumes [rad/s^2]. [estimate]
     # A 1 deg sway at 1 Hz accelerates 0.0175 x (2 pi)^2 = 0.69 rad/s^2 at its peak, the
     # servos' corrections faster; of 1-100 scanned in the twin on the compliant profile, 10
-    # gave the smallest sustained sway (docs/compliant-robot.md; studies/compliant_sway.py).
+    # put the sustained sway in the middle of the paper's band (docs/compliant-robot.md;
+    # studies/compliant_sway.py).
     estimate_accel_rad_s2: Annotated[_Float, Field(gt=0, le=1e4)] = 10.0
     # The controller acts on the angle predicted this far ahead, x + predict_s v [s], to make
     # up for the command interval and the servos' lag (0: the paper's, no prediction).
