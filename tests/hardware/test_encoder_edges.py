@@ -112,3 +112,13 @@ def test_set_multiple_targets_refuses_no_targets_and_channels_past_127():
         maestro_set_multiple_targets(128, [1500.0])
     with pytest.raises(ValueError, match=r"^number of targets must be in 1\.\.1, got 2$"):
         maestro_set_multiple_targets(127, [1500.0, 1500.0])
+
+
+def test_a_maestro_target_is_0_to_4095_75_us():
+    from biobalance.hardware.pololu.maestro.commands import maestro_target_units
+
+    assert maestro_target_units(0.0) == 0 and maestro_target_units(4095.75) == 0x3FFF
+    with pytest.raises(ValueError, match=r"^target 4096 us is outside 0\.\.4095\.75 us"):
+        maestro_target_units(4096.0)
+    with pytest.raises(ValueError, match=r"^target must be finite, got inf$"):
+        maestro_target_units(float("inf"))

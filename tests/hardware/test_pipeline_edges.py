@@ -261,3 +261,17 @@ def test_command_pulses_passes_the_pretension_to_the_equilibrium_realisation(hw,
         default, equilibrium_pulses(hw, sig.stretch_filt, arms, PRETENSION_M)
     )
     assert not np.array_equal(wound, default)
+
+
+def test_an_unknown_realisation_is_refused_naming_where_and_the_known_ones():
+    from biobalance.config.errors import InputError
+    from biobalance.hardware.pipeline.realisation import check_realisation
+
+    assert check_realisation("torque") == "torque"
+    with pytest.raises(
+        InputError,
+        match=r"^realisation: unknown realisation 'springs' \(one of: torque, equilibrium\)$",
+    ):
+        check_realisation("springs")
+    with pytest.raises(InputError, match=r"^--realisation: unknown realisation 'x' "):
+        check_realisation("x", "--realisation")
