@@ -436,6 +436,9 @@ def test_the_joint_limit_names_the_joint_and_its_angle(tmp_path, clock):
     assert report.reason == "joint limit: knee at -30.5 deg (limit 30)"
     report = make(tmp_path, lambda: (np.radians([0, 0, 30.0]), np.zeros(3)), Recorder()).run()
     assert report.ok  # at the limit is inside it
+    at_and_past = np.radians([30.0, 0.0, -31.0])  # the ankle at the limit, the hip past it
+    report = make(tmp_path, lambda: (at_and_past.copy(), np.zeros(3)), Recorder()).run()
+    assert report.reason == "joint limit: hip at -31.0 deg (limit 30)"
 
 
 def test_clamped_pulses_count_targets_at_or_beyond_a_limit(tmp_path, clock):
@@ -681,9 +684,12 @@ def test_each_joint_stops_at_the_limit_either_way_on_either_path(
     np.testing.assert_allclose(q[-1, joint], sign * 30.0, atol=1e-6)
 
 
-def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, clock):
+@pytest.mark.parametrize("example", ["maestro", "pololu-ssc"])
+def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, clock, example):
+    """Byte for byte and row for row; on the 8-servo controllers the first command carries
+    the driver's Set Parameters "on" (not the steady frame)."""
     for realisation in ("equilibrium", "torque"):
-        hw = with_realisation(load_hardware(example_path("maestro")), realisation)
+        hw = with_realisation(load_hardware(example_path(example)), realisation)
         got = {}
         for compiled in (True, False):
 
@@ -707,7 +713,14 @@ def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, cl
             where.mkdir()
             report = r.run()
             assert report.ok, report.reason
-            got[compiled] = (port.writes, rows_of(where)[:, :-3], report)
+            rows = rows_of(where)
+            got[compiled] = (port.writes, rows[:, :-3], report)
+            # each command's write time after its sample's start, the step time small
+            commands = rows[::4]
+            assert np.all(commands[:, -3] >= commands[:, 0])
+            assert np.all(commands[:, -3] < commands[:, 0] + 5e-4)
+            assert np.all((rows[:, -1] > 0) & (rows[:, -1] < 1e-4))
+            assert 0 < report.step_p50_us <= report.step_p99_us < 100
         (w1, rows1, r1), (w0, rows0, r0) = got[True], got[False]
         assert r1.extra["step_path"] == "compiled"
         assert r0.extra["step_path"] == "python (no compiled step for this output)"
