@@ -390,6 +390,7 @@ def test_a_command_every_nth_sample(tmp_path, clock):
         np.testing.assert_array_equal(rows[k, i : i + 2], out.sent[k // 4])
         assert sent_at[k] == sent_at[4 * (k // 4)]
     assert len(set(sent_at)) == 25
+    assert np.all((rows[:, -1] > 0) & (rows[:, -1] < 1e-4))  # every sample's step time
 
 
 def test_a_stop_request_ends_the_run_at_the_next_sample(tmp_path, clock):
