@@ -373,6 +373,7 @@ def test_a_failed_first_reading_is_a_start_fault(tmp_path, clock):
     assert report.reason == "sensor watchdog: no reading at start (silent)"
     assert report.samples == 0 and out.events == ["slack_and_off"]
     assert "stopped_at_s" not in report.extra
+    assert report.clamped_pulses == 0 and report.step_limited_pulses == 0  # no shaper yet
     assert math.isnan(report.period_p50_ms) and math.isnan(report.period_max_ms)
     assert math.isnan(report.step_p99_us)
     assert json.loads((tmp_path / "timing.json").read_text())["period_max_ms"] is None
@@ -918,3 +919,21 @@ def test_overruns_exactly_at_the_fraction_are_allowed(tmp_path, clock):
     report = make(tmp_path, stalls, Recorder(), duration_s=1.5, max_overrun_fraction=0.25).run()
     assert report.ok, report.reason
     assert report.overruns == report.samples // 4 and report.overruns > 250
+
+
+def test_the_stop_latency_is_from_the_fault_to_servos_stopped_and_log_closed(tmp_path, clock):
+    class Settling(Recorder):
+        def slack_and_off(self):
+            clock.sleep(0.5)  # the servos' settle time
+            return super().slack_and_off()
+
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        return np.radians([40.0 if calls["n"] == 20 else 0.0, 0, 0]), np.zeros(3)
+
+    report = make(tmp_path, read, Settling(), duration_s=1.0).run()
+    assert report.reason == "joint limit: ankle at +40.0 deg (limit 30)"
+    assert report.extra["stop_latency_ms"] == pytest.approx(500.0, abs=0.1)
+    assert report.extra["stopped_at_s"] == pytest.approx(0.018, abs=5e-4)  # sample 18
