@@ -266,12 +266,16 @@ def inline(text: str) -> list[nodes.Node]:
     return out
 
 
+# Column widths [%] of the tables, by their number of columns: the meaning gets the room.
+_WIDTHS = {3: (30, 18, 52), 5: (26, 10, 10, 20, 34), 2: (25, 75)}
+
+
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]], literal_first: bool = True):
-    table = nodes.table()
+    table = nodes.table(classes=["colwidths-given"])
     group = nodes.tgroup(cols=len(head))
     table += group
-    for _ in head:
-        group += nodes.colspec(colwidth=1)
+    for width in _WIDTHS[len(head)]:
+        group += nodes.colspec(colwidth=width)
     thead = nodes.thead()
     group += thead
     thead += nodes.row("", *(nodes.entry("", nodes.paragraph(text=h)) for h in head))
@@ -280,12 +284,16 @@ def _table(head: tuple[str, ...], rows: list[tuple[str, ...]], literal_first: bo
     for row in rows:
         tr = nodes.row()
         for k, cell in enumerate(row):
+            first, _, below = cell.partition("\n")
             para = nodes.paragraph()
             if k == 0 and literal_first:
-                para += nodes.literal(text=cell)
+                para += nodes.literal(text=first)
             else:
-                para.extend(inline(cell))
-            tr += nodes.entry("", para)
+                para.extend(inline(first))
+            entry = nodes.entry("", para)
+            if below:
+                entry += nodes.paragraph("", "", *inline(below))
+            tr += entry
         body += tr
     return table
 
@@ -330,7 +338,9 @@ class FileFormat(SphinxDirective):
                     self.warn(f"{self.arguments[0]}: no meaning for {dotted!r}")
                 filled.append((key, kind, default, meaning))
             out.append(nodes.paragraph("", "", nodes.strong("", "", nodes.literal(text=header))))
-            out.append(_table(("key", "type", "default", "meaning"), filled))
+            # the key with its type below it: the meaning keeps the width
+            keyed = [(f"{key}\n{kind}", default, meaning) for key, kind, default, meaning in filled]
+            out.append(_table(("key, type", "default", "meaning"), keyed))
         for key in sorted(set(given) - used):
             self.warn(f"{self.arguments[0]}: {key!r} is no key of the file")
         return out
