@@ -308,8 +308,16 @@ def test_an_excitation_reference_replaces_the_controllers_pulses(tmp_path, clock
         return np.array([1500.0 + 1e3 * t, 1400.0])
 
     out = Recorder()
-    r = make(tmp_path, still, out, duration_s=0.01, command_rate_hz=500.0)
-    r.reference = ref
+    r = Runner(
+        PARAMS,
+        ["a", "b"],
+        still,
+        lambda sig: np.array([1500.0, 1500.0]) + sig.tau[:2],
+        out,
+        tmp_path,
+        RunOptions(duration_s=0.01, command_rate_hz=500.0),
+        reference=ref,
+    )
     report = r.run()
     assert report.extra["step_path"] == "python (an excitation reference)"
     # on the wall clock from the first sample: 0, 2, 4, 6, 8 ms
@@ -445,15 +453,16 @@ def test_the_joint_limit_names_the_joint_and_its_angle(tmp_path, clock):
 
 def test_clamped_pulses_count_targets_at_or_beyond_a_limit(tmp_path, clock):
     lo, hi = np.array([1000.0, 1000.0, 1000.0]), np.array([2000.0, 2000.0, 2000.0])
-    r = make(
-        tmp_path,
+    r = Runner(
+        PARAMS,
+        ["a", "b", "c"],
         still,
+        lambda sig: np.array([1000.0, 1500.0, 2000.0]),
         Recorder(),
-        n_servos=3,
-        pulses=lambda sig: np.array([1000.0, 1500.0, 2000.0]),
-        duration_s=0.01,
+        tmp_path,
+        RunOptions(duration_s=0.01),
+        pulse_limits_us=(lo, hi),
     )
-    r.limits = (lo, hi)
     report = r.run()
     assert report.clamped_pulses == 20  # 10 commands x 2 servos at a limit
     rows = rows_of(tmp_path)
@@ -937,3 +946,22 @@ def test_the_stop_latency_is_from_the_fault_to_servos_stopped_and_log_closed(tmp
     assert report.reason == "joint limit: ankle at +40.0 deg (limit 30)"
     assert report.extra["stop_latency_ms"] == pytest.approx(500.0, abs=0.1)
     assert report.extra["stopped_at_s"] == pytest.approx(0.018, abs=5e-4)  # sample 18
+
+
+def test_the_timing_report_takes_the_percentiles_of_the_periods_and_steps():
+    periods = [1e-3 * i for i in range(1, 102)]  # 1..101 ms
+    steps = [1e-6 * i for i in range(201)]  # 0..200 us
+    r = runner_mod._report("why", periods, steps, 7)
+    assert (r.reason, r.samples, r.overruns) == ("why", 201, 7)
+    assert r.period_p50_ms == pytest.approx(51.0) and r.period_p99_ms == pytest.approx(100.0)
+    assert r.period_max_ms == pytest.approx(101.0)
+    assert r.step_p50_us == pytest.approx(100.0) and r.step_p99_us == pytest.approx(198.0)
+
+
+def test_a_log_that_cannot_be_opened_stops_before_any_servo_moves(tmp_path, clock):
+    (tmp_path / "a-file").write_text("")
+    out = Recorder()
+    r = make(tmp_path / "a-file" / "run", still, out)  # a folder inside a file
+    report = r.run()
+    assert "Not a directory" in report.reason and report.samples == 0
+    assert out.events == ["slack_and_off"] and r.state == "stopped"
