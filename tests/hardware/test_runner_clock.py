@@ -382,6 +382,7 @@ def test_a_failed_first_reading_is_a_start_fault(tmp_path, clock):
     assert report.samples == 0 and out.events == ["slack_and_off"]
     assert "stopped_at_s" not in report.extra
     assert report.clamped_pulses == 0 and report.step_limited_pulses == 0  # no shaper yet
+    assert report.extra["step_path"] == "python"  # configure never got to choose
     assert math.isnan(report.period_p50_ms) and math.isnan(report.period_max_ms)
     assert math.isnan(report.step_p99_us)
     assert json.loads((tmp_path / "timing.json").read_text())["period_max_ms"] is None
@@ -965,3 +966,34 @@ def test_a_log_that_cannot_be_opened_stops_before_any_servo_moves(tmp_path, cloc
     report = r.run()
     assert "Not a directory" in report.reason and report.samples == 0
     assert out.events == ["slack_and_off"] and r.state == "stopped"
+
+
+def test_a_log_that_cannot_take_its_last_rows_is_said_after_the_reason(
+    tmp_path, clock, monkeypatch
+):
+    class FullAtClose(run_log.CsvLog):
+        def flush(self):
+            full = os.open("/dev/full", os.O_WRONLY)
+            os.dup2(full, self.fd)
+            os.close(full)
+            super().flush()
+
+    monkeypatch.setattr(runner_mod, "CsvLog", FullAtClose)
+    report = make(tmp_path, still, Recorder(), duration_s=0.05).run()  # 50 rows, one flush
+    assert report.reason == (
+        "completed; log: disk full ([Errno 28] No space left on device): 0 rows on disk in "
+        "trajectory.csv, 50 lost"
+    )
+
+
+def test_a_stop_asked_for_during_the_stop_returns_at_once(tmp_path, clock):
+    class Reentrant(Recorder):
+        def slack_and_off(self):
+            self.inner = runner.safe_stop("again")  # a signal handler's stop, say
+            return super().slack_and_off()
+
+    out = Reentrant()
+    runner = make(tmp_path, still, out, duration_s=0.01)
+    report = runner.run()
+    assert report.reason == "completed" and out.inner == "completed"
+    assert out.events.count("slack_and_off") == 1
