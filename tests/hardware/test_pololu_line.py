@@ -375,3 +375,15 @@ def test_after_a_complete_command_a_data_byte_is_an_error():
     d = MaestroDecoder()
     assert d.feed(bytes([0x90, 1, 0x05])) == [Command("get_position", "compact", None, 1)]
     assert counts(d) == (2, 1, 0, 0)
+
+
+def test_a_maestro_target_limit_must_lie_in_0_25_to_4095_75_us():
+    """A target of 0 switches the channel off [MAESTRO 5.e], so the lowest pulse is 1 unit."""
+    m = Maestro(Port(b""), channels=6, limits={0: (0.25, 4095.75)})
+    assert m.frame({0: 0.25}) == bytes([0x84, 0, 1, 0])
+    with pytest.raises(
+        ValueError,
+        match=r"^channel 0: limits 0\.\.2000 us are outside what a Maestro target can send "
+        r"\(0\.25\.\.4095\.75 us\)$",
+    ):
+        Maestro(Port(b""), channels=6, limits={0: (0.0, 2000.0)})
