@@ -122,3 +122,13 @@ def test_a_maestro_target_is_0_to_4095_75_us():
         maestro_target_units(4096.0)
     with pytest.raises(ValueError, match=r"^target must be finite, got inf$"):
         maestro_target_units(float("inf"))
+
+
+def test_a_maestro_commands_channel_and_device_number_are_7_bit():
+    from biobalance.hardware.pololu.maestro.commands import maestro_set_target
+
+    assert maestro_set_target(127, 1500.0, device=127) == bytes([0xAA, 127, 0x04, 127, 0x70, 0x2E])
+    with pytest.raises(ValueError, match=r"^channel must be in 0\.\.127, got 128$"):
+        maestro_set_target(128, 1500.0)
+    with pytest.raises(ValueError, match=r"^device number must be in 0\.\.127, got 128$"):
+        maestro_set_target(0, 1500.0, device=128)
