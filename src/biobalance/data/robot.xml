@@ -59,7 +59,7 @@ inertia about the hip axis is 0.00296 + 0.69*(0.010^2 + 0.0617^2) = 0.0056 kg m^
 (`biobalance reproduce` computes all of these from the file it is given).
 
 Joint names are what biobalance looks for: "ankle", "knee", "hip" (see docs/robot.md).
-Geoms are for drawing and (issue 4) contact; inertia comes only from the <inertial> elements.
+Geoms are for drawing and for contact; inertia comes only from the <inertial> elements.
 -->
 <mujoco model="biobalance-humanoid-sagittal">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
