@@ -72,9 +72,10 @@ mutate: $(STAMP)
 # The docs site (Sphinx, docs/conf.py) into site/html/, from a fresh read of every page (-E):
 # every warning is an error (-W), all of them reported in one run (--keep-going); the tutorial
 # notebook is executed (docs/docs-build.md). The build's own files stay in site/ too: its
-# doctrees, and the notebook's outputs, which myst-nb keeps beside the output folder.
+# doctrees, and the notebook's outputs, which myst-nb keeps beside the output folder. On all
+# cores (-j auto): the other pages are read while the notebook's kernel runs.
 docs: $(STAMP)
-	$(BIN)/sphinx-build -E -W --keep-going -q -b html -d site/doctrees docs site/html
+	$(BIN)/sphinx-build -E -W --keep-going -q -j auto -b html -d site/doctrees docs site/html
 
 # Resolve the newest versions the ranges allow today, for every platform and Python the
 # package supports, into the lock (then run `make test` before committing it).

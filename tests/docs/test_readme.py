@@ -684,8 +684,8 @@ def test_make_docs_builds_strict():
     """`make docs`: Sphinx from a fresh read (-E), every warning an error (-W), all of them
     reported (--keep-going), into the ignored site/ (what it builds is the docs CI's)."""
     (recipe,) = make_recipe("docs")
-    assert recipe.split() == ["sphinx-build", "-E", "-W", "--keep-going", "-q", "-b", "html",
-                              "-d", "site/doctrees", "docs", "site/html"]  # fmt: skip
+    assert recipe.split() == ["sphinx-build", "-E", "-W", "--keep-going", "-q", "-j", "auto",
+                              "-b", "html", "-d", "site/doctrees", "docs", "site/html"]  # fmt: skip
     assert "site/" in (ROOT / ".gitignore").read_text().splitlines()
 
 
