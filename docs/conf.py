@@ -43,9 +43,11 @@ myst_enable_extensions = ["colon_fence"]
 
 # --- the tutorial notebook (myst-nb) --------------------------------------------------------
 # Committed without outputs (tests/docs/test_notebook.py) and executed on every build, so its
-# figures show what the code does now; a cell that raises fails the build.
+# figures show what the code does now. A cell that raises stops the notebook with a warning
+# that shows the cell and its traceback: an error of the -W build, reported beside the build's
+# other warnings (raising instead would abort a parallel build with a bare traceback).
 nb_execution_mode = "force"
-nb_execution_raise_on_error = True
+nb_execution_raise_on_error = False
 nb_execution_show_tb = True
 nb_execution_in_temp = True  # the files it writes go to a temporary folder, not docs/
 nb_execution_timeout = 600  # [s] per cell: a first run after an edit recompiles numba's cache
