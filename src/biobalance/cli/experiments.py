@@ -4,7 +4,7 @@ diagnosis of why its robot kicked, each into a folder with report.md."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -19,6 +19,9 @@ from biobalance.cli.options import (
     load_inputs,
     progress_columns,
 )
+
+if TYPE_CHECKING:
+    from biobalance.io.out_path import OutDir
 
 __all__ = ["diagnose", "register", "reproduce"]
 
@@ -75,13 +78,13 @@ def reproduce(
     p, rob = load_inputs(params, robot, _duration(duration))
     if hardware is not None and robot_section:
         load_hardware(hardware)  # a bad file's one line before anything runs
-    _prepare(out_dir, overwrite, p)
-    with Progress(*progress_columns(), console=err) as bar:
+    claim = _prepare(out_dir, overwrite, p)
+    with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
         task = bar.add_task("paper experiment + gain search", total=n_tasks(robot_section))
         result = run(
             p,
             rob,
-            out_dir,
+            folder,
             progress=lambda: bar.advance(task),
             inverse=inverse,
             hardware=hardware,
@@ -121,14 +124,14 @@ def diagnose(
     hw_path = hardware or example_path("pololu-ssc")
     hw = load_hardware(hw_path)
     p, rob = load_inputs(params, robot, _duration(duration))
-    _prepare(out_dir, overwrite, p)
-    with Progress(*progress_columns(), console=err) as bar:
+    claim = _prepare(out_dir, overwrite, p)
+    with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
         task = bar.add_task("diagnose", total=n_runs(robot_section))
         rows = run(
             p,
             rob,
             hw,
-            out_dir,
+            folder,
             progress=lambda: bar.advance(task),
             on_robot=robot_section,
             hardware_name=hw_path.name,
@@ -137,21 +140,19 @@ def diagnose(
     out.print(f"{len(rows)} runs, {kicked} with feet lifted or slipped; wrote {out_dir}/report.md")
 
 
-_CLAIMS: list = []  # the output folders this process writes: their locks, held to its end
-
-
-def _prepare(out_dir: Path, overwrite: bool, p) -> None:
+def _prepare(out_dir: Path, overwrite: bool, p) -> OutDir:
     """Refuse what would fail later (memory, the output folder, a folder another process is
-    writing), then empty an old run's folder that ``--overwrite`` replaces (only a folder
-    biobalance marked as its own) and mark the folder; before any run starts."""
+    writing) and take the folder's lock, before any run starts. The runs are written in the
+    claim's folder: beside an old run that ``--overwrite`` replaces (only a folder biobalance
+    marked as its own), swapped in once all is written, so that an interrupt leaves the old
+    run or the new one, never neither (io/out_path.py)."""
     import os
 
-    from biobalance.io.out_path import claim_out_dir, clear_run_folder
+    from biobalance.io.out_path import claim_out_dir
 
     # The runs in memory at once: one per worker thread of the trial runner.
     check_memory(p, runs=max(1, os.cpu_count() or 1))
-    _CLAIMS.append(claim_out_dir(out_dir, command="experiment", overwrite=overwrite))
-    clear_run_folder(out_dir, "experiment")
+    return claim_out_dir(out_dir, command="experiment", overwrite=overwrite)
 
 
 def _duration(duration: float | None) -> dict[str, float]:
