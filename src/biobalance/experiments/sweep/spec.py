@@ -110,11 +110,15 @@ RandomAxis = Annotated[
 ]
 
 
+#: The most trials one sweep may have (``[random]``'s ``n``, the product of ``[grid]``'s axes).
+MAX_TRIALS = 10_000_000
+
+
 class RandomSpec(_Strict):
     """``[random]``: ``n`` trials drawn with ``seed``, one :class:`Range` or :class:`Choice`
     per axis."""
 
-    n: Annotated[int, Field(ge=1, le=10_000_000, strict=True)]
+    n: Annotated[int, Field(ge=1, le=MAX_TRIALS, strict=True)]
     seed: Annotated[int, Field(ge=0, strict=True)]
     # Each trial draws its own disturbances.noise_seed, so that sensor noise differs between
     # trials (set false to keep the base's seed).
@@ -223,6 +227,12 @@ def _raw_spec(data: dict[str, Any], where: str) -> tuple[SweepSpec, dict[str, An
             if not isinstance(values, list) or not values:
                 raise InputError(f"{where}: 'grid.{key}': must be a non-empty list of values")
             grid[key] = _normalise_values(values)
+        n = math.prod(len(v) for v in grid.values())
+        if n > MAX_TRIALS:  # before anything is checked, held or written per trial
+            sizes = " x ".join(str(len(v)) for v in grid.values())
+            raise InputError(
+                f"{where}: 'grid': {n} trials ({sizes}); at most {MAX_TRIALS} in one sweep"
+            )
         raw["grid"] = grid
     if "random" in data:
         rnd = dict(data["random"])
