@@ -3,6 +3,7 @@ hold, files and lock files that biobalance did not write, limits beyond the hard
 
 from __future__ import annotations
 
+import os
 import sys
 
 import pytest
@@ -41,3 +42,67 @@ def test_a_grid_over_the_trial_limit_is_refused_before_anything_is_written(
         "at most 10000000",
     )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["huge.toml"]
+
+
+# --- lock files: only biobalance's own are reused or removed --------------------------------
+
+
+def _user_lock(kind, path):
+    if kind == "file":
+        path.write_text("my notes\n")
+    elif kind == "folder":
+        path.mkdir()
+        (path / "keep").write_text("mine\n")
+    else:
+        path.symlink_to(path.parent / "elsewhere")
+
+
+def _untouched(kind, path):
+    if kind == "file":
+        assert path.read_text() == "my notes\n"
+    elif kind == "folder":
+        assert (path / "keep").read_text() == "mine\n"
+    else:
+        assert os.readlink(path) == str(path.parent / "elsewhere")
+
+
+@pytest.mark.parametrize("kind", ["file", "folder", "symlink"])
+def test_a_folder_lock_name_taken_by_a_user_file_is_refused_and_kept(
+    tmp_path, capsys, monkeypatch, kind
+):
+    lock = tmp_path / ".uu.lock"
+    _user_lock(kind, lock)
+    out = tmp_path / "uu"
+    _refused(
+        ["simulate", "--out", str(out), "--duration", "0.05"],
+        capsys,
+        monkeypatch,
+        str(lock),
+        "not one of biobalance's",
+    )
+    _untouched(kind, lock)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("kind", ["file", "folder", "symlink"])
+def test_a_link_lock_name_taken_by_a_user_file_is_refused_and_kept(tmp_path, kind):
+    from biobalance.config.errors import InputError
+    from biobalance.hardware.emulator import server
+
+    lock = tmp_path / ".zz.tty.lock"
+    _user_lock(kind, lock)
+    link = tmp_path / "zz.tty"
+    with pytest.raises(InputError, match="not one of biobalance's"):
+        server.open_link(link)
+    _untouched(kind, lock)
+    assert not link.is_symlink() and not link.exists()
+
+
+def test_a_lock_file_of_biobalance_is_reused_then_removed(tmp_path):
+    from biobalance.io.lock_file import LOCK_MARKER
+    from biobalance.io.out_path import claim_out_dir
+
+    lock = tmp_path / ".o.lock"
+    lock.write_text(f"{LOCK_MARKER}\n")  # left by a killed writer
+    claim_out_dir(tmp_path / "o", command="simulate").release()
+    assert not lock.exists()

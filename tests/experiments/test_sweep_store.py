@@ -33,9 +33,11 @@ def test_a_second_sweep_on_one_folder_is_refused(tmp_path):
     import fcntl
     import os
 
+    from biobalance.io.lock_file import LOCK_MARKER
     from biobalance.io.out_path import lock_path
 
     fd = os.open(lock_path(tmp_path / "sweep"), os.O_RDWR | os.O_CREAT)  # another sweep's
+    os.write(fd, f"{LOCK_MARKER}\n".encode())
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     try:
         with pytest.raises(InputError, match="another biobalance process is writing"):

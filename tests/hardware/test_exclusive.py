@@ -18,6 +18,7 @@ from biobalance.hardware import link as hwlink
 from biobalance.hardware.config import example_path, load_hardware
 from biobalance.hardware.emulator import server
 from biobalance.hardware.link_lock import link_lock_path
+from biobalance.io.lock_file import LOCK_MARKER
 
 MAESTRO = example_path("maestro")
 
@@ -168,7 +169,8 @@ def test_a_killed_emulators_link_is_refused_by_run_and_free_for_the_next_emulato
 def test_a_stale_lock_file_never_lets_the_emulator_replace_another_path(tmp_path):
     link = tmp_path / "by-id-link"
     link.symlink_to(tmp_path / "the-real-device")
-    link_lock_path(link).write_text("999999 /dev/pts/999")  # free, naming another target
+    # free, of a biobalance emulator, naming another target
+    link_lock_path(link).write_text(f"{LOCK_MARKER}\n999999 /dev/pts/999\n")
     with pytest.raises(InputError, match="refusing to replace it"):
         server.open_link(link)
     assert os.readlink(link) == str(tmp_path / "the-real-device")

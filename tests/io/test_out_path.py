@@ -69,9 +69,11 @@ def held_elsewhere(out):
     import fcntl
     import os
 
+    from biobalance.io.lock_file import LOCK_MARKER
     from biobalance.io.out_path import lock_path
 
     fd = os.open(lock_path(out), os.O_RDWR | os.O_CREAT)
+    os.write(fd, f"{LOCK_MARKER}\n".encode())  # biobalance's, as every lock file it makes
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     return fd
 

@@ -4,14 +4,17 @@ A serial port is opened exclusively (pyserial's ``exclusive``: a ``flock`` on th
 whichever path names it, a pty's included). The *link* an emulator makes (``emulate --link``, a
 symlink to its pty) is a name, not a device: two emulators could each make one, and a killed
 one leaves its link behind. So the emulator holds ``<parent>/.<name>.lock`` with
-``flock(LOCK_EX)`` for as long as it serves the link, and writes into it its pid and the pty
-the link points to:
+``flock(LOCK_EX)`` for as long as it serves the link, and writes into it, after the marker line
+that makes it one of biobalance's (:mod:`biobalance.io.lock_file`), its pid and the pty the
+link points to:
 
 - a second emulator on the same link finds the lock held and is refused;
 - the kernel releases a ``flock`` when its process dies, SIGKILL included, so a lock file
   left by a killed emulator is free: the next emulator takes it, and a link still pointing
   where the file says (the dead emulator's own link) is replaced, while any other path there
   (a ``/dev/serial/by-id`` link, a file) is still refused and left untouched;
+- a file of the user's at the lock file's path (no marker, or not a regular file) is refused
+  and left untouched;
 - ``run`` on a link whose lock file is free refuses it: its emulator is gone, and the pty
   name it points to may since have been given to another terminal.
 """
@@ -24,6 +27,7 @@ import time
 from pathlib import Path
 
 from biobalance.config.errors import InputError
+from biobalance.io.lock_file import lock_body, open_lock_file, write_lock_body
 
 __all__ = ["LinkLock", "link_lock_path", "stale_link"]
 
@@ -88,13 +92,9 @@ class LinkLock:
         """
         path = link_lock_path(link)
         for _ in range(3):
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise InputError(f"{link}: cannot lock it ({exc.strerror or exc})") from None
+            fd = open_lock_file(path, str(link))  # a file there not of ours: refused, kept
             if not _flock(fd, fcntl.LOCK_EX, _WAIT_S):
-                said = _read(fd)
+                said = lock_body(fd)
                 os.close(fd)
                 pid = said.split(" ", 1)[0] if said else "?"
                 raise InputError(
@@ -103,7 +103,7 @@ class LinkLock:
                 )
             try:  # still the file at the path (not one an earlier holder removed meanwhile)
                 if os.fstat(fd).st_ino == os.stat(path).st_ino:
-                    return cls(Path(link), fd, _read(fd))
+                    return cls(Path(link), fd, lock_body(fd))
             except OSError:
                 pass
             os.close(fd)
@@ -127,8 +127,7 @@ class LinkLock:
         target : str
             The pty the link points to.
         """
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()} {target}".encode(), 0)
+        write_lock_body(self._fd, f"{os.getpid()} {target}")
 
     def release(self) -> None:
         """Remove the lock file (while still locked, only if it is still this one) and give
@@ -171,7 +170,7 @@ def stale_link(port: str) -> str | None:
         if not _flock(fd, fcntl.LOCK_SH, 0.0):
             return None  # held: its emulator is alive
         target = os.readlink(link)
-        _, _, said = _read(fd).partition(" ")
+        _, _, said = lock_body(fd).partition(" ")
         return target if said == target else None
     except OSError:
         return None
@@ -190,10 +189,3 @@ def _flock(fd: int, how: int, wait_s: float) -> bool:
             if time.monotonic() >= t_end:
                 return False
             time.sleep(0.01)
-
-
-def _read(fd: int) -> str:
-    try:
-        return os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
-    except OSError:
-        return ""

@@ -5,6 +5,7 @@
 - :mod:`~biobalance.io.fast_format`     ``'%.10g'`` for whole arrays (np.savetxt's bytes, faster)
 - :mod:`~biobalance.io.trajectory_parquet`  the log as Parquet (``--format parquet``)
 - :mod:`~biobalance.io.out_path`        output folders checked before computing
+- :mod:`~biobalance.io.lock_file`       lock files that are biobalance's own (a marker in them)
 - :mod:`~biobalance.io.run_folder`      a run folder: trajectory.csv, ground_reaction.csv,
   summary.json (:func:`write_run`)
 - :mod:`~biobalance.io.run_data`        runs and sweeps as pandas DataFrames (:func:`load_run`,

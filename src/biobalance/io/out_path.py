@@ -31,6 +31,7 @@ import threading
 from pathlib import Path
 
 from biobalance.config.errors import InputError
+from biobalance.io.lock_file import open_lock_file
 
 __all__ = [
     "MARKER",
@@ -449,11 +450,8 @@ def _lock(path: Path, option: str, out: Path) -> int:
     if earlier is not None:
         earlier.release()
     for _ in range(3):
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as exc:
-            raise InputError(f"{option} {out}: cannot lock it ({exc.strerror or exc})") from None
+        # a file at the lock's path that biobalance did not write is refused and kept
+        fd = open_lock_file(path, f"{option} {out}")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
