@@ -954,9 +954,12 @@ def test_the_timing_report_takes_the_percentiles_of_the_periods_and_steps():
     steps = [1e-6 * i for i in range(201)]  # 0..200 us
     r = runner_mod._report("why", periods, steps, 7)
     assert (r.reason, r.samples, r.overruns) == ("why", 201, 7)
-    assert r.period_p50_ms == pytest.approx(51.0) and r.period_p99_ms == pytest.approx(100.0)
-    assert r.period_max_ms == pytest.approx(101.0)
-    assert r.step_p50_us == pytest.approx(100.0) and r.step_p99_us == pytest.approx(198.0)
+    exact = {"rel": 1e-12}  # milliseconds and microseconds, not a part per million off
+    assert r.period_p50_ms == pytest.approx(51.0, **exact)
+    assert r.period_p99_ms == pytest.approx(100.0, **exact)
+    assert r.period_max_ms == pytest.approx(101.0, **exact)
+    assert r.step_p50_us == pytest.approx(100.0, **exact)
+    assert r.step_p99_us == pytest.approx(198.0, **exact)
 
 
 def test_a_log_that_cannot_be_opened_stops_before_any_servo_moves(tmp_path, clock):
