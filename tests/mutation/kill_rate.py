@@ -14,6 +14,7 @@ left unchecked (an interrupted run).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import subprocess
@@ -73,12 +74,12 @@ def main() -> int:
     for mod, c in sorted(per.items()):
         total.update(c)
         print(f"{mod:48s} {c['mutants']:8d} {c['killed']:8d} {c['equivalent']:8d} "
-              f"{c['survived']:8d} {_score(c):8.1%} {c['untested']:8d}")  # fmt: skip
+              f"{c['survived']:8d} {_shown(_score(c)):>8s} {c['untested']:8d}")  # fmt: skip
     print(f"{'all':48s} {total['mutants']:8d} {total['killed']:8d} {total['equivalent']:8d} "
-          f"{total['survived']:8d} {_score(total):8.1%} {total['untested']:8d}")  # fmt: skip
+          f"{total['survived']:8d} {_shown(_score(total)):>8s} {total['untested']:8d}")  # fmt: skip
     print(f"killed {total['killed']} of {total['mutants']} mutants "
-          f"({total['killed'] / max(total['mutants'], 1):.1%}); "
-          f"mutation score (equivalent ones set aside) {_score(total):.1%}")  # fmt: skip
+          f"({_shown(total['killed'] / max(total['mutants'], 1))}); "
+          f"mutation score (equivalent ones set aside) {_shown(_score(total))}")  # fmt: skip
     stale = sorted(listed - set(status))
     if stale:
         print(f"equivalent.toml names {len(stale)} mutant(s) this run did not make: {stale[:5]}")
@@ -138,6 +139,11 @@ def _replacements(line: str, a: str, b: str) -> list[str]:
         out.append(line[:i] + b + line[i + len(a) :])
         i = line.find(a, i + 1)
     return out
+
+
+def _shown(x: float) -> str:
+    """A fraction as a percentage rounded down to 0.1 %: 3655 of 3656 is 99.9 %, not 100.0 %."""
+    return f"{math.floor(x * 1000 + 1e-9) / 10:.1f}%"
 
 
 def _score(c: Counter) -> float:
