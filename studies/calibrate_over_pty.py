@@ -1,5 +1,5 @@
 """Calibrate the emulated robot's potentiometers over the pty (docs/sim-to-real.md,
-"Calibrating over the pty first"), as a user at two terminals would: ``emulate --jig`` holds
+"Calibrate over the pty first"), as a user at two terminals would: ``emulate --jig`` holds
 the robot at the posture typed on its standard input, ``calibrate`` asks for each joint at
 each angle in turn.
 

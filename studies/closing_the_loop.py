@@ -1,4 +1,4 @@
-"""Closing the loop (docs/sim-to-real.md): the gain sets on the stand-in robot, as a table and
+"""Closing the loop (docs/identification.md): the gain sets on the stand-in robot, as a table and
 a figure.
 
     .venv/bin/python studies/closing_the_loop.py \
@@ -11,8 +11,8 @@ It reads the folder of
     biobalance sweep --spec examples/sweeps/robot-identified.toml \
         --physical examples/deviations/stand-in.toml --out results/closing-the-loop/check-on-truth
 
-(docs/sim-to-real.md, "Closing the loop"), whose [grid] is the product of the gain sets' Kp
-and Kd/Kp values, and keeps the *pure* sets (both values of one set, :data:`GAIN_SETS`).
+(docs/identification.md, "Closing the loop, measured"), whose [grid] is the product of the gain
+sets' Kp and Kd/Kp values, and keeps the *pure* sets (both values of one set, :data:`GAIN_SETS`).
 It prints one markdown row per set over its 12 runs (4 initial angles x 3 noise seeds):
 stands, feet lifted (and when), max |ankle|, late rms, and ``tune``'s cost of the set on
 this robot per noise seed (its four initial angles: what ``tune`` minimised on its twin,

@@ -1,4 +1,4 @@
-"""Closing the loop over a pty (docs/sim-to-real.md, "The second robot, end to end over the
+"""Closing the loop over a pty (docs/identification.md, "The second robot, end to end over the
 pty"): gain sets run by ``biobalance run`` on the emulated robot, judged from the emulator's
 own truth.
 

@@ -237,7 +237,7 @@ def run(
             "--excite",
             metavar="steps|chirp|both",
             help="Identification excitation instead of the controller: steps, chirp or both "
-            "(docs/sim-to-real.md; hold the robot upright, feet clamped).",
+            "(docs/identification.md; hold the robot upright, feet clamped).",
         ),
     ] = None,
 ) -> None:
@@ -276,7 +276,7 @@ def run(
     budget = line_budget(hw)
     cmd_rate, chosen = _command_rate(budget, rate, command_rate)
     # The device-side watchdog: refuse a Maestro whose serial timeout is off or unknown
-    # (docs/hardware.md, "Device-side watchdog"); a dry run powers nothing, so it only warns.
+    # (docs/servo-pipeline.md, "Device-side watchdog"); a dry run powers nothing, so it only warns.
     dog = hwlink.device_watchdog(hw, None if dry_run else _usb_timeout)
     if not dog.ok and dog.can_have and not (dry_run or no_device_watchdog):
         raise InputError(

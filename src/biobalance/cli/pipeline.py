@@ -7,7 +7,7 @@
 
 The torque realisation (the paper's Fig. 5) takes a joint torque [N m] and prints a table
 (grouped by joint) of every servo's role, forces, contraction, angles, pulse and protocol
-value. The equilibrium realisation (docs/hardware.md, "The equilibrium realisation") takes the
+value. The equilibrium realisation (docs/servo-pipeline.md, "The equilibrium realisation") takes the
 filtered command in joint space, u_f [rad] (``--command``; s_f = R u_f), or the filtered muscle
 command s_f [m] itself (``--muscle-command``, the six muscles in SPEC 2 order), and prints each
 servo's command, wound contraction, angles, pulse, protocol value and its wire's tension at
@@ -147,7 +147,7 @@ def equilibrium_report(
     command_rad: list[float] | None = None,
     stretch_filt_m: list[float] | None = None,
 ) -> dict[str, Any]:
-    """The JSON document of the equilibrium chain (docs/hardware.md, "The equilibrium
+    """The JSON document of the equilibrium chain (docs/servo-pipeline.md, "The equilibrium
     realisation"): every stage per servo for one filtered command.
 
     Parameters
@@ -375,7 +375,7 @@ def _table(report: dict[str, Any]) -> Table:
 
 def pipeline(
     hardware: Annotated[
-        Path, typer.Option("--hardware", help="Hardware TOML file (see docs/hardware.md).")
+        Path, typer.Option("--hardware", help="Hardware TOML file (see docs/formats.md).")
     ],
     torque: Annotated[
         str | None,

@@ -164,7 +164,7 @@ def _servo_twin(
         hw = load_hardware(hardware)
         updates["simulation.muscles"] = "sampled"  # the muscle model runs in the controller
         if not named_gains:
-            # the gains its realisation was tuned with (docs/hardware.md, "[control]")
+            # the gains its realisation was tuned with (docs/formats.md, "The hardware file")
             updates |= hw.control.gain_updates()
         unknown = [n for n in names if n not in ServoOptions.names()]
         if unknown:
@@ -382,7 +382,7 @@ def simulate(
             "--excite",
             metavar="steps|chirp|both",
             help="With --actuators servo: the servos follow the identification excitation "
-            "(steps, chirp or both, as run --excite; docs/sim-to-real.md) instead of the "
+            "(steps, chirp or both, as run --excite; docs/identification.md) instead of the "
             "controller, on the Python twin; feet fixed (held) unless --feet, upright unless "
             "--ic-*, as long as the schedule unless --duration. The folder is a log "
             "`identify --log` reads.",

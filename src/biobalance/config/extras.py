@@ -22,7 +22,7 @@ EXTRAS = {
     "viz": "videos and live views (imageio-ffmpeg, rerun-sdk)",
     "gym": "the Gymnasium environments (gymnasium)",
     "data": "runs and sweeps as pandas DataFrames (pandas, pyarrow)",
-    "docs": "the documentation site (mkdocs, mkdocstrings)",
+    "docs": "the documentation site (Sphinx, MyST-NB, numpydoc, Furo)",
 }
 
 

@@ -349,7 +349,7 @@ def _damping_note(p: Params, robot: Robot, kicked: dict, toppled: dict, lo: floa
             else ", against the prediction: the cause lies elsewhere."
         )
         + " The servo path's slack zone and servo update rate add dynamics of their own "
-        "(docs/hardware.md)."
+        "(docs/servo-pipeline.md)."
     )
 
 

@@ -32,7 +32,7 @@ file: :class:`~biobalance.sim.unknowns.Deviation`) is the physical robot the upd
 deviate *from*: its scales multiply the updates', its offsets add to theirs
 (:func:`trial_deviation`), so the same robot given as a file or as axes is the same trial. The
 pipeline still believes the hardware file (:func:`trial_params`, :func:`build_trial_plant`;
-docs/sim-to-real.md says why).
+docs/identification.md says why).
 
 Sensor bias (``disturbances.sensor_bias_deg``), friction (``plant.friction``) and noise are
 parameters. :func:`robot_summary` is the output a robot study needs: ``summarize`` plus what

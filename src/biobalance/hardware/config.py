@@ -1,6 +1,6 @@
 """The hardware file: servo boards, servos, springs, joint geometry, potentiometers.
 
-A TOML file (format in docs/hardware.md; examples in examples/hardware/) read by
+A TOML file (format in docs/formats.md; examples in examples/hardware/) read by
 :func:`load_hardware`, validated with pydantic. Any problem raises
 :class:`biobalance.config.errors.InputError` with one line ``FILE: 'key': reason``, where ``key`` is
 the dotted path inside the file (``servos.3.channel``), so the CLI can print it and exit 2.
@@ -78,7 +78,7 @@ Positive = Annotated[_Float, Field(gt=0)]
 NonNeg = Annotated[_Float, Field(ge=0)]
 Name = Annotated[StrictStr, Field(min_length=1)]
 
-# Pulse widths each protocol can carry [us] (docs/hardware.md, "Protocols"), from the vendor
+# Pulse widths each protocol can carry [us] (docs/servo-pipeline.md, "Protocols"), from the vendor
 # modules: absolute position 500..5500 in 0.5 us units (250-2750 us); Mini SSC 0..254 over
 # neutral -/+ range (500-2500 us at 180 degrees, 1000-2000 us at 90); a 14-bit Maestro target
 # in quarter-microseconds (0-4095.75 us).
@@ -245,7 +245,8 @@ REALISATIONS: tuple[str, ...] = ("torque", "equilibrium")
 
 
 class ControlConfig(_Section):
-    """How the controller's output becomes servo angles (docs/hardware.md, "Realisations").
+    """How the controller's output becomes servo angles (docs/servo-pipeline.md, "The
+    realisations").
 
     - ``"torque"``: the paper's Fig. 5 (Section 2.2): the muscle model's joint torque is turned
       into the servo angle that makes the agonist's spring pull with it.
@@ -569,7 +570,7 @@ def load_hardware(path: str | Path) -> HardwareConfig:
     Parameters
     ----------
     path : str or Path
-        The file (format in docs/hardware.md).
+        The file (format in docs/formats.md).
 
     Returns
     -------

@@ -5,7 +5,7 @@ The pose: every wire wound ``pretension_m`` into its stiff spring beyond just ta
 equilibrium realisation's rest, ``pipeline.equilibrium_contraction`` with s_f = 0). Both sides
 of every joint then pull, and the joint's spring stiffness 2 n a^2 k_stiff (ankle ~33, knee
 ~77, hip ~81 N m/rad with the example files) exceeds the gravity stiffness (ankle ~6.7 N m/rad,
-docs/hardware.md), so the robot holds itself open loop. The excitation moves the joint's
+docs/servo-pipeline.md), so the robot holds itself open loop. The excitation moves the joint's
 spring equilibrium u_j [rad]: servo i on joint j winds c_i = travel + pretension + s_i a_j u_j,
 one joint at a time (ankle, knee, hip), the others at rest:
 

@@ -435,7 +435,7 @@ def angle_source(hw: HardwareConfig, port: SerialPort | None, adc_port: SerialPo
     if adc_port is None:
         raise InputError(
             f"run: the potentiometers are on A/D hardware (source '{pots[0].source}'): give "
-            "--adc-port (docs/hardware.md, 'Other A/D hardware')"
+            "--adc-port (docs/hardware.md, 'Read the potentiometers through other A/D hardware')"
         )
     return AdcPots(hw, adc_port)
 

@@ -1,4 +1,4 @@
-"""The robot's safety layers that shape what is sent (docs/hardware.md, "Safety layers").
+"""The robot's safety layers that shape what is sent (docs/servo-pipeline.md, "Safety layers").
 
 - :func:`slack_pulses`    each servo's slack position: the pulse at which its wire carries no
   tension with the joint upright, computed from its ``slack_angle_deg`` through the

@@ -50,7 +50,7 @@ Search. The residual is no bowl: where the model's modes ring out of step with t
 is a plateau (a wrong frequency leaves about the rings' rms whatever the parameters), and the
 truth sits in a narrow valley of it (stiffness and trunk mass together set the knee and hip
 modes; servo speed and the frame's phase together set when each step lands: on seed 12 of
-docs/sim-to-real.md, the other parameters at the truth, the rms goes from 0.100 deg at the
+docs/identification.md, the other parameters at the truth, the rms goes from 0.100 deg at the
 true servo speed to 0.168 half a prior half-range off). So the fit runs in stages, each
 only while the rms is above what the measurement explains (:data:`FLOOR_RATIO` x
 :func:`noise_floor`):
@@ -147,7 +147,7 @@ DEFAULT_FIT = (
 #: its phase is set by command timing to the millisecond, which the log cannot pin down: on
 #: an emulated run over a pty the fit with the ankle put the stiff spring 5 % and the trunk
 #: mass 7 % off, outside their own intervals; without it, 2 % and 4 %, inside them
-#: (docs/sim-to-real.md).
+#: (docs/identification.md).
 FIT_JOINTS = ("knee", "hip")
 BOUND_FACTOR = 1.5  # the search box: 1.5 x the prior range, so a truth at its edge is inside
 #: [estimate] An rms residual above this after the fit means the model did not follow the
@@ -179,7 +179,7 @@ SCAN_ROUNDS = 2
 STOP_TOL = 1e-4
 #: [estimate] The most the final rms may exceed the noise floor by: 1.5, i.e. the part the
 #: floor does not explain, sqrt(rms^2 - floor^2), at most 1.1 x the floor. Measured
-#: (docs/sim-to-real.md): fits in the truth's basin 1.01 x on twin logs (timing exact) and
+#: (docs/identification.md): fits in the truth's basin 1.01 x on twin logs (timing exact) and
 #: 1.09-1.34 x over a pty (the scheduling's millisecond jitter, which the replay cannot
 #: follow); fits from the nominal model stuck in a local minimum 2.1-3.0 x (0.212-0.298 deg
 #: against 0.100), the best short fit of seed 12's multi-start 1.7 x.

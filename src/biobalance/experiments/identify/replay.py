@@ -11,7 +11,7 @@ so the replay never uses it: a row's potentiometer reading is placed at its meas
 cumulative ``period_s``, and the row's pulses at the moment their bytes were written,
 ``t_sent_s`` (a column of the runner's log; a log without it falls back to the sample's time,
 up to a sample period plus the read and step early). On a loaded machine the two differ by
-milliseconds to tens of milliseconds (docs/sim-to-real.md). The replay runs in 1 ms ticks as the
+milliseconds to tens of milliseconds (docs/identification.md). The replay runs in 1 ms ticks as the
 emulator does. The servo's update instants have an unknown phase against the run
 (``latch_phase_s``, the command latency of a 50 Hz servo frame, 0-20 ms).
 """

@@ -493,7 +493,7 @@ def _table(runs: OnRobot) -> list[str]:
 def _spring_stiffness(hw: HardwareConfig, joint: str) -> tuple[float, int, float]:
     """(k_j, servos on both sides, arm a_j): k_j = (n_pos + n_neg) a_j^2 k_stiff [N m/rad],
     the joint stiffness of its pretensioned wires while both sides stay in the stiff spring
-    (docs/hardware.md, "The equilibrium realisation")."""
+    (docs/servo-pipeline.md, "The equilibrium realisation")."""
     n = len(servos_on(hw, joint, "pos")) + len(servos_on(hw, joint, "neg"))
     a = moment_arm(hw, joint)
     return n * a**2 * hw.spring.stiff_N_per_m, n, a

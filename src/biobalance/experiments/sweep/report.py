@@ -178,7 +178,7 @@ def _mark_paper(ax: Any, sweep: Sweep, g: dict[str, Any]) -> None:
 
     The paper's gains (Fig. 4's muscle model), or on a twin sweep whose hardware file carries
     its realisation's gains those (the paper's mean something else in the equilibrium
-    realisation, docs/hardware.md "[control]").
+    realisation, docs/formats.md, "The hardware file").
     """
     m = sweep.map
     shipped = _hardware_gains(sweep)

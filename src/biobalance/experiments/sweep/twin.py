@@ -8,7 +8,7 @@ A spec file's top level, or its ``[base]``, may hold (docs/sweep.md):
 ``physical``         a deviation file (``identify``'s ``identified.toml``, or ``emulate --truth``'s
                      JSON; relative to the spec file): the physical robot the trials run is the
                      deviated one, the random axes' unknowns compose on top of it; the
-                     pipeline keeps believing ``hardware`` (docs/sim-to-real.md)
+                     pipeline keeps believing ``hardware`` (docs/identification.md)
 ``sensing``          true: the controller sees the file's potentiometers (resolution,
                      filtered-difference velocity), as on the robot (default false)
 ``realisation``      "torque" or "equilibrium": overrides the file's ``[control] realisation``

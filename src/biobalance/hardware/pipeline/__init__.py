@@ -23,7 +23,7 @@ each summed over both legs (SPEC 4). Per joint j and per servo i on it:
 
 Antagonists are commanded F_m = 0, i.e. theta = theta_taut.
 
-THE SLACK ZONE (a decision; docs/hardware.md explains it too). Each servo's
+THE SLACK ZONE (a decision; docs/servo-pipeline.md explains it too). Each servo's
 ``slack_angle_deg`` theta_s is, as in the paper, the rotation from its rest position
 (``neutral_us``) that eliminates that servo's slack: it bottoms out the soft spring, where the
 tension is F_s. The soft spring's travel takes ``travel / r`` rad of horn rotation, so the wire
