@@ -138,10 +138,15 @@ def _old_module_names(text: str) -> str:
 # What a JSON file may hold that depends on where or when it was written, not on what the
 # package computed: a path, a wall-clock time.
 UNHASHED_KEYS = ("path", "elapsed_s")
-# JSON numbers are hashed to the trajectory CSV's precision ("%.10g"): a summary's statistics
-# (a sum, np.polyfit's least squares, MuJoCo's weld forces) differ in their last bits between
-# numpy, OpenBLAS and MuJoCo releases while every trajectory.csv keeps its bytes.
+# JSON numbers and a Parquet table's floats are hashed to the trajectory CSV's precision
+# ("%.10g"): a summary's statistics (a sum, np.polyfit's least squares, MuJoCo's weld forces)
+# differ in their last bits between numpy, OpenBLAS and MuJoCo releases while every
+# trajectory.csv keeps its bytes.
 JSON_DIGITS = 10
+
+
+def _digits(value):
+    return float(f"{value:.{JSON_DIGITS}g}") if isinstance(value, float) else value
 
 
 def _canonical_json(path: Path) -> bytes:
@@ -152,9 +157,7 @@ def _canonical_json(path: Path) -> bytes:
             return {k: strip(v) for k, v in obj.items() if k not in UNHASHED_KEYS}
         if isinstance(obj, list):
             return [strip(v) for v in obj]
-        if isinstance(obj, float):
-            return float(f"{obj:.{JSON_DIGITS}g}")
-        return obj
+        return _digits(obj)
 
     return json.dumps(strip(data), sort_keys=True).encode()
 
@@ -164,7 +167,8 @@ def _canonical_parquet(path: Path) -> bytes:
 
     table = pq.read_table(path)
     cols = sorted(c for c in table.column_names if c not in ("elapsed_s",))
-    rows = sorted(zip(*(table.column(c).to_pylist() for c in cols), strict=True), key=repr)
+    columns = ([_digits(v) for v in table.column(c).to_pylist()] for c in cols)
+    rows = sorted(zip(*columns, strict=True), key=repr)
     return repr((cols, rows)).encode()
 
 
