@@ -78,9 +78,10 @@ docs: $(STAMP)
 	$(BIN)/sphinx-build -E -W --keep-going -q -j auto -b html -d site/doctrees docs site/html
 
 # Resolve the newest versions the ranges allow today, for every platform and Python the
-# package supports, into the lock (then run `make test` before committing it).
+# package supports, into the lock (then run `make test` before committing it). --upgrade:
+# without it uv keeps every version the lock already pins, and the lock never moves.
 lock: | $(UV)
-	$(UV) pip compile --quiet --universal --all-extras --python-version 3.11 \
+	$(UV) pip compile --quiet --upgrade --universal --all-extras --python-version 3.11 \
 		--custom-compile-command "make lock" pyproject.toml -o $(LOCK)
 
 # The suite on the newest versions the ranges allow (not the lock), in a fresh environment.
