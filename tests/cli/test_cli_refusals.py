@@ -106,3 +106,44 @@ def test_a_lock_file_of_biobalance_is_reused_then_removed(tmp_path):
     lock.write_text(f"{LOCK_MARKER}\n")  # left by a killed writer
     claim_out_dir(tmp_path / "o", command="simulate").release()
     assert not lock.exists()
+
+
+# --- emulate's files: an existing one only with --overwrite -----------------------------------
+
+
+@pytest.mark.parametrize("option", ["--truth", "--rerun-save"])
+def test_emulate_refuses_an_existing_file_without_overwrite(tmp_path, capsys, monkeypatch, option):
+    from biobalance.hardware.config import example_path
+
+    f = tmp_path / "mine.out"
+    f.write_text("keep me\n")
+    link = tmp_path / "robot.tty"
+    argv = ["emulate", "--hardware", str(example_path("maestro")), "--link", str(link)]
+    _refused(
+        [*argv, "--duration", "0.01", "--perturb", "1", option, str(f)],
+        capsys,
+        monkeypatch,
+        f"{option} {f}: exists; give --overwrite",
+    )
+    assert f.read_text() == "keep me\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.out"]
+
+
+def test_emulate_truth_replaces_an_existing_file_with_overwrite(tmp_path, monkeypatch):
+    """With --overwrite the check lets it through (the emulator itself is not started here)."""
+    from biobalance.hardware.config import example_path
+    from biobalance.sim.servo_robot import EmulatedRobot
+
+    f = tmp_path / "dev.json"
+    f.write_text("old\n")
+
+    def not_built(*a, **k):  # the deviations are written before the robot is built
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(EmulatedRobot, "build", not_built)
+    argv = ["emulate", "--hardware", str(example_path("maestro")), "--link", str(tmp_path / "l")]
+    monkeypatch.setattr(sys, "argv", ["biobalance", *argv, "--perturb", "1", "--truth", str(f),
+                                      "--overwrite"])  # fmt: skip
+    with pytest.raises((KeyboardInterrupt, SystemExit)):
+        main()
+    assert f.read_text() != "old\n" and "{" in f.read_text()

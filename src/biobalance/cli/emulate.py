@@ -123,6 +123,10 @@ def emulate(
             help="A flaky A/D line: after this many replies, every other one is lost.",
         ),
     ] = None,
+    overwrite: Annotated[
+        bool,
+        typer.Option("--overwrite", help="Replace an existing --truth or --rerun-save file."),
+    ] = False,
 ) -> None:
     """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
     from biobalance.config.params import load_params
@@ -144,10 +148,9 @@ def emulate(
         raise InputError(f"emulate: --ic-ankle {ic_ankle:g} rad is not in [-pi/2, pi/2]")
     if lose_adc_replies_after is not None and lose_adc_replies_after < 0:
         raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
+    _new_file(truth, "--truth", overwrite)
     if rerun_save is not None:
-        from biobalance.io.out_path import check_out_file
-
-        check_out_file(rerun_save, option="--rerun-save")
+        _new_file(rerun_save, "--rerun-save", overwrite)
         from biobalance.config.extras import require
 
         require("rerun", "viz", "emulate --rerun-save")
@@ -354,6 +357,21 @@ def _write_truth(recorder, out: Path, rob) -> None:
         f"{s['outcome']}; wrote {out}",
         highlight=False,
     )
+
+
+def _new_file(path: Path | None, option: str, overwrite: bool) -> None:
+    """Refuse, before the emulator starts, a file that cannot be written and, without
+    ``--overwrite``, one that exists (as ``identify --out`` does)."""
+    from biobalance.io.out_path import check_out_file
+
+    if path is None:
+        return
+    if (path.is_symlink() or path.exists()) and not path.is_dir() and not overwrite:
+        raise InputError(
+            f"emulate: {option} {path}: exists; give --overwrite to replace it or choose "
+            "another name"
+        )
+    check_out_file(path, option=option)
 
 
 def _physical_robot(hw, seed, only, path, truth):
