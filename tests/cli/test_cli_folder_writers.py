@@ -5,6 +5,9 @@ handling of their folder is what is tried here, not the runs)."""
 
 from __future__ import annotations
 
+import os
+import stat
+
 import pytest
 from typer.testing import CliRunner
 
@@ -64,3 +67,34 @@ def test_an_overwrite_of_an_experiment_replaces_it_whole(tmp_path, monkeypatch, 
     assert (out / "report.md").read_text() == "new\n"
     assert sorted(x.name for x in out.iterdir()) == [MARKER, "report.md"]
     assert sorted(x.name for x in tmp_path.iterdir()) == ["r"]
+
+
+def _replace(out):
+    from biobalance.io.out_path import claim_out_dir
+
+    with claim_out_dir(out, command="simulate", overwrite=True).writing() as folder:
+        (folder / "summary.json").write_text("new")
+
+
+def test_an_overwrite_through_a_symlink_keeps_the_link_and_replaces_its_folder(tmp_path):
+    real = tmp_path / "disk" / "run"
+    real.mkdir(parents=True)
+    write_marker(real, "simulate")
+    (real / "summary.json").write_text("old")
+    link = tmp_path / "lnk"
+    link.symlink_to(real)
+    _replace(link)
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert (real / "summary.json").read_text() == "new"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["disk", "lnk"]  # nothing stray
+    assert sorted(x.name for x in real.parent.iterdir()) == ["run"]
+
+
+def test_an_overwritten_folder_keeps_its_permissions(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    write_marker(out, "simulate")
+    out.chmod(0o755)
+    _replace(out)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o755
+    assert (out / "summary.json").read_text() == "new"

@@ -12,8 +12,11 @@ repository, a thesis) is never emptied, ``--overwrite`` or not.
 per folder: a second one is refused in one line) and, where an old run is to be replaced,
 gives a new folder beside it to write into; :meth:`OutDir.commit` swaps the new run in
 (one ``renameat2`` exchange where the system has it), so an interrupt leaves the old run or
-the new one, never neither. :func:`clear_run_folder` empties a marked folder in place, for
-writers that write where they were pointed.
+the new one, never neither. The new folder gets the old one's permissions, and a symlinked
+folder is replaced where the link points, the link kept (it is the user's choice of where
+runs go, a larger disk say, as a first run through it already writes there).
+:func:`clear_run_folder` empties a marked folder in place, for writers that write where they
+were pointed.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import json
 import os
 import shutil
 import signal
+import stat
 import tempfile
 import threading
 from pathlib import Path
@@ -277,6 +281,7 @@ class OutDir:
         self.command = command
         self._lock_fd = lock_fd
         self.path = out
+        self._target = out  # the folder an old run is in (where a symlinked ``out`` points)
         self._staged = False
         self._done = False
         _HELD[str(lock_path(out))] = self
@@ -293,9 +298,11 @@ class OutDir:
         out = self.out
         try:
             if out.is_dir() and any(out.iterdir()):  # an old run (check_out_dir said so)
-                self.path = Path(
-                    tempfile.mkdtemp(dir=out.absolute().parent, prefix=f".{out.name}.new-")
-                )
+                # A symlinked folder is replaced where it lies, the user's link kept.
+                target = self._target = _real(out)
+                self.path = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.new-"))
+                # the old folder's permissions, not mkdtemp's owner-only ones
+                os.chmod(self.path, stat.S_IMODE(target.stat().st_mode))
                 self._staged = True
                 # A run that never commits (an error, Ctrl-C) leaves no new folder behind.
                 atexit.register(self.abandon)
@@ -315,14 +322,14 @@ class OutDir:
         if not self._staged:
             return
         old = None
+        target = self._target
         with _signals_held():
-            if _exchange(self.path, self.out):
+            if _exchange(self.path, target):
                 old = self.path  # the old run now lies where the new one was written
             else:
-                parent = self.out.absolute().parent
-                old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.out.name}.old-"))
-                os.rename(self.out, old / "run")
-                os.rename(self.path, self.out)
+                old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
+                os.rename(target, old / "run")
+                os.rename(self.path, target)
         shutil.rmtree(old, ignore_errors=True)
 
     def abandon(self) -> None:
@@ -467,6 +474,12 @@ def _lock(path: Path, option: str, out: Path) -> int:
             pass
         os.close(fd)
     raise InputError(f"{option} {out}: cannot lock it (its lock file keeps changing)")
+
+
+def _real(out: Path) -> Path:
+    """The folder ``out`` names: where it points when it is a symlink, else itself."""
+    out = out.absolute()
+    return Path(os.path.realpath(out)) if out.is_symlink() else out
 
 
 def _exchange(a: Path, b: Path) -> bool:
