@@ -147,3 +147,64 @@ def test_emulate_truth_replaces_an_existing_file_with_overwrite(tmp_path, monkey
     with pytest.raises((KeyboardInterrupt, SystemExit)):
         main()
     assert f.read_text() != "old\n" and "{" in f.read_text()
+
+
+# --- limits beyond the hardware's, and one writer per output -----------------------------------
+
+
+def test_run_refuses_a_joint_limit_past_what_the_potentiometers_read(tmp_path, capsys, monkeypatch):
+    from biobalance.hardware.config import example_path
+
+    text = example_path("maestro").read_text()
+    assert text.count("deg_per_count = 0.264") == 3
+    hw = tmp_path / "narrow.toml"  # 511.5 counts x 0.05 deg: the pots read +-25.6 deg
+    hw.write_text(text.replace("deg_per_count = 0.264", "deg_per_count = 0.05"))
+    log = tmp_path / "log"
+    argv = ["run", "--hardware", str(hw), "--dry-run", "--log", str(log), "--duration", "0.02"]
+    _refused(
+        [*argv, "--joint-limit-deg", "30"],
+        capsys,
+        monkeypatch,
+        "run: --joint-limit-deg 30 is not in (0, 25.6] deg",
+        "narrow.toml read +-25.6 deg",
+    )
+    assert not log.exists()
+
+
+def _held_elsewhere(out):
+    """The lock of ``out`` as another biobalance process holds it."""
+    import fcntl
+
+    from biobalance.io.lock_file import LOCK_MARKER
+    from biobalance.io.out_path import lock_path
+
+    fd = os.open(lock_path(out), os.O_RDWR | os.O_CREAT)
+    os.write(fd, f"{LOCK_MARKER}\n".encode())
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return fd
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [
+        (["reproduce", "--duration", "0.05", "--no-on-robot"], "r"),
+        (["diagnose", "--duration", "0.05", "--no-on-robot"], "r"),
+        (["tune", "--budget", "2"], "r"),
+        (["identify", "--hardware", "{maestro}", "--log", "{tmp}/log"], "dev.toml"),
+    ],
+    ids=["reproduce", "diagnose", "tune", "identify"],
+)
+def test_a_second_writer_of_an_output_is_refused(tmp_path, capsys, monkeypatch, args, name):
+    import biobalance.config.extras as extras
+    from biobalance.hardware.config import example_path
+
+    # cma is not needed to be refused (importing it takes seconds)
+    monkeypatch.setattr(extras, "require", lambda *a, **k: None)
+    out = tmp_path / name
+    argv = [a.format(maestro=example_path("maestro"), tmp=tmp_path) for a in args]
+    fd = _held_elsewhere(out)
+    try:
+        _refused([*argv, "--out", str(out)], capsys, monkeypatch, "another biobalance process")
+    finally:
+        os.close(fd)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f".{name}.lock"]  # nothing written
