@@ -116,3 +116,22 @@ def test_the_parameter_file_does_not_attribute_the_areas_to_the_paper():
 
     text = default_text()
     assert "back-solved" in text and "prints no area" in text
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("disturbances.sensor_noise_deg", [1e6, 0.0, 0.0]),
+        ("disturbances.sensor_noise_deg", [0.0, 90.5, 0.0]),
+        ("disturbances.sensor_bias_deg", [0.0, 0.0, -91.0]),
+    ],
+)
+def test_a_sensor_error_past_a_servos_travel_is_refused(key, value):
+    """A pot's noise or bias beyond +-90 deg (a hobby servo's whole travel) measures no joint:
+    refused in one line naming the key; +-90 itself is still a value."""
+    base = load_params()
+    with pytest.raises(InputError) as exc:
+        base.with_updates({key: value})
+    assert key.split(".")[1] in str(exc.value) and "\n" not in str(exc.value)
+    edge = [90.0 if key.endswith("noise_deg") else -90.0, 0.0, 0.0]
+    assert getattr(base.with_updates({key: edge}).disturbances, key.split(".")[1]) == edge

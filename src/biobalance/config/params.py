@@ -75,6 +75,13 @@ Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Vec3NonNeg = Annotated[list[NonNeg], Field(min_length=3, max_length=3)]
 Vec6NonNeg = Annotated[list[NonNeg], Field(min_length=6, max_length=6)]
 Vec6Positive = Annotated[list[Positive], Field(min_length=6, max_length=6)]
+#: [estimate] A sensor error beyond +-90 deg (a hobby servo's whole travel, the widest joint
+#: limit ``run`` takes) is no measurement of a joint: a typing slip, refused.
+SENSOR_ERROR_MAX_DEG = 90.0
+SensorNoise = Annotated[float, Number, Field(ge=0, le=SENSOR_ERROR_MAX_DEG, allow_inf_nan=False)]
+SensorBias = Annotated[
+    float, Number, Field(ge=-SENSOR_ERROR_MAX_DEG, le=SENSOR_ERROR_MAX_DEG, allow_inf_nan=False)
+]
 
 
 class _Section(BaseModel):
@@ -272,9 +279,10 @@ class DisturbanceParams(_Section):
     floor_accel : list of [start_s, duration_s, accel_m_s2]
         Rectangular pulses of floor acceleration along x [s, s, m/s^2].
     sensor_noise_deg : list of 3 float
-        Standard deviation of the Gaussian noise on each measured angle [deg].
+        Standard deviation of the Gaussian noise on each measured angle [deg], 0 to
+        :data:`SENSOR_ERROR_MAX_DEG`.
     sensor_bias_deg : list of 3 float
-        Constant bias on each measured angle [deg].
+        Constant bias on each measured angle [deg], within +-:data:`SENSOR_ERROR_MAX_DEG`.
     noise_seed : int
         Seed of the noise generator.
     feedback_delay_s : float
@@ -283,8 +291,8 @@ class DisturbanceParams(_Section):
 
     pushes: list[Push]
     floor_accel: list[Annotated[list[Finite], Field(min_length=3, max_length=3)]]
-    sensor_noise_deg: Vec3NonNeg
-    sensor_bias_deg: Vec3
+    sensor_noise_deg: Annotated[list[SensorNoise], Field(min_length=3, max_length=3)]
+    sensor_bias_deg: Annotated[list[SensorBias], Field(min_length=3, max_length=3)]
     noise_seed: Annotated[int, BeforeValidator(_integer), Field(ge=0)]
     feedback_delay_s: NonNeg
 
