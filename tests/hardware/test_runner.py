@@ -99,6 +99,7 @@ def test_serial_error_while_sending(tmp_path):
     assert report.extra["stop_latency_ms"] < 100
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_command_rate_below_sample_rate(tmp_path):
     out = Recorder()
     report = make_runner(
@@ -271,6 +272,7 @@ def test_a_late_reading_counts_as_a_missing_one(tmp_path):
     assert "between readings" in report.reason
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_duration_is_wall_time_and_a_loop_that_cannot_keep_up_stops(tmp_path):
     """Reads of 3 ms at 1000 Hz: every sample overruns. The run stops as a timing fault
     after its first second (never "completed"), at about a second of wall time, not after
@@ -288,6 +290,7 @@ def test_duration_is_wall_time_and_a_loop_that_cannot_keep_up_stops(tmp_path):
     assert took < 2.0, took
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_a_slow_loop_ends_on_the_wall_clock(tmp_path):
     """Within the overrun bound (its first second is not judged): a 0.5 s run of 3 ms
     reads ends after 0.5 s of wall time with fewer samples, not after 500 samples (1.5 s)."""

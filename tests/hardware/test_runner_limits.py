@@ -138,6 +138,7 @@ def test_the_compiled_step_stops_each_joint_at_the_limit_either_way(tmp_path, jo
     _check_limit_stop(report, tmp_path, joint, sign)
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 @pytest.mark.parametrize("limit_deg", [10.0, 45.0])
 def test_the_limit_is_the_option_given(tmp_path, limit_deg):
     """--joint-limit moves the stop: a ramp of 0.1 deg a sample stops at the option's angle."""
@@ -156,6 +157,7 @@ def test_the_limit_is_the_option_given(tmp_path, limit_deg):
     assert report.samples == pytest.approx(10 * limit_deg, abs=2)
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_a_posture_just_inside_the_limit_runs_to_the_end(tmp_path):
     q = np.radians([LIMIT_DEG - 0.01, -(LIMIT_DEG - 0.01), LIMIT_DEG - 0.01])
     report = Runner(

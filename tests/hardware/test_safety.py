@@ -82,6 +82,7 @@ def log(tmp_path):
 # --- bumpless start and step limit ------------------------------------------------------------
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_bumpless_start_ramps_from_the_posture_and_never_jumps(tmp_path):
     out = Recorder()
     # Up to 500 samples (0.5 s of wall time: fewer where the machine stalls), a command
@@ -105,6 +106,7 @@ def test_bumpless_start_ramps_from_the_posture_and_never_jumps(tmp_path):
     assert json.loads((tmp_path / "timing.json").read_text())["step_limited_pulses"] == 78
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_without_ramp_the_step_limit_alone_starts_from_the_posture(tmp_path):
     out = Recorder()
     make(tmp_path, out, target=1000.0, max_step_us=50.0, duration_s=0.02).run()
@@ -160,6 +162,7 @@ def test_the_equilibrium_start_winds_every_wire_into_its_stiff_spring_at_the_pos
 # --- clamps ------------------------------------------------------------------------------------
 
 
+@pytest.mark.realtime  # samples counted on the wall clock: alone on the cores
 def test_clamped_pulses_count_what_sits_at_a_limit(tmp_path):
     lo, hi = np.array([1000.0, 1000.0]), np.array([2000.0, 1950.0])
     # target 1950: servo b is at its limit on every command, servo a never.
