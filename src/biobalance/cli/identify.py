@@ -54,6 +54,33 @@ def identify(
 ) -> None:
     """Identify the robot's masses, springs, servo speed and offsets from its logs."""
     from biobalance.config.errors import InputError
+    from biobalance.io.out_path import lock_out_dir
+
+    if feet not in ("fixed", "contact"):
+        raise InputError(f"identify: --feet '{feet}' must be fixed or contact")
+    _check_outputs(out, [hardware, robot, params], log, overwrite)
+    # One writer per --out file, as per output folder (a second identify is refused now);
+    # checked again under the lock: a writer that finished meanwhile may have left one. The
+    # lock (and its file) goes when the command ends, refused or not.
+    lock = lock_out_dir(out)
+    try:
+        _check_outputs(out, [hardware, robot, params], log, overwrite)
+        _fit_and_write(log, hardware, out, fit, feet, joints, robot, params)
+    finally:
+        lock.release()
+
+
+def _fit_and_write(
+    log: list[Path],
+    hardware: Path,
+    out: Path,
+    fit: str | None,
+    feet: str,
+    joints: str,
+    robot: Path | None,
+    params: Path | None,
+) -> None:
+    """Load the inputs, fit, report and write the outputs (under the --out lock)."""
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
     from biobalance.experiments.identify.fit import DEFAULT_FIT
@@ -61,15 +88,7 @@ def identify(
     from biobalance.experiments.identify.replay import load_log
     from biobalance.experiments.identify.report import write_outputs
     from biobalance.hardware.config import load_hardware
-    from biobalance.io.out_path import lock_out_dir
 
-    if feet not in ("fixed", "contact"):
-        raise InputError(f"identify: --feet '{feet}' must be fixed or contact")
-    _check_outputs(out, [hardware, robot, params], log, overwrite)
-    # One writer per --out file, as per output folder (a second identify is refused now);
-    # checked again under the lock: a writer that finished meanwhile may have left one.
-    _LOCKS.append(lock_out_dir(out))
-    _check_outputs(out, [hardware, robot, params], log, overwrite)
     hw = load_hardware(hardware)
     names = DEFAULT_FIT if fit is None else tuple(n.strip() for n in fit.split(",") if n.strip())
     logs = [load_log(p, hw) for p in log]
@@ -83,9 +102,6 @@ def identify(
         say(f"{e.name} = {e.value:.4g} +- {e.half_width_95:.2g}{tag}")
     for path in write_outputs(res, out, list(log)):
         say(f"wrote {path}")
-
-
-_LOCKS: list = []  # the --out files this process writes: their locks, held to its end
 
 
 def _check_outputs(out: Path, inputs: list[Path | None], logs: list[Path], overwrite: bool):
