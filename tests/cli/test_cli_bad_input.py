@@ -5,28 +5,16 @@ written. In process (each is refused before any run)."""
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import pytest
+from one_line_refusal import refused as _refused
 
-from biobalance.cli.main import main
 from biobalance.hardware.config import example_path
 
 ROOT = Path(__file__).resolve().parents[2]
 MAESTRO = str(example_path("maestro"))
 BINARY = b"\xff\xfe[\x00s\x00]\x00\x80\x81"  # a UTF-16 byte order mark, then bytes
-
-
-def _refused(argv, capsys, monkeypatch, *needles):
-    monkeypatch.setattr(sys, "argv", ["biobalance", *argv])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    err = capsys.readouterr().err.strip()
-    assert exc.value.code == 2, err
-    assert "\n" not in err and err.startswith("error: "), err
-    for needle in needles:
-        assert needle in err, (needle, err)
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,9 @@ command is refused before it builds a robot."""
 
 from __future__ import annotations
 
-import sys
-
 import pytest
+from one_line_refusal import refused as _refused
 
-from biobalance.cli.main import main
 from biobalance.hardware.config import example_path
 
 MAESTRO = str(example_path("maestro"))
@@ -26,18 +24,6 @@ BAD = [
     ("slack_error_deg.r_ankle_pos = 60.0", "'slack_error_deg.r_ankle_pos'", "outside its range"),
     ("servo_speed_scale = nan", "'deviation.servo_speed_scale'", "not a finite number"),
 ]
-
-
-def _refused(argv, capsys, monkeypatch, *needles):
-    monkeypatch.setattr(sys, "argv", ["biobalance", *argv])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    err = capsys.readouterr().err.strip()
-    assert exc.value.code == 2, err
-    assert "\n" not in err and err.startswith("error: "), err
-    for needle in needles:
-        assert needle in err, (needle, err)
-    return err
 
 
 def _commands(tmp_path, dev):

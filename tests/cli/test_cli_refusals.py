@@ -7,20 +7,9 @@ import os
 import sys
 
 import pytest
+from one_line_refusal import refused as _refused
 
 from biobalance.cli.main import main
-
-
-def _refused(argv, capsys, monkeypatch, *needles):
-    monkeypatch.setattr(sys, "argv", ["biobalance", *argv])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    err = capsys.readouterr().err.strip()
-    assert exc.value.code == 2, err
-    assert "\n" not in err and err.startswith("error: "), err
-    for needle in needles:
-        assert needle in err, (needle, err)
-    return err
 
 
 def test_a_grid_over_the_trial_limit_is_refused_before_anything_is_written(
