@@ -348,16 +348,22 @@ def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, 
     )
 
 
+def adc_link_of(link: Path) -> Path:
+    """The emulated 8-servo controller's A/D line beside ``link``, once it is there."""
+    adc = link.with_name(link.name + ".adc")
+    t_end = time.monotonic() + 30
+    while not adc.is_symlink():
+        assert time.monotonic() < t_end, "no A/D line"
+        time.sleep(0.05)
+    return adc
+
+
 @pytest.mark.realtime
 def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.01", hardware=SSC)
-    adc = link.with_name(link.name + ".adc")
     try:
-        t_end = time.monotonic() + 30
-        while not adc.is_symlink():
-            assert time.monotonic() < t_end, "no A/D line"
-            time.sleep(0.05)
+        adc = adc_link_of(link)
         r = subprocess.run(
             [
                 *CLI,
@@ -423,12 +429,8 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     emu = start_emulator(
         link, "--ic-ankle", "0.01", "--lose-adc-replies-after", "300", hardware=SSC
     )
-    adc = link.with_name(link.name + ".adc")
     try:
-        t_end = time.monotonic() + 30
-        while not adc.is_symlink():
-            assert time.monotonic() < t_end, "no A/D line"
-            time.sleep(0.05)
+        adc = adc_link_of(link)
         r = subprocess.run(
             [
                 *CLI,
