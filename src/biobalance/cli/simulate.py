@@ -468,7 +468,7 @@ def simulate(
         err.print(verdict(budget.ratio["ankle"]), highlight=False, markup=False)
     summary = write_run(folder, traj, p, rob, ran, log_format.value, extra=extra)
     if plot:
-        from biobalance.report.plots import plot_trajectory
+        from biobalance.report.figures import plot_trajectory
 
         plot_trajectory(
             traj,

@@ -49,8 +49,7 @@ from biobalance.io.atomic import atomic_write
 from biobalance.io.run_folder import write_run
 from biobalance.io.trajectory_csv import read_trajectory_csv
 from biobalance.report.figures import pyplot, save_png
-from biobalance.report.format import fmt
-from biobalance.report.tables import csv_text
+from biobalance.report.format import csv_text, fmt
 from biobalance.trajectory import Trajectory
 
 __all__ = ["GAIN_SCALES", "KICK_S", "MODES", "Mode", "diagnose", "n_runs"]

@@ -2,7 +2,7 @@
 ``summary.json``.
 
 Every file is written atomically (:mod:`biobalance.io.atomic`); figures are the report
-layer's (:mod:`biobalance.report.plots`).
+layer's (:mod:`biobalance.report.figures`).
 """
 
 from __future__ import annotations

@@ -1,11 +1,16 @@
-"""How numbers appear in reports and tables: one formatter for every Markdown cell."""
+"""How numbers appear in reports and tables: one formatter for every Markdown cell, and rows
+as CSV text (one header line, then one line per row, the ``csv`` module's dialect with
+``\\r\\n`` line ends) for the files an experiment writes beside its report."""
 
 from __future__ import annotations
 
+import csv
+import io
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["SIG_PLAIN_RANGE", "fmt", "sig"]
+__all__ = ["SIG_PLAIN_RANGE", "csv_text", "fmt", "sig"]
 
 # Magnitudes :func:`sig` writes without an exponent [estimate]: four leading zeros
 # (0.0001234) or six digits before the point still read at a glance; beyond, an exponent.
@@ -88,3 +93,25 @@ def sig(x: float | None, figures: int = 4) -> str:
         # 0.00000000000000008684 J reads as nothing; 8.684e-17 says how small it is.
         return fmt(float(x), figures, spec="g")
     return fmt(float(x), max(0, figures - 1 - math.floor(math.log10(abs(x)))))
+
+
+def csv_text(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
+    """``rows`` as CSV text.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        One mapping per row, column name to value (written with ``str``; None as empty).
+    columns : sequence of str, optional
+        The columns, in order (default: the first row's keys).
+
+    Returns
+    -------
+    str
+        The header line and one line per row.
+    """
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns if columns is not None else rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()

@@ -37,7 +37,7 @@ from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD, ic_updates
 from biobalance.experiments.trials import run_trials
 from biobalance.io.atomic import atomic_write
 from biobalance.report.figures import pyplot, save_png
-from biobalance.report.tables import csv_text
+from biobalance.report.format import csv_text
 
 __all__ = [
     "cached_inverse",

@@ -77,8 +77,8 @@ from biobalance.experiments.reproduce.runs import (
 )
 from biobalance.experiments.reproduce.tables import matched_csv, variants_csv
 from biobalance.io.atomic import atomic_write
-from biobalance.report.plots import plot_gain_multiplier
-from biobalance.report.tables import csv_text
+from biobalance.report.figures import plot_gain_multiplier
+from biobalance.report.format import csv_text
 
 __all__ = ["VariantRun", "like_for_like_gains", "n_tasks", "reproduce"]
 

@@ -50,8 +50,7 @@ from biobalance.hardware.config import (
 )
 from biobalance.io.atomic import atomic_write
 from biobalance.report.figures import pyplot, save_png
-from biobalance.report.format import fmt
-from biobalance.report.tables import csv_text
+from biobalance.report.format import csv_text, fmt
 from biobalance.sim.twin import ServoOptions
 from biobalance.trajectory import Trajectory
 

@@ -31,7 +31,7 @@ from biobalance.experiments.gain_search import GainPoint
 from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD, ic_label, ic_updates
 from biobalance.experiments.trials import run_trials
 from biobalance.io.run_folder import write_run
-from biobalance.report.plots import plot_ankle_torque, plot_trajectory
+from biobalance.report.figures import plot_ankle_torque, plot_trajectory
 from biobalance.trajectory import Trajectory
 
 __all__ = [

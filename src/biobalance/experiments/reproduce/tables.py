@@ -1,11 +1,11 @@
 """The variants' CSV file, ``variants.csv`` (and ``variants_like_for_like.csv``); the gain
-search's rows go to ``gain_search.csv`` as they are (:func:`biobalance.report.tables.csv_text`).
+search's rows go to ``gain_search.csv`` as they are (:func:`biobalance.report.format.csv_text`).
 """
 
 from __future__ import annotations
 
 from biobalance.experiments.reproduce.runs import MatchedRun, VariantRun
-from biobalance.report.tables import csv_text
+from biobalance.report.format import csv_text
 
 __all__ = ["MATCHED_COLUMNS", "VARIANT_COLUMNS", "matched_csv", "variants_csv"]
 
