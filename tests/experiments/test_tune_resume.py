@@ -5,11 +5,13 @@ uninterrupted tune has."""
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
 pytest.importorskip("cma")
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
 from biobalance.experiments import tune as tn
@@ -17,6 +19,8 @@ from biobalance.experiments.tune import gains as gains_mod
 from biobalance.experiments.tune.checkpoint import checkpointing
 
 ARGS = {"budget": 4, "seed": 3, "popsize": 2, "margin_steps": 1}
+KEY_A, KEY_B, KEY_C = ("a" * 64, "b" * 64, "c" * 64)  # sha256 hex digests, as Checkpoint.key
+GOOD = '{"key": "%s", "summary": {"outcome": "sway", "t_end_s": 20.0, "ankle_max_deg": 1.5}}'
 
 
 def test_an_interrupted_tune_resumes_to_the_same_result(tmp_path, monkeypatch):
@@ -131,6 +135,84 @@ def test_a_checkpoint_line_cut_short_by_sigkill_runs_again(tmp_path):
     """SIGKILL in the middle of an append leaves a last line cut short: the trials before it
     resume, that one runs again."""
     saved = tmp_path / "cp.jsonl"
-    saved.write_text('{"key": "a", "summary": {"outcome": "sway"}}\n{"key": "b", "summ')
+    saved.write_text(GOOD % KEY_A + "\n" + _rec()[:20])
     with checkpointing(saved, resume=True) as cp:
-        assert cp.resumed == 1 and cp.get("a") == {"outcome": "sway"} and cp.get("b") is None
+        assert cp.resumed == 1 and cp.get(KEY_A)["outcome"] == "sway" and cp.get(KEY_B) is None
+
+
+def test_a_torn_last_line_is_cut_off_so_that_the_next_append_starts_a_line(tmp_path):
+    """The torn line is removed on resume: the trials appended after it are read back by the
+    next resume, not glued to the torn bytes."""
+    saved = tmp_path / "cp.jsonl"
+    saved.write_text(GOOD % KEY_A + "\n" + '{"key": "b", "summ')
+    with checkpointing(saved, resume=True) as cp:
+        assert cp.resumed == 1
+        cp.add([(KEY_B, {"outcome": "fell", "t_end_s": 3.0})])
+    with checkpointing(saved, resume=True) as cp:
+        assert cp.resumed == 2 and cp.get(KEY_B) == {"outcome": "fell", "t_end_s": 3.0}
+
+
+def _rec(summary=None, **top):
+    """A checkpoint line: key KEY_B and a summary over a valid one."""
+    return json.dumps(
+        {"key": KEY_B, "summary": {"outcome": "sway", "t_end_s": 1.0, **(summary or {})}, **top}
+    )
+
+
+def _without(name):
+    return json.dumps({k: v for k, v in json.loads(_rec()).items() if k != name})
+
+
+@pytest.mark.parametrize(
+    ("line", "says"),
+    [
+        ("[1, 2]", "a JSON object"),
+        ("3", "a JSON object"),
+        ("null", "a JSON object"),
+        ('"text"', "a JSON object"),
+        (_without("summary"), "'summary'"),
+        (_without("key"), "'key'"),
+        (_rec(key=5), "'key'"),
+        (_rec(key="k"), "'key'"),
+        (json.dumps({"key": KEY_B, "summary": [1]}), "'summary'"),
+        (json.dumps({"key": KEY_B, "summary": {"t_end_s": 1.0}}), "'summary.outcome'"),
+        (_rec({"outcome": 5}), "'summary.outcome'"),
+        (_rec({"outcome": "walk"}), "'summary.outcome'"),
+        (_rec({"t_end_s": math.nan}), "'summary.t_end_s'"),
+        (_rec({"t_end_s": True}), "'summary.t_end_s'"),
+        (_rec({"t_end_s": "1"}), "'summary.t_end_s'"),
+        (_rec({"t_end_s": -1}), "'summary.t_end_s'"),
+        (_rec({"ankle_max_deg": math.inf}), "'summary.ankle_max_deg'"),
+        (_rec({"ankle_max_deg": False}), "'summary.ankle_max_deg'"),
+        (_rec({"fell": 0}), "'summary.fell'"),
+        (_rec({"failure": 3}), "'summary.failure'"),
+        (_rec({"new_metric": math.nan}), "'summary.new_metric'"),
+        (_rec({"new_metric": [1]}), "'summary.new_metric'"),
+        (_rec(x=1), "'x'"),
+        ('{"key": "b", "summ', "not JSON"),  # cut short, but not the last line: not a kill's
+        ("", "not JSON"),
+        ("[" * 100_000, "not JSON"),
+    ],
+    ids=lambda v: v[:60] if isinstance(v, str) else None,
+)
+def test_a_checkpoint_line_of_the_wrong_shape_is_refused_naming_the_line(tmp_path, line, says):
+    """Valid JSON of the wrong shape (or a line cut short before the last) is no trial's
+    result: refused in one line naming the file and the line, not skipped or used."""
+    saved = tmp_path / "cp.jsonl"
+    saved.write_text(f"{GOOD % KEY_A}\n{line}\n{GOOD % KEY_C}\n")
+    before = saved.read_bytes()
+    with pytest.raises(InputError) as exc:
+        checkpointing(saved, resume=True).__enter__()
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"{saved}: line 2: "), msg
+    assert says in msg, msg
+    assert saved.read_bytes() == before  # left as it was, for the user to look at
+
+
+def test_a_complete_last_line_of_the_wrong_shape_is_refused_too(tmp_path):
+    """Only a last line without its newline can be a kill's: one that ends in a newline was
+    written whole, and a wrong one is refused."""
+    saved = tmp_path / "cp.jsonl"
+    saved.write_text(f'{GOOD % KEY_A}\n{{"key": "{KEY_B}", "summary": 3}}\n')
+    with pytest.raises(InputError, match=r": line 2: .*'summary'"):
+        checkpointing(saved, resume=True).__enter__()
