@@ -336,3 +336,56 @@ def test_render_human_without_a_display_says_rgb_array(monkeypatch):
     env.render_mode = "human"  # as gym.make(..., render_mode="human") sets it
     with pytest.raises(InputError, match="rgb_array"):
         env.reset(seed=0)  # a human-mode reset draws the first frame
+
+
+def _servos() -> tuple[str, ...]:
+    return tuple(s.name for s in load_hardware(DEFAULT_HARDWARE).servos)
+
+
+@pytest.mark.parametrize(
+    ("key", "values", "says"),
+    [
+        ("mass_scale.trunk", [0.5, 1e9], "1e+09 is not in [0.1, 10]"),
+        ("inertia_scale.feet", [-1.0, 1.0], "a scale must be > 0"),
+        ("com_scale.shanks", [0.05, 1.0], "0.05 is not in [0.1, 10]"),
+        ("spring_scale", [0.5, 20.0], "20 is not in [0.1, 10]"),
+        ("servo_speed_scale", {"choices": [1.0, 50.0, 1.0]}, "50 is not in [0.1, 10]"),
+        ("mass_scale.thighs", {"choices": [1.0, True]}, "True is not a number"),
+        ("slack_error_deg", [-500.0, 1.0], "-500 deg is not within +-90 deg"),
+        ("slack_error_deg.{servo}", [0.0, 90.0], "90 deg is not within +-90 deg"),
+        ("plant.friction", {"choices": [0.5, -1.0, 0.6]}, "greater than 0"),
+    ],
+)
+def test_randomize_refuses_an_end_or_a_choice_out_of_its_physical_range(key, values, says):
+    """The robot's unknowns in the ranges a sweep spec and a deviation file hold them to
+    (sim.unknowns.value_problem): both ends of a range and every choice, in one line naming
+    the key."""
+    from biobalance.config.errors import InputError
+    from biobalance.config.params import load_params
+    from biobalance.envs.randomize import Randomization
+
+    servos = _servos()
+    key = key.format(servo=servos[0])
+    with pytest.raises(InputError) as exc:
+        Randomization({key: values}, load_params(), servos)
+    msg = str(exc.value)
+    assert "\n" not in msg and says in msg, msg
+    where = "randomize: 'plant.friction': " if key == "plant.friction" else f"randomize['{key}']: "
+    assert msg.startswith(where), msg
+
+
+def test_randomize_takes_the_ends_of_the_physical_ranges():
+    from biobalance.config.params import load_params
+    from biobalance.envs.randomize import Randomization
+
+    servos = _servos()
+    spec = {
+        "mass_scale.trunk": [0.1, 10.0],
+        "spring_scale": {"choices": [0.1, 1.0, 10.0]},
+        "slack_error_deg": [-89.9, 89.9],
+        f"slack_error_deg.{servos[-1]}": [-1.0, 1.0],
+    }
+    r = Randomization(spec, load_params(), servos)
+    d = r.draw(np.random.default_rng(0))
+    assert 0.1 <= d.bodies["mass_scale.trunk"] <= 10.0
+    assert all(abs(v) < 90 for v in d.hardware["slack_error_deg"].values())

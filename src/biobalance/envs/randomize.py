@@ -14,7 +14,12 @@ Each key maps to ``[low, high]`` (uniform) or ``{"choices": [...]}`` (one of the
 - the robot's unknowns (:mod:`biobalance.sim.unknowns`): ``mass_scale.<body>``,
   ``inertia_scale.<body>``, ``com_scale.<body>`` (body: feet, shanks, thighs, trunk) and, on
   the actuator twin, ``spring_scale``, ``servo_speed_scale``, ``slack_error_deg`` (one draw
-  per servo) and ``slack_error_deg.<servo>``.
+  per servo) and ``slack_error_deg.<servo>``, each held to its physical range as a sweep
+  spec's axis and a deviation file are (:func:`~biobalance.sim.unknowns.value_problem`: a
+  scale in :data:`~biobalance.sim.unknowns.SCALE_RANGE`, an offset within
+  +-:data:`~biobalance.sim.unknowns.OFFSET_LIMIT_DEG`).
+
+Both ends of every range and every choice are checked when the environment is made.
 
 Draws come from the environment's ``np_random`` in the keys' order, so ``reset(seed=...)``
 fixes them.
@@ -32,7 +37,13 @@ import numpy as np
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params
-from biobalance.sim.unknowns import BODY_SCALES, HARDWARE_SCALES, MODEL_BODIES, SLACK_KEY
+from biobalance.sim.unknowns import (
+    BODY_SCALES,
+    HARDWARE_SCALES,
+    MODEL_BODIES,
+    SLACK_KEY,
+    value_problem,
+)
 
 __all__ = ["PUSH_DEFAULTS", "Draw", "Randomization"]
 
@@ -115,10 +126,14 @@ class Randomization:
         self.ranges = {key: _range(key, value) for key, value in spec.items()}
         for key in self.ranges:
             self._check_key(key)
-        # every choice and both ends of every range must be accepted
+        # every choice and both ends of every range must be accepted: all keys at their
+        # lows, at their highs, and each key's other choices with the rest at their lows
         for pick in (0, -1):
-            values = {k: v[pick] for k, (_, v) in self.ranges.items()}
-            self.apply(values)
+            self.apply({k: v[pick] for k, (_, v) in self.ranges.items()})
+        lows = {k: v[0] for k, (_, v) in self.ranges.items()}
+        for key, (_, v) in self.ranges.items():
+            for choice in v[1:-1]:
+                self.apply({**lows, key: choice})
 
     def _check_key(self, key: str) -> None:
         kind, _, name = key.partition(".")
@@ -198,20 +213,17 @@ class Randomization:
         for key, value in values.items():
             kind, _, name = key.partition(".")
             if kind in BODY_SCALES:
-                if not (_number(value) and value > 0):
-                    raise InputError(f"randomize['{key}']: a scale must be > 0, got {value!r}")
-                bodies[key] = float(value)
+                bodies[key] = _unknown(key, value)
             elif key in HARDWARE_SCALES:
-                if not (_number(value) and value > 0):
-                    raise InputError(f"randomize['{key}']: a scale must be > 0, got {value!r}")
-                hardware[key] = float(value)
+                hardware[key] = _unknown(key, value)
             elif kind == SLACK_KEY:
                 slack = hardware.setdefault(SLACK_KEY, {})
                 if name:
-                    slack[name] = float(value)
+                    slack[name] = _unknown(key, value)
                 else:
                     vals = value if isinstance(value, list) else [value] * len(self.servos)
-                    slack.update(zip(self.servos, map(float, vals), strict=True))
+                    errors = [_unknown(key, v) for v in vals]
+                    slack.update(zip(self.servos, errors, strict=True))
             elif kind == "push":
                 push[name] = value
                 pushed = True
@@ -245,8 +257,17 @@ class Randomization:
             try:
                 p.with_updates(params)
             except InputError as exc:
-                raise InputError(f"randomize: {exc}") from exc
+                raise InputError(f"randomize: {str(exc).removeprefix('<override>: ')}") from exc
         return Draw(dict(values), params, bodies, hardware)
+
+
+def _unknown(key: str, value: Any) -> float:
+    """One of the robot's unknowns, in its physical range (the sweep's and the deviation
+    files' check, :func:`~biobalance.sim.unknowns.value_problem`)."""
+    problem = value_problem(key, value)
+    if problem is not None:
+        raise InputError(f"randomize['{key}']: {problem}")
+    return float(value)
 
 
 def _get(p: Params, dotted: str, key: str) -> Any:
