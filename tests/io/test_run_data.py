@@ -10,8 +10,8 @@ import pytest
 
 from biobalance import load_params, load_robot, load_run, load_sweep, simulate, write_run
 from biobalance.config.errors import InputError
+from biobalance.io.table import column_unit
 from biobalance.io.trajectory_csv import read_trajectory_csv
-from biobalance.io.units import column_unit
 
 pd = pytest.importorskip("pandas")
 pytest.importorskip("pyarrow")

@@ -22,7 +22,7 @@ from PIL import Image
 from biobalance.config.errors import InputError
 from biobalance.config.robot import default_robot_path
 from biobalance.report import animation as anim
-from biobalance.report.animation import forces, frames, kinematics, opengl, run_folder, video
+from biobalance.report.animation import kinematics, layout, opengl, run_folder, video
 from biobalance.trajectory import COLUMNS
 
 # The command as cli.main runs it: register() on a Typer app, InputError -> one line, exit 2.
@@ -30,7 +30,7 @@ WRAPPER = """
 import sys
 import typer
 from rich.console import Console
-from biobalance.cli.animate import register
+from biobalance.cli.show import register
 from biobalance.config.errors import InputError
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
@@ -154,24 +154,24 @@ def test_ground_reaction_arrows_at_the_centre_of_pressure():
     header = ["t", "foot_right_normal_N", "foot_right_tangential_N", "foot_right_cop_x_m",
               "foot_right_contact", "foot_left_normal_N", "foot_left_cop_x_m"]  # fmt: skip
     row = np.array([0.0, 10.0, -2.0, 0.03, 1.0, 4.0, -0.01])
-    assert forces.contact_sides(header) == ["right", "left"]
-    arrows = forces.grf_arrows(header, row, scale=0.01)
+    assert layout.contact_sides(header) == ["right", "left"]
+    arrows = layout.grf_arrows(header, row, scale=0.01)
     assert arrows == [(0.03, 0.0, -0.02, 0.1), (-0.01, 0.0, 0.0, 0.04)]
     row[4] = 0.0  # right foot off the floor: no arrow
-    assert forces.grf_arrows(header, row, scale=0.01) == [(-0.01, 0.0, 0.0, 0.04)]
+    assert layout.grf_arrows(header, row, scale=0.01) == [(-0.01, 0.0, 0.0, 0.04)]
 
 
 def test_frames_are_span_times_fps_over_speed_from_the_nearest_samples():
     t = np.arange(4001) * 1e-3
-    idx, times = frames.frame_indices(t, fps=30, speed=1.0, start=None, end=None)
+    idx, times = layout.frame_indices(t, fps=30, speed=1.0, start=None, end=None)
     assert len(idx) == 120
     np.testing.assert_allclose(t[idx], np.round(times, 3), atol=1e-12)
-    idx, times = frames.frame_indices(t, fps=30, speed=2.0, start=1.0, end=3.0)
+    idx, times = layout.frame_indices(t, fps=30, speed=2.0, start=1.0, end=3.0)
     assert len(idx) == 30 and times[0] == 1.0 and times[1] == pytest.approx(1.0 + 2 / 30)
     with pytest.raises(InputError, match="--end"):
-        frames.frame_indices(t, 30, 1.0, start=2.0, end=1.0)
+        layout.frame_indices(t, 30, 1.0, start=2.0, end=1.0)
     with pytest.raises(InputError, match="--speed"):
-        frames.frame_indices(t, 30, 0.0, None, None)
+        layout.frame_indices(t, 30, 0.0, None, None)
 
 
 def test_gif_is_written_with_the_expected_frames(swaying, tmp_path):

@@ -10,7 +10,7 @@ The names below are imported on first use (``ground`` needs MuJoCo).
 
 from __future__ import annotations
 
-from biobalance.config.lazy import attach
+from biobalance.config.extras import attach
 
 __getattr__, __dir__, __all__ = attach(
     __name__,

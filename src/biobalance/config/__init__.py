@@ -5,14 +5,15 @@
 - :mod:`~biobalance.config.robot`   the robot file (MJCF or URDF) and its three joints;
   MuJoCo's warnings routed into Python's :mod:`warnings`
 - :mod:`~biobalance.config.errors`  :class:`InputError`, the one exception for bad input
-- :mod:`~biobalance.config.lazy`    the lazy re-exports of the subpackages' ``__init__``
+- :mod:`~biobalance.config.extras`  the optional parts (a one-line error when one is missing)
+  and the lazy re-exports of the subpackages' ``__init__``
 
 The names below are imported on first use (pydantic and MuJoCo load only when needed).
 """
 
 from __future__ import annotations
 
-from biobalance.config.lazy import attach
+from biobalance.config.extras import attach
 
 __getattr__, __dir__, __all__ = attach(
     __name__,

@@ -14,7 +14,7 @@ The blocks are numba-compiled; the names below are imported on first use, so
 
 from __future__ import annotations
 
-from biobalance.config.lazy import attach
+from biobalance.config.extras import attach
 
 __getattr__, __dir__, __all__ = attach(
     __name__,

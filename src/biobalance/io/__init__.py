@@ -10,15 +10,15 @@
   summary.json (:func:`write_run`)
 - :mod:`~biobalance.io.run_data`        runs and sweeps as pandas DataFrames (:func:`load_run`,
   :func:`load_sweep`)
-- :mod:`~biobalance.io.units`           each column's unit
-- :mod:`~biobalance.io.table`           a table read back (columns, values, units)
+- :mod:`~biobalance.io.table`           a table read back (columns, values) and each
+  column's unit
 
 The names below are imported on first use.
 """
 
 from __future__ import annotations
 
-from biobalance.config.lazy import attach
+from biobalance.config.extras import attach
 
 __getattr__, __dir__, __all__ = attach(
     __name__,
@@ -31,7 +31,7 @@ __getattr__, __dir__, __all__ = attach(
         "format_table": "trajectory_csv",
         "load_run": "run_data",
         "load_sweep": "run_data",
-        "column_unit": "units",
+        "column_unit": "table",
         "read_trajectory_parquet": "trajectory_parquet",
         "read_trajectory_csv": "trajectory_csv",
         "summary_dict": "run_folder",

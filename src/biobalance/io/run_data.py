@@ -16,7 +16,7 @@ A run folder's log is ``trajectory.parquet`` or ``trajectory.csv`` (both the sam
 Parquet at full precision); its ``summary.json`` becomes ``attrs["summary"]`` (a Parquet log
 also keeps it in its own metadata). A sweep folder's table is ``results.parquet`` (or, while
 the sweep has not finished, its part files), its ``sweep.json`` ``attrs["sweep"]``. Every
-frame's ``attrs["units"]`` names each column's unit (:mod:`biobalance.io.units`).
+frame's ``attrs["units"]`` names each column's unit (:mod:`biobalance.io.table`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Any
 
 from biobalance.config.errors import InputError
 from biobalance.config.extras import require
-from biobalance.io.units import column_units
+from biobalance.io.table import column_units
 
 __all__ = ["load_run", "load_sweep"]
 

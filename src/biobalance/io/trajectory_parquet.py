@@ -2,7 +2,7 @@
 
 The same column names, in the same order, one row per controller sample, float64 in SI
 units, exactly the logged values (CSV rounds to 10 significant digits). Each field's metadata
-holds its ``unit`` (:mod:`biobalance.io.units`); the schema's metadata holds
+holds its ``unit`` (:mod:`biobalance.io.table`); the schema's metadata holds
 ``biobalance.units`` (name -> unit, JSON) and, when the run folder wrote it,
 ``biobalance.summary`` (``summary.json``'s content, JSON), so the file alone says what its
 numbers are and how the run ended. Parquet is written and read by pyarrow, which the
@@ -20,8 +20,7 @@ import numpy as np
 
 from biobalance.config.extras import require
 from biobalance.io.atomic import atomic_write
-from biobalance.io.table import Table
-from biobalance.io.units import column_units
+from biobalance.io.table import Table, column_units
 from biobalance.trajectory import Trajectory
 
 __all__ = [

@@ -20,7 +20,7 @@ nor numba.
 
 from __future__ import annotations
 
-from biobalance.config.lazy import attach
+from biobalance.config.extras import attach
 
 __getattr__, __dir__, __all__ = attach(
     __name__,

@@ -12,10 +12,9 @@ a GIF or MP4. Each frame shows
 The pieces, in the order :func:`animate` uses them:
 
 - :mod:`.run_folder`     reading and checking the run folder (:func:`load_run`)
-- :mod:`.frames`         which samples become frames, at which times
 - :mod:`.kinematics`     the robot's pose per frame, from MuJoCo's forward kinematics
-- :mod:`.forces`         the ground reaction arrows, from a free-foot run's columns
-- :mod:`.layout`         the figure: the side view and the ankle trace, drawn per frame
+- :mod:`.layout`         the figure: which samples become frames, the side view with the
+  ground reaction arrows (from a free-foot run's columns) and the ankle trace, drawn per frame
 - :mod:`.opengl`         ``--render``: the OpenGL backend, the rendering child process
   (:mod:`.render_worker`)
 - :mod:`.video`          the GIF or MP4 file, ffmpeg, written whole or not at all
@@ -28,10 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from biobalance.report.animation.forces import WEIGHT_ARROW_M, grf_arrows
-from biobalance.report.animation.frames import frame_indices
 from biobalance.report.animation.kinematics import Kinematics
-from biobalance.report.animation.layout import DPI, Scene
+from biobalance.report.animation.layout import DPI, WEIGHT_ARROW_M, Scene, frame_indices, grf_arrows
 from biobalance.report.animation.opengl import RenderedFrames, require_backend
 from biobalance.report.animation.run_folder import load_run
 from biobalance.report.animation.video import Progress, check_target, write_movie

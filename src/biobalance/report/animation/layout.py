@@ -6,23 +6,46 @@ figures, the ground reaction arrows, the time stamp; or, rendered, MuJoCo's imag
 same joints, arrows and stamp. Right, the ankle angle [deg] over the whole run with a cursor at
 the frame's time. What does not move is drawn once; each frame draws only the moving artists
 over that background (blitting).
+
+Which logged samples become frames: ``n = round((end - start) * fps / speed)`` frames at times
+``start + k speed / fps``, each the nearest logged sample (:func:`frame_indices`), each
+stamped with its time (:func:`stamp_format`).
+
+The ground reaction arrows come from what a free-foot run logs about each foot's contact:
+optional columns per foot ``<side>`` (a fixed-foot run has none) ``foot_<side>_normal_N``,
+``foot_<side>_tangential_N``, ``foot_<side>_cop_x_m``, ``foot_<side>_contact``: the ground
+reaction force on that foot (normal along +z, tangential along +x) and the world x of its
+centre of pressure on the floor (z = 0). Each is drawn as an arrow at the centre of pressure,
+body weight = :data:`WEIGHT_ARROW_M` long, when ``contact`` is non-zero (or has no column) and
+the force is not zero (:func:`grf_arrows`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS
-from biobalance.report.animation.forces import contact_sides
-from biobalance.report.animation.frames import stamp_format
 from biobalance.report.animation.kinematics import Pose
 from biobalance.report.animation.run_folder import Run
 from biobalance.report.figures import JOINT_COLOURS
 
-__all__ = ["DPI", "FIGSIZE_IN", "Scene", "View", "fit_view"]
+__all__ = [
+    "DPI",
+    "FIGSIZE_IN",
+    "WEIGHT_ARROW_M",
+    "Scene",
+    "View",
+    "contact_sides",
+    "fit_view",
+    "frame_indices",
+    "grf_arrows",
+    "stamp_format",
+]
 
 DPI = 100
 FIGSIZE_IN = (9.6, 4.2)  # 960 x 420 px at DPI
@@ -246,3 +269,132 @@ class Scene:
         for artist in self._moving:
             if artist.get_visible():
                 self.fig.draw_artist(artist)
+
+
+WEIGHT_ARROW_M = 0.25  # length of an arrow carrying the robot's whole weight [m]
+
+
+def contact_sides(header: Sequence[str]) -> list[str]:
+    """The feet with ground reaction columns.
+
+    Parameters
+    ----------
+    header : sequence of str
+        The column names of a trajectory.csv.
+
+    Returns
+    -------
+    list of str
+        The ``<side>`` of each ``foot_<side>_normal_N`` that has a ``foot_<side>_cop_x_m``,
+        in column order.
+    """
+    sides = []
+    for c in header:
+        if c.startswith("foot_") and c.endswith("_normal_N"):
+            side = c[len("foot_") : -len("_normal_N")]
+            if f"foot_{side}_cop_x_m" in header:
+                sides.append(side)
+    return sides
+
+
+def grf_arrows(
+    header: Sequence[str], row: np.ndarray, scale: float
+) -> list[tuple[float, float, float, float]]:
+    """The reaction force on each foot in contact, as an arrow at its centre of pressure.
+
+    Parameters
+    ----------
+    header : sequence of str
+        The column names of a trajectory.csv.
+    row : ndarray
+        One sample of it.
+    scale : float
+        Arrow length per force [m/N].
+
+    Returns
+    -------
+    list of (x0, z0, dx, dz)
+        [m], one per foot in contact with a finite, non-zero force; ``z0`` is the floor, 0.
+    """
+    out = []
+    for side in contact_sides(header):
+
+        def val(name: str, default: float | None = None, side=side) -> float | None:
+            c = f"foot_{side}_{name}"
+            return float(row[header.index(c)]) if c in header else default
+
+        contact = val("contact", 1.0)
+        fn, ft, cop = val("normal_N"), val("tangential_N", 0.0), val("cop_x_m")
+        if not contact or not np.isfinite([fn, ft, cop]).all() or (fn == 0 and ft == 0):
+            continue
+        out.append((cop, 0.0, ft * scale, fn * scale))
+    return out
+
+
+def frame_indices(
+    t: np.ndarray, fps: float, speed: float, start: float | None, end: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The frames of the span ``[start, end]`` of a run logged at times ``t``.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s], increasing.
+    fps : float
+        Frames per second of the file.
+    speed : float
+        Playback speed (0.5: slow motion, 2: twice as fast).
+    start, end : float, optional
+        First and last time shown [s] (default: the run's start and end).
+
+    Returns
+    -------
+    idx : ndarray of int64
+        The sample shown in each frame: the one nearest the frame's time.
+    times : ndarray
+        Each frame's time [s]: ``round((end - start) * fps / speed)`` of them, at least one.
+
+    Raises
+    ------
+    InputError
+        A non-positive fps or speed, a start or end outside the run, end not after start.
+    """
+    if not (fps > 0 and math.isfinite(fps)):
+        raise InputError(f"--fps {fps:g}: must be positive")
+    if not (speed > 0 and math.isfinite(speed)):
+        raise InputError(f"--speed {speed:g}: must be positive")
+    t0, t1 = float(t[0]), float(t[-1])
+    s = t0 if start is None else float(start)
+    e = t1 if end is None else float(end)
+    eps = 1e-9 * max(1.0, abs(t1))
+    if not (t0 - eps <= s <= t1 + eps):
+        raise InputError(f"--start {s:g}: outside the run's time span [{t0:g}, {t1:g}] s")
+    if not (t0 - eps <= e <= t1 + eps):
+        raise InputError(f"--end {e:g}: outside the run's time span [{t0:g}, {t1:g}] s")
+    if e <= s:
+        raise InputError(f"--end {e:g} must be after --start {s:g}")
+    n = max(1, round((e - s) * fps / speed))
+    times = s + np.arange(n) * (speed / fps)
+    idx = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
+    idx = np.where(np.abs(t[idx - 1] - times) <= np.abs(t[idx] - times), idx - 1, idx)
+    if len(t) == 1:
+        idx = np.zeros(n, dtype=np.int64)
+    return idx.astype(np.int64), times
+
+
+def stamp_format(step: float) -> str:
+    """The format of each frame's time stamp.
+
+    Parameters
+    ----------
+    step : float
+        Time between frames [s].
+
+    Returns
+    -------
+    str
+        A ``str.format`` pattern with enough decimals to tell consecutive frames apart, at
+        least two, e.g. ``"t = {:.2f} s"``.
+    """
+    decimals = max(2, math.ceil(-math.log10(step) + 1e-9)) if step > 0 else 3
+    return f"t = {{:.{decimals}f}} s"
