@@ -10,7 +10,7 @@ import pytest
 import typer
 from click.testing import CliRunner
 
-from biobalance.cli.help_format import readable_metavars
+from biobalance.cli.options import readable_metavars
 from biobalance.cli.main import app
 
 COMMAND = readable_metavars(typer.main.get_command(app))

@@ -197,3 +197,31 @@ def test_a_second_writer_of_an_output_is_refused(tmp_path, capsys, monkeypatch, 
     finally:
         os.close(fd)
     assert sorted(p.name for p in tmp_path.iterdir()) == [f".{name}.lock"]  # nothing written
+
+
+@pytest.mark.parametrize(
+    "twin", [[], ["--actuators", "servo", "--hardware", "{maestro}"]], ids=["muscles", "twin"]
+)
+def test_tune_refuses_a_duration_in_the_words_typed(tmp_path, capsys, monkeypatch, twin):
+    """``tune --duration -1`` names the option, as ``simulate`` and the experiments do, not the
+    parameter key it sets."""
+    from biobalance.hardware.config import example_path
+
+    argv = [a.format(maestro=example_path("maestro")) for a in twin]
+    out = tmp_path / "t"
+    line = _refused(["tune", *argv, "--duration", "-1", "--out", str(out)], capsys, monkeypatch, "")
+    assert line.startswith("error: --duration -1: ") and "simulation.duration_s" not in line
+    assert not out.exists()
+
+
+def test_tune_refuses_an_empty_item_in_extra_ics(tmp_path, capsys, monkeypatch):
+    """``--extra-ics 0.01,,0.02`` is a typo, refused as ``simulate``'s number lists are (it
+    was read as two angles)."""
+    out = tmp_path / "t"
+    _refused(
+        ["tune", "--extra-ics", "0.01,,0.02", "--out", str(out)],
+        capsys,
+        monkeypatch,
+        "--extra-ics: '0.01,,0.02' must be comma-separated numbers",
+    )
+    assert not out.exists()

@@ -20,8 +20,21 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from biobalance.cli.options import HardwareOpt, ParamsOpt
-from biobalance.cli.rerun_options import RerunConnectOpt, RerunServeWebOpt, viewer_of
+from biobalance.cli.options import (
+    FeetOpt,
+    HardwareOpt,
+    ParamsOpt,
+    PhysicalOpt,
+    RerunConnectOpt,
+    RerunOpt,
+    RerunSaveOpt,
+    RerunServeWebOpt,
+    RobotOpt,
+    SensorNoiseOpt,
+    check_feet,
+    numbers,
+    rerun_viewer,
+)
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
@@ -46,7 +59,7 @@ def emulate(
         float, typer.Option("--joint-damping", help="Joint friction [N m s/rad] (estimate).")
     ] = 0.05,
     params: ParamsOpt = None,
-    robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
+    robot: RobotOpt = None,
     perturb: Annotated[
         int | None,
         typer.Option(
@@ -59,43 +72,16 @@ def emulate(
         str | None,
         typer.Option("--perturb-only", help="With --perturb: draw only these (comma list)."),
     ] = None,
-    physical: Annotated[
-        Path | None,
-        typer.Option("--physical", help="Deviations from a file (identify's output, --truth)."),
-    ] = None,
+    physical: PhysicalOpt = None,
     truth: Annotated[
         Path | None, typer.Option("--truth", help="Write the robot's deviations here (JSON).")
     ] = None,
-    feet: Annotated[
-        str, typer.Option("--feet", help="contact (on the floor) or fixed (clamped, held).")
-    ] = "contact",
-    rerun: Annotated[
-        bool,
-        typer.Option(
-            "--rerun",
-            help="Stream the emulated robot to a Rerun viewer on this machine as it runs "
-            "(needs [viz]).",
-        ),
-    ] = False,
-    rerun_save: Annotated[
-        Path | None,
-        typer.Option(
-            "--rerun-save",
-            metavar="FILE.rrd",
-            help="Record the emulated robot (true angles [rad], pulses received [us], "
-            "spring tensions [N], foot forces [N]) as a Rerun recording (needs [viz]).",
-        ),
-    ] = None,
+    feet: FeetOpt = "contact",
+    rerun: RerunOpt = False,
+    rerun_save: RerunSaveOpt = None,
     rerun_connect: RerunConnectOpt = None,
     rerun_serve_web: RerunServeWebOpt = False,
-    sensor_noise: Annotated[
-        str | None,
-        typer.Option(
-            "--sensor-noise-deg",
-            help="ANKLE,KNEE,HIP noise std [deg] on every potentiometer reading "
-            "(default: the parameters' disturbances.sensor_noise_deg).",
-        ),
-    ] = None,
+    sensor_noise: SensorNoiseOpt = None,
     noise_seed: Annotated[
         int | None,
         typer.Option("--noise-seed", help="Seed of that noise (default: disturbances.noise_seed)."),
@@ -128,7 +114,12 @@ def emulate(
         typer.Option("--overwrite", help="Replace an existing --truth or --rerun-save file."),
     ] = False,
 ) -> None:
-    """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol."""
+    """Emulate the robot behind a pseudo-terminal that speaks the hardware's protocol.
+
+    --sensor-noise-deg is the noise on every potentiometer reading; --rerun and --rerun-save
+    show the emulated robot: its true angles [rad], the pulses received [us], spring tensions
+    [N] and foot forces [N].
+    """
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
     from biobalance.hardware.config import load_hardware
@@ -138,8 +129,7 @@ def emulate(
     hw = load_hardware(hardware)
     p = load_params(params)
     rob = load_robot(robot)
-    if feet not in ("contact", "fixed"):
-        raise InputError(f"emulate: --feet '{feet}' must be contact or fixed")
+    check_feet("emulate", feet, "contact")
     if duration is not None and not (math.isfinite(duration) and 0 < duration <= 86400):
         raise InputError(f"emulate: --duration {duration:g} s is not in (0, 86400] s")
     if not (math.isfinite(joint_damping) and 0 <= joint_damping <= 100):
@@ -149,12 +139,8 @@ def emulate(
     if lose_adc_replies_after is not None and lose_adc_replies_after < 0:
         raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
     _new_file(truth, "--truth", overwrite)
-    if rerun_save is not None:
-        _new_file(rerun_save, "--rerun-save", overwrite)
-        from biobalance.config.extras import require
-
-        require("rerun", "viz", "emulate --rerun-save")
-    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
+    _new_file(rerun_save, "--rerun-save", overwrite)
+    viewer = rerun_viewer("emulate", rerun, rerun_save, rerun_connect, rerun_serve_web)
     if record_truth is not None:
         from biobalance.io.out_path import check_out_dir
 
@@ -303,13 +289,12 @@ def _both(calls):
 def _pot_noise(p, text: str | None, seed: int | None):
     """The emulator's potentiometer errors: ``--sensor-noise-deg``/``--noise-seed`` over the
     parameters' ``[disturbances]`` (None when they add nothing)."""
-    from biobalance.cli.simulate import _numbers
     from biobalance.hardware.emulator import PotNoise
 
     d = p.disturbances
     noise = d.sensor_noise_deg
     if text is not None:
-        noise = _numbers(text, 3, "emulate --sensor-noise-deg")
+        noise = numbers(text, "emulate --sensor-noise-deg", 3)
         if min(noise) < 0:
             raise InputError(
                 f"emulate --sensor-noise-deg: '{text}' must be 3 comma-separated numbers >= 0"
@@ -360,8 +345,8 @@ def _write_truth(recorder, out: Path, rob) -> None:
 
 
 def _new_file(path: Path | None, option: str, overwrite: bool) -> None:
-    """Refuse, before the emulator starts, a file that cannot be written and, without
-    ``--overwrite``, one that exists (as ``identify --out`` does)."""
+    """Refuse, before the emulator starts, a file that exists, without ``--overwrite`` (as
+    ``identify --out`` does), and one that cannot be written."""
     from biobalance.io.out_path import check_out_file
 
     if path is None:

@@ -3,8 +3,10 @@ diagnosis of why its robot kicked, each into a folder with report.md."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -20,9 +22,6 @@ from biobalance.cli.options import (
     progress_columns,
 )
 
-if TYPE_CHECKING:
-    from biobalance.io.out_path import OutDir
-
 __all__ = ["diagnose", "register", "reproduce"]
 
 err = Console(stderr=True)
@@ -37,18 +36,20 @@ RobotSectionOpt = Annotated[
         "on every core; on_robot.png, on_robot.csv).",
     ),
 ]
+TwinHardwareOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--hardware",
+        help="Hardware of the actuator twin and the section 'On the robot' (default: the "
+        "paper's, 3 Pololu 8-servo controllers).",
+    ),
+]
+REPORT_DIR_HELP = "Folder for the runs, figures and report.md."
 
 
 def reproduce(
-    out_dir: Annotated[
-        Path, typer.Option("--out", help="Folder for the runs, figures and report.md.")
-    ] = Path("results/paper"),
-    duration: Annotated[
-        float | None,
-        typer.Option(
-            "--duration", help="Length of every run [s] (default: the parameters', 20 s)."
-        ),
-    ] = None,
+    out_dir: Annotated[Path, typer.Option("--out", help=REPORT_DIR_HELP)] = Path("results/paper"),
+    duration: DurationOpt = None,
     inverse: Annotated[
         bool,
         typer.Option(
@@ -57,14 +58,7 @@ def reproduce(
             "reproduce Figs. 10-13 (about 90 s more; otherwise a cached result is reported).",
         ),
     ] = False,
-    hardware: Annotated[
-        Path | None,
-        typer.Option(
-            "--hardware",
-            help="Hardware of the section 'On the robot' (default: the paper's, 3 Pololu "
-            "8-servo controllers).",
-        ),
-    ] = None,
+    hardware: TwinHardwareOpt = None,
     robot_section: RobotSectionOpt = True,
     overwrite: OverwriteOpt = False,
     params: ParamsOpt = None,
@@ -78,17 +72,10 @@ def reproduce(
     p, rob = load_inputs(params, robot, _duration(duration))
     if hardware is not None and robot_section:
         load_hardware(hardware)  # a bad file's one line before anything runs
-    claim = _prepare(out_dir, overwrite, p)
-    with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
-        task = bar.add_task("paper experiment + gain search", total=n_tasks(robot_section))
+    total = n_tasks(robot_section)
+    with _writing(out_dir, overwrite, p, "paper experiment + gain search", total) as (f, step):
         result = run(
-            p,
-            rob,
-            folder,
-            progress=lambda: bar.advance(task),
-            inverse=inverse,
-            hardware=hardware,
-            on_robot=robot_section,
+            p, rob, f, progress=step, inverse=inverse, hardware=hardware, on_robot=robot_section
         )
     outcomes = ", ".join(s["outcome"] for s in result["paper"])
     out.print(f"paper's gains: {outcomes}")
@@ -99,17 +86,8 @@ def reproduce(
 
 
 def diagnose(
-    out_dir: Annotated[
-        Path, typer.Option("--out", help="Folder for the runs, figures and report.md.")
-    ] = Path("results/diagnose"),
-    hardware: Annotated[
-        Path | None,
-        typer.Option(
-            "--hardware",
-            help="Hardware for the actuator twin (default: "
-            "the paper's, 3 Pololu 8-servo controllers).",
-        ),
-    ] = None,
+    out_dir: Annotated[Path, typer.Option("--out", help=REPORT_DIR_HELP)] = Path("results/diagnose"),
+    hardware: TwinHardwareOpt = None,
     duration: DurationOpt = None,
     robot_section: RobotSectionOpt = True,
     overwrite: OverwriteOpt = False,
@@ -124,35 +102,34 @@ def diagnose(
     hw_path = hardware or example_path("pololu-ssc")
     hw = load_hardware(hw_path)
     p, rob = load_inputs(params, robot, _duration(duration))
-    claim = _prepare(out_dir, overwrite, p)
-    with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
-        task = bar.add_task("diagnose", total=n_runs(robot_section))
+    with _writing(out_dir, overwrite, p, "diagnose", n_runs(robot_section)) as (folder, step):
         rows = run(
-            p,
-            rob,
-            hw,
-            folder,
-            progress=lambda: bar.advance(task),
-            on_robot=robot_section,
-            hardware_name=hw_path.name,
+            p, rob, hw, folder, progress=step, on_robot=robot_section, hardware_name=hw_path.name
         )
     kicked = sum(bool(r["lifted"] or r["slipped"]) for r in rows)
     out.print(f"{len(rows)} runs, {kicked} with feet lifted or slipped; wrote {out_dir}/report.md")
 
 
-def _prepare(out_dir: Path, overwrite: bool, p) -> OutDir:
-    """Refuse what would fail later (memory, the output folder, a folder another process is
-    writing) and take the folder's lock, before any run starts. The runs are written in the
-    claim's folder: beside an old run that ``--overwrite`` replaces (only a folder biobalance
-    marked as its own), swapped in once all is written, so that an interrupt leaves the old
-    run or the new one, never neither (io/out_path.py)."""
+@contextlib.contextmanager
+def _writing(
+    out_dir: Path, overwrite: bool, p, what: str, total: int
+) -> Iterator[tuple[Path, Callable[[], None]]]:
+    """The folder to write the runs in and the step of their progress bar (``what``, ``total``
+    steps), once everything that would fail later is refused: memory, the output folder, a
+    folder another process is writing (its lock is taken). The runs are written in the claim's
+    folder: beside an old run that ``--overwrite`` replaces (only a folder biobalance marked as
+    its own), swapped in once all is written, so that an interrupt leaves the old run or the
+    new one, never neither (io/out_path.py)."""
     import os
 
     from biobalance.io.out_path import claim_out_dir
 
     # The runs in memory at once: one per worker thread of the trial runner.
     check_memory(p, runs=max(1, os.cpu_count() or 1))
-    return claim_out_dir(out_dir, command="experiment", overwrite=overwrite)
+    claim = claim_out_dir(out_dir, command="experiment", overwrite=overwrite)
+    with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
+        task = bar.add_task(what, total=total)
+        yield folder, lambda: bar.advance(task)
 
 
 def _duration(duration: float | None) -> dict[str, float]:

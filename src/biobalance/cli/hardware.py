@@ -22,8 +22,17 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from biobalance.cli.options import HardwareOpt, OverwriteOpt, ParamsOpt
-from biobalance.cli.rerun_options import RerunConnectOpt, RerunServeWebOpt, viewer_of
+from biobalance.cli.options import (
+    ExciteOpt,
+    HardwareOpt,
+    OverwriteOpt,
+    ParamsOpt,
+    RerunConnectOpt,
+    RerunOpt,
+    RerunSaveOpt,
+    RerunServeWebOpt,
+    rerun_viewer,
+)
 from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
@@ -34,6 +43,10 @@ __all__ = ["register"]
 
 err = Console(stderr=True, soft_wrap=True)
 out = Console()
+
+PortOpt = Annotated[
+    str | None, typer.Option("--port", help="Serial device (default: the hardware file's).")
+]
 
 
 def _gain_updates(params, gain_scale: float) -> dict:
@@ -164,9 +177,7 @@ def run(
     hardware: HardwareOpt,
     duration: Annotated[float, typer.Option("--duration", help="Run length [s].")],
     log: Annotated[Path, typer.Option("--log", help="Folder for trajectory.csv and timing.json.")],
-    port: Annotated[
-        str | None, typer.Option("--port", help="Serial device (default: the hardware file's).")
-    ] = None,
+    port: PortOpt = None,
     rate: Annotated[float, typer.Option("--rate", help="Sample rate [Hz].")] = 1000.0,
     command_rate: Annotated[
         float | None,
@@ -183,7 +194,8 @@ def run(
         float,
         typer.Option(
             "--max-overruns-pct",
-            help="Stop (a fault) once more than this share [%] of the samples started late.",
+            help="Stop (a fault) once more than this share [%] of the wall time is lost to "
+            "late samples (the time they moved the loop's schedule on), from the first second.",
         ),
     ] = 10.0,
     gain_scale: Annotated[
@@ -197,21 +209,8 @@ def run(
             help="Open no port; print the bytes that would be sent (robot assumed upright).",
         ),
     ] = False,
-    rerun: Annotated[
-        bool,
-        typer.Option(
-            "--rerun",
-            help="Show the run in a Rerun viewer on this machine while it runs (needs [viz]).",
-        ),
-    ] = False,
-    rerun_save: Annotated[
-        Path | None,
-        typer.Option(
-            "--rerun-save",
-            metavar="FILE.rrd",
-            help="Also record the run's log as a Rerun recording when it ends (needs [viz]).",
-        ),
-    ] = None,
+    rerun: RerunOpt = False,
+    rerun_save: RerunSaveOpt = None,
     rerun_connect: RerunConnectOpt = None,
     rerun_serve_web: RerunServeWebOpt = False,
     adc_port: Annotated[
@@ -231,17 +230,13 @@ def run(
     ] = False,
     params: ParamsOpt = None,
     overwrite: OverwriteOpt = False,
-    excite: Annotated[
-        str | None,
-        typer.Option(
-            "--excite",
-            metavar="steps|chirp|both",
-            help="Identification excitation instead of the controller: steps, chirp or both "
-            "(docs/identification.md; hold the robot upright, feet clamped).",
-        ),
-    ] = None,
+    excite: ExciteOpt = None,
 ) -> None:
-    """Run the controller on the robot through its servo controllers."""
+    """Run the controller on the robot through its servo controllers.
+
+    With --excite the servos follow the identification excitation instead: hold the robot
+    upright, feet clamped. --rerun-save records the run's log when it ends.
+    """
     from biobalance.config.params import load_params
     from biobalance.hardware import link as hwlink
     from biobalance.hardware import safety
@@ -263,16 +258,9 @@ def run(
         p = p.with_updates(hw_gains)
     if gain_scale != 1.0:
         p = p.with_updates(_gain_updates(p, gain_scale))
-    if rerun_save is not None:  # refused before the robot runs, not after
-        from biobalance.io.out_path import check_out_file
-
-        check_out_file(rerun_save, option="--rerun-save")
+    # refused before the robot runs, not after (the recording is made after the run)
+    viewer = rerun_viewer("run", rerun, rerun_save, rerun_connect, rerun_serve_web)
     p = p.with_updates(_rate_updates(p, rate))
-    if rerun_save is not None:  # the recording is made after the run: its extra before it
-        from biobalance.config.extras import require
-
-        require("rerun", "viz", "run --rerun-save")
-    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
     budget = line_budget(hw)
     cmd_rate, chosen = _command_rate(budget, rate, command_rate)
     # The device-side watchdog: refuse a Maestro whose serial timeout is off or unknown
@@ -392,7 +380,7 @@ def run(
 
 def calibrate(
     hardware: HardwareOpt,
-    port: Annotated[str | None, typer.Option("--port", help="Serial device.")] = None,
+    port: PortOpt = None,
     angles_deg: Annotated[
         str,
         typer.Option(

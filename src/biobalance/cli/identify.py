@@ -13,7 +13,14 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from biobalance.cli.options import OverwriteOpt, ParamsOpt
+from biobalance.cli.options import (
+    FeetOpt,
+    HardwareOpt,
+    OverwriteOpt,
+    ParamsOpt,
+    RobotOpt,
+    check_feet,
+)
 
 __all__ = ["identify", "register"]
 
@@ -31,15 +38,13 @@ def identify(
             "--log", metavar="FOLDER", help="A run folder of `run --excite` (repeatable)."
         ),
     ],
-    hardware: Annotated[Path, typer.Option("--hardware", help="The hardware file the runs used.")],
+    hardware: HardwareOpt,
     out: Annotated[Path, typer.Option("--out", help="The deviation file to write (TOML).")],
     fit: Annotated[
         str | None,
         typer.Option("--fit", help="Comma-separated parameters to fit (default: the held set)."),
     ] = None,
-    feet: Annotated[
-        str, typer.Option("--feet", help="How the robot was held: fixed (clamped) or contact.")
-    ] = "fixed",
+    feet: FeetOpt = "fixed",
     joints: Annotated[
         str,
         typer.Option(
@@ -48,16 +53,15 @@ def identify(
             "damped mode rings with timing the log cannot pin down).",
         ),
     ] = "knee,hip",
-    robot: Annotated[Path | None, typer.Option("--robot", help="Robot MJCF/URDF.")] = None,
+    robot: RobotOpt = None,
     params: ParamsOpt = None,
     overwrite: OverwriteOpt = False,
 ) -> None:
-    """Identify the robot's masses, springs, servo speed and offsets from its logs."""
-    from biobalance.config.errors import InputError
+    """Identify the robot's masses, springs, servo speed and offsets from its logs (those of
+    the hardware file the runs used, the robot held as --feet says)."""
     from biobalance.io.out_path import lock_out_dir
 
-    if feet not in ("fixed", "contact"):
-        raise InputError(f"identify: --feet '{feet}' must be fixed or contact")
+    check_feet("identify", feet, "fixed")
     _check_outputs(out, [hardware, robot, params], log, overwrite)
     # One writer per --out file, as per output folder (a second identify is refused now);
     # checked again under the lock: a writer that finished meanwhile may have left one. The

@@ -19,16 +19,15 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from biobalance.cli.animate import register as add_animate
 from biobalance.cli.experiments import register as add_experiments
 from biobalance.cli.hardware import register as add_hardware
-from biobalance.cli.help_format import readable_metavars
 from biobalance.cli.identify import register as add_identify
+from biobalance.cli.options import readable_metavars
 from biobalance.cli.params import register as add_params
 from biobalance.cli.pipeline import register as add_pipeline
+from biobalance.cli.show import register as add_show
 from biobalance.cli.simulate import register as add_simulate
 from biobalance.cli.sweep import register as add_sweep
-from biobalance.cli.view import register as add_view
 from biobalance.config.errors import InputError
 
 __all__ = ["PROG", "app", "main"]
@@ -88,9 +87,8 @@ for _add in (
     add_pipeline,
     add_hardware,
     add_identify,
-    add_animate,
+    add_show,
     add_sweep,
-    add_view,
 ):
     _add(app)
 

@@ -1,31 +1,61 @@
-"""Command-line options shared by several commands (one definition, one help text)."""
+"""What several commands share, written once: their option types (one definition, one help
+text), the checks and loading behind them, the Rerun destinations, the progress bar and the
+value names ``--help`` shows."""
 
 from __future__ import annotations
 
+import math
+import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, get_args, get_origin
 
+import click
 import typer
-from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from biobalance.config.errors import InputError
 
 if TYPE_CHECKING:
     from biobalance.config.params import Params
     from biobalance.config.robot import Robot
+    from biobalance.report.rerun.viewer import Viewer
 
 __all__ = [
     "BYTES_PER_SAMPLE",
+    "CONNECT_HELP",
     "CSV_BYTES_PER_VALUE",
+    "SERVE_WEB_HELP",
+    "TYPE_NAMES",
     "DurationOpt",
+    "ExciteOpt",
+    "FeetOpt",
     "GainsOpt",
     "HardwareOpt",
+    "LazyProgress",
     "OverwriteOpt",
     "ParamsOpt",
+    "PhysicalOpt",
+    "RerunConnectOpt",
+    "RerunOpt",
+    "RerunSaveOpt",
+    "RerunServeWebOpt",
     "RobotOpt",
+    "SensorNoiseOpt",
+    "check_feet",
     "check_memory",
+    "hold_until_interrupted",
     "load_inputs",
     "log_bytes",
+    "numbers",
     "progress_columns",
+    "readable_metavars",
+    "rerun_viewer",
+    "viewer_of",
+    "with_options",
 ]
+
+err = Console(stderr=True, soft_wrap=True)
 
 # What a run holds in memory per controller sample [estimate]: the log (<= 64 float64
 # columns, 512 B), its CSV text (~18 B a value, 1.2 kB), the ground reaction and the copies
@@ -43,6 +73,8 @@ OPTION_KEYS = {
     "disturbances.floor_accel": "--floor-accel",
 }
 
+# --- the options of several commands ---------------------------------------------------------
+
 ParamsOpt = Annotated[
     Path | None,
     typer.Option("--params", help="TOML file overriding any subset of the default parameters."),
@@ -56,10 +88,15 @@ HardwareOpt = Annotated[
 RobotOpt = Annotated[
     Path | None,
     typer.Option(
-        "--robot", help="MJCF (.xml) or URDF (.urdf) robot with hinge joints ankle, knee, hip."
+        "--robot",
+        help="MJCF (.xml) or URDF (.urdf) robot with hinge joints ankle, knee, hip (default: "
+        "the shipped robot).",
     ),
 ]
-DurationOpt = Annotated[float | None, typer.Option("--duration", help="Length of every run [s].")]
+DurationOpt = Annotated[
+    float | None,
+    typer.Option("--duration", help="Length of each run [s] (default: the parameters', 20 s)."),
+]
 GainsOpt = Annotated[
     str | None,
     typer.Option(
@@ -74,18 +111,96 @@ OverwriteOpt = Annotated[
     bool,
     typer.Option("--overwrite", help="Replace the folder whole if it holds another run."),
 ]
+FeetOpt = Annotated[
+    str,
+    typer.Option(
+        "--feet", help="How the robot stands: fixed (clamped, held) or contact (on the floor)."
+    ),
+]
+PhysicalOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--physical",
+        help="The physical robot: a deviation file (identify's output, emulate --truth) that "
+        "says how it deviates from the model (simulate: with --actuators servo; sweep, tune: "
+        "in place of the spec's physical key).",
+    ),
+]
+SensorNoiseOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--sensor-noise-deg",
+        metavar="ANKLE,KNEE,HIP",
+        help="Sensor noise std per joint [deg] (default: the parameters', none).",
+    ),
+]
+ExciteOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--excite",
+        metavar="steps|chirp|both",
+        help="The servos follow the identification excitation instead of the controller: "
+        "steps, chirp or both (docs/identification.md).",
+    ),
+]
+# The help of a remote viewer's options, here (on simulate, emulate, run) and on view.
+CONNECT_HELP = (
+    "Send the run to a Rerun viewer already listening elsewhere (start one with `rerun` on "
+    "your laptop): rerun+http://HOST:9876/proxy, HOST:PORT or PORT."
+)
+SERVE_WEB_HELP = (
+    "Serve the run to browsers on other machines: a web viewer at http://THIS-HOST:9090 (and "
+    "Rerun's gRPC on 9876), kept up after the run until Ctrl-C."
+)
+RerunOpt = Annotated[
+    bool,
+    typer.Option(
+        "--rerun",
+        help="Show the run in a Rerun viewer on this machine (run, emulate: while it runs; "
+        "needs [viz]).",
+    ),
+]
+RerunSaveOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--rerun-save",
+        metavar="FILE.rrd",
+        help="Also write the run as a Rerun recording (needs [viz]).",
+    ),
+]
+RerunConnectOpt = Annotated[
+    str | None,
+    typer.Option("--rerun-connect", metavar="URL", help=f"{CONNECT_HELP} Needs [viz]."),
+]
+RerunServeWebOpt = Annotated[
+    bool, typer.Option("--rerun-serve-web", help=f"{SERVE_WEB_HELP} Needs [viz].")
+]
 
 
-def progress_columns(unit: str = "") -> tuple:
-    """A rich progress bar's columns: what, bar, done/total [unit], elapsed, time left."""
-    return (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}" + (f" {unit}" if unit else "")),
-        TimeElapsedColumn(),
-        TextColumn("left"),
-        TimeRemainingColumn(),
-    )
+def check_feet(command: str, feet: str, default: str) -> None:
+    """Refuse a ``--feet`` that is neither ``fixed`` nor ``contact`` (one line naming the
+    command, its default first)."""
+    if feet not in ("fixed", "contact"):
+        other = "fixed" if default == "contact" else "contact"
+        raise InputError(f"{command}: --feet '{feet}' must be {default} or {other}")
+
+
+def numbers(text: str, what: str, n: int | None = None) -> list[float]:
+    """The finite numbers of a comma-separated option value (``n`` of them, where given).
+
+    Raises
+    ------
+    InputError
+        ``{what}: '{text}' must be [n] comma-separated numbers``.
+    """
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or (n is not None and len(values) != n) or not all(map(math.isfinite, values)):
+        count = "" if n is None else f"{n} "
+        raise InputError(f"{what}: '{text}' must be {count}comma-separated numbers")
+    return values
 
 
 def load_inputs(
@@ -93,17 +208,20 @@ def load_inputs(
 ) -> tuple[Params, Robot]:
     """The parameters (defaults, then the ``--params`` file, then the options' ``updates``,
     validated) and the robot file; InputError naming the file and key on bad input."""
-    from biobalance.config.errors import InputError
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
 
-    p = load_params(params)
-    if updates:
-        try:
-            p = p.with_updates(updates)
-        except InputError as exc:
-            raise InputError(_as_option(str(exc), updates)) from None
-    return p, load_robot(robot)
+    return with_options(load_params(params), updates), load_robot(robot)
+
+
+def with_options(p: Params, updates: dict[str, Any]) -> Params:
+    """``p`` with the options' ``updates``; a bad value refused in the words the user typed."""
+    if not updates:
+        return p
+    try:
+        return p.with_updates(updates)
+    except InputError as exc:
+        raise InputError(_as_option(str(exc), updates)) from None
 
 
 def _as_option(message: str, updates: dict[str, Any]) -> str:
@@ -173,8 +291,6 @@ def check_memory(p: Params, runs: int = 1, option: str = "--duration") -> None:
         Naming the duration, the memory it needs (:data:`BYTES_PER_SAMPLE` per sample) and the
         memory available, with the longest duration that fits.
     """
-    from biobalance.config.errors import InputError
-
     need = _samples(p) * BYTES_PER_SAMPLE * runs
     have = _available_memory()
     if need > have:
@@ -192,3 +308,169 @@ def _size(n: float) -> str:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1024
     return f"{n:.1f} PiB"
+
+
+# --- the Rerun destinations of simulate, emulate, run and view ---------------------------------
+
+
+def viewer_of(
+    spawn: bool, connect: str | None, serve_web: bool, option: str = "--rerun-connect"
+) -> Viewer | None:
+    """The live destinations the options ask for, checked at once (one line if they cannot
+    work here).
+
+    Parameters
+    ----------
+    spawn : bool
+        ``--rerun``: a viewer on this machine.
+    connect : str or None
+        ``--rerun-connect``'s value.
+    serve_web : bool
+        ``--rerun-serve-web``.
+    option : str
+        The connect option's name, for the message.
+
+    Returns
+    -------
+    Viewer or None
+        None when no live destination is asked for.
+
+    Raises
+    ------
+    InputError
+        A malformed URL, no rerun-sdk, no display for ``--rerun``.
+    """
+    if not (spawn or connect is not None or serve_web):
+        return None
+    from biobalance.report.rerun.viewer import Viewer, connect_url
+
+    url = None if connect is None else connect_url(connect, option)
+    viewer = Viewer(spawn=spawn, connect=url, serve_web=serve_web)
+    save = "--save" if option == "--connect" else "--rerun-save"
+    viewer.check(save_option=save)
+    return viewer
+
+
+def rerun_viewer(
+    command: str, spawn: bool, save: Path | None, connect: str | None, serve_web: bool
+) -> Viewer | None:
+    """``--rerun-save``'s file and extra checked, then :func:`viewer_of`'s live viewer: all
+    that the Rerun options of ``command`` can refuse, refused before it runs."""
+    if save is not None:
+        from biobalance.config.extras import require
+        from biobalance.io.out_path import check_out_file
+
+        check_out_file(save, option="--rerun-save")
+        require("rerun", "viz", f"{command} --rerun-save")
+    return viewer_of(spawn, connect, serve_web)
+
+
+def hold_until_interrupted(url: str) -> None:
+    """Keep serving a sent run until Ctrl-C (``Recorder.close``'s ``hold``).
+
+    Parameters
+    ----------
+    url : str
+        Where a browser opens the web viewer.
+    """
+    err.print(f"serving the run at {url} (Ctrl-C to stop)", markup=False, highlight=False)
+    while True:
+        time.sleep(3600)
+
+
+# --- progress ------------------------------------------------------------------------------------
+
+
+def progress_columns(unit: str = "") -> tuple:
+    """A rich progress bar's columns: what, bar, done/total [unit], elapsed, time left."""
+    return (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}" + (f" {unit}" if unit else "")),
+        TimeElapsedColumn(),
+        TextColumn("left"),
+        TimeRemainingColumn(),
+    )
+
+
+class LazyProgress:
+    """A progress bar that appears with the first progress report, i.e. after every check
+    passed, so that bad input prints exactly one line on stderr."""
+
+    def __init__(self, description: str, unit: str) -> None:
+        self.bar = Progress(*progress_columns(unit), console=err)
+        self.task = self.bar.add_task(description, total=None)
+        self.started = False
+
+    def _start(self) -> None:
+        if not self.started:
+            self.bar.start()
+            self.started = True
+
+    def update(self, completed: int, total: int | None = None) -> None:
+        self._start()
+        self.bar.update(self.task, completed=completed, total=total)
+
+    def advance(self, n: int) -> None:
+        self._start()
+        self.bar.advance(self.task, n)
+
+    def stop(self) -> None:
+        if self.started:
+            self.bar.stop()
+            self.started = False
+
+
+# --- value names in --help ---------------------------------------------------------------------
+
+# A value's Python type -> what --help shows for it: ``--duration NUMBER``, ``--out PATH``, not
+# the types typer would print (``<float>``, ``<list[str]>``).
+TYPE_NAMES = {float: "NUMBER", int: "INTEGER", str: "TEXT", Path: "PATH"}
+_CLICK_NAMES = {"float": "NUMBER", "integer": "INTEGER", "text": "TEXT", "path": "PATH"}
+
+
+def _type_name(param: click.Parameter) -> str | None:
+    """The readable name of a parameter's value type; None for a choice (shown as its
+    choices) or a type without one."""
+    desc = getattr(param, "type_descriptor", None)
+    if desc is None:  # typer before 0.21: click's own types
+        if isinstance(param.type, click.Choice):
+            return None
+        return _CLICK_NAMES.get(param.type.name)
+    if desc.is_choice:
+        return None
+    if desc.is_path:
+        return "PATH"
+    annotation = desc.annotation
+    if get_origin(annotation) is list:
+        (annotation,) = get_args(annotation)
+    return TYPE_NAMES.get(annotation)
+
+
+def readable_metavars(command: click.Command) -> click.Command:
+    """Give every option of ``command`` (and its subcommands) a readable metavar where it
+    has none; one that names its own (``--push BODY,FX,FZ,START,DURATION``) keeps it, and a
+    choice keeps its choices.
+
+    Parameters
+    ----------
+    command : click.Command
+        The command line (``typer.main.get_command(app)``).
+
+    Returns
+    -------
+    click.Command
+        The same command, changed in place.
+    """
+    for param in command.params:
+        if param.metavar is not None or getattr(param, "is_flag", False):
+            continue
+        if param.param_type_name == "argument":
+            continue  # typer shows an argument as its name and what it is
+        name = _type_name(param)
+        if name is not None:
+            param.metavar = name
+    sub: Any = getattr(command, "commands", {})
+    for child in sub.values():
+        readable_metavars(child)
+    return command

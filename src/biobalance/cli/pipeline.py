@@ -40,6 +40,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
+from biobalance.cli.options import HardwareOpt, ParamsOpt, RobotOpt, numbers
 from biobalance.config.errors import InputError
 
 __all__ = ["register"]
@@ -55,18 +56,13 @@ def parse_torque(text: str) -> list[float]:
 
 def _parse_numbers(text: str, option: str, n: int, shape: str) -> list[float]:
     """``n`` comma-separated finite floats; InputError naming ``option`` otherwise."""
-    parts = [p.strip() for p in text.split(",")]
-    words = {3: "three", 6: "six"}.get(n, str(n))
-    what = f"{option}: expected {words} finite numbers {shape}, got '{text}'"
-    if len(parts) != n:
-        raise InputError(what)
     try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise InputError(what) from None
-    if not all(math.isfinite(v) for v in values):
-        raise InputError(what)
-    return values
+        return numbers(text, option, n)
+    except InputError:
+        words = {3: "three", 6: "six"}.get(n, str(n))
+        raise InputError(
+            f"{option}: expected {words} finite numbers {shape}, got '{text}'"
+        ) from None
 
 
 def choose_realisation(
@@ -251,23 +247,47 @@ def equilibrium_report(
     }
 
 
+Column = tuple[str, str, Callable[[dict[str, Any]], str]]  # heading, justify, cell of a row
+# The servo's own columns, before a chain's (after its name and side), and its stages after it
+_STAGES: list[Column] = [
+    ("contr.\nmm", "right", lambda r: f"{1e3 * r['contraction_m']:.4f}"),
+    ("horn\ndeg", "right", lambda r: f"{r['horn_angle_deg']:.3f}"),
+    ("servo\ndeg", "right", lambda r: f"{r['servo_angle_deg']:.3f}"),
+    ("pulse\nus", "right", lambda r: f"{r['pulse_us']:.2f}"),
+    ("clamp", "left", lambda r: "yes" if r["clamped"] else ""),
+]
+_WIRE: list[Column] = [
+    ("board:ch", "left", lambda r: f"{r['board']}:{r['channel']}"),
+    ("address", "right", lambda r: str(r["protocol_address"])),
+    ("value", "right", lambda r: str(r["protocol_value"])),
+]
+_ARM: Column = ("arm\nmm", "right", lambda r: f"{1e3 * r['moment_arm_m']:.2f}")
+
+
 def _servo_table(
-    title: str,
-    columns: list[tuple[str, str]],
-    rows: list[dict[str, Any]],
-    cells: Callable[[dict[str, Any]], tuple[str, ...]],
+    title: str, rows: list[dict[str, Any]], before: list[Column], after: list[Column]
 ) -> Table:
-    """A table of the servos grouped by joint, a section per joint and the joint named once;
-    ``cells(row)`` gives each row's cells after the joint column."""
+    """A table of the servos grouped by joint, a section per joint and the joint named once:
+    joint, servo, side, the chain's columns ``before`` the stages (contraction, horn and servo
+    angle, pulse, clamp), those ``after`` them, then the protocol (board:channel, address,
+    value)."""
+    columns: list[Column] = [
+        ("servo", "left", lambda r: r["name"]),
+        ("side", "left", lambda r: r["side"]),
+        *before,
+        *_STAGES,
+        *after,
+        *_WIRE,
+    ]
     table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False)
-    for name, justify in columns:
+    for name, justify, _ in [("joint", "left", None), *columns]:
         table.add_column(name, justify=justify, no_wrap=True)
     for n, joint in enumerate(j for j in JOINT_ORDER if any(r["joint"] == j for r in rows)):
         if n:
             table.add_section()
         group = [r for r in rows if r["joint"] == joint]
         for k, r in enumerate(group):
-            table.add_row(joint if k == 0 else "", *cells(r))
+            table.add_row(joint if k == 0 else "", *(cell(r) for _, _, cell in columns))
     return table
 
 
@@ -287,42 +307,9 @@ def _equilibrium_table(report: dict[str, Any]) -> Table:
         + ", ".join(f"{j} {tau[j]:.4g}" for j in JOINT_ORDER)
         + " N m"
     )
-    columns = [
-        ("joint", "left"),
-        ("servo", "left"),
-        ("side", "left"),
-        ("arm\nmm", "right"),
-        ("u_f\nrad", "right"),
-        ("contr.\nmm", "right"),
-        ("horn\ndeg", "right"),
-        ("servo\ndeg", "right"),
-        ("pulse\nus", "right"),
-        ("clamp", "left"),
-        ("tension\nN", "right"),
-        ("board:ch", "left"),
-        ("address", "right"),
-        ("value", "right"),
-    ]
-    return _servo_table(
-        title,
-        columns,
-        report["servos"],
-        lambda r: (
-            r["name"],
-            r["side"],
-            f"{1e3 * r['moment_arm_m']:.2f}",
-            f"{r['command_rad']:+.4g}",
-            f"{1e3 * r['contraction_m']:.4f}",
-            f"{r['horn_angle_deg']:.3f}",
-            f"{r['servo_angle_deg']:.3f}",
-            f"{r['pulse_us']:.2f}",
-            "yes" if r["clamped"] else "",
-            f"{r['tension_N']:.4g}",
-            f"{r['board']}:{r['channel']}",
-            str(r["protocol_address"]),
-            str(r["protocol_value"]),
-        ),
-    )
+    before: list[Column] = [_ARM, ("u_f\nrad", "right", lambda r: f"{r['command_rad']:+.4g}")]
+    after: list[Column] = [("tension\nN", "right", lambda r: f"{r['tension_N']:.4g}")]
+    return _servo_table(title, report["servos"], before, after)
 
 
 def _table(report: dict[str, Any]) -> Table:
@@ -331,52 +318,18 @@ def _table(report: dict[str, Any]) -> Table:
         f"torque ankle {tau['ankle']:g}, knee {tau['knee']:g}, hip {tau['hip']:g} N m; "
         f"slack force F_s = {report['slack_force_N']:.4g} N"
     )
-    columns = [
-        ("joint", "left"),
-        ("servo", "left"),
-        ("side", "left"),
-        ("role", "left"),
-        ("arm\nmm", "right"),
-        ("F muscle\nN", "right"),
-        ("F motor\nN", "right"),
-        ("F - F_s\nN", "right"),
-        ("contr.\nmm", "right"),
-        ("horn\ndeg", "right"),
-        ("servo\ndeg", "right"),
-        ("pulse\nus", "right"),
-        ("clamp", "left"),
-        ("board:ch", "left"),
-        ("address", "right"),
-        ("value", "right"),
+    before: list[Column] = [
+        ("role", "left", lambda r: r["role"]),
+        _ARM,
+        ("F muscle\nN", "right", lambda r: f"{r['muscle_force_N']:.4g}"),
+        ("F motor\nN", "right", lambda r: f"{r['force_per_motor_N']:.4g}"),
+        ("F - F_s\nN", "right", lambda r: f"{r['force_after_slack_N']:+.4g}"),
     ]
-    return _servo_table(
-        title,
-        columns,
-        report["servos"],
-        lambda r: (
-            r["name"],
-            r["side"],
-            r["role"],
-            f"{1e3 * r['moment_arm_m']:.2f}",
-            f"{r['muscle_force_N']:.4g}",
-            f"{r['force_per_motor_N']:.4g}",
-            f"{r['force_after_slack_N']:+.4g}",
-            f"{1e3 * r['contraction_m']:.4f}",
-            f"{r['horn_angle_deg']:.3f}",
-            f"{r['servo_angle_deg']:.3f}",
-            f"{r['pulse_us']:.2f}",
-            "yes" if r["clamped"] else "",
-            f"{r['board']}:{r['channel']}",
-            str(r["protocol_address"]),
-            str(r["protocol_value"]),
-        ),
-    )
+    return _servo_table(title, report["servos"], before, [])
 
 
 def pipeline(
-    hardware: Annotated[
-        Path, typer.Option("--hardware", help="Hardware TOML file (see docs/formats.md).")
-    ],
+    hardware: HardwareOpt,
     torque: Annotated[
         str | None,
         typer.Option(
@@ -409,19 +362,15 @@ def pipeline(
             "[control] realisation, shown for the rest command).",
         ),
     ] = None,
-    params: Annotated[
-        Path | None,
-        typer.Option("--params", help="Parameter file whose moment arms R map u_f to s_f."),
-    ] = None,
-    robot: Annotated[
-        Path | None,
-        typer.Option(
-            "--robot", help="Robot file for the stiffness budget (default: the shipped robot)."
-        ),
-    ] = None,
+    params: ParamsOpt = None,
+    robot: RobotOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
 ) -> None:
-    """Show every stage of the chain from the controller's output to servo commands."""
+    """Show every stage of the chain from the controller's output to servo commands.
+
+    The parameters' moment arms R map u_f to s_f; the stiffness budget below the table is that
+    of the robot file.
+    """
     from biobalance.config.params import load_params, moment_arms
     from biobalance.hardware.config import load_hardware
 

@@ -19,19 +19,24 @@ from rich.console import Console
 from rich.table import Table
 
 from biobalance.cli.options import (
+    DurationOpt,
+    ExciteOpt,
     GainsOpt,
     OverwriteOpt,
     ParamsOpt,
+    PhysicalOpt,
+    RerunConnectOpt,
+    RerunOpt,
+    RerunSaveOpt,
+    RerunServeWebOpt,
     RobotOpt,
+    SensorNoiseOpt,
     check_memory,
+    hold_until_interrupted,
     load_inputs,
     log_bytes,
-)
-from biobalance.cli.rerun_options import (
-    RerunConnectOpt,
-    RerunServeWebOpt,
-    hold_until_interrupted,
-    viewer_of,
+    numbers,
+    rerun_viewer,
 )
 from biobalance.config.errors import InputError
 
@@ -47,53 +52,18 @@ err = Console(stderr=True)
 out = Console()
 
 
-class Variant(StrEnum):
-    scheduled = "scheduled"
-    constant = "constant"
-    pid = "pid"
-    off = "off"
-
-
-class Muscles(StrEnum):
-    continuous = "continuous"
-    sampled = "sampled"
-
-
-class Engine(StrEnum):
-    auto = "auto"
-    compiled = "compiled"
-    python = "python"
-    batch = "batch"
-
-
-class Format(StrEnum):
-    csv = "csv"
-    parquet = "parquet"
-
-
-class Feet(StrEnum):
-    fixed = "fixed"
-    contact = "contact"
-
-
-class Actuators(StrEnum):
-    muscles = "muscles"
-    servo = "servo"
-
-
-def _numbers(text: str, n: int, what: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != n or not all(map(math.isfinite, values)):
-        raise InputError(f"{what}: '{text}' must be {n} comma-separated numbers")
-    return values
+# The choices of the options (each value its own name).
+Variant = StrEnum("Variant", "scheduled constant pid off")
+Muscles = StrEnum("Muscles", "continuous sampled")
+Engine = StrEnum("Engine", "auto compiled python batch")
+Format = StrEnum("Format", "csv parquet")
+Feet = StrEnum("Feet", "fixed contact")
+Actuators = StrEnum("Actuators", "muscles servo")
 
 
 def _push(text: str) -> dict[str, Any]:
     body, _, rest = text.partition(",")
-    fx, fz, start, dur = _numbers(rest, 4, "--push BODY,FX,FZ,START,DURATION")
+    fx, fz, start, dur = numbers(rest, "--push BODY,FX,FZ,START,DURATION", 4)
     return {"body": body, "force_N": [fx, fz], "start_s": start, "duration_s": dur}
 
 
@@ -132,12 +102,12 @@ def _updates(
         updates["disturbances.pushes"] = [_push(x) for x in push]
     if floor_accel:
         updates["disturbances.floor_accel"] = [
-            _numbers(x, 3, "--floor-accel START,DURATION,ACCEL") for x in floor_accel
+            numbers(x, "--floor-accel START,DURATION,ACCEL", 3) for x in floor_accel
         ]
     if sensor_noise is not None:
-        updates["disturbances.sensor_noise_deg"] = _numbers(sensor_noise, 3, "--sensor-noise-deg")
+        updates["disturbances.sensor_noise_deg"] = numbers(sensor_noise, "--sensor-noise-deg", 3)
     if sensor_bias is not None:
-        updates["disturbances.sensor_bias_deg"] = _numbers(sensor_bias, 3, "--sensor-bias-deg")
+        updates["disturbances.sensor_bias_deg"] = numbers(sensor_bias, "--sensor-bias-deg", 3)
     if delay_ms is not None:
         updates["disturbances.feedback_delay_s"] = delay_ms / 1e3
     return updates
@@ -245,10 +215,7 @@ def simulate(
     ] = None,
     ic_knee: Annotated[float | None, typer.Option("--ic-knee", help="Initial knee [rad].")] = None,
     ic_hip: Annotated[float | None, typer.Option("--ic-hip", help="Initial hip [rad].")] = None,
-    duration: Annotated[
-        float | None,
-        typer.Option("--duration", help="Run length [s] (default: the parameters', 20 s)."),
-    ] = None,
+    duration: DurationOpt = None,
     controller: Annotated[
         Variant | None,
         typer.Option(
@@ -318,14 +285,7 @@ def simulate(
             help="A floor acceleration pulse along x [s, s, m/s^2] (repeatable).",
         ),
     ] = None,
-    sensor_noise: Annotated[
-        str | None,
-        typer.Option(
-            "--sensor-noise-deg",
-            metavar="ANKLE,KNEE,HIP",
-            help="Sensor noise std per joint [deg] (default: the parameters', none).",
-        ),
-    ] = None,
+    sensor_noise: SensorNoiseOpt = None,
     sensor_bias: Annotated[
         str | None,
         typer.Option(
@@ -360,54 +320,25 @@ def simulate(
     gains: GainsOpt = None,
     overwrite: OverwriteOpt = False,
     plot: Annotated[bool, typer.Option("--plot", help="Also write trajectory.png.")] = False,
-    rerun: Annotated[
-        bool,
-        typer.Option(
-            "--rerun", help="Open the run in a Rerun viewer on this machine (needs [viz])."
-        ),
-    ] = False,
-    rerun_save: Annotated[
-        Path | None,
-        typer.Option(
-            "--rerun-save",
-            metavar="FILE.rrd",
-            help="Also write the run as a Rerun recording (needs [viz]).",
-        ),
-    ] = None,
+    rerun: RerunOpt = False,
+    rerun_save: RerunSaveOpt = None,
     rerun_connect: RerunConnectOpt = None,
     rerun_serve_web: RerunServeWebOpt = False,
-    excite: Annotated[
-        str | None,
-        typer.Option(
-            "--excite",
-            metavar="steps|chirp|both",
-            help="With --actuators servo: the servos follow the identification excitation "
-            "(steps, chirp or both, as run --excite; docs/identification.md) instead of the "
-            "controller, on the Python twin; feet fixed (held) unless --feet, upright unless "
-            "--ic-*, as long as the schedule unless --duration. The folder is a log "
-            "`identify --log` reads.",
-        ),
-    ] = None,
-    physical: Annotated[
-        Path | None,
-        typer.Option(
-            "--physical",
-            help="With --actuators servo: the twin's robot deviates from the model as this "
-            "deviation file says (identify's output or emulate --truth; as emulate --physical).",
-        ),
-    ] = None,
+    excite: ExciteOpt = None,
+    physical: PhysicalOpt = None,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
 ) -> None:
     """Run one closed-loop simulation (feet fixed unless --feet contact).
 
     With --actuators servo --excite KIND the servos follow the identification excitation
-    instead of the controller (a log for `biobalance identify --log`); --physical FILE gives
-    the twin a known deviation from the model.
+    instead of the controller, on the Python twin: feet fixed (held) unless --feet, upright
+    unless --ic-*, as long as the schedule unless --duration (a log for `biobalance identify
+    --log`); --physical FILE gives the twin a known deviation from the model.
     """
     from biobalance.config.extras import require
     from biobalance.config.gains import gain_updates
-    from biobalance.io.out_path import check_out_file, claim_out_dir
+    from biobalance.io.out_path import claim_out_dir
     from biobalance.io.run_folder import write_run
 
     updates = gain_updates(gains) if gains is not None else {}
@@ -443,10 +374,7 @@ def simulate(
     # One writer per folder (a second one is refused now); an old run is replaced whole, by
     # a swap once the new one is written (io/out_path.py).
     claim = claim_out_dir(out_dir, command="simulate", overwrite=overwrite, need_bytes=log_bytes(p))
-    if rerun_save is not None:
-        check_out_file(rerun_save, option="--rerun-save")
-        require("rerun", "viz", "simulate --rerun-save")
-    viewer = viewer_of(rerun, rerun_connect, rerun_serve_web)
+    viewer = rerun_viewer("simulate", rerun, rerun_save, rerun_connect, rerun_serve_web)
     if log_format == Format.parquet:
         require("pyarrow", "sweep", "simulate --format parquet")
     if hw is not None and gains is None and hardware is not None and hw.control.gain_updates():

@@ -14,21 +14,28 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import Progress
 
 from biobalance.cli.options import (
     DurationOpt,
+    FeetOpt,
+    LazyProgress,
     OverwriteOpt,
     ParamsOpt,
+    PhysicalOpt,
     RobotOpt,
     check_memory,
-    progress_columns,
+    load_inputs,
+    numbers,
+    with_options,
 )
 from biobalance.config.errors import InputError
+
+if TYPE_CHECKING:
+    from biobalance.io.out_path import OutDir
 
 __all__ = ["register", "sweep", "tune"]
 
@@ -77,16 +84,6 @@ def _connect(address: str, source: str, timeout: float) -> Any:
         raise InputError(str(exc).replace("--scheduler ", f"{SCHEDULER_ENV}=", 1)) from None
 
 
-PhysicalOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--physical",
-        help="The twin's physical robot: a deviation file (identify's identified.toml, "
-        "emulate --truth); replaces the spec's physical key.",
-    ),
-]
-
-
 def register(app: typer.Typer) -> None:
     """Add the ``sweep`` and ``tune`` commands to ``app``.
 
@@ -97,45 +94,6 @@ def register(app: typer.Typer) -> None:
     """
     app.command("sweep")(sweep)
     app.command("tune")(tune)
-
-
-class _LazyBar:
-    """A progress bar that appears with the first progress report, i.e. after every check
-    passed, so that bad input prints exactly one line on stderr."""
-
-    def __init__(self, description: str, unit: str) -> None:
-        self.bar = Progress(*progress_columns(unit), console=err)
-        self.task = self.bar.add_task(description, total=None)
-        self.started = False
-
-    def _start(self) -> None:
-        if not self.started:
-            self.bar.start()
-            self.started = True
-
-    def update(self, completed: int, total: int | None = None) -> None:
-        self._start()
-        self.bar.update(self.task, completed=completed, total=total)
-
-    def advance(self, n: int) -> None:
-        self._start()
-        self.bar.advance(self.task, n)
-
-    def stop(self) -> None:
-        if self.started:
-            self.bar.stop()
-            self.started = False
-
-
-def _load(params: Path | None, robot: Path | None, updates: dict | None = None):
-    from biobalance.config.params import load_params
-    from biobalance.config.robot import load_robot
-
-    p = load_params(params)
-    if updates:
-        p = p.with_updates(updates)
-    p.substeps()
-    return p, load_robot(robot)
 
 
 def sweep(
@@ -196,7 +154,7 @@ def sweep(
     scheduler, source = _scheduler(scheduler)
     if scheduler is not None:
         require("distributed", "sweep", f"sweep ({source})")
-    p, rob = _load(params, robot)
+    p, rob = load_inputs(params, robot, {})
     overrides = {} if physical is None else {"physical": str(physical)}
     spec_obj = sw.load_spec(spec, p, rob, overrides)
     # Before anything is written: a run too long for memory (a duration of 1e9 s) is one line.
@@ -212,7 +170,7 @@ def sweep(
     client = _connect(scheduler, source, connect_timeout) if scheduler is not None else None
     n = workers or sw.default_workers()
     where = f"scheduler {scheduler}" if scheduler else f"{n} worker{'s' if n > 1 else ''}"
-    bar = _LazyBar(f"sweep ({where})", "trials")
+    bar = LazyProgress(f"sweep ({where})", "trials")
     try:
         result = sw.run_sweep(
             spec_obj,
@@ -268,18 +226,6 @@ def _print_result(r) -> None:
     out.print(f"wrote {r.out}/{', '.join(files)}", highlight=False)
 
 
-def _floats(text: str | None, what: str) -> list[float]:
-    if not text:
-        return []
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        values = [math.nan]
-    if not values or not all(map(math.isfinite, values)):
-        raise InputError(f"{what}: '{text}' must be comma-separated numbers")
-    return values
-
-
 def tune(
     out_dir: Annotated[Path, typer.Option("--out", help="Folder for tune.json and report.md.")],
     extra_ics: Annotated[
@@ -309,7 +255,7 @@ def tune(
     hardware: Annotated[
         Path | None, typer.Option("--hardware", help="The twin's hardware file.")
     ] = None,
-    feet: Annotated[str | None, typer.Option("--feet", help="fixed or contact.")] = None,
+    feet: FeetOpt = None,
     sensing: Annotated[
         bool | None,
         typer.Option("--sensing/--no-sensing", help="The twin's controller sees the pots."),
@@ -413,25 +359,12 @@ def tune(
             resume,
         )
         return
-    ics = _floats(extra_ics, "--extra-ics")
-    if budget < 2:
-        raise InputError("--budget must be at least 2")
-    if seed < 0:
-        raise InputError("--seed must be >= 0")
-    if popsize is not None and popsize < 2:
-        raise InputError("--popsize must be at least 2")
-    p, rob = _load(params, robot, {} if duration is None else {"simulation.duration_s": duration})
-    check_memory(p)  # a --duration too long for memory, before CMA-ES starts
-    for ic in ics:
-        p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
-    from biobalance.config.extras import require
-    from biobalance.io.out_path import claim_out_dir
-
-    require("cma", "sweep", "tune")
-    # Before CMA-ES spends minutes: the folder tune.json and report.md will go to, locked for
-    # this tune (another writer is refused now, not after the search).
-    claim = claim_out_dir(out_dir, command="tune", overwrite=overwrite)
-    bar = _LazyBar("tune (CMA-ES)", "gain sets")
+    ics = _search_sizes(extra_ics, budget, seed, popsize)
+    p, rob = load_inputs(
+        params, robot, {} if duration is None else {"simulation.duration_s": duration}
+    )
+    claim = _claim(p, ics, out_dir, overwrite)
+    bar = LazyProgress("tune (CMA-ES)", "gain sets")
     totals = [tn.n_evaluations(budget, popsize)]
     bar.update(0, totals[0])
 
@@ -439,26 +372,12 @@ def tune(
         totals[0] = n
         bar.update(bar.bar.tasks[0].completed, n)
 
-    from biobalance.experiments.tune.checkpoint import checkpoint_path, checkpointing
-
-    saved = checkpoint_path(out_dir)
-
     def search() -> dict[str, Any]:
-        with checkpointing(saved, resume) as cp:
-            searching.append(cp)
-            if cp.resumed:
-                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
-            result = tn.tune(
-                p, rob, ics, budget, seed, popsize, progress=bar.advance, total=new_total
-            )
+        result = tn.tune(p, rob, ics, budget, seed, popsize, progress=bar.advance, total=new_total)
         bar.update(totals[0], totals[0])
         return result
 
-    searching: list = []
-    result = _tune_into(
-        out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved), claim
-    )
-    saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
+    result = _tune_into(out_dir, bar, search, cluster, claim, resume)
     b = result["best"]
     outcomes = ", ".join(r["outcome"] for r in result["runs"]["tuned"])
     out.print(
@@ -469,6 +388,34 @@ def tune(
     paper = ", ".join(r["outcome"] for r in result["runs"]["paper"])
     out.print(f"paper's gains: {paper}", highlight=False)
     out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
+
+
+def _search_sizes(
+    extra_ics: str | None, budget: int, seed: int, popsize: int | None
+) -> list[float]:
+    """``--extra-ics`` as numbers, and the search's sizes in their ranges (one line each)."""
+    ics = numbers(extra_ics, "--extra-ics") if extra_ics else []
+    if budget < 2:
+        raise InputError("--budget must be at least 2")
+    if seed < 0:
+        raise InputError("--seed must be >= 0")
+    if popsize is not None and popsize < 2:
+        raise InputError("--popsize must be at least 2")
+    return ics
+
+
+def _claim(p: Any, ics: list[float], out_dir: Path, overwrite: bool) -> OutDir:
+    """Before CMA-ES spends minutes: a --duration too long for memory and an initial angle the
+    parameters refuse, the [sweep] extra, and the folder tune.json and report.md will go to,
+    locked for this tune (another writer is refused now, not after the search)."""
+    from biobalance.config.extras import require
+    from biobalance.io.out_path import claim_out_dir
+
+    check_memory(p)
+    for ic in ics:
+        p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
+    require("cma", "sweep", "tune")
+    return claim_out_dir(out_dir, command="tune", overwrite=overwrite)
 
 
 def _best_so_far(searching: list, saved: Path) -> str:
@@ -491,30 +438,36 @@ def _best_so_far(searching: list, saved: Path) -> str:
 
 def _tune_into(
     out_dir: Path,
-    bar: _LazyBar,
+    bar: LazyProgress,
     search: Callable[[], dict[str, Any]],
-    cluster: tuple[str | None, str, float] = (None, "", 10.0),
-    interrupted: Callable[[], str] = lambda: "",
-    claim=None,
+    cluster: tuple[str | None, str, float],
+    claim: OutDir,
+    resume: bool,
 ) -> dict:
-    """Run a tune search under its progress bar (its trials on the cluster, if one is
-    named), then write its folder (tune.json, report.md).
+    """Run a tune search under its progress bar (its trials on the cluster, if one is named;
+    each kept as it is made, ``--resume`` going on from them), then write its folder
+    (tune.json, report.md): beside an old run and swapped in whole (io/out_path.py).
 
-    Ctrl-C: one line, nothing written, exit 130 (the folder is cleared only after a search).
+    Ctrl-C: one line with the best gain set so far, nothing written, exit 130.
     """
     from biobalance.experiments import tune as tn
     from biobalance.experiments.trials import on_cluster
-    from biobalance.io.out_path import clear_run_folder
+    from biobalance.experiments.tune.checkpoint import checkpoint_path, checkpointing
 
+    saved = checkpoint_path(out_dir)
+    searching: list = []
     address, source, timeout = cluster
     client = _connect(address, source, timeout) if address is not None else None
     try:
-        with on_cluster(client):
+        with on_cluster(client), checkpointing(saved, resume) as cp:
+            searching.append(cp)
+            if cp.resumed:
+                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
             result = search()
     except KeyboardInterrupt:
         bar.stop()
         err.print(
-            f"interrupted: nothing written to {out_dir}{interrupted()}",
+            f"interrupted: nothing written to {out_dir}{_best_so_far(searching, saved)}",
             markup=False,
             highlight=False,
         )
@@ -523,12 +476,9 @@ def _tune_into(
         bar.stop()
         if client is not None:
             client.close()
-    if claim is None:
-        clear_run_folder(out_dir, "tune")
-        tn.write_tune(out_dir, result)
-    else:  # written beside an old run and swapped in whole (io/out_path.py)
-        with claim.writing() as folder:
-            tn.write_tune(folder, result)
+    with claim.writing() as folder:
+        tn.write_tune(folder, result)
+    saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
     return result
 
 
@@ -550,21 +500,13 @@ def _tune_robot(
 ) -> None:
     """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`), its
     runs kept as they are made (``--resume``, the same checkpoint as the muscle tune's)."""
-    from biobalance.config.extras import require
     from biobalance.experiments import tune as tn
     from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
-    from biobalance.io.out_path import claim_out_dir
 
-    ics = _floats(extra_ics, "--extra-ics")
-    if budget < 2:
-        raise InputError("--budget must be at least 2")
-    if seed < 0:
-        raise InputError("--seed must be >= 0")
-    if popsize is not None and popsize < 2:
-        raise InputError("--popsize must be at least 2")
+    ics = _search_sizes(extra_ics, budget, seed, popsize)
     if workers is not None and workers < 1:
         raise InputError("--workers must be at least 1")
-    p, rob = _load(params, robot)
+    p, rob = load_inputs(params, robot, {})
     if spec is not None:
         p, twin = load_twin_spec(spec, p, keys)
     else:
@@ -576,33 +518,18 @@ def _tune_robot(
     if twin is None:
         raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
     if duration is not None:
-        p = p.with_updates({"simulation.duration_s": duration})
-    check_memory(p)  # a --duration too long for memory, before CMA-ES starts
-    for ic in ics:
-        p.with_updates({"initial.q_rad": [ic, 0.0, 0.0]})
-    require("cma", "sweep", "tune")
-    claim = claim_out_dir(out_dir, command="tune", overwrite=overwrite)
-    bar = _LazyBar("tune on the twin (CMA-ES)", "gain sets")
+        p = with_options(p, {"simulation.duration_s": duration})
+    claim = _claim(p, ics, out_dir, overwrite)
+    bar = LazyProgress("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
     bar.update(0, 1 + pop * (budget // pop))
-    from biobalance.experiments.tune.checkpoint import checkpoint_path, checkpointing
-
-    saved = checkpoint_path(out_dir)
-    searching: list = []
 
     def search() -> dict[str, Any]:
-        with checkpointing(saved, resume) as cp:
-            searching.append(cp)
-            if cp.resumed:
-                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
-            return tn.tune_robot(
-                p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
-            )
+        return tn.tune_robot(
+            p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
+        )
 
-    result = _tune_into(
-        out_dir, bar, search, cluster, lambda: _best_so_far(searching, saved), claim=claim
-    )
-    saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
+    result = _tune_into(out_dir, bar, search, cluster, claim, resume)
     if twin.physical_path is not None:
         out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
     for which in ("start", "best"):
