@@ -65,20 +65,20 @@ joint stiffness, continuously in time (only the rest length is sampled and held)
 The inverse pieces (for the emulator and for checks): :func:`pulse_to_servo_angle`,
 :func:`spring_tension`, :func:`joint_torques`.
 
-Modules: :mod:`~biobalance.hardware.pipeline.stages` (each stage on its own),
+Modules: :mod:`~biobalance.hardware.pipeline.stages` (each stage on its own, and the springs'
+side: the inverse pieces),
 :mod:`~biobalance.hardware.pipeline.servo_arrays` (per-servo constants as arrays and as the
 numba stages' servo table), :mod:`~biobalance.hardware.pipeline.pulses` (the numba stages
 every loop calls: torque, equilibrium and posture pulses, the protocol grid),
-:mod:`~biobalance.hardware.pipeline.torque` (the whole Fig. 5 chain),
-:mod:`~biobalance.hardware.pipeline.realisation` (the realisations, the equilibrium one,
-:func:`command_pulses`) and :mod:`~biobalance.hardware.pipeline.inverse` (the springs' side).
+:mod:`~biobalance.hardware.pipeline.torque` (the whole Fig. 5 chain, every stage from the
+same numba stages) and :mod:`~biobalance.hardware.pipeline.realisation` (the realisations, the
+equilibrium one, :func:`command_pulses`).
 Every name in ``__all__`` is importable from ``biobalance.hardware.pipeline`` itself.
 """
 
 from __future__ import annotations
 
 from biobalance.hardware.boards import protocol_address, protocol_value
-from biobalance.hardware.pipeline.inverse import joint_torques, spring_tension
 from biobalance.hardware.pipeline.realisation import (
     PRETENSION_M,
     REALISATIONS,
@@ -93,14 +93,13 @@ from biobalance.hardware.pipeline.stages import (
     agonist_side,
     clamp_pulse,
     effective_moment_arm,
-    element_contraction,
     force_after_slack,
-    force_per_motor,
     horn_angle,
-    muscle_force,
+    joint_torques,
     pulse_from_servo_angle,
     pulse_to_servo_angle,
     servo_angle,
+    spring_tension,
 )
 from biobalance.hardware.pipeline.torque import (
     PipelineResult,
@@ -120,15 +119,12 @@ __all__ = [
     "clamp_pulse",
     "command_pulses",
     "effective_moment_arm",
-    "element_contraction",
     "equilibrium_contraction",
     "equilibrium_pulses",
     "force_after_slack",
-    "force_per_motor",
     "horn_angle",
     "joint_angle_correction",
     "joint_torques",
-    "muscle_force",
     "protocol_address",
     "protocol_value",
     "pulse_from_servo_angle",

@@ -49,12 +49,18 @@ from biobalance.hardware.pipeline.servo_arrays import (
 from biobalance.hardware.pipeline.stages import GEAR_RATIO
 
 __all__ = [
+    "STAGES",
     "contraction",
+    "contraction_stages",
     "equilibrium_pulses",
+    "equilibrium_servo",
+    "equilibrium_windings",
     "grid_pulses",
     "posture_pulses",
     "pulse_of_contraction",
     "torque_pulses",
+    "torque_servo",
+    "torque_stages",
 ]
 
 _DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
@@ -88,8 +94,34 @@ def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
 
 
 @njit(cache=True, nogil=True, inline="always")
+def contraction_stages(c: np.ndarray, i: int, wound_m: float) -> tuple[float, float, float, float]:
+    """Stages 6-8 for one servo, each kept: contraction -> horn angle -> servo angle -> pulse.
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    i : int
+        The servo.
+    wound_m : float
+        The contraction x wound into its element [m].
+
+    Returns
+    -------
+    horn_deg, shaft_deg, raw_us, pulse_us : float
+        horn = theta_taut + degrees(x / r) [deg]; shaft = gear ratio x horn [deg];
+        raw = neutral + direction x us_per_deg x shaft [us]; the pulse: raw clamped to
+        [min_us, max_us] [us].
+    """
+    horn = c[i, C_TAUT] + (wound_m / c[i, C_HORN]) * _DEG_PER_RAD
+    shaft = horn * GEAR_RATIO
+    raw = c[i, C_NEUTRAL] + c[i, C_DIRECTION] * c[i, C_US_PER_DEG] * shaft
+    return horn, shaft, raw, min(max(raw, c[i, C_MIN]), c[i, C_MAX])
+
+
+@njit(cache=True, nogil=True, inline="always")
 def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
-    """Stages 6-8 for one servo: contraction -> horn angle -> servo angle -> pulse, clamped.
+    """Stages 6-8 for one servo: the clamped pulse [us] of :func:`contraction_stages`.
 
     Parameters
     ----------
@@ -103,13 +135,52 @@ def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
     Returns
     -------
     float
-        p = neutral + direction x us_per_deg x shaft, shaft = gear ratio x (theta_taut +
-        degrees(x / r)), clamped to [min_us, max_us] [us].
+        The pulse [us], clamped to [min_us, max_us].
     """
-    horn = c[i, C_TAUT] + (wound_m / c[i, C_HORN]) * _DEG_PER_RAD
-    shaft = horn * GEAR_RATIO
-    raw = c[i, C_NEUTRAL] + c[i, C_DIRECTION] * c[i, C_US_PER_DEG] * shaft
-    return min(max(raw, c[i, C_MIN]), c[i, C_MAX])
+    return contraction_stages(c, i, wound_m)[3]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def torque_servo(
+    c: np.ndarray, spring: np.ndarray, tau: np.ndarray, q: np.ndarray, correct: bool, i: int
+) -> tuple[float, float, float, float]:
+    """Stages 1-5 of Fig. 5 for one servo: joint torques -> the contraction it winds.
+
+    On joint j the agonist side pulls F = |tau_j| / a_j (stages 1-2), shared by the n_j
+    motors of that side (stage 3), which wind the contraction that carries it (stages 4-5,
+    :func:`contraction`); the antagonist is commanded F = 0 (just taut). With ``correct``,
+    the joint's rotation is added to the winding (``pipeline.joint_angle_correction``:
+    s a q_j).
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    spring : numpy.ndarray, shape (4,)
+        :func:`~biobalance.hardware.pipeline.spring_row`.
+    tau : numpy.ndarray, shape (3,)
+        Joint torques (ankle, knee, hip) [N m], both legs summed.
+    q : numpy.ndarray, shape (3,)
+        Joint angles [rad] (read only with ``correct``).
+    correct : bool
+        Correct for the joints' rotation (not in the paper's Fig. 5).
+    i : int
+        The servo.
+
+    Returns
+    -------
+    f_muscle_N, f_motor_N, contraction_m, wound_m : float
+        The muscle's force (0 for the antagonist) [N], each motor's share [N], the element's
+        contraction carrying it [m] and what the servo winds (with the correction) [m].
+    """
+    j = int(c[i, C_JOINT])
+    t = tau[j]
+    sign = 1.0 if t > 0 else (-1.0 if t < 0 else 0.0)
+    f_muscle = abs(t) / c[i, C_ARM] if sign == c[i, C_SIDE] else 0.0  # stages 1-2
+    f_motor = f_muscle / c[i, C_N_MOTORS]  # stage 3
+    x = contraction(f_motor, spring[0], spring[1], spring[2])  # stages 4-5
+    wound = x + c[i, C_SIDE] * c[i, C_ARM] * q[j] if correct else x
+    return f_muscle, f_motor, x, wound
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -121,12 +192,8 @@ def torque_pulses(
     correct: bool,
     out: np.ndarray,
 ) -> None:
-    """Fig. 5 for every servo: joint torques [N m] -> pulses [us].
-
-    Per servo on joint j: the agonist side pulls F = |tau_j| / a_j (stage 2), shared by the
-    n_j motors of that side (stage 3), which wind the contraction that carries it (stages 4-5,
-    :func:`contraction`); the antagonist is commanded F = 0 (just taut). With ``correct``, the
-    joint's rotation is added to the winding (``pipeline.joint_angle_correction``: s a q_j).
+    """Fig. 5 for every servo: joint torques [N m] -> pulses [us] (:func:`torque_servo`,
+    then stages 6-8, :func:`pulse_of_contraction`).
 
     Parameters
     ----------
@@ -144,15 +211,46 @@ def torque_pulses(
         Receives the clamped pulses [us].
     """
     for i in range(c.shape[0]):
-        j = int(c[i, C_JOINT])
-        t = tau[j]
-        sign = 1.0 if t > 0 else (-1.0 if t < 0 else 0.0)
-        f_muscle = abs(t) / c[i, C_ARM] if sign == c[i, C_SIDE] else 0.0  # stages 1-2
-        f_motor = f_muscle / c[i, C_N_MOTORS]  # stage 3
-        wound = contraction(f_motor, spring[0], spring[1], spring[2])  # stages 4-5
-        if correct:
-            wound = wound + c[i, C_SIDE] * c[i, C_ARM] * q[j]
-        out[i] = pulse_of_contraction(c, i, wound)
+        out[i] = pulse_of_contraction(c, i, torque_servo(c, spring, tau, q, correct, i)[3])
+
+
+#: The columns of :func:`torque_stages`: Fig. 5's stages per servo.
+STAGES = (
+    "muscle_force_N",
+    "force_per_motor_N",
+    "contraction_m",
+    "wound_m",
+    "horn_angle_deg",
+    "servo_angle_deg",
+    "pulse_unclamped_us",
+    "pulse_us",
+)
+
+
+@njit(cache=True, nogil=True)
+def torque_stages(
+    c: np.ndarray,
+    spring: np.ndarray,
+    tau: np.ndarray,
+    q: np.ndarray,
+    correct: bool,
+    out: np.ndarray,
+) -> None:
+    """Fig. 5 for every servo with every stage kept (what ``biobalance pipeline`` shows): the
+    same per-servo functions as :func:`torque_pulses`, so its pulses are the loop's.
+
+    Parameters
+    ----------
+    c, spring, tau, q, correct
+        As for :func:`torque_pulses`.
+    out : numpy.ndarray, shape (n_servos, len(STAGES))
+        Receives each servo's stages, columns :data:`STAGES`.
+    """
+    for i in range(c.shape[0]):
+        f_muscle, f_motor, x, wound = torque_servo(c, spring, tau, q, correct, i)
+        horn, shaft, raw, pulse = contraction_stages(c, i, wound)
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = f_muscle, f_motor, x, wound
+        out[i, 4], out[i, 5], out[i, 6], out[i, 7] = horn, shaft, raw, pulse
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -179,12 +277,50 @@ def equilibrium_pulses(
         Receives the clamped pulses [us].
     """
     for i in range(c.shape[0]):
-        j = int(c[i, C_JOINT])
-        m = int(c[i, C_MUSCLE])
-        arm = abs(arms[m, j])
-        u_f = s_f[m] / arm if arm > 0 else 0.0
-        wound = max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
-        out[i] = pulse_of_contraction(c, i, wound)
+        out[i] = pulse_of_contraction(c, i, equilibrium_servo(c, spring, s_f, arms, i))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def equilibrium_servo(
+    c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, i: int
+) -> float:
+    """The equilibrium realisation's winding for one servo, c_i [m] (>= 0).
+
+    Parameters
+    ----------
+    c, spring, s_f, arms
+        As for :func:`equilibrium_pulses`.
+    i : int
+        The servo.
+
+    Returns
+    -------
+    float
+        max(travel + pretension + a_j s_f[m_i] / |R[m_i, j]|, 0) [m] (0 where R is 0).
+    """
+    j = int(c[i, C_JOINT])
+    m = int(c[i, C_MUSCLE])
+    arm = abs(arms[m, j])
+    u_f = s_f[m] / arm if arm > 0 else 0.0
+    return max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def equilibrium_windings(
+    c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`equilibrium_servo` for every servo (what the pipeline's table and the safety
+    checks show).
+
+    Parameters
+    ----------
+    c, spring, s_f, arms
+        As for :func:`equilibrium_pulses`.
+    out : numpy.ndarray, shape (n_servos,)
+        Receives each servo's winding c_i [m].
+    """
+    for i in range(c.shape[0]):
+        out[i] = equilibrium_servo(c, spring, s_f, arms, i)
 
 
 @njit(cache=True, nogil=True, inline="always")

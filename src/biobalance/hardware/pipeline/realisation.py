@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 
 from biobalance.hardware.config import REALISATIONS, ControlConfig, HardwareConfig
 from biobalance.hardware.pipeline.pulses import equilibrium_pulses as equilibrium_kernel
+from biobalance.hardware.pipeline.pulses import equilibrium_windings
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.torque import servo_pulses
 
@@ -86,17 +87,22 @@ def equilibrium_contraction(
     Returns
     -------
     numpy.ndarray
-        ``max(travel + pretension + a_j s_f / |R|, 0)`` per servo [m], ``cfg.servos`` order.
+        ``max(travel + pretension + a_j s_f / |R|, 0)`` per servo [m], ``cfg.servos`` order
+        (``pulses.equilibrium_servo``, the loop's own kernel).
     """
     a = ServoArrays.of(cfg)
+    s_f, r_m = _check_equilibrium(stretch_filt, moment_arms)
+    out = np.empty(a.joint_index.size)
+    equilibrium_windings(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
+    return out
+
+
+def _check_equilibrium(stretch_filt: ArrayLike, moment_arms: ArrayLike):
     s_f = np.asarray(stretch_filt, dtype=float)
     r_m = np.asarray(moment_arms, dtype=float)
     if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
         raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
-    arm = np.abs(r_m[a.muscle_index, a.joint_index])
-    u_f = np.divide(s_f[a.muscle_index], arm, out=np.zeros(arm.shape), where=arm > 0)
-    c = cfg.spring.soft_travel_m + pretension_m + a.moment_arm_m * u_f
-    return np.maximum(c, 0.0)  # unwinding past taut only loosens the wire
+    return s_f, r_m
 
 
 def equilibrium_pulses(
@@ -127,10 +133,7 @@ def equilibrium_pulses(
         One pulse per servo [us], ``cfg.servos`` order.
     """
     a = ServoArrays.of(cfg)
-    s_f = np.asarray(stretch_filt, dtype=float)
-    r_m = np.asarray(moment_arms, dtype=float)
-    if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
-        raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
+    s_f, r_m = _check_equilibrium(stretch_filt, moment_arms)
     out = np.empty(a.joint_index.size)
     equilibrium_kernel(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
     return out

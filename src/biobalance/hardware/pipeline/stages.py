@@ -1,9 +1,15 @@
 """The stages of the paper's Fig. 5 (Section 2.2, SPEC 6), each on its own, and their inverse.
 
-Torque -> agonist side -> muscle force -> force per motor -> minus the slack -> the series
-elastic element's contraction -> horn angle -> servo angle -> pulse, clamped; and
-:func:`pulse_to_servo_angle`, the last stage backwards. Each works on one servo's numbers or
-on arrays of them; :mod:`biobalance.hardware.pipeline.torque` chains them for every servo.
+Torque -> agonist side -> force per motor -> minus the slack -> horn angle -> servo angle ->
+pulse, clamped; and :func:`pulse_to_servo_angle`, the last stage backwards. Each works on one
+servo's numbers or on arrays of them, for the CLI and the safety checks; the loops and the
+pipeline's table run the chain from the numba stages of :mod:`biobalance.hardware.pipeline.
+pulses` (one source).
+
+The inverse pieces, what the springs do with a servo angle (for the emulator and checks):
+:func:`spring_tension` is a wire's tension at a servo angle and its joint's angle (the series
+elastic element of Fig. 6); :func:`joint_torques` sums the wires' tensions into the joint
+torques. The tests check that the chain delivers the commanded torque through them.
 """
 
 from __future__ import annotations
@@ -14,21 +20,21 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from biobalance.hardware import spring
-from biobalance.hardware.config import HardwareConfig, ServoConfig
+from biobalance.hardware.config import HardwareConfig, ServoConfig, moment_arm, taut_angle_deg
+from biobalance.hardware.pipeline.servo_arrays import ServoArrays
 
 __all__ = [
     "GEAR_RATIO",
     "agonist_side",
     "clamp_pulse",
     "effective_moment_arm",
-    "element_contraction",
     "force_after_slack",
-    "force_per_motor",
     "horn_angle",
-    "muscle_force",
+    "joint_torques",
     "pulse_from_servo_angle",
     "pulse_to_servo_angle",
     "servo_angle",
+    "spring_tension",
 ]
 
 
@@ -76,42 +82,6 @@ def agonist_side(tau_joint: float) -> str | None:
     return None
 
 
-def muscle_force(tau_joint: ArrayLike, arm_m: ArrayLike) -> np.ndarray:
-    """Stage 2: the total wire force one side must pull with.
-
-    Parameters
-    ----------
-    tau_joint : array_like
-        Joint torque [N m].
-    arm_m : array_like
-        Effective moment arm [m].
-
-    Returns
-    -------
-    numpy.ndarray
-        ``|tau| / arm`` [N].
-    """
-    return (np.abs(np.asarray(tau_joint, dtype=float)) / arm_m)[()]
-
-
-def force_per_motor(muscle_force_N: ArrayLike, n_motors: ArrayLike) -> np.ndarray:
-    """Stage 3: the muscle force shared equally by the servos on that side (both legs).
-
-    Parameters
-    ----------
-    muscle_force_N : array_like
-        One side's wire force [N].
-    n_motors : array_like
-        Servos on that side.
-
-    Returns
-    -------
-    numpy.ndarray
-        Force per motor [N].
-    """
-    return (np.asarray(muscle_force_N, dtype=float) / n_motors)[()]
-
-
 def force_after_slack(force_per_motor_N: ArrayLike, slack_force_N: float) -> np.ndarray:
     """Stage 4: the paper's force left for the stiff spring once the slack is taken up.
 
@@ -128,27 +98,6 @@ def force_after_slack(force_per_motor_N: ArrayLike, slack_force_N: float) -> np.
         ``F_m - F_s`` [N]; negative inside the slack zone.
     """
     return (np.asarray(force_per_motor_N, dtype=float) - slack_force_N)[()]
-
-
-def element_contraction(cfg: HardwareConfig, force_per_motor_N: ArrayLike) -> np.ndarray:
-    """Stage 5: how far the series element must contract to carry a force.
-
-    Parameters
-    ----------
-    cfg : HardwareConfig
-        Gives the springs.
-    force_per_motor_N : array_like
-        Tension to carry [N], >= 0.
-
-    Returns
-    -------
-    numpy.ndarray
-        Contraction from just taut [m] (:func:`biobalance.hardware.spring.contraction`).
-    """
-    sp = cfg.spring
-    return spring.contraction(
-        force_per_motor_N, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m
-    )
 
 
 def horn_angle(
@@ -250,3 +199,61 @@ def pulse_to_servo_angle(servo: ServoConfig, pulse_us: ArrayLike) -> np.ndarray:
     """
     p = np.asarray(pulse_us, dtype=float)
     return ((p - servo.neutral_us) / (servo.direction * servo.us_per_deg))[()]
+
+
+def spring_tension(
+    cfg: HardwareConfig, servo: ServoConfig, servo_angle_deg: ArrayLike, joint_angle_rad: ArrayLike
+) -> np.ndarray:
+    """Wire tension [N] of ``servo`` at a servo angle [deg] and its joint's angle [rad].
+
+    x = r * (radians(angle / gear) - radians(theta_taut)) - s * a * q, s = +1 for a "pos"
+    servo, -1 for "neg": a pos-side wire slackens when its joint turns positive (like the
+    muscle model's dl = -R theta). Tension = spring.force(x).
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        Gives the springs and the joint's moment arm.
+    servo : ServoConfig
+        The servo whose wire it is.
+    servo_angle_deg : array_like
+        Its shaft angle from rest [deg].
+    joint_angle_rad : array_like
+        Its joint's angle q [rad].
+
+    Returns
+    -------
+    numpy.ndarray
+        Wire tension [N].
+    """
+    r = servo.horn_radius_m
+    s = 1.0 if servo.side == "pos" else -1.0
+    horn = np.asarray(servo_angle_deg, dtype=float) / GEAR_RATIO
+    q = np.asarray(joint_angle_rad, dtype=float)
+    x = r * np.radians(horn - taut_angle_deg(cfg, servo)) - s * moment_arm(cfg, servo.joint) * q
+    sp = cfg.spring
+    return spring.force(x, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m)
+
+
+def joint_torques(cfg: HardwareConfig, tensions: ArrayLike) -> np.ndarray:
+    """Joint torques [N m] (ankle, knee, hip) from each servo's wire tension [N].
+
+    tau_j = sum over servos on j of (+a_j for "pos", -a_j for "neg") * tension.
+
+    Parameters
+    ----------
+    cfg : HardwareConfig
+        Gives the servos' joints, sides and moment arms.
+    tensions : array_like
+        One wire tension per servo [N], ``cfg.servos`` order.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,) joint torques [N m], ankle, knee, hip.
+    """
+    a = ServoArrays.of(cfg)
+    t = np.asarray(tensions, dtype=float)
+    if t.shape != a.joint_index.shape:
+        raise ValueError(f"joint_torques: need {a.joint_index.size} tensions, got {t.shape}")
+    return np.bincount(a.joint_index, weights=a.side_sign * a.moment_arm_m * t, minlength=3)

@@ -17,16 +17,9 @@ from numpy.typing import ArrayLike
 
 from biobalance.hardware.boards import protocol_address, protocol_value
 from biobalance.hardware.config import HardwareConfig, slack_force
-from biobalance.hardware.pipeline.pulses import torque_pulses
+from biobalance.hardware.pipeline.pulses import STAGES, torque_pulses, torque_stages
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
-from biobalance.hardware.pipeline.stages import (
-    element_contraction,
-    force_after_slack,
-    force_per_motor,
-    horn_angle,
-    muscle_force,
-    servo_angle,
-)
+from biobalance.hardware.pipeline.stages import force_after_slack
 
 __all__ = [
     "PipelineResult",
@@ -146,30 +139,16 @@ def joint_angle_correction(cfg: HardwareConfig, q: ArrayLike) -> np.ndarray:
     return a.side_sign * a.moment_arm_m * np.asarray(q, dtype=float)[a.joint_index]
 
 
-def _chain(cfg: HardwareConfig, tau: np.ndarray, q: ArrayLike | None = None) -> dict:
+def _chain(cfg: HardwareConfig, tau: np.ndarray) -> dict:
+    """Every stage of every servo from the loop's own kernel (``pulses.torque_stages``)."""
     a = ServoArrays.of(cfg)
-    tau_j = tau[a.joint_index]
-    agonist = np.sign(tau_j) == a.side_sign  # False for tau_j = 0: nobody pulls
-    f_muscle = np.where(agonist, muscle_force(tau_j, a.moment_arm_m), 0.0)
-    f_motor = force_per_motor(f_muscle, a.n_motors)
-    x = element_contraction(cfg, f_motor)
-    wound = x if q is None else x + joint_angle_correction(cfg, q)
-    horn = horn_angle(wound, a.horn_radius_m, a.taut_angle_deg)
-    shaft = servo_angle(horn)
-    raw = a.neutral_us + a.direction * a.us_per_deg * shaft
-    pulse = np.clip(raw, a.min_us, a.max_us)
-    return {
-        "agonist": agonist,
-        "muscle_force_N": f_muscle,
-        "force_per_motor_N": f_motor,
-        "force_after_slack_N": force_after_slack(f_motor, slack_force(cfg)),
-        "contraction_m": x,
-        "horn_angle_deg": horn,
-        "servo_angle_deg": shaft,
-        "pulse_unclamped_us": raw,
-        "pulse_us": pulse,
-        "clamped": pulse != raw,
-    }
+    st = np.empty((a.joint_index.size, len(STAGES)))
+    torque_stages(a.pipeline_table, spring_row(cfg), tau, np.zeros(3), False, st)
+    c = dict(zip(STAGES, st.T, strict=True))
+    c["agonist"] = np.sign(tau[a.joint_index]) == a.side_sign  # False for 0: nobody pulls
+    c["force_after_slack_N"] = force_after_slack(c["force_per_motor_N"], slack_force(cfg))
+    c["clamped"] = c["pulse_us"] != c["pulse_unclamped_us"]
+    return c
 
 
 def torque_to_servos(cfg: HardwareConfig, tau: ArrayLike) -> PipelineResult:
