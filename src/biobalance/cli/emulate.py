@@ -20,21 +20,7 @@ import numpy as np
 import typer
 from rich.console import Console
 
-from biobalance.cli.options import (
-    FeetOpt,
-    HardwareOpt,
-    ParamsOpt,
-    PhysicalOpt,
-    RerunConnectOpt,
-    RerunOpt,
-    RerunSaveOpt,
-    RerunServeWebOpt,
-    RobotOpt,
-    SensorNoiseOpt,
-    check_feet,
-    numbers,
-    rerun_viewer,
-)
+from biobalance.cli import options
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
@@ -43,7 +29,7 @@ err = Console(stderr=True, soft_wrap=True)
 
 
 def emulate(
-    hardware: HardwareOpt,
+    hardware: options.HardwareOpt,
     link: Annotated[
         Path,
         typer.Option(
@@ -58,8 +44,8 @@ def emulate(
     joint_damping: Annotated[
         float, typer.Option("--joint-damping", help="Joint friction [N m s/rad] (estimate).")
     ] = 0.05,
-    params: ParamsOpt = None,
-    robot: RobotOpt = None,
+    params: options.ParamsOpt = None,
+    robot: options.RobotOpt = None,
     perturb: Annotated[
         int | None,
         typer.Option(
@@ -72,16 +58,16 @@ def emulate(
         str | None,
         typer.Option("--perturb-only", help="With --perturb: draw only these (comma list)."),
     ] = None,
-    physical: PhysicalOpt = None,
+    physical: options.PhysicalOpt = None,
     truth: Annotated[
         Path | None, typer.Option("--truth", help="Write the robot's deviations here (JSON).")
     ] = None,
-    feet: FeetOpt = "contact",
-    rerun: RerunOpt = False,
-    rerun_save: RerunSaveOpt = None,
-    rerun_connect: RerunConnectOpt = None,
-    rerun_serve_web: RerunServeWebOpt = False,
-    sensor_noise: SensorNoiseOpt = None,
+    feet: options.FeetOpt = "contact",
+    rerun: options.RerunOpt = False,
+    rerun_save: options.RerunSaveOpt = None,
+    rerun_connect: options.RerunConnectOpt = None,
+    rerun_serve_web: options.RerunServeWebOpt = False,
+    sensor_noise: options.SensorNoiseOpt = None,
     noise_seed: Annotated[
         int | None,
         typer.Option("--noise-seed", help="Seed of that noise (default: disturbances.noise_seed)."),
@@ -129,7 +115,7 @@ def emulate(
     hw = load_hardware(hardware)
     p = load_params(params)
     rob = load_robot(robot)
-    check_feet("emulate", feet, "contact")
+    options.check_feet("emulate", feet, "contact")
     if duration is not None and not (math.isfinite(duration) and 0 < duration <= 86400):
         raise InputError(f"emulate: --duration {duration:g} s is not in (0, 86400] s")
     if not (math.isfinite(joint_damping) and 0 <= joint_damping <= 100):
@@ -140,7 +126,7 @@ def emulate(
         raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
     _new_file(truth, "--truth", overwrite)
     _new_file(rerun_save, "--rerun-save", overwrite)
-    viewer = rerun_viewer("emulate", rerun, rerun_save, rerun_connect, rerun_serve_web)
+    viewer = options.rerun_viewer("emulate", rerun, rerun_save, rerun_connect, rerun_serve_web)
     if record_truth is not None:
         from biobalance.io.out_path import check_out_dir
 
@@ -294,7 +280,7 @@ def _pot_noise(p, text: str | None, seed: int | None):
     d = p.disturbances
     noise = d.sensor_noise_deg
     if text is not None:
-        noise = numbers(text, "emulate --sensor-noise-deg", 3)
+        noise = options.numbers(text, "emulate --sensor-noise-deg", 3)
         if min(noise) < 0:
             raise InputError(
                 f"emulate --sensor-noise-deg: '{text}' must be 3 comma-separated numbers >= 0"

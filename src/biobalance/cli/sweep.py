@@ -10,9 +10,10 @@ command again resumes (exit code 130 when interrupted).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -171,7 +172,15 @@ def sweep(
     n = workers or sw.default_workers()
     where = f"scheduler {scheduler}" if scheduler else f"{n} worker{'s' if n > 1 else ''}"
     bar = LazyProgress(f"sweep ({where})", "trials")
-    try:
+
+    def saved() -> str:
+        done = len(sw.finished_ids(out_dir)) if (out_dir / "parts").is_dir() else 0
+        return (
+            f"{done} of {len(spec_obj.trials)} trials are saved in {out_dir}; run the same "
+            "command again to resume"
+        )
+
+    with _until_interrupted(bar, client, saved):
         result = sw.run_sweep(
             spec_obj,
             rob,
@@ -181,21 +190,25 @@ def sweep(
             client=client,
             progress=lambda done, total: bar.update(done, total),
         )
+    _print_result(result)
+
+
+@contextlib.contextmanager
+def _until_interrupted(
+    bar: LazyProgress, client: Any, interrupted: Callable[[], str]
+) -> Iterator[None]:
+    """A search under its progress bar: Ctrl-C ends it with one line, ``interrupted: ...``
+    (what is kept), and exit code 130; the cluster's client is closed on every way out."""
+    try:
+        yield
     except KeyboardInterrupt:
         bar.stop()
-        done = len(sw.finished_ids(out_dir)) if (out_dir / "parts").is_dir() else 0
-        err.print(
-            f"interrupted: {done} of {len(spec_obj.trials)} trials are saved in {out_dir}; "
-            "run the same command again to resume",
-            markup=False,
-            highlight=False,
-        )
+        err.print(f"interrupted: {interrupted()}", markup=False, highlight=False)
         raise typer.Exit(130) from None
     finally:
         bar.stop()
         if client is not None:
             client.close()
-    _print_result(result)
 
 
 def _print_result(r) -> None:
@@ -458,24 +471,16 @@ def _tune_into(
     searching: list = []
     address, source, timeout = cluster
     client = _connect(address, source, timeout) if address is not None else None
-    try:
-        with on_cluster(client), checkpointing(saved, resume) as cp:
-            searching.append(cp)
-            if cp.resumed:
-                err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
-            result = search()
-    except KeyboardInterrupt:
-        bar.stop()
-        err.print(
-            f"interrupted: nothing written to {out_dir}{_best_so_far(searching, saved)}",
-            markup=False,
-            highlight=False,
-        )
-        raise typer.Exit(130) from None
-    finally:
-        bar.stop()
-        if client is not None:
-            client.close()
+    kept = lambda: f"nothing written to {out_dir}{_best_so_far(searching, saved)}"  # noqa: E731
+    with (
+        _until_interrupted(bar, client, kept),
+        on_cluster(client),
+        checkpointing(saved, resume) as cp,
+    ):
+        searching.append(cp)
+        if cp.resumed:
+            err.print(f"resuming: {cp.resumed} trials from {saved}", highlight=False)
+        result = search()
     with claim.writing() as folder:
         tn.write_tune(folder, result)
     saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
