@@ -17,6 +17,7 @@ from biobalance.cli.options import (
     OverwriteOpt,
     ParamsOpt,
     RobotOpt,
+    TwinHardwareOpt,
     check_memory,
     load_inputs,
     progress_columns,
@@ -36,19 +37,13 @@ RobotSectionOpt = Annotated[
         "on every core; on_robot.png, on_robot.csv).",
     ),
 ]
-TwinHardwareOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--hardware",
-        help="Hardware of the actuator twin and the section 'On the robot' (default: the "
-        "paper's, 3 Pololu 8-servo controllers).",
-    ),
+ReportDirOpt = Annotated[
+    Path, typer.Option("--out", help="Folder for the runs, figures and report.md.")
 ]
-REPORT_DIR_HELP = "Folder for the runs, figures and report.md."
 
 
 def reproduce(
-    out_dir: Annotated[Path, typer.Option("--out", help=REPORT_DIR_HELP)] = Path("results/paper"),
+    out_dir: ReportDirOpt = Path("results/paper"),
     duration: DurationOpt = None,
     inverse: Annotated[
         bool,
@@ -86,7 +81,7 @@ def reproduce(
 
 
 def diagnose(
-    out_dir: Annotated[Path, typer.Option("--out", help=REPORT_DIR_HELP)] = Path("results/diagnose"),
+    out_dir: ReportDirOpt = Path("results/diagnose"),
     hardware: TwinHardwareOpt = None,
     duration: DurationOpt = None,
     robot_section: RobotSectionOpt = True,

@@ -36,12 +36,14 @@ __all__ = [
     "OverwriteOpt",
     "ParamsOpt",
     "PhysicalOpt",
+    "RealisationOpt",
     "RerunConnectOpt",
     "RerunOpt",
     "RerunSaveOpt",
     "RerunServeWebOpt",
     "RobotOpt",
     "SensorNoiseOpt",
+    "TwinHardwareOpt",
     "check_feet",
     "check_memory",
     "hold_until_interrupted",
@@ -83,6 +85,22 @@ HardwareOpt = Annotated[
     Path,
     typer.Option(
         "--hardware", help="Hardware description (TOML), e.g. examples/hardware/maestro.toml."
+    ),
+]
+TwinHardwareOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--hardware",
+        help="Hardware description (TOML) of the actuator twin (reproduce, diagnose: default "
+        "the paper's, 3 Pololu 8-servo controllers).",
+    ),
+]
+RealisationOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--realisation",
+        help="torque or equilibrium (default: the hardware file's [control] realisation; "
+        "pipeline: the input's first).",
     ),
 ]
 RobotOpt = Annotated[

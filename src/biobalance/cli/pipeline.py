@@ -40,7 +40,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from biobalance.cli.options import HardwareOpt, ParamsOpt, RobotOpt, numbers
+from biobalance.cli.options import HardwareOpt, ParamsOpt, RealisationOpt, RobotOpt, numbers
 from biobalance.config.errors import InputError
 
 __all__ = ["register"]
@@ -354,22 +354,15 @@ def pipeline(
             "muscles hip_pos,hip_neg,knee_pos,knee_neg,ankle_pos,ankle_neg.",
         ),
     ] = None,
-    realisation: Annotated[
-        str | None,
-        typer.Option(
-            "--realisation",
-            help="torque or equilibrium (default: the input's, else the hardware file's "
-            "[control] realisation, shown for the rest command).",
-        ),
-    ] = None,
+    realisation: RealisationOpt = None,
     params: ParamsOpt = None,
     robot: RobotOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON on stdout.")] = False,
 ) -> None:
     """Show every stage of the chain from the controller's output to servo commands.
 
-    The parameters' moment arms R map u_f to s_f; the stiffness budget below the table is that
-    of the robot file.
+    Without an input the chain shows the rest command. The parameters' moment arms R map u_f
+    to s_f; the stiffness budget below the table is that of the robot file.
     """
     from biobalance.config.params import load_params, moment_arms
     from biobalance.hardware.config import load_hardware

@@ -31,6 +31,7 @@ from biobalance.cli.options import (
     RerunServeWebOpt,
     RobotOpt,
     SensorNoiseOpt,
+    TwinHardwareOpt,
     check_memory,
     hold_until_interrupted,
     load_inputs,
@@ -254,9 +255,7 @@ def simulate(
             "through servos and springs (needs --hardware).",
         ),
     ] = Actuators.muscles,
-    hardware: Annotated[
-        Path | None, typer.Option("--hardware", help="Hardware description for --actuators servo.")
-    ] = None,
+    hardware: TwinHardwareOpt = None,
     ideal_servos: Annotated[
         bool, typer.Option("--ideal-servos", help="Switch every servo imperfection off.")
     ] = False,

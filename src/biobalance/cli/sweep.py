@@ -27,7 +27,9 @@ from biobalance.cli.options import (
     OverwriteOpt,
     ParamsOpt,
     PhysicalOpt,
+    RealisationOpt,
     RobotOpt,
+    TwinHardwareOpt,
     check_memory,
     load_inputs,
     numbers,
@@ -52,6 +54,14 @@ SchedulerOpt = Annotated[
         help="Run the trials on an existing Dask cluster, its scheduler's address "
         "(tcp://HOST:8786); default: DASK_SCHEDULER_ADDRESS if set, else this machine "
         "('local' for this machine even with it set).",
+    ),
+]
+WorkersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--workers",
+        help="Workers on this machine: the sweep's processes, the robot tune's threads "
+        "(default: the cores here).",
     ),
 ]
 ConnectTimeoutOpt = Annotated[
@@ -106,10 +116,7 @@ def sweep(
         ),
     ],
     scheduler: SchedulerOpt = None,
-    workers: Annotated[
-        int | None,
-        typer.Option("--workers", help="Local worker processes (default: the cores here)."),
-    ] = None,
+    workers: WorkersOpt = None,
     chunk: Annotated[
         int | None,
         typer.Option("--chunk", help="Trials per chunk (default: sized to the workers, <= 32)."),
@@ -265,21 +272,15 @@ def tune(
     actuators: Annotated[
         str | None, typer.Option("--actuators", help="muscles or servo (the actuator twin).")
     ] = None,
-    hardware: Annotated[
-        Path | None, typer.Option("--hardware", help="The twin's hardware file.")
-    ] = None,
+    hardware: TwinHardwareOpt = None,
     feet: FeetOpt = None,
     sensing: Annotated[
         bool | None,
         typer.Option("--sensing/--no-sensing", help="The twin's controller sees the pots."),
     ] = None,
-    realisation: Annotated[
-        str | None, typer.Option("--realisation", help="torque or equilibrium (twin).")
-    ] = None,
+    realisation: RealisationOpt = None,
     physical: PhysicalOpt = None,
-    workers: Annotated[
-        int | None, typer.Option("--workers", help="Robot tune: processes or threads.")
-    ] = None,
+    workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     connect_timeout: ConnectTimeoutOpt = 10.0,
     duration: DurationOpt = None,
