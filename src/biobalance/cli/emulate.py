@@ -18,14 +18,13 @@ from typing import Annotated
 
 import numpy as np
 import typer
-from rich.console import Console
 
 from biobalance.cli import options
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
 
-err = Console(stderr=True, soft_wrap=True)
+err = options.err
 
 
 def emulate(
@@ -184,11 +183,23 @@ def emulate(
             f"bytes received, {result['errors']} malformed or unknown, {result['late_ticks']} "
             f"ticks late (worst {result['late_max_ms']:.1f} ms), {result['powered']} servos "
             f"powered at the end, final q = {np.round(result['q_deg'], 3).tolist()} deg"
-            + (f", {result['adc_lost']} A/D replies lost" if result.get("adc_lost") else ""),
+            + (f", {result['adc_lost']} A/D replies lost" if result.get("adc_lost") else "")
+            + _fault_times(result),
             highlight=False,
         )
         if recorder is not None:
             _write_truth(recorder, record_truth, rob)
+
+
+def _fault_times(result: dict) -> str:
+    """The summary's times of a flaky A/D line and the servos' off, on the emulator's clock."""
+    lost, off = result.get("adc_first_lost_s"), result.get("servos_off_s")
+    if lost is None:
+        return ""
+    text = f"; first A/D reply lost at {lost:.3f} s"
+    if off is not None and off >= lost:
+        text += f", the last servo off at {off:.3f} s ({1e3 * (off - lost):.0f} ms after)"
+    return text + " (emulator time)"
 
 
 @contextlib.contextmanager
