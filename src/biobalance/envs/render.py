@@ -28,7 +28,20 @@ import numpy as np
 
 from biobalance.config.errors import InputError
 
-__all__ = ["BACKENDS", "HEIGHT", "RENDER_MODES", "WIDTH", "FrameRenderer", "Viewer", "has_display"]
+__all__ = [
+    "BACKENDS",
+    "HEIGHT",
+    "RENDER_MODES",
+    "WIDTH",
+    "FrameRenderer",
+    "RenderChild",
+    "Viewer",
+    "backend_order",
+    "gl_env",
+    "has_display",
+    "offscreen",
+    "write_frame",
+]
 
 BACKENDS = ("egl", "osmesa")
 WIDTH, HEIGHT = 480, 480  # [px] Gymnasium's MuJoCo environments' default size
@@ -54,9 +67,164 @@ def has_display() -> bool:
 RENDER_MODES = ["rgb_array", "human"] if has_display() else ["rgb_array"]
 
 
-def _order() -> list[str]:
+def backend_order() -> list[str]:
+    """The OpenGL backends to try, in order.
+
+    Returns
+    -------
+    list of str
+        The user's ``MUJOCO_GL`` if it is one of :data:`BACKENDS`, then egl, then osmesa.
+    """
     user = os.environ.get("MUJOCO_GL", "").strip().lower()
     return ([user] if user in BACKENDS else []) + [b for b in BACKENDS if b != user]
+
+
+def gl_env(backend: str) -> dict[str, str]:
+    """This process's environment with ``MUJOCO_GL=backend``, for a rendering child.
+
+    Parameters
+    ----------
+    backend : str
+        One of :data:`BACKENDS`.
+
+    Returns
+    -------
+    dict
+        The environment (``PYOPENGL_PLATFORM`` left out: mujoco.egl / mujoco.osmesa set it
+        to match).
+    """
+    env = dict(os.environ, MUJOCO_GL=backend)
+    env.pop("PYOPENGL_PLATFORM", None)
+    return env
+
+
+def offscreen(model: Any, width: int, height: int) -> Any:
+    """MuJoCo's offscreen renderer for a model, lit as every biobalance image is.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The model (its offscreen buffer is enlarged to the image and its headlight set:
+        ambient 0.35, diffuse 0.6).
+    width, height : int
+        The image's size [px].
+
+    Returns
+    -------
+    mujoco.Renderer
+        The renderer (close it when done).
+    """
+    import mujoco
+
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    model.vis.headlight.ambient[:] = 0.35
+    model.vis.headlight.diffuse[:] = 0.6
+    return mujoco.Renderer(model, height, width)
+
+
+def write_frame(out: Any, renderer: Any, model: Any, data: Any, camera: Any) -> None:
+    """Draw the data's state and write its RGB bytes (height x width x 3, uint8) to ``out``.
+
+    Parameters
+    ----------
+    out : binary file
+        Where the bytes go (a child's stdout).
+    renderer : mujoco.Renderer
+        :func:`offscreen`'s renderer.
+    model, data : mujoco.MjModel, mujoco.MjData
+        The state to draw (its kinematics are computed here).
+    camera : mujoco.MjvCamera
+        The camera.
+    """
+    import mujoco
+
+    mujoco.mj_forward(model, data)
+    renderer.update_scene(data, camera)
+    out.write(np.ascontiguousarray(renderer.render(), dtype=np.uint8).tobytes())
+
+
+class RenderChild:
+    """A child process rendering with one OpenGL backend, writing raw RGB to its stdout.
+
+    MuJoCo fixes its backend when first imported, so every image is drawn in a child started
+    with ``MUJOCO_GL`` set (:func:`gl_env`); its stderr goes to a file in ``folder``, so a
+    failure can be said in the child's own last line.
+
+    Parameters
+    ----------
+    module_args : list of str
+        ``python -m`` and its arguments.
+    backend : str
+        One of :data:`BACKENDS`.
+    folder : Path
+        The caller's temporary folder (the child's stderr is written there).
+    what : str
+        What a failure names first (``--render``, ``render``).
+    stdin : bool
+        Open a pipe to the child's stdin.
+    """
+
+    def __init__(
+        self, module_args: list[str], backend: str, folder: Path, what: str, stdin: bool = False
+    ) -> None:
+        self.what = what
+        self._err = open(folder / f"stderr-{backend}.txt", "w+")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", *module_args],
+            env=gl_env(backend),
+            stdin=subprocess.PIPE if stdin else None,
+            stdout=subprocess.PIPE,
+            stderr=self._err,
+        )
+
+    def read(self, height: int, width: int) -> np.ndarray:
+        """The next frame from the child.
+
+        Parameters
+        ----------
+        height, width : int
+            The image's size [px].
+
+        Returns
+        -------
+        numpy.ndarray, shape (height, width, 3), uint8
+            RGB (a read-only view of the bytes read).
+
+        Raises
+        ------
+        InputError
+            The renderer failed: its last line of stderr, or its exit code.
+        """
+        n = height * width * 3
+        raw = self.proc.stdout.read(n)
+        if len(raw) != n:
+            self.proc.wait()
+            self._err.seek(0)
+            lines = [s for s in self._err.read().splitlines() if s.strip()]
+            raise InputError(
+                f"{self.what}: MuJoCo's offscreen renderer failed: "
+                + (lines[-1].strip() if lines else f"exit code {self.proc.returncode}")
+            )
+        return np.frombuffer(raw, dtype=np.uint8).reshape(height, width, 3)
+
+    def close(self, wait_s: float = 0.0) -> None:
+        """End the child: its stdin closed, then up to ``wait_s`` to exit, else killed.
+
+        Parameters
+        ----------
+        wait_s : float
+            How long the child may take to exit on its own [s] (0: killed at once).
+        """
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.proc.stdout.close()
+        self._err.close()
 
 
 class FrameRenderer:
@@ -81,28 +249,17 @@ class FrameRenderer:
         self.size = (height, width)
         self.nq = int(model.nq)
         self._dir = tempfile.TemporaryDirectory(prefix="biobalance-env-render-")
-        path = Path(self._dir.name) / "model.mjb"
+        folder = Path(self._dir.name)
+        path = folder / "model.mjb"
         mujoco.mj_saveModel(model, str(path), None)
-        self._err = open(Path(self._dir.name) / "stderr.txt", "w+")
-        self._proc: subprocess.Popen | None = None
-        for backend in _order():
-            env = dict(os.environ, MUJOCO_GL=backend)
-            env.pop("PYOPENGL_PLATFORM", None)  # mujoco.egl / mujoco.osmesa set it to match
-            proc = subprocess.Popen(
-                [sys.executable, "-m", _WORKER, str(path), str(width), str(height)],
-                env=env,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                stderr=self._err,
-            )
-            if proc.stdout.readline() == _READY:
-                self._proc, self.backend = proc, backend
+        self._child: RenderChild | None = None
+        for backend in backend_order():
+            args = [_WORKER, str(path), str(width), str(height)]
+            child = RenderChild(args, backend, folder, "render", stdin=True)
+            if child.proc.stdout.readline() == _READY:
+                self._child, self.backend = child, backend
                 return
-            proc.kill()
-            proc.wait()
-            proc.stdin.close()
-            proc.stdout.close()
-        self._err.close()
+            child.close()
         self._dir.cleanup()
         raise InputError(
             "render_mode 'rgb_array': no OpenGL backend (EGL or OSMesa) is available here for "
@@ -128,39 +285,21 @@ class FrameRenderer:
         InputError
             The renderer failed: its last line of stderr.
         """
-        assert self._proc is not None, "renderer closed"
-        h, w = self.size
+        assert self._child is not None, "renderer closed"
         q = np.ascontiguousarray(qpos, dtype=np.float64).reshape(self.nq)
-        n = h * w * 3
         try:
-            self._proc.stdin.write(q.tobytes())
-            self._proc.stdin.flush()
-            raw = self._proc.stdout.read(n)
+            self._child.proc.stdin.write(q.tobytes())
+            self._child.proc.stdin.flush()
         except BrokenPipeError:
-            raw = b""
-        if len(raw) != n:
-            self._proc.wait()
-            self._err.seek(0)
-            lines = [s for s in self._err.read().splitlines() if s.strip()]
-            raise InputError(
-                "render: MuJoCo's offscreen renderer failed: "
-                + (lines[-1].strip() if lines else f"exit code {self._proc.returncode}")
-            )
-        return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3).copy()
+            pass  # the read below says why, from the child's stderr
+        return self._child.read(*self.size).copy()
 
     def close(self) -> None:
         """End the child and remove its files (repeated calls do nothing)."""
-        if self._proc is None:
+        if self._child is None:
             return
-        proc, self._proc = self._proc, None
-        proc.stdin.close()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        proc.stdout.close()
-        self._err.close()
+        child, self._child = self._child, None
+        child.close(wait_s=5.0)
         self._dir.cleanup()
 
 
@@ -214,10 +353,6 @@ def _serve(model_path: str, width: int, height: int) -> None:
     import mujoco
 
     m = mujoco.MjModel.from_binary_path(model_path)
-    m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
-    m.vis.global_.offheight = max(m.vis.global_.offheight, height)
-    m.vis.headlight.ambient[:] = 0.35
-    m.vis.headlight.diffuse[:] = 0.6
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     cam = mujoco.MjvCamera()
@@ -227,7 +362,7 @@ def _serve(model_path: str, width: int, height: int) -> None:
     com = d.subtree_com[0].copy()
     cam.lookat[:] = (com[0], 0.0, com[2])
     cam.distance, cam.azimuth, cam.elevation = 3.5 * max(com[2], 0.05), 90.0, -5.0
-    renderer = mujoco.Renderer(m, height, width)
+    renderer = offscreen(m, width, height)
     renderer.update_scene(d, cam)
     renderer.render()  # a backend that cannot draw fails here, before the parent is told ready
     out, inp = sys.stdout.buffer, sys.stdin.buffer
@@ -240,9 +375,7 @@ def _serve(model_path: str, width: int, height: int) -> None:
             if len(raw) != size:
                 return
             d.qpos[:] = struct.unpack(f"{m.nq}d", raw)
-            mujoco.mj_forward(m, d)
-            renderer.update_scene(d, cam)
-            out.write(np.ascontiguousarray(renderer.render(), dtype=np.uint8).tobytes())
+            write_frame(out, renderer, m, d, cam)
             out.flush()
     finally:
         renderer.close()

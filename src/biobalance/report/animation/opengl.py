@@ -8,7 +8,6 @@ subprocess with ``MUJOCO_GL`` set (:mod:`biobalance.report.animation.render_work
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -18,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from biobalance.config.errors import InputError
+from biobalance.envs.render import BACKENDS, RenderChild, backend_order, gl_env
 from biobalance.report.animation.layout import View
 from biobalance.report.animation.run_folder import Run
 
 __all__ = ["BACKENDS", "RenderedFrames", "opengl_backend", "probe_backend", "require_backend"]
 
-BACKENDS = ("egl", "osmesa")
 WORKER = "biobalance.report.animation.render_worker"  # run as ``python -m WORKER JOB.npz``
 
 _PROBE = """
@@ -37,12 +36,6 @@ ok = r.render().shape == (16, 16, 3)
 r.close()
 print("ok" if ok else "bad")
 """
-
-
-def _gl_env(backend: str) -> dict[str, str]:
-    env = dict(os.environ, MUJOCO_GL=backend)
-    env.pop("PYOPENGL_PLATFORM", None)  # mujoco.egl / mujoco.osmesa set it to match
-    return env
 
 
 @cache
@@ -62,7 +55,7 @@ def probe_backend(backend: str) -> bool:
     try:
         r = subprocess.run(
             [sys.executable, "-c", _PROBE],
-            env=_gl_env(backend),
+            env=gl_env(backend),
             capture_output=True,
             text=True,
             timeout=60,
@@ -81,9 +74,7 @@ def opengl_backend() -> str | None:
     str or None
         The backend, or None when none works here.
     """
-    user = os.environ.get("MUJOCO_GL", "").strip().lower()
-    order = ([user] if user in BACKENDS else []) + [b for b in BACKENDS if b != user]
-    return next((b for b in order if probe_backend(b)), None)
+    return next((b for b in backend_order() if probe_backend(b)), None)
 
 
 def require_backend() -> str:
@@ -145,13 +136,7 @@ class RenderedFrames:
             height=height,
             view=np.array([view.cx, view.cz, view.height]),
         )
-        self._err = open(Path(self._dir.name) / "stderr.txt", "w+")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", WORKER, str(job)],
-            env=_gl_env(backend),
-            stdout=subprocess.PIPE,
-            stderr=self._err,
-        )
+        self._child = RenderChild([WORKER, str(job)], backend, Path(self._dir.name), "--render")
 
     def next(self) -> np.ndarray:
         """The next frame.
@@ -166,24 +151,9 @@ class RenderedFrames:
         InputError
             The renderer failed: its last line of stderr, or its exit code.
         """
-        h, w = self.size
-        n = h * w * 3
-        raw = self._proc.stdout.read(n)
-        if len(raw) != n:
-            self._proc.wait()
-            self._err.seek(0)
-            lines = [s for s in self._err.read().splitlines() if s.strip()]
-            raise InputError(
-                "--render: MuJoCo's offscreen renderer failed: "
-                + (lines[-1].strip() if lines else f"exit code {self._proc.returncode}")
-            )
-        return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)
+        return self._child.read(*self.size)
 
     def close(self) -> None:
         """Stop the child (if it still runs) and remove its files."""
-        if self._proc.poll() is None:
-            self._proc.kill()
-        self._proc.wait()
-        self._proc.stdout.close()
-        self._err.close()
+        self._child.close()
         self._dir.cleanup()

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from biobalance.config.robot import load_robot
+from biobalance.envs.render import offscreen, write_frame
 from biobalance.report.animation.kinematics import Kinematics
 
 __all__ = ["render"]
@@ -42,25 +43,18 @@ def render(job: Path) -> None:
     cx, cz, vh = (float(v) for v in z["view"])
     dist = 20.0 * max(vh, 0.1)
     m.vis.global_.fovy = math.degrees(2 * math.atan(vh / (2 * dist)))
-    m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
-    m.vis.global_.offheight = max(m.vis.global_.offheight, height)
     m.vis.map.zfar = max(m.vis.map.zfar, 4 * dist / max(m.stat.extent, 1e-6))
-    m.vis.headlight.ambient[:] = 0.35
-    m.vis.headlight.diffuse[:] = 0.6
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = (cx, 0.0, cz)
     cam.distance, cam.azimuth, cam.elevation = dist, 90.0, 0.0
     q = z["q"]
     foot = z["foot"] if z["foot"].size else None
-    renderer = mujoco.Renderer(m, height, width)
+    renderer = offscreen(m, width, height)
     try:
         out = sys.stdout.buffer
         for i in range(len(q)):
-            d = kin.set(q[i], None if foot is None else foot[i])
-            mujoco.mj_forward(m, d)
-            renderer.update_scene(d, cam)
-            out.write(np.ascontiguousarray(renderer.render(), dtype=np.uint8).tobytes())
+            write_frame(out, renderer, m, kin.set(q[i], None if foot is None else foot[i]), cam)
         out.flush()
     finally:
         renderer.close()
