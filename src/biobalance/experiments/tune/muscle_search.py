@@ -11,11 +11,10 @@ from dataclasses import asdict
 from typing import Any
 
 import biobalance.experiments.tune.checkpoint as checkpoint
-from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
-from biobalance.experiments.tune.cma_options import SIGMA0, _cma_options
+from biobalance.experiments.tune.cma_options import require_cma, strategy
 from biobalance.experiments.tune.cost import (
     PENALTY,
     SWAY_TERM_CAP,
@@ -142,15 +141,7 @@ def tune(
     InputError
         Without the cma package, or for a bad budget or seed.
     """
-    try:
-        import cma
-    except ImportError:
-        raise InputError("tune needs the cma package: pip install cma") from None
-
-    if budget < 2:
-        raise InputError("--budget must be at least 2 (gain sets to evaluate)")
-    if seed < 0:
-        raise InputError("--seed must be >= 0")
+    cma = require_cma(budget, seed)
     ics = [*PAPER_ICS_RAD, *extra_ics]
     duration = base.simulation.duration_s
 
@@ -180,8 +171,7 @@ def tune(
         done += n
         tick(n)
 
-    opts = _cma_options(seed, pop, BOUNDS, STDS, budget)
-    es = cma.CMAEvolutionStrategy(paper.x(), SIGMA0, opts)
+    es = strategy(cma, paper.x(), seed, pop, BOUNDS, STDS, budget)
     history: list[dict] = []
     # The starting point is a candidate: a search that finds nothing better reports the
     # paper's gains (evaluation 0), never gains worse than where it started.

@@ -20,7 +20,7 @@ from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD, ic_updates
 from biobalance.experiments.trials import run_trials
-from biobalance.experiments.tune.cma_options import SIGMA0, _cma_options
+from biobalance.experiments.tune.cma_options import require_cma, strategy
 
 __all__ = [
     "FALL_MISS",
@@ -298,14 +298,7 @@ def tune_robot(
     InputError
         Without cma, for a bad budget or seed, or a start outside the search box.
     """
-    try:
-        import cma
-    except ImportError:
-        raise InputError("tune needs the cma package: pip install cma") from None
-    if budget < 2:
-        raise InputError("--budget must be at least 2 (gain sets to evaluate)")
-    if seed < 0:
-        raise InputError("--seed must be >= 0")
+    cma = require_cma(budget, seed)
     c = base.controller
     start = RobotGains(float(c.kp[0]), float(c.kd_over_kp))
     if start.kp_ankle <= 0 or start.kd_over_kp <= 0:
@@ -327,8 +320,7 @@ def tune_robot(
     tick(1)
     start_cost, start_met = robot_cost(start_runs, duration, limit_deg)
     pop = max(2, min(popsize or 6, budget))
-    opts = _cma_options(seed, pop, ROBOT_BOUNDS, ROBOT_STDS, budget)
-    es = cma.CMAEvolutionStrategy(start.x(), SIGMA0, opts)
+    es = strategy(cma, start.x(), seed, pop, ROBOT_BOUNDS, ROBOT_STDS, budget)
     history: list[dict] = []
     best = {**asdict(start), "cost": start_cost, "n_met": start_met, "evaluation": 0}
     best_runs = start_runs
