@@ -40,9 +40,18 @@ def _json(path: Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError) as exc:  # UnicodeDecodeError, JSONDecodeError
         raise InputError(f"{path}: not readable JSON ({exc})") from None
+    except RecursionError:  # a file of nested brackets, thousands deep
+        raise InputError(f"{path}: not readable JSON (nested too deeply)") from None
+
+
+def _parquet(pd: Any, path: Path) -> Any:
+    from biobalance.io.trajectory_parquet import parquet_refusals
+
+    with parquet_refusals(path):
+        return pd.read_parquet(path)
 
 
 def load_run(path: str | Path) -> Any:
@@ -65,7 +74,9 @@ def load_run(path: str | Path) -> Any:
     Raises
     ------
     InputError
-        No such folder or log, or without pandas the ``pip install`` to run.
+        Naming the file, in one line: no such folder or log, a log or summary that is not
+        what a run folder holds (not Parquet, a CSV value that is not a number, JSON that
+        does not parse), or without pandas the ``pip install`` to run.
     """
     pd = _pandas()
     path = Path(path)
@@ -83,11 +94,13 @@ def load_run(path: str | Path) -> Any:
     if log.suffix == ".parquet":
         from biobalance.io.trajectory_parquet import parquet_metadata
 
-        df = pd.read_parquet(log)
+        df = _parquet(pd, log)
         units, kept = parquet_metadata(log)
         summary = summary if summary is not None else kept
-    else:
-        df = pd.read_csv(log)
+    else:  # the one reader of trajectory.csv: numbers in every column, or refused
+        from biobalance.io.trajectory_csv import read_trajectory_csv
+
+        df = read_trajectory_csv(log).to_pandas()
         units = column_units(df.columns)
     df.attrs.update({"units": units, "summary": summary, "path": str(log)})
     return df
@@ -113,7 +126,9 @@ def load_sweep(path: str | Path) -> Any:
     Raises
     ------
     InputError
-        No results in the folder, or without pandas the ``pip install`` to run.
+        Naming the file, in one line: no results in the folder, a table that is not
+        Parquet, a ``sweep.json`` that is not JSON, or without pandas the ``pip install`` to
+        run.
     """
     pd = _pandas()
     path = Path(path)
@@ -122,12 +137,12 @@ def load_sweep(path: str | Path) -> Any:
     if not path.exists():
         raise InputError(f"{path}: no such sweep folder or file")
     if results.is_file():
-        df, complete = pd.read_parquet(results), True
+        df, complete = _parquet(pd, results), True
     else:
         parts = sorted((folder / "parts").glob("part-*.parquet"))
         if not parts:
             raise InputError(f"{folder}: no results.parquet and no finished trials (parts/)")
-        df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+        df = pd.concat([_parquet(pd, p) for p in parts], ignore_index=True)
         complete = False
     df.attrs.update(
         {

@@ -7,11 +7,13 @@ plant's and the disturbances' columns), then one row per controller sample, comm
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.io.table import Table
 from biobalance.trajectory import Trajectory
 
@@ -115,11 +117,31 @@ def read_trajectory_csv(path: str | Path) -> Table:
     Table
         ``columns`` (the header's names) and ``data`` (numpy.ndarray, shape (n_rows,
         n_columns)); it unpacks as ``columns, data``, ``table["q_ankle"]`` is a column,
-        ``table.units`` the units and ``table.to_pandas()`` a DataFrame.
+        ``table.units`` the units and ``table.to_pandas()`` a DataFrame (zero rows where
+        the file has only its header: the caller says whether that will do).
+
+    Raises
+    ------
+    InputError
+        In one line naming the file: it cannot be read, is not UTF-8 text, or holds a value
+        that is not a number or a row of another length.
     """
     path = Path(path)
     if path.is_dir():
         path = path / "trajectory.csv"
-    with open(path) as f:
-        header = f.readline().strip().split(",")
-    return Table(header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2))
+    try:
+        with open(path, encoding="utf-8") as f:
+            header = f.readline().strip().split(",")
+        with warnings.catch_warnings():  # no rows: an empty table, for the caller to refuse
+            warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x}): not a CSV table"
+        ) from None
+    except ValueError as exc:  # numpy's words, less its advice to select columns
+        detail = " ".join(str(exc).split()).partition("; use `usecols`")[0]
+        raise InputError(f"{path}: cannot parse the numbers: {detail}") from None
+    return Table(header, data)

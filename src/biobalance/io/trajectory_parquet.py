@@ -11,13 +11,15 @@ numbers are and how the run ended. Parquet is written and read by pyarrow, which
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.config.extras import require
 from biobalance.io.atomic import atomic_write
 from biobalance.io.table import Table, column_units
@@ -27,6 +29,7 @@ __all__ = [
     "SUMMARY_KEY",
     "UNITS_KEY",
     "parquet_metadata",
+    "parquet_refusals",
     "read_trajectory_parquet",
     "trajectory_parquet",
     "write_trajectory_parquet",
@@ -93,6 +96,31 @@ def write_trajectory_parquet(
     atomic_write(path, trajectory_parquet(traj, summary))
 
 
+@contextlib.contextmanager
+def parquet_refusals(path: Path) -> Iterator[None]:
+    """pyarrow's refusal of a file inside the block (not Parquet, damaged, cut short) as an
+    InputError naming the file, in one line.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file read in the block.
+
+    Raises
+    ------
+    InputError
+        Naming the file and pyarrow's reason.
+    """
+    pa = require("pyarrow", "sweep", "reading Parquet files")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        yield
+    except (OSError, ValueError, RecursionError, pa.ArrowException) as exc:
+        detail = " ".join(str(exc).split()).replace(f" '{path}'", "") or type(exc).__name__
+        raise InputError(f"{path}: not a readable Parquet file ({detail})") from None
+
+
 def read_trajectory_parquet(path: str | Path) -> Table:
     """Read a ``trajectory.parquet``.
 
@@ -106,13 +134,24 @@ def read_trajectory_parquet(path: str | Path) -> Table:
     Table
         ``columns`` and ``data`` (numpy.ndarray, shape (n_rows, n_columns)), as
         :func:`~biobalance.io.trajectory_csv.read_trajectory_csv` returns them.
+
+    Raises
+    ------
+    InputError
+        Naming the file: not a Parquet file (:func:`parquet_refusals`), or a column that is
+        not numbers.
     """
+    pa = require("pyarrow", "sweep", "reading trajectory.parquet")
     pq = require("pyarrow.parquet", "sweep", "reading trajectory.parquet")
     path = Path(path)
     if path.is_dir():
         path = path / "trajectory.parquet"
-    table = pq.read_table(path)
-    data = np.column_stack([table.column(c).to_numpy() for c in table.column_names])
+    with parquet_refusals(path):
+        table = pq.read_table(path)
+        for field in table.schema:
+            if not (pa.types.is_floating(field.type) or pa.types.is_integer(field.type)):
+                raise InputError(f"{path}: column '{field.name}' is {field.type}, not numbers")
+        data = np.column_stack([table.column(c).to_numpy() for c in table.column_names])
     return Table(list(table.column_names), data.reshape(table.num_rows, len(table.column_names)))
 
 
@@ -130,10 +169,26 @@ def parquet_metadata(path: str | Path) -> tuple[dict[str, str], dict[str, Any] |
         Column -> unit (from the names, for a file written before the units were kept).
     summary : dict or None
         The run's summary, None when the file has none.
+
+    Raises
+    ------
+    InputError
+        Naming the file: not a Parquet file (:func:`parquet_refusals`), or metadata that is
+        not the JSON :func:`trajectory_parquet` writes.
     """
     pq = require("pyarrow.parquet", "sweep", "reading trajectory.parquet")
-    schema = pq.read_schema(path)
-    meta = {k.decode(): v.decode() for k, v in (schema.metadata or {}).items()}
-    units = json.loads(meta[UNITS_KEY]) if UNITS_KEY in meta else column_units(schema.names)
-    summary = json.loads(meta[SUMMARY_KEY]) if SUMMARY_KEY in meta else None
+    path = Path(path)
+    with parquet_refusals(path):
+        schema = pq.read_schema(path)
+    try:
+        meta = {k.decode(): v.decode() for k, v in (schema.metadata or {}).items()}
+        units = json.loads(meta[UNITS_KEY]) if UNITS_KEY in meta else column_units(schema.names)
+        summary = json.loads(meta[SUMMARY_KEY]) if SUMMARY_KEY in meta else None
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError, JSONDecodeError
+        detail = str(exc) if isinstance(exc, ValueError) else "nested too deeply"
+        raise InputError(f"{path}: its metadata is not valid JSON ({detail})") from None
+    if not isinstance(units, dict) or not all(isinstance(u, str) for u in units.values()):
+        raise InputError(f"{path}: its '{UNITS_KEY}' metadata is not column -> unit")
+    if summary is not None and not isinstance(summary, dict):
+        raise InputError(f"{path}: its '{SUMMARY_KEY}' metadata is not a JSON object")
     return units, summary

@@ -132,11 +132,7 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
         Naming the file and the fault.
     """
     _header(path)
-    try:
-        header, data = read_trajectory_csv(path)
-    except ValueError as exc:
-        detail = " ".join(str(exc).split())
-        raise InputError(f"{path}: cannot parse the numbers: {detail}") from None
+    header, data = read_trajectory_csv(path)  # InputError naming the file, for any bad value
     if data.shape[0] == 0:
         raise InputError(f"{path}: no samples after the header")
     if data.shape[1] != len(header):
@@ -178,6 +174,8 @@ def load_run(run_dir: str | Path) -> Run:
         raise InputError(f"{spath}: cannot read ({exc.strerror})") from None
     except (ValueError, UnicodeDecodeError) as exc:
         raise InputError(f"{spath}: not valid JSON ({exc})") from None
+    except RecursionError:  # a file of nested brackets, thousands deep
+        raise InputError(f"{spath}: not valid JSON (nested too deeply)") from None
     robot_info = summary.get("robot") if isinstance(summary, dict) else None
     if not isinstance(robot_info, dict) or not isinstance(robot_info.get("path"), str):
         raise InputError(f"{spath}: has no robot.path (the robot file the run used)")
