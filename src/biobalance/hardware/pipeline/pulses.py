@@ -125,12 +125,8 @@ def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
 
     Parameters
     ----------
-    c : numpy.ndarray, shape (n_servos, 15)
-        The servo table.
-    i : int
-        The servo.
-    wound_m : float
-        The contraction x wound into its element [m].
+    c, i, wound_m
+        As for :func:`contraction_stages`.
 
     Returns
     -------
@@ -197,16 +193,8 @@ def torque_pulses(
 
     Parameters
     ----------
-    c : numpy.ndarray, shape (n_servos, 15)
-        The servo table.
-    spring : numpy.ndarray, shape (4,)
-        :func:`~biobalance.hardware.pipeline.spring_row`.
-    tau : numpy.ndarray, shape (3,)
-        Joint torques (ankle, knee, hip) [N m], both legs summed.
-    q : numpy.ndarray, shape (3,)
-        Joint angles [rad] (read only with ``correct``).
-    correct : bool
-        Correct for the joints' rotation (not in the paper's Fig. 5).
+    c, spring, tau, q, correct
+        As for :func:`torque_servo`.
     out : numpy.ndarray, shape (n_servos,)
         Receives the clamped pulses [us].
     """

@@ -118,14 +118,8 @@ def equilibrium_pulses(
 
     Parameters
     ----------
-    cfg : HardwareConfig
-        The description.
-    stretch_filt : array_like, shape (6,)
-        The controller's s_f [m].
-    moment_arms : array_like, shape (6, 3)
-        The muscle model's R [m].
-    pretension_m : float
-        Extra winding into the stiff spring at rest [m].
+    cfg, stretch_filt, moment_arms, pretension_m
+        As for :func:`equilibrium_contraction`.
 
     Returns
     -------
