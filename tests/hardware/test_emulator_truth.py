@@ -19,7 +19,6 @@ from biobalance.hardware import safety
 from biobalance.hardware.config import load_hardware
 from biobalance.hardware.emulator import AdcHandler, LineHandler, PotNoise
 from biobalance.hardware.pololu import maestro
-from biobalance.hardware.run_options import SERVO_SETTLE_S
 from biobalance.sim.emulator_truth import EmulatorTruth
 from biobalance.sim.servo_robot import EmulatedRobot
 from biobalance.trajectory import COLUMNS
@@ -107,7 +106,8 @@ def _drive(emu, truth, ticks: int, pulses=None) -> None:
 
 def test_truth_logs_while_a_controller_drives_the_robot_and_ends_at_runs_stop(hw):
     """From the first tick with every servo on and the robot released; ``run``'s stop (slack
-    pulses, SERVO_SETTLE_S, then off) ends it at the slack command."""
+    pulses, the wait for the slowest servo to get there, then off) ends it at the slack
+    command."""
     p = load_params()
     emu = EmulatedRobot.build(hw, p, load_robot(), np.zeros(3), feet="contact")
     truth = EmulatorTruth(emu, p)
@@ -131,14 +131,23 @@ def test_truth_logs_while_a_controller_drives_the_robot_and_ends_at_runs_stop(hw
     assert np.all(np.isnan(traj["tau"])) and np.all(np.isfinite(traj["tau_mean"]))
     assert traj["servos_powered"].min() == len(hw.servos) and traj.stop == "completed"
     assert truth.controlled_s == pytest.approx(0.8)
-    # Switched off with no slack command first: the span ends SERVO_SETTLE_S before the off.
+    # Switched off with no slack command first: the span ends the stop's wait before the off,
+    # the wait from the pulses before the last change (``start``, k = 38) to slack. By hand:
+    # ``start`` winds every wire soft_travel_m + pretension_m = 7 mm past just taut (slack),
+    # degrees(0.007 / 0.012) = 33.42 deg of a 12 mm horn, 334 us at 10 us/deg; at the rated
+    # 316 deg/s, times the margin, plus one 20 ms servo frame: 0.152 s, 152 ticks.
     emu = _standing_robot(hw, p)
     truth = EmulatorTruth(emu, p)
     for k in range(40):
         _drive(emu, truth, 20, start + 0.25 * (k % 2))
     emu.command(0, None)
     _drive(emu, truth, 5)
-    assert truth.rows == 800 - round(SERVO_SETTLE_S / 1e-3)
+    travel_deg = math.degrees((hw.spring.soft_travel_m + hw.control.pretension_m) / 0.012)
+    assert {s_.horn_radius_m for s_ in hw.servos} == {0.012}  # the hand numbers' horn
+    assert travel_deg == pytest.approx(33.42, abs=0.01)
+    wait_s = safety.SLACK_SPEED_MARGIN * travel_deg / 316.0 + 1 / 50.0
+    assert (hw.servo_model.speed_deg_per_s, hw.servo_model.update_rate_hz) == (316.0, 50.0)
+    assert truth.rows == 800 - round(wait_s / 1e-3) == 648
 
 
 def test_truth_judges_a_standing_robot_and_a_fall_as_the_twin_does(hw):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -418,13 +419,26 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
     assert " 0 servos powered at the end" in stderr, stderr
 
 
+FAULT_TIMES = re.compile(
+    r"first A/D reply lost at (\d+\.\d{3}) s, the last servo off at (\d+\.\d{3}) s "
+    r"\((\d+) ms after\) \(emulator time\)"
+)
+
+
 @pytest.mark.realtime
 def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
-    """The SSC profile's A/D line loses every other reply after its 300th: each lost reply
-    costs the line's 0.1 s timeout. The watchdog (90 ms) judges on the wall clock after the
-    read, so the first lost reply stops the run within 0.2 s, the servos go to slack and
-    off, and ``run`` exits 1; judged before the read it never fired, and the 5 s run went on
-    blind for minutes and ended "completed"."""
+    """The SSC profile's A/D line loses every other reply after its 300th. The runner waits
+    for a reply no longer than its watchdog (90 ms) and judges on the wall clock after the
+    read, so the first lost reply stops the run at the watchdog; the servos go to slack, get
+    the time the slowest needs from its last pulse, and go off; ``run`` exits 1. The emulator
+    says on its own clock when it lost the first reply and when the last servo went off.
+
+    The bound, by hand: the watchdog (90 ms) plus the stop's wait from the equilibrium rest
+    (every wire 7 mm into its springs: degrees(0.007 / 0.012) = 33.4 deg at 316 deg/s, times
+    the margin 1.25, plus a 20 ms servo frame: 152 ms) plus the slack command's 120 B at 38400
+    baud (31 ms): 273 ms, and 40 ms for this machine's stalls. That is over the 0.2 s the
+    safe-under-faults issue asks for: a 90 ms watchdog and a safe settle cannot meet it
+    (docs/servo-pipeline.md, "The lifecycle and the one safe stop")."""
     link = tmp_path / "robot.tty"
     emu = start_emulator(
         link, "--ic-ankle", "0.01", "--lose-adc-replies-after", "300", hardware=SSC
@@ -447,13 +461,20 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     assert r.returncode == 1, r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("stopped: sensor watchdog: no reading for"), last
+    blind_ms = int(last.split("no reading for ", 1)[1].split(" ms", 1)[0])
+    assert 90 <= blind_ms < 90 + 40, last  # at the watchdog, not at the line's 100 ms timeout
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     data = read_log(tmp_path / "log" / "trajectory.csv")
     assert data.shape[0] == timing["samples"] <= 300  # the configure read is the 1st reply
-    # The last good reading, on the loop's clock: the periods summed from its first sample.
-    t_last_good = float(np.sum(data[1:, -2]))
-    assert timing["extra"]["stopped_at_s"] - t_last_good < 0.2, timing["extra"]
     assert "0 servos powered at the end" in emu_err, emu_err
+    got = FAULT_TIMES.search(emu_err)
+    assert got, emu_err
+    lost_s, off_s, after_ms = float(got[1]), float(got[2]), int(got[3])
+    assert after_ms == round(1e3 * (off_s - lost_s))
+    travel_deg = np.degrees(0.007 / 0.012)
+    bound_s = 0.090 + 1.25 * travel_deg / 316.0 + 1 / 50 + 120 * 10 / 38400
+    assert bound_s == pytest.approx(0.273, abs=1e-3)
+    assert off_s - lost_s < bound_s + 0.040, (off_s - lost_s, emu_err)
 
 
 COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"

@@ -6,13 +6,15 @@ so every sample's schedule, the watchdog's and the overrun judge's times, the ti
 Expected values come from the loop's contract (docs/hardware.md, the runner's docstring): a
 sample every 1 / rate_hz on the schedule, --duration of wall time, the watchdog's limit on the
 time between good readings, an overrun a sample that starts more than a period late (the
-schedule then re-anchored), judged after the first second against max_overrun_fraction."""
+schedule then re-anchored: its lateness is lost time), the lost time judged after the first
+second against max_overrun_fraction of the time since the first sample."""
 
 from __future__ import annotations
 
 import gc
 import json
 import math
+import re
 import signal
 import types
 
@@ -183,7 +185,8 @@ def test_timing_json_holds_the_report(tmp_path, clock):
         "step_limited_pulses": 0,
         "extra": report.extra,
     }
-    assert set(report.extra) == {"step_path", "stop_latency_ms", "stopped_at_s"}
+    assert set(report.extra) == {"step_path", "stop_latency_ms", "stopped_at_s", "overrun_lost_s"}
+    assert report.extra["overrun_lost_s"] == 0.0
 
 
 def test_a_run_longer_in_samples_than_its_wall_time_ends_on_the_wall_clock(tmp_path, clock):
@@ -203,26 +206,90 @@ def test_a_run_longer_in_samples_than_its_wall_time_ends_on_the_wall_clock(tmp_p
     assert report.extra["stopped_at_s"] == pytest.approx(0.5, abs=3e-3)
 
 
+TIMING = re.compile(
+    r"timing: (\d+) ms of (\d+\.\d\d) s lost to late samples \((\d+\.\d) %, limit "
+    r"([\d.]+) %; (\d+) samples started over a period late\): the loop cannot keep 1000 Hz"
+)
+
+
 def test_a_loop_that_cannot_keep_up_is_a_timing_fault_after_its_first_second(tmp_path, clock):
+    """Reads of 2.5 ms at 1000 Hz: each sample after the first starts 1.5 ms late, 1.5 of
+    every 2.5 ms lost (60 %), judged at the first sample at or after 1 s: about 400 samples
+    in, 600 ms lost."""
+
     def slow():
         clock.sleep(0.0025)
         return still()
 
     report = make(tmp_path, slow, Recorder(clock), duration_s=3.0).run()
-    assert report.reason.startswith("timing: "), report.reason
     m = report.overruns
-    # judged from the first sample at or after 1 s: about 1 / 2.5 ms = 400 samples in, each
-    # but sample 0 late
     assert 395 <= m <= 402
-    assert report.reason == (
-        f"timing: {m} of {m} samples started over a period late (more than 10 %): the "
-        "loop cannot keep 1000 Hz"
-    )
+    got = TIMING.fullmatch(report.reason)
+    assert got, report.reason
+    lost_ms, elapsed_s, pct, limit, late = got.groups()
+    assert (elapsed_s, limit, int(late)) == ("1.00", "10", m)
+    # each late by 1.5 ms and the few microseconds its clock readings cost (TICK each)
+    lost = report.extra["overrun_lost_s"]
+    assert 1.5e-3 * m < lost < 1.52e-3 * m and int(lost_ms) == round(1e3 * lost)
+    assert float(pct) == pytest.approx(100 * lost / float(elapsed_s), abs=0.3)
+    assert float(pct) == pytest.approx(60.0, abs=0.5)
     assert report.extra["stopped_at_s"] == pytest.approx(1.0, abs=3e-3)
 
 
+def every_nth_read_stalls(clock, n: int, stall_s: float):
+    """The reads of samples n - 1, 2 n - 1, ... take ``stall_s``: each makes the next sample
+    start stall_s - 1 ms late (configure's read, the first, never stalls)."""
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] > 1 and (calls["n"] - 1) % n == 0:
+            clock.sleep(stall_s)
+        return still()
+
+    return read
+
+
+def test_many_barely_late_samples_lose_little_time_and_are_allowed(tmp_path, clock):
+    """Every 3rd sample starts 1.05 periods late: a third of the samples are late (over the
+    30 % a count of late samples would allow), but the time lost is 1.05 ms of every 3 + 1.05
+    ms, 25.9 %, under 30 %: the run completes."""
+    read = every_nth_read_stalls(clock, 3, 0.00205)
+    report = make(tmp_path, read, Recorder(), duration_s=1.5, max_overrun_fraction=0.3).run()
+    assert report.ok, report.reason
+    assert report.overruns == pytest.approx(report.samples / 3, abs=1)
+    assert report.overruns > 0.3 * report.samples  # the old count would have stopped it
+    lost = report.extra["overrun_lost_s"]
+    assert lost == pytest.approx(1.05e-3 * report.overruns, rel=0.01)
+    assert lost / 1.5 == pytest.approx(1.05 / 4.05, abs=0.01)
+
+
+def test_few_very_late_samples_lose_much_time_and_stop_the_run(tmp_path, clock):
+    """Two reads stall for 80 ms (within the 200 ms watchdog), at samples 300 and 1100: two
+    late samples in 1100 (0.2 % of them), but 2 x 79 ms = 158 ms lost of the 1.26 s since the
+    first sample, 12.5 %, over the 10 %: a timing fault at the second stall's next sample."""
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] in (302, 1102):  # configure's read, then samples 0..300 and 0..1100
+            clock.sleep(0.08)
+        return still()
+
+    report = make(tmp_path, read, Recorder(clock), duration_s=3.0, watchdog_s=0.2).run()
+    got = TIMING.fullmatch(report.reason)
+    assert got, report.reason
+    lost_ms, elapsed_s, pct, limit, late = got.groups()
+    assert (lost_ms, elapsed_s, limit, late) == ("158", "1.26", "10", "2")
+    assert float(pct) == pytest.approx(100 * 0.158 / 1.26, abs=0.1)
+    assert report.overruns == 2 and report.samples == 1101
+    assert report.extra["overrun_lost_s"] == pytest.approx(0.158, abs=1e-4)
+    assert report.extra["stopped_at_s"] == pytest.approx(1.26, abs=1e-3)
+
+
 def test_overruns_within_the_fraction_are_allowed_and_past_it_stop(tmp_path, clock):
-    """A sample in 20 stalls for 2.5 ms: 5 % of samples late."""
+    """A sample in 20 stalls for 2.5 ms: the next one starts 1.5 ms late, 1.5 of every 21.5 ms
+    lost (7.0 %): within the default 10 %, past 4 %."""
     calls = {"n": 0}
 
     def stalls():
@@ -234,9 +301,12 @@ def test_overruns_within_the_fraction_are_allowed_and_past_it_stop(tmp_path, clo
     report = make(tmp_path, stalls, Recorder(), duration_s=1.5).run()
     assert report.ok, report.reason
     assert 60 <= report.overruns <= 75
+    assert report.extra["overrun_lost_s"] / 1.5 == pytest.approx(1.5 / 21.5, abs=0.002)
     calls["n"] = 0
     report = make(tmp_path, stalls, Recorder(), duration_s=1.5, max_overrun_fraction=0.04).run()
-    assert report.reason.startswith("timing: ") and "(more than 4 %)" in report.reason
+    got = TIMING.fullmatch(report.reason)
+    assert got and got.group(4) == "4", report.reason
+    assert float(got.group(3)) == pytest.approx(100 * 1.5 / 21.5, abs=0.2)
     assert report.extra["stopped_at_s"] == pytest.approx(1.0, abs=0.05)
 
 
@@ -915,20 +985,18 @@ def test_the_watchdogs_times_are_said_in_whole_milliseconds(tmp_path, clock):
     )
 
 
-def test_overruns_exactly_at_the_fraction_are_allowed(tmp_path, clock):
-    """A stall in every 4th sample's read makes the next sample late: at sample 4m the m-th
-    overrun, exactly a quarter of the samples; a fraction of 0.25 allows it ("more than")."""
-    calls = {"n": 0}
-
-    def stalls():
-        calls["n"] += 1
-        if calls["n"] > 1 and (calls["n"] - 1) % 4 == 0:  # the reads of samples 3, 7, ...
-            clock.sleep(0.0025)
-        return still()
-
-    report = make(tmp_path, stalls, Recorder(), duration_s=1.5, max_overrun_fraction=0.25).run()
+def test_lost_time_just_under_the_fraction_is_allowed_and_just_over_it_stops(tmp_path, clock):
+    """A stall in every 4th sample's read makes the next sample 1.5 ms late: 1.5 of every
+    5.5 ms lost, 27.3 %; a fraction of 0.28 allows it, 0.27 does not ("more than")."""
+    read = every_nth_read_stalls(clock, 4, 0.0025)
+    report = make(tmp_path, read, Recorder(), duration_s=1.5, max_overrun_fraction=0.28).run()
     assert report.ok, report.reason
     assert report.overruns == report.samples // 4 and report.overruns > 250
+    read = every_nth_read_stalls(clock, 4, 0.0025)
+    report = make(tmp_path, read, Recorder(), duration_s=1.5, max_overrun_fraction=0.27).run()
+    got = TIMING.fullmatch(report.reason)
+    assert got and got.group(4) == "27", report.reason
+    assert float(got.group(3)) == pytest.approx(100 * 1.5 / 5.5, abs=0.2)
 
 
 def test_the_stop_latency_is_from_the_fault_to_servos_stopped_and_log_closed(tmp_path, clock):

@@ -36,7 +36,6 @@ from biobalance.hardware.link_lock import stale_link
 from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
 from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 from biobalance.hardware.pololu.wire import request_reply
-from biobalance.hardware.runner import SERVO_SETTLE_S
 from biobalance.hardware.sensors import AngleSource, VelocityFilter
 
 __all__ = [
@@ -150,8 +149,9 @@ class ServoLink:
         The hardware description (boards of one kind on one line).
     port : SerialPort
         The line.
-    settle_s : float
-        Time given to the servos to reach their slack pulse before they are switched off [s].
+    settle_s : float, optional
+        Time given to the servos to reach their slack pulse before they are switched off [s];
+        None (the default): :meth:`settle_time_s`, from the pulses last sent.
 
     Attributes
     ----------
@@ -163,15 +163,21 @@ class ServoLink:
         Each servo's slack pulse [us] (:func:`biobalance.hardware.safety.slack_pulses`).
     commanded : numpy.ndarray
         Which servos have been sent a pulse (bool, ``hw.servos`` order).
+    last_us : numpy.ndarray
+        The pulse last sent to each servo [us] (NaN: not known), ``hw.servos`` order.
+    waited_s : float or None
+        How long the last safe stop waited between the slack pulses and the off [s].
     """
 
-    def __init__(self, hw: HardwareConfig, port: SerialPort, settle_s: float = SERVO_SETTLE_S):
+    def __init__(self, hw: HardwareConfig, port: SerialPort, settle_s: float | None = None):
         self.hw = hw
         self.driver = boards.make_bus(hw, port)
         self.keys = [boards.line_key(hw.board(s.board), s.channel) for s in hw.servos]
         self.slack = safety.slack_pulses(hw)
         self.commanded = np.zeros(len(self.keys), dtype=bool)
+        self.last_us = np.full(len(self.keys), np.nan)
         self.settle_s = settle_s
+        self.waited_s: float | None = None
         self._compiled = None
 
     @property
@@ -262,6 +268,8 @@ class ServoLink:
         """
         # Marked before the write: a write that fails half-way may have reached the servos.
         self.commanded[:] = True
+        fast = self._compiled  # its pulses are the frame's (CompiledStep.step encodes them)
+        self.last_us[:] = np.nan if fast is None else fast.pulses
         write_all(self.driver.port, bytes(frame), self.driver.error)
 
     def send(self, pulses_us: np.ndarray) -> None:
@@ -274,11 +282,37 @@ class ServoLink:
         """
         # Marked before the write: a write that fails half-way may have reached the servos.
         self.commanded[:] = True
+        self.last_us[:] = pulses_us
         self.driver.set_pulses(dict(zip(self.keys, (float(v) for v in pulses_us), strict=True)))
 
+    def settle_time_s(self, which: np.ndarray) -> float:
+        """How long the safe stop waits between the slack pulses and the off [s].
+
+        The slowest of ``which`` from its last pulse to slack
+        (:func:`biobalance.hardware.safety.slack_settle_s`), plus the time the slack command's
+        bytes take on the line (10 bits a byte at ``serial.baud``): the write returns once
+        they are in the port's buffer, not once they are on the wire. ``settle_s``, where
+        given, instead.
+
+        Parameters
+        ----------
+        which : numpy.ndarray of bool
+            The servos the stop moves (``hw.servos`` order).
+
+        Returns
+        -------
+        float
+            The wait [s].
+        """
+        if self.settle_s is not None:
+            return self.settle_s
+        n = int(np.count_nonzero(which))
+        on_the_line = 10.0 * self.driver.bytes_per_update(n) / self.hw.serial.baud
+        return safety.slack_settle_s(self.hw, self.last_us, which) + on_the_line
+
     def slack_and_off(self) -> str | None:
-        """The commanded servos to their slack pulse, ``settle_s`` to get there, then off
-        where the protocol can.
+        """The commanded servos to their slack pulse, :meth:`settle_time_s` to get there, then
+        off where the protocol can.
 
         Returns
         -------
@@ -290,7 +324,8 @@ class ServoLink:
         if not which:
             return None  # nothing was ever powered: touch nothing
         self.driver.set_pulses({self.keys[i]: float(self.slack[i]) for i in which})
-        time.sleep(self.settle_s)
+        self.waited_s = self.settle_time_s(self.commanded)
+        time.sleep(self.waited_s)
         stay = []
         for i in which:
             if self.driver.can_switch_off(self.keys[i]):
@@ -370,6 +405,17 @@ class AdcPots:
         self.port = port
         self.request = ("r " + " ".join(str(p.channel) for p in self.pots) + "\n").encode()
 
+    def limit_wait_s(self, wait_s: float) -> None:
+        """Wait at most ``wait_s`` for a reply from now on (the line's read timeout, lowered).
+
+        Parameters
+        ----------
+        wait_s : float
+            The longest wait for a reply [s] (the runner's watchdog: a later reply is a fault
+            anyway).
+        """
+        _limit_read_timeout(self.port, wait_s)
+
     def _line(self) -> bytes:
         read_until = getattr(self.port, "read_until", None)
         if read_until is not None:  # pyserial: up to the newline or the read timeout
@@ -404,6 +450,14 @@ class AdcPots:
             return np.array([float(int(p)) for p in parts])
         except ValueError:
             raise TimeoutError(f"A/D line: reply {reply[:20]!r} is not numbers") from None
+
+
+def _limit_read_timeout(port: SerialPort, wait_s: float) -> None:
+    """Lower ``port``'s read timeout to ``wait_s`` [s] (never raise it; None waits forever).
+    Set once: pyserial reconfigures the line on each change."""
+    timeout = getattr(port, "timeout", None)
+    if timeout is None or timeout > wait_s:
+        port.timeout = wait_s
 
 
 def angle_source(hw: HardwareConfig, port: SerialPort | None, adc_port: SerialPort | None):
@@ -464,6 +518,17 @@ class MaestroPots:
             maestro_get_position(p.channel, boards.maestro_device(b)) for p in self.pots
         )
         self.port = port
+
+    def limit_wait_s(self, wait_s: float) -> None:
+        """Wait at most ``wait_s`` for a reply from now on (the line's read timeout, lowered).
+
+        Parameters
+        ----------
+        wait_s : float
+            The longest wait for a reply [s] (the runner's watchdog: a later reply is a fault
+            anyway).
+        """
+        _limit_read_timeout(self.port, wait_s)
 
     def read_counts(self) -> np.ndarray:
         """Get Position of each potentiometer's channel (one request, one reply).
@@ -646,7 +711,9 @@ def angle_reader(
     Returns
     -------
     callable
-        () -> (q [rad], qd [rad/s]), each (3,).
+        () -> (q [rad], qd [rad/s]), each (3,); with the source's ``limit_wait_s`` as its
+        attribute of that name where the source has one (the runner lowers the wait for a
+        reply to its watchdog with it).
     """
     pots = _pots(hw, source=None)
     zero = np.array([p.counts_at_zero for p in pots])
@@ -663,4 +730,7 @@ def angle_reader(
         q = (counts - zero) * scale
         return velocity.estimate(q)
 
+    limit = getattr(source, "limit_wait_s", None)
+    if limit is not None:
+        read.limit_wait_s = limit  # type: ignore[attr-defined]
     return read

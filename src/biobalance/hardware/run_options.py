@@ -3,9 +3,10 @@
 :class:`RunOptions` (duration, the paper's 1000 Hz sample rate [paper 3.1], command rate,
 joint limit, watchdog, step limit, bumpless ramp), :class:`RunReport` (why it stopped, the
 loop's timing, written to ``timing.json``), and :class:`ServoOutput`, the protocol of where
-the pulses go (:class:`biobalance.hardware.link.ServoLink` or a test's recorder), with
-:data:`SERVO_SETTLE_S`, the time a servo gets to reach its slack position in a safe stop.
-The loop itself is :class:`biobalance.hardware.runner.Runner`.
+the pulses go (:class:`biobalance.hardware.link.ServoLink` or a test's recorder). How long
+a safe stop gives the servos to reach their slack position is computed from their travel
+(:func:`biobalance.hardware.safety.slack_settle_s`). The loop itself is
+:class:`biobalance.hardware.runner.Runner`.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import numpy as np
 __all__ = [
     "MAX_DURATION_S",
     "MAX_RATE_HZ",
-    "SERVO_SETTLE_S",
     "WATCHDOG_RANGE_S",
     "RunOptions",
     "RunReport",
@@ -75,17 +75,15 @@ def option_problems(
     return out
 
 
-SERVO_SETTLE_S = 0.3  # [estimate] time for a hobby servo to reach its slack position (~60 deg
-#                       at ~300 deg/s = 0.2 s, plus margin) before it is switched off
-
-
 class ServoOutput(Protocol):
     """Where servo pulses go: the robot's servos (:class:`biobalance.hardware.link.ServoLink`)
     or a recorder in a test.
 
     ``send(pulses_us)`` takes one pulse [us] per configured servo; ``slack_and_off()`` sends
-    every commanded servo to its slack pulse, waits :data:`SERVO_SETTLE_S`, then switches it
-    off, and may return a note for the stop's reason (servos it could not switch off).
+    every commanded servo to its slack pulse, waits for the slowest to get there
+    (:func:`biobalance.hardware.safety.slack_settle_s`, from the pulses it was last sent), then
+    switches them off, and may return a note for the stop's reason (servos it could not
+    switch off).
     """
 
     def send(self, pulses_us: np.ndarray) -> None:
@@ -140,8 +138,11 @@ class RunOptions:
         Use the output's compiled step (``ServoLink.compiled_step``, hardware/fast_step.py)
         where it gives the same pulses as ``to_pulses``; False: always the Python path.
     max_overrun_fraction : float
-        The run stops (a fault, never "completed") once more than this fraction of its
-        samples started over a period late, counted from its first second of samples.
+        The run stops (a fault, never "completed") once more than this fraction of its wall
+        time is lost to late samples: a sample that starts over a period late moves the
+        schedule on by its lateness (the loop re-anchors rather than bursts), and the sum of
+        those latenesses over the time since the first sample is judged against this, from the
+        first second on. One stall of 50 ms costs as much as fifty samples a period late.
 
     Raises
     ------
@@ -160,7 +161,8 @@ class RunOptions:
     start_ramp_s: float = 0.0
     realtime: bool = False
     compiled: bool = True
-    max_overrun_fraction: float = 0.1  # [estimate] a loop that misses 1 sample in 10 is broken
+    # [estimate] a loop that loses a tenth of its time (100 ms a second) to stalls is broken
+    max_overrun_fraction: float = 0.1
 
     def __post_init__(self) -> None:
         problems = option_problems(
@@ -195,7 +197,7 @@ class RunReport:
     period_p50_ms, period_p99_ms, period_max_ms : float
         Sample period statistics [ms].
     overruns : int
-        Samples that started more than a period late.
+        Samples that started more than a period late (each moved the schedule on).
     step_p50_us, step_p99_us : float
         Step time, sensors in to commands out [us].
     clamped_pulses : int
@@ -203,7 +205,8 @@ class RunReport:
     step_limited_pulses : int
         Pulses the per-command step limit held back.
     extra : dict
-        More measurements (``stop_latency_ms``).
+        More measurements (``stop_latency_ms``, ``overrun_lost_s``: the time the late
+        samples moved the schedule on [s]).
     """
 
     reason: str  # "completed" or why it stopped

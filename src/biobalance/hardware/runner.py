@@ -23,16 +23,20 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
 - :meth:`Runner.activate` runs the fixed-rate loop until the duration is over or a fault;
 - :meth:`Runner.deactivate` (= :meth:`Runner.safe_stop`) is the one way out, for every fault
   and for a completed run: the servos that were commanded go to their slack position (from
-  their ``slack_angle_deg``, ``safety.slack_pulses``), get :data:`SERVO_SETTLE_S` to get
-  there and are switched off where the protocol can (``ServoOutput.slack_and_off``); then the
-  log is flushed and closed. It runs once (a second call returns the first's reason) and with
-  the run's signal handlers still installed, so a second Ctrl-C or SIGTERM during the hold
-  only records a request: it cannot interrupt the stop or print a traceback.
+  their ``slack_angle_deg``, ``safety.slack_pulses``), get the time the slowest needs to get
+  there from its last pulse (``safety.slack_settle_s``) and are switched off where the
+  protocol can (``ServoOutput.slack_and_off``); then the log is flushed and closed. It runs
+  once (a second call returns the first's reason) and with the run's signal handlers still
+  installed, so a second Ctrl-C or SIGTERM during the hold only records a request: it cannot
+  interrupt the stop or print a traceback.
 
 ``--duration`` is wall time: a stalled loop runs fewer samples, never a longer run. The sensor
-watchdog judges each reading on the wall clock after its read, so a read that fails (it costs
-the line's timeout) or comes late counts at once; a loop whose samples overrun more than
-``max_overrun_fraction`` of the time stops as a timing fault, never "completed".
+watchdog judges each reading on the wall clock after its read, so a read that fails or comes
+late counts at once; a reader that can (``AdcPots``, ``MaestroPots``: ``limit_wait_s``) waits
+for a reply no longer than the watchdog, so a lost reply is seen at the watchdog, not at the
+line's longer timeout. A loop that loses more than ``max_overrun_fraction`` of its wall time
+to late samples (the time each one moved the schedule on) stops as a timing fault, never
+"completed".
 
 Joint limit, watchdog, timing, Ctrl-C, SIGTERM, a serial error, a lost port, a log that cannot
 be written (disk full) are all "faults" (non-zero exit). Rows already logged are on disk, whole:
@@ -40,7 +44,7 @@ the log is written every ``flush_every`` rows, and a write that fails is cut bac
 complete row. A ``timing.json`` that cannot be written is said in the reason.
 
 What the loop is given and gives back (:class:`RunOptions`, :class:`RunReport`, the
-:class:`ServoOutput` protocol, :data:`SERVO_SETTLE_S`) is in
+:class:`ServoOutput` protocol) is in
 :mod:`biobalance.hardware.run_options`; its log (:class:`CsvLog`, :class:`LogWriteError`) in
 :mod:`biobalance.hardware.run_log`; their names are importable from this module too.
 """
@@ -67,14 +71,13 @@ from biobalance.control.controller import (
     new_signals,
 )
 from biobalance.hardware.run_log import CsvLog, LogWriteError
-from biobalance.hardware.run_options import SERVO_SETTLE_S, RunOptions, RunReport, ServoOutput
+from biobalance.hardware.run_options import RunOptions, RunReport, ServoOutput
 from biobalance.hardware.safety import CommandShaper
 from biobalance.io.atomic import atomic_write
 from biobalance.trajectory import COLUMNS, log_row
 
 __all__ = [
     "IDLE_MARGIN_S",
-    "SERVO_SETTLE_S",
     "CsvLog",
     "FaultError",
     "LogWriteError",
@@ -190,7 +193,13 @@ class Runner:
         self.clamped = 0
         self._stop_request: str | None = None
         self._stop_reason: str | None = None
-        self._stats: dict[str, Any] = {"k": 0, "periods": [], "steps": [], "overruns": 0}
+        self._stats: dict[str, Any] = {
+            "k": 0,
+            "periods": [],
+            "steps": [],
+            "overruns": 0,
+            "lost_s": 0.0,  # the time the late samples moved the schedule on [s]
+        }
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to stop at its next sample (from a signal handler, say).
@@ -229,6 +238,11 @@ class Runner:
             q, qd = self.read_angles()
         except TimeoutError as exc:
             raise FaultError(f"sensor watchdog: no reading at start ({exc})") from None
+        # From now on a reply later than the watchdog is a fault whatever comes: a reader that
+        # can wait no longer than that for one (this first read had the line's own timeout).
+        limit_wait = getattr(self.read_angles, "limit_wait_s", None)
+        if limit_wait is not None:
+            limit_wait(self.opts.watchdog_s)
         sig = new_signals()
         controller_step(self.cfg, initial_state(), q, qd, sig)
         log_row(np.zeros(len(self.columns)), 0.0, q, qd, sig)  # compiled (or loaded) now
@@ -288,9 +302,10 @@ class Runner:
         every = opts.command_every
         n = round(opts.duration_s * opts.rate_hz)  # samples at the nominal rate, at most
         watchdog = opts.watchdog_s
-        # Overruns are judged once the loop has run a second (a start-up stall is one).
+        # The time lost to late samples is judged once the loop has run a second: a start-up
+        # stall is counted, but against at least a second of running.
         judge_after_s = 1.0
-        max_overruns = opts.max_overrun_fraction
+        max_lost = opts.max_overrun_fraction
         limit = math.radians(opts.joint_limit_deg)
         state, sig = initial_state(), new_signals()
         pulses = np.full(len(self.servo_names), np.nan)
@@ -321,16 +336,21 @@ class Runner:
             log.format_until(deadline - IDLE_MARGIN_S)
             wait_until(deadline)
             t_now = perf()
-            if t_now - deadline > period:
+            late = t_now - deadline
+            if late > period:
                 # A missed sample: re-anchor the schedule rather than burst through the
-                # missed ones (the controller's filter assumes samples T apart).
+                # missed ones (the controller's filter assumes samples T apart). The time it
+                # moves the schedule on is lost: what the judge counts.
                 st["overruns"] += 1
-                t0 += t_now - deadline
-                if t_now - t_origin >= judge_after_s and st["overruns"] > max_overruns * k:
+                st["lost_s"] += late
+                t0 += late
+                elapsed = t_now - t_origin
+                if elapsed >= judge_after_s and st["lost_s"] > max_lost * elapsed:
                     raise FaultError(
-                        f"timing: {st['overruns']} of {k} samples started over a period late "
-                        f"(more than {100 * max_overruns:g} %): the loop cannot keep "
-                        f"{opts.rate_hz:g} Hz"
+                        f"timing: {1e3 * st['lost_s']:.0f} ms of {elapsed:.2f} s lost to late "
+                        f"samples ({100 * st['lost_s'] / elapsed:.1f} %, limit "
+                        f"{100 * max_lost:g} %; {st['overruns']} samples started over a period "
+                        f"late): the loop cannot keep {opts.rate_hz:g} Hz"
                     )
             if self._stop_request:
                 raise FaultError(self._stop_request)
@@ -477,6 +497,7 @@ class Runner:
             report.clamped_pulses = self.clamped
             report.step_limited_pulses = self.shaper.step_limited if self.shaper else 0
         report.extra["step_path"] = self.step_path
+        report.extra["overrun_lost_s"] = st["lost_s"]
         # From the moment the loop saw the problem to servos stopped and log closed.
         report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
         if "t_origin" in st:  # when the loop saw it, from its first sample [s]

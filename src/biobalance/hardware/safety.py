@@ -3,6 +3,8 @@
 - :func:`slack_pulses`    each servo's slack position: the pulse at which its wire carries no
   tension with the joint upright, computed from its ``slack_angle_deg`` through the
   pipeline's own stages (servo angle -> pulse); where the safe stop sends it
+- :func:`slack_settle_s`  how long the safe stop waits for the servos to get there before it
+  switches them off: the slowest one's travel at its rated speed, with a margin, plus a frame
 - :func:`posture_pulses`  the pulses that match a measured posture: every wire just taut at
   the joint angles the sensors read (zero tension), or wound a given stretch into its springs
 - :func:`start_pulses`    where a bumpless start ramps from: just taut for the torque
@@ -34,12 +36,14 @@ from biobalance.hardware.config import HardwareConfig, taut_angle_deg
 from biobalance.hardware.pipeline.pulses import posture_pulses as posture_pulses_into
 
 __all__ = [
+    "SLACK_SPEED_MARGIN",
     "CommandShaper",
     "WatchdogState",
     "device_watchdog",
     "posture_pulses",
     "shape_command",
     "slack_pulses",
+    "slack_settle_s",
     "start_pulses",
     "start_stretch_m",
 ]
@@ -66,6 +70,69 @@ def slack_pulses(hw: HardwareConfig) -> np.ndarray:
         pulse, _ = pipeline.clamp_pulse(s, pipeline.pulse_from_servo_angle(s, shaft))
         out.append(float(pulse))
     return np.array(out)
+
+
+#: [estimate] The safe stop's wait is the rated-speed travel time times this. The hardware
+#: file's speed is a datasheet figure (maestro.toml: 0.19 s per 60 deg at 5 V, an HS-422 /
+#: S3003 class servo); the same class is rated 0.21-0.23 s per 60 deg at 4.8 V, and twenty
+#: servos starting at once sag a shared supply: 25 % covers that spread. The load does not slow
+#: the travel: on the way to slack a wound wire's spring pulls the horn the way it turns, and a
+#: loose wire carries nothing until slack (the rated speed is the unloaded one). Not covered: a
+#: servo still on its way to its last pulse when the stop comes (it lags a command that moved
+#: faster than it turns) starts farther from slack by that lag.
+SLACK_SPEED_MARGIN = 1.25
+
+
+def slack_settle_s(
+    hw: HardwareConfig,
+    last_pulses_us: np.ndarray | None = None,
+    which: np.ndarray | None = None,
+) -> float:
+    """How long the safe stop waits for the servos to reach their slack pulses [s].
+
+    The slowest servo's travel from the pulse it was last sent to its slack pulse
+    (:func:`slack_pulses`) at the rated speed, times a margin, plus one servo frame:
+
+        t = m * max_i |p_i - s_i| / (u_i * v) + 1 / f
+
+    with p_i the last pulse [us], clipped into [min_us, max_us] (the driver sends no other),
+    s_i the slack pulse [us], u_i the servo's ``us_per_deg`` [us/deg] (so |p_i - s_i| / u_i
+    is the shaft's travel [deg]), v = ``servo_model.speed_deg_per_s`` [deg/s], m =
+    :data:`SLACK_SPEED_MARGIN` and f = ``servo_model.update_rate_hz`` [Hz]: a hobby servo takes
+    a new pulse only once a frame (every 20 ms at 50 Hz), so the slack pulse may wait up to a
+    frame before the servo starts to turn. A servo whose last pulse is not known (NaN) counts
+    at the worst case over its pulse range, max(max_us - s_i, s_i - min_us).
+
+    Parameters
+    ----------
+    hw : HardwareConfig
+        The servos (pulse mapping, limits, ``slack_angle_deg``) and ``servo_model``.
+    last_pulses_us : numpy.ndarray, optional
+        The pulse last sent to each servo [us], ``hw.servos`` order; NaN or None: not known.
+    which : numpy.ndarray of bool, optional
+        The servos the stop moves (default: all).
+
+    Returns
+    -------
+    float
+        The wait [s]; 0 when ``which`` names no servo.
+    """
+    n = len(hw.servos)
+    mask = np.ones(n, dtype=bool) if which is None else np.asarray(which, dtype=bool)
+    if not mask.any():
+        return 0.0
+    slack = slack_pulses(hw)
+    lo = np.array([s.min_us for s in hw.servos])
+    hi = np.array([s.max_us for s in hw.servos])
+    us_per_deg = np.array([s.us_per_deg for s in hw.servos])
+    last = np.full(n, np.nan) if last_pulses_us is None else np.asarray(last_pulses_us, float)
+    worst = np.maximum(hi - slack, slack - lo)
+    travel_us = np.where(np.isnan(last), worst, np.abs(np.clip(last, lo, hi) - slack))
+    travel_deg = travel_us[mask] / us_per_deg[mask]
+    sm = hw.servo_model
+    return float(
+        SLACK_SPEED_MARGIN * travel_deg.max() / sm.speed_deg_per_s + 1.0 / sm.update_rate_hz
+    )
 
 
 def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray, stretch_m: float = 0.0) -> np.ndarray:

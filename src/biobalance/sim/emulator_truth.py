@@ -11,12 +11,19 @@ that the twin's own summaries judge it, number for number the same code.
 The log covers the span a controller drove the robot: from the first tick with every servo
 powered and the robot released (``EmulatedRobot.held`` false), time 0 there, to the end of
 the control. ``run``'s safe stop (``hardware.link.ServoLink.slack_and_off``) sends every
-servo its slack pulse, waits :data:`~biobalance.hardware.run_options.SERVO_SETTLE_S`, then
-switches them off, and the robot sags and collapses: that is not the run. So when a servo
-goes off, the span ends before the last change of the pulses (the slack command), and at
-least ``SERVO_SETTLE_S`` before the off (a board that ramps its pulses to slack changes them
-during the wait). It stops at a fall as the twin does (``trajectory.stop_code``). It records
-one run: after the span ends, a second ``run`` against the same emulator is not recorded.
+servo its slack pulse, waits for the slowest to get there from the pulse it was last sent
+(:func:`~biobalance.hardware.safety.slack_settle_s`), then switches them off, and the robot
+sags and collapses: that is not the run. So when a servo goes off, the span ends at the last
+change of the pulses, and no later than that same wait, computed from the pulses in force
+before that change, before the off. For a board that does not ramp (every board ``run``
+drives: nothing it sends sets a Maestro's speed or acceleration) the last change is the slack
+command, and the stop's own wait makes the off come at least that long after it: the span
+ends at the slack command. Servos switched off with no slack command first (the Maestro's
+serial timeout) end it that wait before the off. A board that ramps its outputs to slack
+changes them during the wait: its last change is the ramp's last step, and the pulses before
+it are near slack, so the span then ends about a servo frame before the off and holds the
+ramp to slack. It stops at a fall as the twin does (``trajectory.stop_code``). It records one
+run: after the span ends, a second ``run`` against the same emulator is not recorded.
 
 Columns: :data:`~biobalance.trajectory.COLUMNS` with ``q_*``/``qd_*`` the true angles
 [rad] and velocities [rad/s] and ``tau_mean_*`` the springs' mean joint torque over the tick
@@ -32,7 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from biobalance.config.params import Params
-from biobalance.hardware.run_options import SERVO_SETTLE_S
+from biobalance.hardware.safety import slack_settle_s
 from biobalance.trajectory import (
     COLUMNS,
     COMPLETED,
@@ -88,6 +95,7 @@ class EmulatorTruth:
         self._stop = STOP_NAMES[COMPLETED]
         self._fall_rad = np.radians(p.simulation.fall_angle_deg)
         self._pulses = np.full(len(robot.hw.servos), np.nan)  # the last pulses seen
+        self._before = np.full(len(robot.hw.servos), np.nan)  # those before the last change
         self._last_change = 0  # the row at which the pulses last changed
         self._end: int | None = None  # rows that are the run (None: all so far)
         self.truncated = False
@@ -99,8 +107,8 @@ class EmulatorTruth:
         if self._done or (self._t0 is None and not controlled):
             return
         if not controlled:  # a servo went off: the run ended with the stop's slack command
-            settle = self.rows - round(SERVO_SETTLE_S / self.period_s)
-            self._end = max(0, min(self._last_change, settle))
+            wait_s = slack_settle_s(r.hw, self._before)
+            self._end = max(0, min(self._last_change, self.rows - round(wait_s / self.period_s)))
             self._done = True
             return
         if self._t0 is None:
@@ -125,6 +133,7 @@ class EmulatorTruth:
             row[len(COLUMNS) : len(COLUMNS) + n_extra] = self._extra
         row[-1] = float(np.count_nonzero(r.powered))
         if not np.array_equal(r.commanded_us, self._pulses, equal_nan=True):
+            self._before[:] = self._pulses
             self._pulses[:] = r.commanded_us
             self._last_change = self.rows
         self._n += 1

@@ -258,7 +258,10 @@ def serve(
     dict
         seconds, bytes_received, errors, late_ticks, late_max_ms, powered, q_deg,
         replies_dropped, error_bits (the Maestro's register at the end, 0 otherwise), adc_link
-        (str or None), adc_errors, adc_lost.
+        (str or None), adc_errors, adc_lost; on the emulator's clock (k ticks: k x
+        ``period_s``, the tick whose bytes did it), adc_first_lost_s (when the first A/D
+        reply was lost, None: none was) and servos_off_s (when the last powered servo last
+        went off, None: never).
     """
     handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
     # Before any link appears (a client may start sending the moment one does): see
@@ -287,6 +290,10 @@ def serve(
     in_main = threading.current_thread() is threading.main_thread()
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
     late_max, late_ticks = 0.0, 0
+    adc_handler = adc_lines[0].handler if adc_lines else None
+    first_lost_s: float | None = None  # emulator time of the first lost A/D reply [s]
+    off_s: float | None = None  # emulator time the last powered servo went off [s]
+    was_powered = False
     t0 = time.perf_counter()
     k = 0
     by_fd = {ln.master: ln for ln in lines}
@@ -315,6 +322,13 @@ def serve(
             late_max = max(late_max, lateness)
             late_ticks += lateness > period_s
             handler.tick(period_s)
+            # What this tick's bytes (and the board's clock) did, at this tick's time.
+            if first_lost_s is None and adc_handler is not None and adc_handler.lost:
+                first_lost_s = k * period_s
+            powered = bool(np.any(robot.powered))
+            if was_powered and not powered:
+                off_s = k * period_s
+            was_powered = powered
             robot.advance(period_s)
             if on_tick is not None:
                 on_tick()
@@ -338,6 +352,8 @@ def serve(
         "adc_link": None if adc is None else str(adc.link),
         "adc_errors": 0 if adc is None else adc.handler.errors,
         "adc_lost": 0 if adc is None else adc.handler.lost,
+        "adc_first_lost_s": first_lost_s,
+        "servos_off_s": off_s,
     }
 
 
