@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from biobalance.hardware.pololu.maestro.commands import (
+from biobalance.hardware.pololu.maestro import (
     maestro_decode_errors,
     maestro_decode_position,
     maestro_error_names,
@@ -15,7 +15,7 @@ from biobalance.hardware.pololu.maestro.commands import (
     maestro_set_speed,
 )
 from biobalance.hardware.pololu.maestro_usb import BAUD_CLOCK_HZ, baud_from_spbrg
-from biobalance.hardware.pololu.minissc import minissc_position, minissc_value
+from biobalance.hardware.pololu.wire import minissc_position, minissc_value
 
 
 def test_set_speed_accepts_0_to_16383_and_refuses_past_them():
@@ -103,7 +103,7 @@ def test_minissc_value_refuses_a_pulse_that_is_not_finite_and_a_range_that_is_no
 
 
 def test_set_multiple_targets_refuses_no_targets_and_channels_past_127():
-    from biobalance.hardware.pololu.maestro.commands import maestro_set_multiple_targets
+    from biobalance.hardware.pololu.maestro import maestro_set_multiple_targets
 
     assert maestro_set_multiple_targets(127, [1500.0]) == bytes([0x9F, 1, 127, 0x70, 0x2E])
     with pytest.raises(ValueError, match=r"^Set Multiple Targets needs at least one target$"):
@@ -115,7 +115,7 @@ def test_set_multiple_targets_refuses_no_targets_and_channels_past_127():
 
 
 def test_a_maestro_target_is_0_to_4095_75_us():
-    from biobalance.hardware.pololu.maestro.commands import maestro_target_units
+    from biobalance.hardware.pololu.maestro import maestro_target_units
 
     assert maestro_target_units(0.0) == 0 and maestro_target_units(4095.75) == 0x3FFF
     with pytest.raises(ValueError, match=r"^target 4096 us is outside 0\.\.4095\.75 us"):
@@ -125,7 +125,7 @@ def test_a_maestro_target_is_0_to_4095_75_us():
 
 
 def test_a_maestro_commands_channel_and_device_number_are_7_bit():
-    from biobalance.hardware.pololu.maestro.commands import maestro_set_target
+    from biobalance.hardware.pololu.maestro import maestro_set_target
 
     assert maestro_set_target(127, 1500.0, device=127) == bytes([0xAA, 127, 0x04, 127, 0x70, 0x2E])
     with pytest.raises(ValueError, match=r"^channel must be in 0\.\.127, got 128$"):

@@ -81,7 +81,7 @@ def test_a_port_without_a_timeout_is_refused_before_writing():
 
 # --- the Maestro's decoder [MAESTRO 5.c, 5.e] ---------------------------------------------
 
-from biobalance.hardware.pololu.maestro.decoder import MaestroDecoder  # noqa: E402
+from biobalance.hardware.pololu.maestro import MaestroDecoder  # noqa: E402
 from biobalance.hardware.pololu.wire import Command  # noqa: E402
 
 
@@ -214,7 +214,7 @@ def test_the_decoders_settings_are_checked():
 
 # --- the Maestro's driver [MAESTRO 5.e] ----------------------------------------------------
 
-from biobalance.hardware.pololu.maestro.driver import Maestro, consecutive_runs  # noqa: E402
+from biobalance.hardware.pololu.maestro import Maestro, consecutive_runs  # noqa: E402
 
 
 def test_consecutive_runs_split_sorted_channels():
@@ -344,7 +344,7 @@ def test_a_maestro_decoder_has_24_channels_unless_told():
 
 
 def test_a_mini_ssc_position_is_0_to_254():
-    from biobalance.hardware.pololu.minissc import minissc_pulse
+    from biobalance.hardware.pololu.wire import minissc_pulse
 
     assert minissc_pulse(0) == 1000.0 and minissc_pulse(254) == 2000.0
     for bad in (-1, 255):

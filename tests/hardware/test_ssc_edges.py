@@ -72,7 +72,11 @@ from biobalance.hardware.pololu.ssc import (  # noqa: E402
     ssc_first_servo,
     ssc_pololu_set_parameters,
 )
-from biobalance.hardware.pololu.wire import Command  # noqa: E402
+from biobalance.hardware.pololu.wire import (  # noqa: E402
+    PLAN_VALUE_HI,
+    PLAN_VALUE_LO,
+    Command,
+)
 
 
 def test_a_boards_servo_numbers_per_protocol():
@@ -176,6 +180,12 @@ def test_a_chain_that_cannot_be_is_refused_naming_why(boards, limits, msg):
         SscChain(Port(), boards, limits=limits)
 
 
+def wire_values(chain, key):
+    """The lowest and highest wire value a servo's limits allow, from the chain's frame plan."""
+    row = chain.frame_plan([key])[0]
+    return int(row[PLAN_VALUE_LO]), int(row[PLAN_VALUE_HI])
+
+
 def test_a_mini_ssc_servos_positions_stay_inside_its_limits():
     port = Port()
     c = SscChain(port, [(1, 0, "minissc", 8)], limits={3: (1200.0, 1800.0)})
@@ -184,14 +194,14 @@ def test_a_mini_ssc_servos_positions_stay_inside_its_limits():
     assert c.set_pulses({3: 2000.0}) == bytes([0xFF, 3, 203])
     assert c.set_pulses({3: 1500.0}) == bytes([0xFF, 3, 127])
     assert c.clamped == 2 and not c.can_switch_off(3) and not c.owes_on
-    assert c.wire_of(3) == (SscBoard(1, 0, "minissc", 8), 3, (51, 203))
+    assert wire_values(c, 3) == (51, 203)
 
 
 def test_a_pololu_mode_servo_is_switched_on_once_unless_told_not_to():
     port = Port()
     c = SscChain(port, [(1, 8, "pololu", 8)], limits={9: (1000.0, 2000.0)})
     assert c.owes_on and c.can_switch_off(9)
-    assert c.wire_of(9) == (SscBoard(1, 8, "pololu", 8), 1, (2000, 4000))
+    assert wire_values(c, 9) == (2000, 4000)
     on = bytes([0x80, 1, 0, 9, 0x4F])
     assert c.set_pulses({9: 1500.0}) == on + bytes([0x80, 1, 4, 9, 0x17, 0x38])
     assert not c.owes_on
@@ -280,10 +290,10 @@ def test_a_mini_ssc_window_follows_the_boards_own_neutral_and_range():
     1300..1500 us: 77..177 (by the nominal 1500 +- 500 it would be 77..127)."""
     board = SscBoard(1, 0, "minissc", 8, neutral_us=1400.0, range_us=254.0)
     c = SscChain(Port(), [board], limits={2: (1300.0, 1500.0)})
-    assert c.wire_of(2)[2] == (77, 177)
+    assert wire_values(c, 2) == (77, 177)
     wide = SscBoard(1, 0, "minissc", 8, wide=True)  # 1500 +- 1000 us: 7.87 us a step
     c = SscChain(Port(), [wide], limits={2: (1000.0, 2000.0)})
-    assert c.wire_of(2)[2] == (64, 190)  # 127 -+ 63.5 -> 64..190
+    assert wire_values(c, 2) == (64, 190)  # 127 -+ 63.5 -> 64..190
     assert c.set_pulses({2: 2500.0}) == bytes([0xFF, 10, 190])  # the wide number, 8 + 2
 
 

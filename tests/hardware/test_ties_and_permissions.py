@@ -1,5 +1,5 @@
 """Two rare inputs: a pulse exactly halfway between two units of the wire's grid (ties go to
-the even unit in the compiled step, as Python's round() does in the drivers), and the
+the even unit in the compiled encoders, as Python's round() does in bus.nearest_units), and the
 permissions of a file written atomically (those of a plain open, not mkstemp's 0600)."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from biobalance.hardware.bus import nearest_units
-from biobalance.hardware.fast_step import _round_half_even
+from biobalance.hardware.pololu.wire import round_half_even
 from biobalance.io.atomic import atomic_write
 
 TIES = [0.5, 1.5, 2.5, 3.5, 6000.5, 6001.5, -0.5, -1.5, -2.5, 254.5, 127.5]
@@ -19,7 +19,7 @@ TIES = [0.5, 1.5, 2.5, 3.5, 6000.5, 6001.5, -0.5, -1.5, -2.5, 254.5, 127.5]
 
 @pytest.mark.parametrize("kernel", ["compiled", "python"])
 def test_ties_round_to_the_even_unit(kernel):
-    f = _round_half_even if kernel == "compiled" else _round_half_even.py_func
+    f = round_half_even if kernel == "compiled" else round_half_even.py_func
     got = [f(x) for x in TIES]
     assert got == [0.0, 2.0, 2.0, 4.0, 6000.0, 6002.0, -0.0, -2.0, -2.0, 254.0, 128.0]
     assert got == [float(round(x)) for x in TIES] == np.rint(TIES).tolist()
@@ -27,7 +27,7 @@ def test_ties_round_to_the_even_unit(kernel):
 
 @pytest.mark.parametrize("kernel", ["compiled", "python"])
 def test_rounding_matches_pythons_round_off_the_ties(kernel):
-    f = _round_half_even if kernel == "compiled" else _round_half_even.py_func
+    f = round_half_even if kernel == "compiled" else round_half_even.py_func
     x = np.random.default_rng(3).uniform(-3000.0, 9000.0, 2000)
     x = np.concatenate([x, np.nextafter(np.array(TIES), np.inf), np.nextafter(TIES, -np.inf)])
     assert [f(v) for v in x] == [float(round(v)) for v in x]

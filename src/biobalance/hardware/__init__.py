@@ -10,8 +10,8 @@ Device side (what the robot *is*; no port is opened, the simulated twin uses the
 - :mod:`.bus`       :class:`~biobalance.hardware.bus.ServoBus`, the interface every servo
   controller driver implements, and the limit-keeping functions they share
 - :mod:`.pololu`    the Pololu controllers, one module each (:mod:`.pololu.maestro`,
-  :mod:`.pololu.ssc`; :mod:`.pololu.minissc` the Mini SSC command both speak): constants,
-  encoders, decoders, drivers
+  :mod:`.pololu.ssc`; :mod:`.pololu.wire` what both speak, the Mini SSC command included):
+  constants, encoders, decoders, drivers
 - :mod:`.boards`    a file's ``[[boards]]`` -> the vendor's bus, decoder, servo numbering and
   pulse resolution
 - :mod:`.budget`    the serial budget (bytes per update against the baud rate)

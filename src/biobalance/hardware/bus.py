@@ -20,7 +20,7 @@ The contract every driver keeps (tested per vendor in tests/hardware/test_pololu
   where the protocol has it (:meth:`ServoBus.can_switch_off`).
 
 Also here: the functions the drivers share to keep that contract (:class:`GridLimits`,
-:func:`clamp_target`, ...) and the UART arithmetic (:func:`serial_load`).
+:func:`target_pulses`, ...) and the UART arithmetic (:func:`serial_load`).
 """
 
 from __future__ import annotations
@@ -28,8 +28,10 @@ from __future__ import annotations
 import abc
 import math
 import operator
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import ClassVar, Protocol
+
+import numpy as np
 
 __all__ = [
     "BITS_PER_BYTE",
@@ -42,11 +44,11 @@ __all__ = [
     "UnsupportedCommandError",
     "check_limits",
     "checked_int",
-    "clamp_target",
     "nearest_units",
     "pulse_units",
     "refuse_unknown",
     "serial_load",
+    "target_pulses",
     "write_all",
 ]
 
@@ -279,38 +281,31 @@ def check_limits(key: int, lo: float, hi: float) -> tuple[float, float]:
     return lo, hi
 
 
-def clamp_target(key: int, pulse_us: float, lo: float, hi: float) -> tuple[float, bool]:
-    """A target clamped into its servo's limits.
+def target_pulses(targets: Mapping[int, float], keys: Sequence[int]) -> np.ndarray:
+    """The targets of ``keys`` as an array for a driver's encoder, a NaN refused.
 
     Parameters
     ----------
-    key : int
-        The servo's key, for the error message.
-    pulse_us : float
-        The target asked for [us].
-    lo, hi : float
-        The servo's limits [us].
+    targets : Mapping[int, float]
+        ``{key: pulse_us}`` [us].
+    keys : sequence of int
+        The keys, in the order wanted.
 
     Returns
     -------
-    pulse_us : float
-        The target inside [lo, hi] [us].
-    clamped : bool
-        Whether it had to be moved.
+    numpy.ndarray of float
+        ``targets[k]`` for each key [us].
 
     Raises
     ------
     ValueError
-        The target is NaN.
+        A target is NaN (naming its key).
     """
-    x = float(pulse_us)
-    if math.isnan(x):
-        raise ValueError(f"channel {key}: target is NaN")
-    if x < lo:
-        return lo, True
-    if x > hi:
-        return hi, True
-    return x, False
+    pulses = np.array([float(targets[k]) for k in keys])
+    for k, x in zip(keys, pulses, strict=True):
+        if math.isnan(x):
+            raise ValueError(f"channel {k}: target is NaN")
+    return pulses
 
 
 class GridLimits:
@@ -364,28 +359,6 @@ class GridLimits:
                 )
             self.us[key] = (lo, hi)
             self.units[key] = (ulo, uhi)
-
-    def to_units(self, key: int, pulse_us: float) -> tuple[int, bool]:
-        """A target as grid units inside the servo's limits.
-
-        Parameters
-        ----------
-        key : int
-            A servo with limits.
-        pulse_us : float
-            The target [us].
-
-        Returns
-        -------
-        units : int
-            The nearest grid value inside the limits.
-        clamped : bool
-            Whether the target was outside the limits.
-        """
-        lo, hi = self.us[key]
-        x, clamped = clamp_target(key, pulse_us, lo, hi)
-        ulo, uhi = self.units[key]
-        return nearest_units(x, self.per_us, ulo, uhi), clamped
 
 
 def refuse_unknown(keys: Iterable[int], known: Mapping[int, object], what: str) -> None:
@@ -454,6 +427,23 @@ class ServoBus(abc.ABC):
         bytes
             What :meth:`set_pulses` would send.
         """
+
+    def frame_plan(self, keys: Sequence[int]) -> np.ndarray:
+        """The plan the vendor's compiled encoder follows to write a running frame of these
+        servos' targets (what :meth:`frame` calls; the runner's compiled step calls it too).
+
+        Parameters
+        ----------
+        keys : sequence of int
+            Servos with limits, in the order of the pulses to be encoded.
+
+        Returns
+        -------
+        numpy.ndarray
+            One row per servo in frame order (the columns: the vendor's encoder), shared: do
+            not write to it. NotImplementedError for a bus without a compiled encoder.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no compiled encoder")
 
     def set_pulses(self, targets: Mapping[int, float]) -> bytes:
         """Send the targets, each clamped into its limits.

@@ -8,16 +8,16 @@ benchmarks/bench_hardware_loop.py):
       -> every command: the realisation's pipeline (hardware/pipeline/: "torque" = Fig. 5,
          "equilibrium" = s_f sets each spring's rest length) -> the runner's clamp count
          -> bumpless-start ramp and per-command step limit (hardware/safety.CommandShaper)
-         -> the bytes of the servo controllers' frame (the vendor drivers' encoding)
+         -> the bytes of the servo controllers' frame (the vendor drivers' encoder)
       -> the log row (trajectory.log_row + pulses + counts)
 
 Its stages are the ones every loop calls, not copies: the pulses are
 :mod:`biobalance.hardware.pipeline.pulses` (what ``pipeline.command_pulses`` calls), the ramp
 and step limit :func:`~biobalance.hardware.safety.shape_command` (what ``CommandShaper``
-calls). What it adds is the vendor frame's bytes (:func:`frame_plan`, :func:`_encode`), which
-tests/hardware/test_fast_step.py checks byte for byte against the drivers' own ``frame`` for the
-Maestro (compact and Pololu protocol, single and multiple targets) and the 8-servo
-controller (Pololu and Mini SSC mode).
+calls), the frame's bytes the vendor's encoder (what the driver's ``frame`` calls:
+:func:`~biobalance.hardware.pololu.maestro.maestro_encode`,
+:func:`~biobalance.hardware.pololu.ssc.ssc_encode`) following the driver's public
+``frame_plan`` (:func:`frame_plan`).
 
 What stays in Python (rare, and where the reference code must speak): a non-finite input to
 the pipeline (the kernel returns :data:`NONFINITE` and the runner calls the reference path,
@@ -44,12 +44,9 @@ from biobalance.hardware import pipeline
 from biobalance.hardware.bus import ServoBus
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.pipeline.pulses import equilibrium_pulses, torque_pulses
-from biobalance.hardware.pololu import maestro as mae
-from biobalance.hardware.pololu import ssc
-from biobalance.hardware.pololu.maestro import Maestro
-from biobalance.hardware.pololu.maestro.driver import consecutive_runs
-from biobalance.hardware.pololu.minissc import MINI_SSC_SYNC
-from biobalance.hardware.pololu.ssc import SscChain
+from biobalance.hardware.pololu.maestro import Maestro, maestro_encode
+from biobalance.hardware.pololu.ssc import SscChain, ssc_encode
+from biobalance.hardware.pololu.wire import FRAME_ROW_BYTES
 from biobalance.hardware.safety import shape_command
 from biobalance.trajectory import COLUMNS, log_row
 
@@ -65,25 +62,15 @@ __all__ = [
 NONFINITE = -100
 
 TORQUE, EQUILIBRIUM = 0, 1  # realisation codes, pipeline.REALISATIONS order
-# Columns of a frame slot (frame_plan): servo index, first byte, byte layout, value rule,
-# lowest and highest value.
-_S_SERVO, _S_POS, _S_BYTES, _S_RULE, _S_VLO, _S_VHI = range(6)
-LO7_HI7, HI7_LO7, ONE_BYTE = 0, 1, 2  # byte layouts (pololu.wire.lo7_hi7, hi_lo7; Mini SSC)
-GRID, MINISSC = 0, 1  # value rules (bus.nearest_units; minissc.minissc_nearest)
-# Columns of a slot's floats: the limits [us], units per us, Mini SSC neutral and range [us].
-_F_LO, _F_HI, _F_PER_US, _F_NEUTRAL, _F_RANGE = range(5)
+MAESTRO, SSC = 0, 1  # the vendor encoder a frame plan is for (frame_plan)
 # Shaper scalars: the step limit [us] (NaN: none), the ramp's commands.
 _MAX_STEP, _N_RAMP = range(2)
 # Counters: commands so far, step-limited (total, last), clamped (total, last), driver clamps.
 _K, _HELD_ALL, _HELD_LAST, _CLAMP_ALL, _CLAMP_LAST, _DRIVER = range(6)
 
 
-def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The frame the driver's ``frame`` writes for every servo, as a template and value slots.
-
-    For a given set of servos the frame's layout is fixed (commands, channels, runs of Set
-    Multiple Targets); only each servo's value changes. Built from the driver's own settings
-    (device number, multiple targets, per-servo limits on the wire's grid).
+def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[int, np.ndarray]:
+    """Which vendor encoder writes the driver's frame, and the plan it follows.
 
     Parameters
     ----------
@@ -95,85 +82,25 @@ def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[np.ndarray, np.ndarra
 
     Returns
     -------
-    template : numpy.ndarray of uint8
-        The frame with every value byte 0.
-    slots : numpy.ndarray of int64, shape (n, 6)
-        Per servo in frame order: servo index, first value byte, byte layout, value rule,
-        lowest and highest value.
-    slot_f : numpy.ndarray, shape (n, 5)
-        Per slot: limits [us], units per us, Mini SSC neutral and range [us].
+    encoder : int
+        :data:`MAESTRO` or :data:`SSC`.
+    plan : numpy.ndarray
+        The driver's ``frame_plan(keys)`` (an 8-servo controller's running frame: no Set
+        Parameters "on").
 
     Raises
     ------
     TypeError
-        For a driver without a compiled encoding.
+        For a driver without a compiled encoder.
     """
-    index = {k: i for i, k in enumerate(keys)}
-    out: list[int] = []
-    slots: list[list[int]] = []
-    slot_f: list[list[float]] = []
-
-    def slot(key, layout, rule, vlo, vhi, per_us=0.0, neutral=0.0, range_us=1.0):
-        lo, hi = driver.limits[key]
-        slots.append([index[key], len(out), layout, rule, vlo, vhi])
-        slot_f.append([lo, hi, per_us, neutral, range_us])
-        out.extend([0] * (1 if layout == ONE_BYTE else 2))
-
     if isinstance(driver, Maestro):
-        dev = driver.device_number
-        per_us = mae.TARGET_UNITS_PER_US
-
-        def head(cmd):  # the compact command byte, or the Pololu protocol's three bytes
-            return [cmd] if dev is None else [mae.POLOLU_PROTOCOL_START, dev, cmd & 0x7F]
-
-        for run in consecutive_runs(sorted(keys)):  # as the driver groups them
-            if driver.multiple_targets and len(run) > 1:  # one Set Multiple Targets
-                out.extend([*head(mae.MAESTRO_SET_MULTIPLE_TARGETS), len(run), run[0]])
-                heads = [[] for _ in run]
-            else:  # one Set Target per channel
-                heads = [[*head(mae.MAESTRO_SET_TARGET), c] for c in run]
-            for c, h in zip(run, heads, strict=True):
-                out.extend(h)
-                lo, hi = driver.limits[c]
-                # bus.GridLimits: the limits as whole units of the wire's grid
-                slot(c, LO7_HI7, GRID, math.ceil(lo * per_us), math.floor(hi * per_us), per_us)
-        return _arrays(out, slots, slot_f)
+        return MAESTRO, driver.frame_plan(keys)
     if isinstance(driver, SscChain):
-        for key in sorted(keys):
-            b, ch, (vlo, vhi) = driver.wire_of(key)  # its board, output and wire values
-            wire_servo = b.wire_servo(ch)
-            if b.protocol == "pololu":
-                out.extend(
-                    [ssc.SSC_POLOLU_START, b.device_number, ssc.SSC_CMD_SET_POSITION_ABSOLUTE]
-                )
-                out.append(wire_servo)
-                slot(key, HI7_LO7, GRID, vlo, vhi, float(ssc.ABSOLUTE_UNITS_PER_US))
-            else:
-                out.extend([MINI_SSC_SYNC, wire_servo])
-                slot(key, ONE_BYTE, MINISSC, vlo, vhi, 0.0, b.neutral_us, b.minissc_range_us)
-        return _arrays(out, slots, slot_f)
+        return SSC, driver.frame_plan(keys)
     raise TypeError(f"no compiled encoding for {type(driver).__name__}")
 
 
-def _arrays(out, slots, slot_f):
-    return (
-        np.array(out, dtype=np.uint8),
-        np.array(slots, dtype=np.int64).reshape(-1, 6),
-        np.array(slot_f, dtype=float).reshape(-1, 5),
-    )
-
-
 # --- the kernels ----------------------------------------------------------------------------
-
-
-@njit(cache=True, nogil=True)
-def _round_half_even(x: float) -> float:
-    # Python's round() and numpy's rint(): the nearest integer, ties to even.
-    r = math.floor(x)
-    d = x - r
-    if d > 0.5 or (d == 0.5 and r % 2.0 == 1.0):
-        r += 1.0
-    return r
 
 
 @njit(cache=True, nogil=True)
@@ -215,39 +142,15 @@ def compiled_pulses(realisation, c, spring, arms, tau, stretch_filt, out) -> boo
 
 
 @njit(cache=True, nogil=True)
-def _encode(pulses, template, slots, slot_f, frame, counts) -> int:
-    # The drivers' frame(): each value clamped into its limits (bus.clamp_target), onto the
-    # wire's grid (bus.nearest_units / minissc.minissc_nearest, clamped), laid out as bytes.
-    nb = template.shape[0]
-    for b in range(nb):
-        frame[b] = template[b]
-    clamped = 0
-    for s in range(slots.shape[0]):
-        x = pulses[slots[s, _S_SERVO]]
-        if math.isnan(x):
+def _encode(encoder, pulses, plan, frame, counts) -> int:
+    # The driver's frame(): its vendor's encoder (a NaN refused first), its clamps counted.
+    for i in range(pulses.shape[0]):
+        if math.isnan(pulses[i]):
             return NONFINITE
-        lo, hi = slot_f[s, _F_LO], slot_f[s, _F_HI]
-        if x < lo:
-            x = lo
-            clamped += 1
-        elif x > hi:
-            x = hi
-            clamped += 1
-        if slots[s, _S_RULE] == GRID:
-            v = _round_half_even(x * slot_f[s, _F_PER_US])
-        else:
-            v = _round_half_even(127 + 127 * (x - slot_f[s, _F_NEUTRAL]) / slot_f[s, _F_RANGE])
-        u = int(min(float(slots[s, _S_VHI]), max(float(slots[s, _S_VLO]), v)))
-        pos = slots[s, _S_POS]
-        layout = slots[s, _S_BYTES]
-        if layout == LO7_HI7:
-            frame[pos] = u & 0x7F
-            frame[pos + 1] = (u >> 7) & 0x7F
-        elif layout == HI7_LO7:
-            frame[pos] = (u >> 7) & 0x7F
-            frame[pos + 1] = u & 0x7F
-        else:
-            frame[pos] = u
+    if encoder == MAESTRO:
+        nb, clamped = maestro_encode(pulses, plan, frame)
+    else:
+        nb, clamped = ssc_encode(pulses, plan, frame)
     counts[_DRIVER] += clamped
     return nb
 
@@ -273,9 +176,8 @@ def sample_step(
     counts,
     target,
     pulses,
-    template,
-    slots,
-    slot_f,
+    encoder,
+    plan,
     frame,
     row,
 ) -> int:
@@ -305,7 +207,7 @@ def sample_step(
         clamps; advanced.
     target, pulses : numpy.ndarray, shape (n_servos,)
         Receive the pipeline's pulses and the shaped ones [us].
-    template, slots, slot_f : numpy.ndarray
+    encoder, plan : int, numpy.ndarray
         :func:`frame_plan`.
     frame : numpy.ndarray of uint8
         Receives the bytes.
@@ -341,7 +243,7 @@ def sample_step(
             counts[_HELD_LAST] = held
             counts[_HELD_ALL] += held
         counts[_K] += 1
-        nb = _encode(pulses, template, slots, slot_f, frame, counts)
+        nb = _encode(encoder, pulses, plan, frame, counts)
         if nb < 0:
             return nb
     log_row(row, t_s, q, qd, sig)
@@ -414,7 +316,7 @@ class CompiledStep:
         self.arms = np.ascontiguousarray(moment_arms, dtype=float)
         if self.arms.shape != (6, 3):
             raise ValueError("compiled step: need R (6, 3)")
-        self.template, self.slots, self.slot_f = frame_plan(driver, keys)
+        encoder, plan = frame_plan(driver, keys)
         self.bounds = np.full((2, n), np.nan)
         if bounds_us is not None:
             self.bounds[0], self.bounds[1] = bounds_us
@@ -426,20 +328,23 @@ class CompiledStep:
         self.counts = np.zeros(6, dtype=np.int64)
         self.target = np.zeros(n)
         self.pulses = np.full(n, np.nan)
-        self.frame = np.zeros(self.template.size, dtype=np.uint8)
+        self.frame = np.zeros(FRAME_ROW_BYTES * n, dtype=np.uint8)
         self.row = np.zeros(n_columns)
+        # sample_step's arguments after the sample's own, in its order
+        self._run = (
+            self.realisation, self.table, self.spring, self.arms, self.bounds, self.start,
+            self.last, self.shaper, self.counts, self.target, self.pulses, encoder, plan,
+            self.frame, self.row,
+        )  # fmt: skip
         self._warm()
 
     def _warm(self) -> None:
         """Compile (or load from numba's cache) the kernel now, not at the first sample: one
         call on scratch copies, with the argument types the runner passes."""
         z = np.zeros(3)
-        sample_step(
-            self.cfg, initial_state(), z, z, new_signals(), 0.5, True, 0.0, self.realisation,
-            self.table, self.spring, self.arms, self.bounds, self.start.copy(), self.last.copy(),
-            self.shaper, self.counts.copy(), self.target.copy(), self.pulses.copy(), self.template,
-            self.slots, self.slot_f, self.frame.copy(), self.row.copy(),
-        )  # fmt: skip
+        written = (self.last, self.counts, self.target, self.pulses, self.frame, self.row)
+        scratch = [a.copy() if any(a is w for w in written) else a for a in self._run]
+        sample_step(self.cfg, initial_state(), z, z, new_signals(), 0.5, True, 0.0, *scratch)
 
     def step(self, state, q, qd, sig, limit_rad: float, command: bool, t_s: float) -> int:
         """:func:`sample_step` with this run's buffers.
@@ -460,32 +365,7 @@ class CompiledStep:
         int
             As :func:`sample_step`.
         """
-        return sample_step(
-            self.cfg,
-            state,
-            q,
-            qd,
-            sig,
-            limit_rad,
-            command,
-            t_s,
-            self.realisation,
-            self.table,
-            self.spring,
-            self.arms,
-            self.bounds,
-            self.start,
-            self.last,
-            self.shaper,
-            self.counts,
-            self.target,
-            self.pulses,
-            self.template,
-            self.slots,
-            self.slot_f,
-            self.frame,
-            self.row,
-        )
+        return sample_step(self.cfg, state, q, qd, sig, limit_rad, command, t_s, *self._run)
 
     @property
     def step_limited(self) -> int:

@@ -39,6 +39,7 @@ Modules: :mod:`~biobalance.hardware.emulator.maestro_board` (the emulated Maestr
 
 from __future__ import annotations
 
+from biobalance.hardware.emulator import maestro_board
 from biobalance.hardware.emulator.adc import (
     ADC_COUNTS_MAX,
     ADC_LINE_MAX_BYTES,
@@ -46,31 +47,17 @@ from biobalance.hardware.emulator.adc import (
     adc_link_path,
 )
 from biobalance.hardware.emulator.handler import LineHandler
-from biobalance.hardware.emulator.maestro_board import (
-    MAESTRO_ACCEL_UPDATES,
-    MAESTRO_MAX_ACCELERATION,
-    MAESTRO_MAX_SPEED,
-    MAESTRO_MAX_US,
-    MAESTRO_MIN_US,
-    MAESTRO_UPDATE_S,
-    MaestroState,
-)
+from biobalance.hardware.emulator.maestro_board import *  # noqa: F403
 from biobalance.hardware.emulator.pot_noise import PotNoise
 from biobalance.hardware.emulator.server import OUTPUT_FIFO_BYTES, OutputFifo, open_link, serve
 
 __all__ = [
     "ADC_COUNTS_MAX",
     "ADC_LINE_MAX_BYTES",
-    "MAESTRO_ACCEL_UPDATES",
-    "MAESTRO_MAX_ACCELERATION",
-    "MAESTRO_MAX_SPEED",
-    "MAESTRO_MAX_US",
-    "MAESTRO_MIN_US",
-    "MAESTRO_UPDATE_S",
+    *maestro_board.__all__,
     "OUTPUT_FIFO_BYTES",
     "AdcHandler",
     "LineHandler",
-    "MaestroState",
     "OutputFifo",
     "PotNoise",
     "adc_link_path",

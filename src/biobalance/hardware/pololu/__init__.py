@@ -4,8 +4,8 @@
   protocols, Set Multiple Targets, Get Position (analog inputs), Get Errors; :class:`Maestro`
 - :mod:`.ssc`      the Pololu Serial 8-Servo Controller, Mini SSC II mode and Pololu mode,
   several boards on one line; :class:`SscChain`, :class:`SscBoard`
-- :mod:`.minissc`  the Mini SSC II command both of them speak, written once
-- :mod:`.wire`     what the two share: 7-bit data, 2-byte replies, errors, the decoder base
+- :mod:`.wire`     what the two share: 7-bit data, the Mini SSC II command both speak, 2-byte
+  replies, errors, the decoder base, the frame plan their compiled encoders follow
 
 The drivers implement :class:`biobalance.hardware.bus.ServoBus` over a pyserial port
 (``serial.Serial`` or alike); the decoders are what the emulator uses to understand a client.
@@ -33,27 +33,9 @@ Sources, cited per command as:
 from __future__ import annotations
 
 from biobalance.hardware.bus import serial_load
-from biobalance.hardware.pololu import maestro, minissc, ssc, wire
+from biobalance.hardware.pololu import maestro, ssc, wire
 from biobalance.hardware.pololu.maestro import *  # noqa: F403
-from biobalance.hardware.pololu.minissc import *  # noqa: F403
 from biobalance.hardware.pololu.ssc import *  # noqa: F403
-from biobalance.hardware.pololu.wire import (
-    Command,
-    Decoder,
-    PololuError,
-    PololuTimeoutError,
-    UnsupportedCommandError,
-)
+from biobalance.hardware.pololu.wire import *  # noqa: F403
 
-__all__ = [
-    *maestro.__all__,
-    *minissc.__all__,
-    *ssc.__all__,
-    "Command",
-    "Decoder",
-    "PololuError",
-    "PololuTimeoutError",
-    "UnsupportedCommandError",
-    "serial_load",
-    "wire",
-]
+__all__ = [*maestro.__all__, *ssc.__all__, *wire.__all__, "serial_load", "wire"]

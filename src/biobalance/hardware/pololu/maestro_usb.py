@@ -233,12 +233,8 @@ class MaestroUsb:
 
         Parameters
         ----------
-        parameter : int
-            The parameter id.
-        size : int
-            Its size, 1 or 2 bytes.
-        value : int
-            0 .. 256**size - 1.
+        parameter, size, value : int
+            The parameter and its size, as for :meth:`get_raw`; the value, 0 .. 256**size - 1.
         """
         if not 0 <= value < 256**size:
             raise ValueError(f"parameter {parameter}: {value} does not fit {size} byte(s)")

@@ -4,7 +4,7 @@ Wire facts relied on [SSC "Mini SSC II mode", "Pololu mode"; FORUM, see the pack
 
 * Mini SSC II mode: ``0xFF, servo number 0-254, position 0-254``, three bytes; it cannot
   switch a servo off [FORUM "Micro servo controller"] (framing and position convention:
-  :mod:`biobalance.hardware.pololu.minissc`).
+  :mod:`biobalance.hardware.pololu.wire`).
 * Pololu mode: ``0x80, device ID (0x01 for this controller), command 0-5, servo number 0-127,
   data 1 [, data 2]``, every byte after the start byte 0-0x7F. Absolute position (command 4)
   is in 0.5 us units, 500-5500 (250-2750 us), sent **high bits first**: data 1 = bits 7-12,
@@ -18,8 +18,11 @@ Wire facts relied on [SSC "Mini SSC II mode", "Pololu mode"; FORUM, see the pack
 
 from __future__ import annotations
 
-from collections.abc import Container, Iterable, Mapping, Sequence
+from collections.abc import Container, Mapping, Sequence
 from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
 
 import biobalance.hardware.pololu.wire as wire
 from biobalance.hardware.bus import (
@@ -28,34 +31,47 @@ from biobalance.hardware.bus import (
     ServoBus,
     check_limits,
     checked_int,
-    clamp_target,
     nearest_units,
     pulse_units,
+    target_pulses,
 )
-from biobalance.hardware.pololu.minissc import (
+from biobalance.hardware.pololu.wire import (
     MINISSC_COMMAND_BYTES,
     MINISSC_MAX_VALUE,
     NOMINAL_NEUTRAL_US,
     NOMINAL_RANGE_US,
-    minissc_nearest,
-    minissc_position,
-    minissc_pulse,
-    minissc_step_us,
-    minissc_value,
-)
-from biobalance.hardware.pololu.wire import (
+    PLAN_ADDRESS,
+    PLAN_COLUMNS,
+    PLAN_COMMAND,
+    PLAN_DEVICE,
     POLOLU_PROTOCOL_START,
     Command,
     Decoder,
     PololuError,
     UnsupportedCommandError,
+    encoded,
     hi_lo7,
+    minissc_nearest,
+    minissc_position,
+    minissc_pulse,
+    minissc_put,
+    minissc_rounded,
+    minissc_step_us,
+    minissc_value,
+    plan_pulse,
+    plan_value,
+    round_half_even,
 )
 
 __all__ = [
     "ABSOLUTE_STEP_US",
     "ABSOLUTE_UNITS_PER_US",
     "MINISSC_WIDE_OFFSET",
+    "PLAN_ABSOLUTE",
+    "PLAN_MINISSC",
+    "PLAN_NEUTRAL_US",
+    "PLAN_ON_ABSOLUTE",
+    "PLAN_RANGE_US",
     "SSC_ABSOLUTE_MAX",
     "SSC_ABSOLUTE_MIN",
     "SSC_CMD_SET_NEUTRAL",
@@ -70,12 +86,15 @@ __all__ = [
     "SSC_MINISSC_NEUTRAL_US",
     "SSC_MINISSC_RANGE_90_US",
     "SSC_MINISSC_RANGE_180_US",
+    "SSC_PLAN_COLUMNS",
     "SSC_POLOLU_START",
     "SscBoard",
     "SscChain",
     "SscDecoder",
     "ssc_absolute_units",
+    "ssc_encode",
     "ssc_first_servo",
+    "ssc_head",
     "ssc_minissc_position",
     "ssc_minissc_pulse",
     "ssc_minissc_value",
@@ -142,7 +161,7 @@ def ssc_first_servo(pololu_first_servo: int, protocol: str) -> int:
 
 # --- encoders -------------------------------------------------------------------------------
 
-#: The Mini SSC command [SSC "Mini SSC II mode"]; see :func:`.minissc.minissc_position`.
+#: The Mini SSC command [SSC "Mini SSC II mode"]; see :func:`.wire.minissc_position`.
 ssc_minissc_position = minissc_position
 
 
@@ -151,11 +170,97 @@ ssc_minissc_position = minissc_position
 ssc_minissc_value = minissc_value
 ssc_minissc_pulse = minissc_pulse
 
+#: A frame plan's command column (:data:`~biobalance.hardware.pololu.wire.PLAN_COMMAND`) for
+#: the 8-servo controller: Pololu mode's Set Position, Absolute, the same after Set Parameters
+#: "on" (forward, range 15), or the Mini SSC command.
+PLAN_ABSOLUTE, PLAN_ON_ABSOLUTE, PLAN_MINISSC = range(3)
+#: Its further columns: a Mini SSC servo's neutral and range [us]; the plan's width.
+PLAN_NEUTRAL_US, PLAN_RANGE_US = PLAN_COLUMNS, PLAN_COLUMNS + 1
+SSC_PLAN_COLUMNS = PLAN_COLUMNS + 2
 
-def _frame(device: int, command: int, servo: int, data: Iterable[int]) -> bytes:
+
+def _parameters(on: bool, reverse: bool, range_value: int) -> int:
+    """Set Parameters' data byte: bit 6 on, bit 5 reversed, bits 0-4 range [SSC "Command 0"]."""
+    return (0x40 if on else 0) | (0x20 if reverse else 0) | range_value
+
+
+#: Set Parameters' data byte for "on", forward, the default range: 0x4F [FORUM "New user"].
+_ON = _parameters(True, False, SSC_DEFAULT_RANGE)
+
+
+@njit(cache=True, nogil=True)
+def ssc_head(out: np.ndarray, nb: int, device: int, command: int, servo: int) -> int:
+    """Write a Pololu-mode command's head ``0x80, device, command, servo`` at ``out[nb]``.
+
+    Parameters
+    ----------
+    out, nb : numpy.ndarray of uint8, int
+        As for :func:`~biobalance.hardware.pololu.wire.minissc_put`.
+    device, command, servo : int
+        Device ID (0x01), command number (0-5), servo number (0-127); not checked.
+
+    Returns
+    -------
+    int
+        Where the command's data bytes go [SSC "Pololu mode"].
+    """
+    out[nb] = SSC_POLOLU_START
+    out[nb + 1] = device
+    out[nb + 2] = command
+    out[nb + 3] = servo
+    return nb + 4
+
+
+@njit(cache=True, nogil=True)
+def ssc_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tuple[int, int]:
+    """A chain's frame: the driver's, the byte encoders' and the runner's compiled step's one
+    encoder (as :func:`~biobalance.hardware.pololu.maestro.maestro_encode`) [SSC "Command 0",
+    "Command 4", "Mini SSC II mode"].
+
+    Each pulse goes as Set Position, Absolute (half-microseconds, high bits first), after Set
+    Parameters "on" where the plan says, or as the Mini SSC command (the position by the
+    board's convention, :func:`~biobalance.hardware.pololu.wire.minissc_rounded`).
+
+    Parameters
+    ----------
+    pulses, plan, out : numpy.ndarray
+        As for ``maestro_encode``; the plan is :meth:`SscChain.frame_plan`'s (its command
+        column :data:`PLAN_ABSOLUTE`, :data:`PLAN_ON_ABSOLUTE` or :data:`PLAN_MINISSC`).
+
+    Returns
+    -------
+    tuple of int
+        As for ``maestro_encode``.
+    """
+    nb = clamped = 0
+    for r in range(plan.shape[0]):
+        x, c = plan_pulse(pulses, plan, r)
+        clamped += c
+        servo = int(plan[r, PLAN_ADDRESS])
+        cmd = int(plan[r, PLAN_COMMAND])
+        if cmd == PLAN_MINISSC:
+            v = minissc_rounded(x, plan[r, PLAN_NEUTRAL_US], plan[r, PLAN_RANGE_US])
+            nb = minissc_put(out, nb, servo, plan_value(plan, r, v))
+            continue
+        dev = int(plan[r, PLAN_DEVICE])
+        if cmd == PLAN_ON_ABSOLUTE:
+            nb = ssc_head(out, nb, dev, SSC_CMD_SET_PARAMETERS, servo)
+            out[nb] = _ON
+            nb += 1
+        nb = ssc_head(out, nb, dev, SSC_CMD_SET_POSITION_ABSOLUTE, servo)
+        hi, lo = hi_lo7(plan_value(plan, r, round_half_even(x * ABSOLUTE_UNITS_PER_US)))
+        out[nb] = hi
+        out[nb + 1] = lo
+        nb += 2
+    return nb, clamped
+
+
+def _frame(device: int, command: int, servo: int, data: Sequence[int]) -> bytes:
     d = checked_int("device ID", device, 0, 127)
     s = checked_int("servo number", servo, 0, _POLOLU_MAX_SERVO)
-    return bytes((SSC_POLOLU_START, d, command, s, *data))
+    out = np.empty(4 + len(data), dtype=np.uint8)
+    out[ssc_head(out, 0, d, command, s) :] = data
+    return out.tobytes()
 
 
 def ssc_absolute_units(pulse_us: float) -> int:
@@ -195,8 +300,12 @@ def ssc_pololu_set_absolute(device: int, servo: int, pulse_us: float) -> bytes:
     >>> ssc_pololu_set_absolute(1, 0, 1500).hex(" ")  # 3000 = 0b10111_0111000
     '80 01 04 00 17 38'
     """
-    value = ssc_absolute_units(pulse_us)
-    return _frame(device, SSC_CMD_SET_POSITION_ABSOLUTE, servo, hi_lo7(value))
+    d = checked_int("device ID", device, 0, 127)
+    s = checked_int("servo number", servo, 0, _POLOLU_MAX_SERVO)
+    v = ssc_absolute_units(pulse_us)
+    x = v / ABSOLUTE_UNITS_PER_US  # exact: the limits are the value itself
+    plan = np.array([[0, d, s, x, x, v, v, PLAN_ABSOLUTE, 0.0, 1.0]])
+    return encoded(ssc_encode, np.array([x]), plan)[0]
 
 
 def ssc_pololu_set_parameters(
@@ -229,8 +338,7 @@ def ssc_pololu_set_parameters(
     '80 01 00 00 4f'
     """
     r = checked_int("range", range_value, 0, 31)
-    data = (0x40 if on else 0) | (0x20 if reverse else 0) | r
-    return _frame(device, SSC_CMD_SET_PARAMETERS, servo, (data,))
+    return _frame(device, SSC_CMD_SET_PARAMETERS, servo, (_parameters(on, reverse, r),))
 
 
 def ssc_pololu_set_position_8bit(device: int, servo: int, position: int) -> bytes:
@@ -562,6 +670,7 @@ class SscChain(ServoBus):
             if self._board_of[s][0].protocol == "pololu" and power_on_first
         }
         self.power_on_first = power_on_first
+        self._plans: dict[tuple, np.ndarray] = {}
         self.clamped = 0
 
     @staticmethod
@@ -580,61 +689,51 @@ class SscChain(ServoBus):
             )
         return ok[0], ok[-1]
 
-    def _servo_frame(self, servo: int, pulse: float) -> tuple[bytes, bool]:
-        b, ch = self._board_of[servo]
-        lo, hi = self._limits_us[servo]
-        x, clamped = clamp_target(servo, pulse, lo, hi)
-        wire = b.wire_servo(ch)
-        if b.protocol == "pololu":
-            ulo, uhi = self._half_us[servo]
-            u = nearest_units(x, ABSOLUTE_UNITS_PER_US, ulo, uhi)
-            frame = ssc_pololu_set_absolute(b.device_number, wire, u / ABSOLUTE_UNITS_PER_US)
-            if servo in self._needs_on:
-                frame = ssc_pololu_set_parameters(b.device_number, wire, True) + frame
-            return frame, clamped
-        vlo, vhi = self._minissc[servo]
-        v = minissc_nearest(x, neutral_us=b.neutral_us, range_us=b.minissc_range_us)
-        return minissc_position(wire, min(vhi, max(vlo, v))), clamped
-
     def frame(self, targets: Mapping[int, float]) -> bytes:
-        # One command per servo in servo order; a Pololu-mode servo not yet on is
-        # preceded by Set Parameters "on".
+        # One command per servo in servo order (ssc_encode, as the plan says); a Pololu-mode
+        # servo not yet on is preceded by Set Parameters "on".
         self._refuse_unknown(targets)
-        parts: list[bytes] = []
-        clamped = 0
-        for servo in sorted(targets):
-            frame, c = self._servo_frame(servo, targets[servo])
-            parts.append(frame)
-            clamped += c
+        keys = sorted(targets)
+        plan = self.frame_plan(keys)
+        owed = [r for r, k in enumerate(keys) if k in self._needs_on]
+        if owed:
+            plan = plan.copy()
+            plan[owed, PLAN_COMMAND] = PLAN_ON_ABSOLUTE
+        data, clamped = encoded(ssc_encode, target_pulses(targets, keys), plan)
         self.clamped += clamped
-        return b"".join(parts)
+        return data
+
+    def frame_plan(self, keys: Sequence[int]) -> np.ndarray:
+        """:meth:`~biobalance.hardware.bus.ServoBus.frame_plan` for :func:`ssc_encode`: one row
+        per servo in servo order: its pulse's index in ``keys``, its board's device ID (-1 in
+        Mini SSC mode), the servo number sent, its limits [us] and wire values (half-us in
+        Pololu mode, 8-bit positions in Mini SSC mode), the command (:data:`PLAN_ABSOLUTE` or
+        :data:`PLAN_MINISSC`: no Set Parameters "on", which :meth:`frame` adds while
+        :attr:`owes_on`), a Mini SSC servo's neutral and range [us]."""
+        self._refuse_unknown(keys)
+        memo = tuple(keys)
+        plan = self._plans.get(memo)
+        if plan is None:
+            where = {k: i for i, k in enumerate(keys)}
+            rows = []
+            for key in sorted(keys):
+                b, ch = self._board_of[key]
+                lo, hi = self._limits_us[key]
+                if b.protocol == "pololu":
+                    head = (b.device_number, b.wire_servo(ch), lo, hi, *self._half_us[key])
+                    rows.append((where[key], *head, PLAN_ABSOLUTE, 0.0, 1.0))
+                else:
+                    head = (-1, b.wire_servo(ch), lo, hi, *self._minissc[key])
+                    rng = (b.neutral_us, b.minissc_range_us)
+                    rows.append((where[key], *head, PLAN_MINISSC, *rng))
+            plan = np.array(rows, dtype=float).reshape(-1, SSC_PLAN_COLUMNS)
+            self._plans[memo] = plan
+        return plan
 
     def set_pulses(self, targets: Mapping[int, float]) -> bytes:
         data = super().set_pulses(targets)
         self._needs_on.difference_update(targets)  # on now: no more Set Parameters "on"
         return data
-
-    def wire_of(self, key: int) -> tuple[SscBoard, int, tuple[int, int]]:
-        """Where servo ``key`` is on the wire, for an encoder of this chain's frames.
-
-        Parameters
-        ----------
-        key : int
-            The servo's key on the bus.
-
-        Returns
-        -------
-        board : SscBoard
-            Its board.
-        channel : int
-            Its output on that board.
-        values : tuple of int
-            The lowest and highest wire value its limits allow: half-microsecond units in
-            Pololu mode, 8-bit positions in Mini SSC mode.
-        """
-        self._refuse_unknown([key])
-        b, ch = self._board_of[key]
-        return b, ch, (self._half_us[key] if b.protocol == "pololu" else self._minissc[key])
 
     @property
     def owes_on(self) -> bool:

@@ -1,22 +1,76 @@
-"""What the Pololu controllers' serial protocols share: errors, 7-bit data, replies, decoding.
+"""What the Pololu controllers' serial protocols share: 7-bit data, Mini SSC II, replies,
+errors, decoding, and the frame plan their compiled encoders follow.
 
 Every Pololu protocol here has command bytes with the most significant bit set and data bytes
 with it clear (7 bits each), except Mini SSC, whose two data bytes may be 0-254 [MAESTRO 5.c;
 SSC "Pololu mode"]. So one byte-at-a-time state machine (:class:`Decoder`) decodes both
 controllers' lines; each vendor module adds its own commands to it.
+
+Mini SSC II, as both controllers speak it
+-----------------------------------------
+One 3-byte command, ``0xFF, servo number 0-254, position 0-254`` [SSC "Mini SSC II mode";
+MAESTRO 5.e "Set Target (Mini SSC protocol)"]: 0xFF is only ever the sync byte, so neither data
+byte may be 255. There is no command to switch a servo off [FORUM "Micro servo controller"].
+
+An 8-bit position ``v`` (0-254) means ``neutral + (v - 127) / 127 * range`` (stated, not
+measured): 127 is neutral, 0 and 254 are neutral minus / plus the range. That is the Maestro's
+documented rule [MAESTRO 5.e "Set Target (Mini SSC protocol)"; defaults neutral 1500 us, range
+476.25 us]. For the 8-servo controller we use the same rule with neutral 1500 us and range
+500 us for the 90-degree servo numbers (1000-2000 us) and 1000 us for the 180-degree ones
+(500-2500 us, the span Pololu gives for its Mini SSC mode [FORUM "Pololu Micro Serial Servo
+Controller - 180 degrees"]); the 90-degree span is the Mini SSC II's nominal one, an
+assumption: check it on the board (or use Pololu mode, whose absolute positions are exact). So
+one position step is ``range / 127``: 3.94 us over the 90-degree range, 7.87 us over the
+180-degree one, 3.75 us for a Maestro's default range (:func:`minissc_step_us`).
+
+Frames, compiled once
+---------------------
+A driver's frame (every servo's target in one write) is written by one numba function per
+vendor, :func:`~biobalance.hardware.pololu.maestro.maestro_encode` and
+:func:`~biobalance.hardware.pololu.ssc.ssc_encode`; the drivers' ``frame`` and the byte
+encoders call it from Python, the runner's compiled step (hardware/fast_step.py) from numba.
+Each is ``encode(pulses, plan, out) -> (bytes written, pulses clamped)``: ``pulses`` [us],
+``out`` a uint8 buffer of :data:`FRAME_ROW_BYTES` per plan row, and the *frame plan* a float
+array a driver gives (``frame_plan``), one row per servo in frame order, columns
+:data:`PLAN_INDEX` ... :data:`PLAN_COMMAND`: which pulse, the device number (-1: none), the
+address sent, the limits [us] the pulse is clamped into, the lowest and highest wire value,
+and the vendor's command code. Each pulse is clamped into its limits (counted,
+:func:`plan_pulse`), rounded to the wire's grid (ties to even, as Python's ``round``:
+:func:`round_half_even`) and clamped into the wire values (:func:`plan_value`), so the value
+*sent* lies inside the limits (:class:`~biobalance.hardware.bus.GridLimits`). No pulse may
+be NaN: the callers refuse one first (:func:`~biobalance.hardware.bus.target_pulses`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Container, Iterable
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+from numba import njit
+
 from biobalance.hardware import bus
-from biobalance.hardware.bus import BusError, BusTimeoutError, SerialPort, write_all
-from biobalance.hardware.pololu.minissc import MINI_SSC_SYNC, minissc_pulse
+from biobalance.hardware.bus import BusError, BusTimeoutError, SerialPort, checked_int, write_all
 
 __all__ = [
+    "FRAME_ROW_BYTES",
+    "MINISSC_COMMAND_BYTES",
+    "MINISSC_MAX_VALUE",
+    "MINISSC_NEUTRAL_VALUE",
+    "MINI_SSC_SYNC",
+    "NOMINAL_NEUTRAL_US",
+    "NOMINAL_RANGE_US",
+    "PLAN_ADDRESS",
+    "PLAN_COLUMNS",
+    "PLAN_COMMAND",
+    "PLAN_DEVICE",
+    "PLAN_HI_US",
+    "PLAN_INDEX",
+    "PLAN_LO_US",
+    "PLAN_VALUE_HI",
+    "PLAN_VALUE_LO",
     "POLOLU_PROTOCOL_START",
     "ST_DATA",
     "ST_IDLE",
@@ -29,9 +83,20 @@ __all__ = [
     "PololuError",
     "PololuTimeoutError",
     "UnsupportedCommandError",
+    "encoded",
     "hi_lo7",
     "lo7_hi7",
+    "minissc_nearest",
+    "minissc_position",
+    "minissc_pulse",
+    "minissc_put",
+    "minissc_rounded",
+    "minissc_step_us",
+    "minissc_value",
+    "plan_pulse",
+    "plan_value",
     "request_reply",
+    "round_half_even",
 ]
 
 #: The (newer) Pololu-protocol start byte: the Maestro's, which the 8-servo controller's decoder
@@ -51,6 +116,7 @@ class UnsupportedCommandError(PololuError, bus.UnsupportedCommandError):
     """The board's protocol has no such command (e.g. switching a servo off in Mini SSC)."""
 
 
+@njit(cache=True, nogil=True)
 def lo7_hi7(value: int) -> tuple[int, int]:
     """A 14-bit value as two data bytes in the Maestro's order [MAESTRO 5.e "Set Target"].
 
@@ -67,6 +133,7 @@ def lo7_hi7(value: int) -> tuple[int, int]:
     return value & 0x7F, (value >> 7) & 0x7F
 
 
+@njit(cache=True, nogil=True)
 def hi_lo7(value: int) -> tuple[int, int]:
     """A value as two data bytes in the 8-servo controller's order [SSC "Command 4"].
 
@@ -81,6 +148,282 @@ def hi_lo7(value: int) -> tuple[int, int]:
         (bits 7 and up, bits 0-6).
     """
     return (value >> 7) & 0x7F, value & 0x7F
+
+
+@njit(cache=True, nogil=True)
+def round_half_even(x: float) -> float:
+    """The nearest integer, ties to even: Python's ``round`` and numpy's ``rint``, compiled.
+
+    Parameters
+    ----------
+    x : float
+        A finite number.
+
+    Returns
+    -------
+    float
+        The integer, as a float.
+    """
+    r = math.floor(x)
+    d = x - r
+    if d > 0.5 or (d == 0.5 and r % 2.0 == 1.0):
+        r += 1.0
+    return r
+
+
+# --- the frame plan (the drivers' frame_plan, their encoders' input) ------------------------
+
+#: Columns of a frame plan, one row per servo in frame order: which pulse (its index in the
+#: pulses given), the device number (-1: none sent), the address (channel or servo number as
+#: sent), the limits [us] the pulse is clamped into, the lowest and highest value on the wire,
+#: and the vendor's command code (see its encoder). Vendors may add columns after these.
+PLAN_INDEX, PLAN_DEVICE, PLAN_ADDRESS, PLAN_LO_US, PLAN_HI_US = range(5)
+PLAN_VALUE_LO, PLAN_VALUE_HI, PLAN_COMMAND = range(5, 8)
+PLAN_COLUMNS = 8
+#: The most bytes one plan row writes, any vendor: an 8-servo controller's Set Parameters
+#: "on" (5) and Set Position, Absolute (6) [SSC]. A frame buffer holds this per row.
+FRAME_ROW_BYTES = 11
+
+
+@njit(cache=True, nogil=True)
+def plan_pulse(pulses: np.ndarray, plan: np.ndarray, r: int) -> tuple[float, int]:
+    """Row ``r``'s pulse, clamped into its limits (the bus contract's clamp).
+
+    Parameters
+    ----------
+    pulses : numpy.ndarray of float
+        The pulses [us] the plan's :data:`PLAN_INDEX` points into, none NaN.
+    plan : numpy.ndarray
+        A frame plan.
+    r : int
+        Its row.
+
+    Returns
+    -------
+    pulse_us : float
+        Inside [``PLAN_LO_US``, ``PLAN_HI_US``] [us].
+    clamped : int
+        1 where it had to be moved, else 0.
+    """
+    x = pulses[int(plan[r, PLAN_INDEX])]
+    if x < plan[r, PLAN_LO_US]:
+        return plan[r, PLAN_LO_US], 1
+    if x > plan[r, PLAN_HI_US]:
+        return plan[r, PLAN_HI_US], 1
+    return x, 0
+
+
+@njit(cache=True, nogil=True)
+def plan_value(plan: np.ndarray, r: int, value: float) -> int:
+    """A rounded wire value clamped into row ``r``'s (:func:`plan_pulse`) wire values.
+
+    Parameters
+    ----------
+    plan, r, value : numpy.ndarray, int, float
+        The plan and its row; the nearest value on the wire's grid (:func:`round_half_even`).
+
+    Returns
+    -------
+    int
+        Inside [``PLAN_VALUE_LO``, ``PLAN_VALUE_HI``].
+    """
+    return int(min(plan[r, PLAN_VALUE_HI], max(plan[r, PLAN_VALUE_LO], value)))
+
+
+def encoded(encoder, pulses: np.ndarray, plan: np.ndarray) -> tuple[bytes, int]:
+    """A vendor encoder's frame, as bytes (the Python side of the compiled encoders).
+
+    Parameters
+    ----------
+    encoder : numba dispatcher
+        ``maestro_encode`` or ``ssc_encode``.
+    pulses : numpy.ndarray of float
+        The pulses [us] the plan's :data:`PLAN_INDEX` points into, none NaN.
+    plan : numpy.ndarray
+        The frame plan.
+
+    Returns
+    -------
+    frame : bytes
+        The frame.
+    clamped : int
+        Pulses clamped into their limits.
+    """
+    out = np.empty(FRAME_ROW_BYTES * plan.shape[0], dtype=np.uint8)
+    nb, clamped = encoder(pulses, plan, out)
+    return out[:nb].tobytes(), clamped
+
+
+# --- Mini SSC II (see the module docstring) -------------------------------------------------
+
+#: The sync byte that starts every command [SSC "Mini SSC II mode"; MAESTRO 5.e].
+MINI_SSC_SYNC = 0xFF
+#: Bytes of a command: sync, servo number, position.
+MINISSC_COMMAND_BYTES = 3
+#: Highest servo number and position: 255 would read as a sync byte [SSC; FORUM].
+MINISSC_MAX_VALUE = 254
+#: The position that means neutral (see the module docstring).
+MINISSC_NEUTRAL_VALUE = 127
+#: The Mini SSC II's nominal convention, 1000-2000 us (the 90-degree span; the defaults here,
+#: and the 8-servo controller's 90-degree servo numbers).
+NOMINAL_NEUTRAL_US = 1500.0
+NOMINAL_RANGE_US = 500.0
+
+
+@njit(cache=True, nogil=True)
+def minissc_put(out: np.ndarray, nb: int, servo: int, position: int) -> int:
+    """Write the Mini SSC II command ``0xFF, servo number, position`` at ``out[nb]``.
+
+    Parameters
+    ----------
+    out, nb : numpy.ndarray of uint8, int
+        The buffer, and where the command starts (every vendor's ``*_head`` takes them so).
+    servo, position : int
+        Servo number as sent and 8-bit position, each 0-254 (not checked).
+
+    Returns
+    -------
+    int
+        Where the next command starts.
+    """
+    out[nb] = MINI_SSC_SYNC
+    out[nb + 1] = servo
+    out[nb + 2] = position
+    return nb + MINISSC_COMMAND_BYTES
+
+
+def minissc_position(servo: int, position: int) -> bytes:
+    """The Mini SSC II command: ``0xFF, servo number, position``.
+
+    Parameters
+    ----------
+    servo : int
+        Servo number as sent, 0-254 (on the 8-servo controller, board setting N answers
+        16N..16N+15; 16N+8+k is output k over the 180-degree range [FORUM "Setting Servo
+        Numbers"]; on a Maestro, channel + its Mini SSC offset).
+    position : int
+        8-bit position, 0-254.
+
+    Returns
+    -------
+    bytes
+        Three bytes [SSC "Mini SSC II mode"; MAESTRO 5.e "Set Target (Mini SSC protocol)"].
+
+    >>> minissc_position(9, 127).hex(" ")
+    'ff 09 7f'
+    """
+    s = checked_int("servo number", servo, 0, MINISSC_MAX_VALUE)
+    p = checked_int("position", position, 0, MINISSC_MAX_VALUE)
+    out = np.empty(MINISSC_COMMAND_BYTES, dtype=np.uint8)
+    minissc_put(out, 0, s, p)
+    return out.tobytes()
+
+
+@njit(cache=True, nogil=True)
+def minissc_rounded(pulse_us: float, neutral_us: float, range_us: float) -> float:
+    """``round(127 + 127 (pulse - neutral) / range)``, ties to even, as a float.
+
+    Parameters
+    ----------
+    pulse_us, neutral_us, range_us : float
+        A finite pulse width, the pulse position 127 stands for, and the pulse change from
+        there to position 0 or 254 (> 0) [us].
+
+    Returns
+    -------
+    float
+        The nearest position; may lie outside 0..254.
+    """
+    return round_half_even(127 + 127 * (pulse_us - neutral_us) / range_us)
+
+
+def minissc_nearest(
+    pulse_us: float, *, neutral_us: float = NOMINAL_NEUTRAL_US, range_us: float = NOMINAL_RANGE_US
+) -> int:
+    """The position nearest to a pulse by the module's convention, not range-checked.
+
+    Parameters
+    ----------
+    pulse_us, neutral_us, range_us : float
+        As for :func:`minissc_rounded` [us].
+
+    Returns
+    -------
+    int
+        :func:`minissc_rounded` as an int; may lie outside 0..254.
+    """
+    return int(minissc_rounded(float(pulse_us), float(neutral_us), float(range_us)))
+
+
+def minissc_value(
+    pulse_us: float, *, neutral_us: float = NOMINAL_NEUTRAL_US, range_us: float = NOMINAL_RANGE_US
+) -> int:
+    """The 8-bit position nearest to a pulse (:func:`minissc_nearest`), refused outside 0..254.
+
+    Parameters
+    ----------
+    pulse_us : float
+        Pulse width [us]; NaN and infinities are refused.
+    neutral_us, range_us : float
+        The convention [us], as for :func:`minissc_nearest` (default: the nominal
+        1500 us and 500 us).
+
+    Returns
+    -------
+    int
+        The position, 0..254. ValueError if not finite or outside the span.
+    """
+    p = float(pulse_us)
+    if not math.isfinite(p):
+        raise ValueError(f"pulse must be finite, got {pulse_us!r}")
+    if not range_us > 0:
+        raise ValueError(f"range_us must be > 0, got {range_us!r}")
+    v = minissc_nearest(p, neutral_us=neutral_us, range_us=range_us)
+    if not 0 <= v <= MINISSC_MAX_VALUE:
+        raise ValueError(
+            f"pulse {p:g} us is outside the Mini SSC span {neutral_us - range_us:g}.."
+            f"{neutral_us + range_us:g} us"
+        )
+    return v
+
+
+def minissc_pulse(
+    value: int, *, neutral_us: float = NOMINAL_NEUTRAL_US, range_us: float = NOMINAL_RANGE_US
+) -> float:
+    """The pulse an 8-bit position stands for (the inverse of :func:`minissc_value`).
+
+    Exact for every position, whereas a pulse between two positions rounds to the nearer.
+
+    Parameters
+    ----------
+    value : int
+        Position, 0..254.
+    neutral_us, range_us : float
+        Pulse of position 127, and its change to 0 or 254 [us].
+
+    Returns
+    -------
+    float
+        ``neutral + (value - 127) * range / 127`` [us].
+    """
+    v = checked_int("position", value, 0, MINISSC_MAX_VALUE)
+    return neutral_us + (v - 127) * range_us / 127
+
+
+def minissc_step_us(range_us: float) -> float:
+    """The pulse change of one position step: the protocol's resolution.
+
+    Parameters
+    ----------
+    range_us : float
+        Pulse change from neutral to position 0 or 254 [us].
+
+    Returns
+    -------
+    float
+        ``range / 127`` [us] (254 steps over twice the range).
+    """
+    return range_us / MINISSC_NEUTRAL_VALUE
 
 
 def request_reply(port: SerialPort, frame: bytes, what: str, reply_bytes: int = 2) -> bytes:
