@@ -29,6 +29,7 @@ from biobalance.config.robot import load_robot
 from biobalance.experiments.identify.deviation import load_physical, read_deviation
 from biobalance.experiments.identify.replay import load_log
 from biobalance.experiments.sweep.spec import load_spec
+from biobalance.experiments.sweep.store import finished_ids
 from biobalance.experiments.sweep.twin import load_twin_spec
 from biobalance.experiments.tune.checkpoint import Checkpoint, checkpoint_path
 from biobalance.hardware.config import load_hardware
@@ -104,7 +105,8 @@ def runs(tmp_path_factory) -> Path:
     """A run folder as ``simulate`` writes it (``run``: trajectory.csv, summary.json,
     ground_reaction.csv; 50 ms of a sway, made up), the same run in Parquet (``pq``:
     trajectory.parquet, summary.json), a hardware run's log (``log``: 2.5 s of pulses at
-    10 Hz) and a sweep's folder (``sweep``: results.parquet, sweep.json) to mutate."""
+    10 Hz), a sweep's folder (``sweep``: results.parquet, sweep.json) and an interrupted
+    sweep (``resume``) to mutate."""
     pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
     from biobalance.analysis.ground import REACTION_COLUMNS
@@ -150,10 +152,29 @@ def runs(tmp_path_factory) -> Path:
     )
     (root / "pq" / "summary.json").write_text((run / "summary.json").read_text())
     _sweep_folder(root / "sweep")
+    _interrupted_sweep(root / "resume")
     load_log(root / "log", hw)  # valid as they are
     _animation_run(run)
     _run_data(root / "pq")
     return root
+
+
+SWEEP_SPEC = '[base]\nsimulation.duration_s = 0.02\n\n[grid]\n"plant.friction" = [0.5, 0.6]\n'
+
+
+def _interrupted_sweep(folder: Path) -> None:
+    """What an interrupted two-trial sweep leaves (``resume``: spec.toml beside the sweep's
+    folder ``sw``, its sweep.json and two part files, no results.parquet yet)."""
+    from biobalance.experiments.sweep import run_sweep
+
+    folder.mkdir()
+    (folder / "spec.toml").write_text(SWEEP_SPEC)
+    robot = load_robot()
+    spec = load_spec(folder / "spec.toml", load_params(), robot)  # as the command loads it
+    run_sweep(spec, robot, folder / "sw", workers=1, chunk=1)
+    (folder / "sw" / "results.parquet").unlink()
+    for f in ("sw/summary.md", "sw/heatmap.png", ".sw.lock"):  # the lock: this process's
+        (folder / f).unlink(missing_ok=True)
 
 
 def _sweep_folder(folder: Path) -> None:
@@ -279,6 +300,12 @@ READERS = {
         _folder("log"),
         lambda c: load_log(c / "log", _hw()),
         ("identify", "--log", "{c}/log", "--hardware", str(MAESTRO), "--out", "{c}/out.toml"),
+    ),
+    "sweep part": Reader(
+        "resume/sw/parts/part-000000000-000000000.parquet",
+        _folder("resume"),
+        (lambda c: finished_ids(c / "resume" / "sw"), lambda c: _sweep_data(c / "resume" / "sw")),
+        ("sweep", "--spec", "{c}/resume/spec.toml", "--out", "{c}/resume/sw"),
     ),
     # read by the Python API only (biobalance.load_run, load_sweep, read_trajectory_parquet)
     "trajectory.parquet": Reader(

@@ -195,11 +195,20 @@ def finished_ids(out: Path) -> dict[str, int]:
     -------
     dict of str to int
         Trial id -> trial index of every finished trial.
+
+    Raises
+    ------
+    InputError
+        Naming a part file pyarrow cannot read (damaged, cut short, not Parquet) or one
+        without the trial id and index columns.
     """
+    from biobalance.io.trajectory_parquet import parquet_refusals
+
     _, pq = arrow()
     done: dict[str, int] = {}
     for part in sorted((out / "parts").glob("part-*.parquet")):
-        t = pq.read_table(part, columns=["trial_id", "trial_index"])
+        with parquet_refusals(part):
+            t = pq.read_table(part, columns=["trial_id", "trial_index"])
         done.update(zip(t["trial_id"].to_pylist(), t["trial_index"].to_pylist(), strict=True))
     return done
 
