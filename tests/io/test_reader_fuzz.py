@@ -54,6 +54,8 @@ def _mutations(valid: bytes, rng: np.random.Generator, n: int) -> Iterator[bytes
     yield valid[: len(valid) // 2]  # cut short
     yield b"[" * 5000  # nested too deeply
     yield b""  # empty
+    yield b"[]\n"  # well-formed JSON of the wrong shape (malformed TOML, a CSV of no numbers)
+    yield b"{}\n"
     for _ in range(n):
         b = bytearray(valid)
         for _ in range(int(rng.integers(1, 6))):
@@ -84,6 +86,13 @@ def _twin_spec(case: Path, runs: Path) -> None:
     text = (ROOT / "examples" / "sweeps" / "robot-robust.toml").read_text()
     text = text.replace('"../hardware/maestro.toml"', json.dumps(str(MAESTRO)))
     (case / "spec.toml").write_text(text.replace("n = 1000", "n = 4"))
+
+
+def _truth_json(case: Path, runs: Path) -> None:
+    """A deviation as ``emulate --truth`` writes it (JSON, flat dotted names)."""
+    dev = read_deviation(ROOT / "examples" / "deviations" / "ankle-bias.toml")
+    doc = {"deviation": {**dev.values, "slack_error_deg": list(dev.slack_error_deg)}}
+    (case / "truth.json").write_text(json.dumps(doc, indent=2))
 
 
 def _checkpoint(case: Path, runs: Path) -> None:
@@ -261,6 +270,27 @@ READERS = {
             str(MAESTRO),
             "--physical",
             "{c}/dev.toml",
+            "--duration",
+            "0.05",
+            "--out",
+            "{c}/out",
+        ),
+    ),
+    "deviation (JSON)": Reader(
+        "truth.json",
+        _truth_json,
+        (
+            lambda c: read_deviation(c / "truth.json"),
+            lambda c: load_physical(c / "truth.json", _hw()),
+        ),
+        (
+            "simulate",
+            "--actuators",
+            "servo",
+            "--hardware",
+            str(MAESTRO),
+            "--physical",
+            "{c}/truth.json",
             "--duration",
             "0.05",
             "--out",

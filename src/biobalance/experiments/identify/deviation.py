@@ -275,7 +275,7 @@ def read_deviation(path: Path) -> Deviation:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (ValueError, RecursionError) as exc:
         raise InputError(f"{path}: cannot read a deviation file ({exc})") from None
-    table = data.get("deviation")
+    table = data.get("deviation") if isinstance(data, dict) else None  # JSON may be a list
     if not isinstance(table, dict):
         raise InputError(f"{path}: no [deviation] table")
     slack = table.get(SLACK_KEY, [])
