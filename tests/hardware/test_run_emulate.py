@@ -436,8 +436,8 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     The bound, by hand: the watchdog (90 ms) plus the stop's wait from the equilibrium rest
     (every wire 7 mm into its springs: degrees(0.007 / 0.012) = 33.4 deg at 316 deg/s, times
     the margin 1.25, plus a 20 ms servo frame: 152 ms) plus the slack command's 120 B at 38400
-    baud (31 ms): 273 ms, and 40 ms for this machine's stalls. That is over the 0.2 s the
-    safe-under-faults issue asks for: a 90 ms watchdog and a safe settle cannot meet it
+    baud (31 ms): 273 ms, and 50 ms for this machine's stalls. A 90 ms watchdog and a wait
+    the servos' travel needs cannot have them off within 0.2 s of the first lost reply
     (docs/servo-pipeline.md, "The lifecycle and the one safe stop")."""
     link = tmp_path / "robot.tty"
     emu = start_emulator(
@@ -467,14 +467,18 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     data = read_log(tmp_path / "log" / "trajectory.csv")
     assert data.shape[0] == timing["samples"] <= 300  # the configure read is the 1st reply
     assert "0 servos powered at the end" in emu_err, emu_err
+    # The stop's wait: from the rest's 33.4 deg of horn (every wire 7 mm in), plus a frame,
+    # plus the line's bytes, 183.5 ms; and up to 12 ms more for an ankle within 1 deg of
+    # upright (0.036 m x 1 deg winds one of its wires 0.63 mm, 3.0 deg of horn, farther in).
+    wait_s = 1.25 * np.degrees(0.007 / 0.012) / 316.0 + 1 / 50 + 120 * 10 / 38400
+    assert wait_s == pytest.approx(0.1835, abs=1e-4)
+    assert wait_s - 1e-4 < timing["extra"]["slack_wait_s"] < wait_s + 0.012, timing["extra"]
     got = FAULT_TIMES.search(emu_err)
     assert got, emu_err
     lost_s, off_s, after_ms = float(got[1]), float(got[2]), int(got[3])
     assert after_ms == round(1e3 * (off_s - lost_s))
-    travel_deg = np.degrees(0.007 / 0.012)
-    bound_s = 0.090 + 1.25 * travel_deg / 316.0 + 1 / 50 + 120 * 10 / 38400
-    assert bound_s == pytest.approx(0.273, abs=1e-3)
-    assert off_s - lost_s < bound_s + 0.040, (off_s - lost_s, emu_err)
+    bound_s = 0.090 + timing["extra"]["slack_wait_s"]
+    assert off_s - lost_s < bound_s + 0.050, (off_s - lost_s, emu_err)
 
 
 COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"

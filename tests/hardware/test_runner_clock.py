@@ -1068,3 +1068,60 @@ def test_a_stop_asked_for_during_the_stop_returns_at_once(tmp_path, clock):
     report = runner.run()
     assert report.reason == "completed" and out.inner == "completed"
     assert out.events.count("slack_and_off") == 1
+
+
+class AdcLine:
+    """The A/D line on the virtual clock: a reply to each request until ``answer`` of them,
+    then none; a read with no reply waits the port's read timeout, as pyserial's does."""
+
+    def __init__(self, clock: Clock, answer: int, timeout: float = 0.1) -> None:
+        self.clock, self.answer, self.timeout = clock, answer, timeout
+        self.requests = 0
+        self.waits: list[float] = []
+        self._reply = b""
+
+    def write(self, data) -> int:
+        self.requests += 1
+        if self.requests <= self.answer:
+            self._reply = b"11878 11878 11878\n"  # every pot at its zero
+        return len(data)
+
+    def read_until(self, end=b"\n", size=None) -> bytes:
+        reply, self._reply = self._reply, b""
+        if not reply:
+            self.waits.append(self.timeout)
+            self.clock.sleep(self.timeout)
+        return reply
+
+    def reset_input_buffer(self) -> None:
+        self._reply = b""
+
+
+def test_a_lost_a_d_reply_is_seen_at_the_watchdog_not_at_the_line_timeout(tmp_path, clock):
+    """The SSC profile's A/D line (its 0.1 s read timeout) answers configure's read and 49
+    samples, then nothing. The runner lowers the wait for a reply to its 20 ms watchdog once
+    the first reading is in, so the first lost reply waits 20 ms and the watchdog stops the
+    run 21 ms after the last good reading (the line's timeout would have made it 100 ms)."""
+    hw = load_hardware(example_path("pololu-ssc"))
+    line = AdcLine(clock, answer=50)
+    read = link.angle_reader(hw, link.AdcPots(hw, line), 1e-3)
+
+    class Limits(Recorder):
+        def slack_and_off(self):
+            self.timeout = line.timeout
+            return super().slack_and_off()
+
+    out = Limits(clock)
+    report = make(tmp_path, read, out, duration_s=1.0, watchdog_s=0.02).run()
+    assert report.reason == (
+        "sensor watchdog: no reading for 21 ms (limit 20 ms; A/D line: reply b'' is not 3 readings)"
+    )
+    assert report.samples == 49 and line.waits == [0.02] and out.timeout == 0.02
+
+
+def test_the_reply_wait_is_only_ever_lowered():
+    hw = load_hardware(example_path("pololu-ssc"))
+    for before, after in ((0.1, 0.05), (0.03, 0.03), (None, 0.05)):
+        line = AdcLine(Clock(), answer=0, timeout=before)
+        link.AdcPots(hw, line).limit_wait_s(0.05)
+        assert line.timeout == after

@@ -206,7 +206,8 @@ class RunReport:
         Pulses the per-command step limit held back.
     extra : dict
         More measurements (``stop_latency_ms``, ``overrun_lost_s``: the time the late
-        samples moved the schedule on [s]).
+        samples moved the schedule on [s], ``slack_wait_s``: how long the safe stop waited
+        between the slack pulses and the off [s], where the output says).
     """
 
     reason: str  # "completed" or why it stopped

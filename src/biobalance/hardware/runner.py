@@ -498,6 +498,9 @@ class Runner:
             report.step_limited_pulses = self.shaper.step_limited if self.shaper else 0
         report.extra["step_path"] = self.step_path
         report.extra["overrun_lost_s"] = st["lost_s"]
+        waited = getattr(self.output, "waited_s", None)  # ServoLink's: slack to off [s]
+        if waited is not None:
+            report.extra["slack_wait_s"] = waited
         # From the moment the loop saw the problem to servos stopped and log closed.
         report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
         if "t_origin" in st:  # when the loop saw it, from its first sample [s]
