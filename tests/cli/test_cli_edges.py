@@ -274,6 +274,25 @@ def test_robot_xml_errors_are_one_readable_line(tmp_path, xml, where):
 # --- first contact -------------------------------------------------------------------------------
 
 
+def test_the_notes_on_stderr_are_one_line_each_at_any_terminal_width(tmp_path):
+    """simulate's notes (the hardware file's gains, the stiffness verdict) are whole lines,
+    as run's are: a narrow terminal wraps them, the program does not."""
+    from biobalance.hardware.config import example_path
+
+    r = subprocess.run(
+        [*CLI, "simulate", "--out", str(tmp_path / "o"), *SHORT, "--actuators", "servo",
+         "--hardware", str(example_path("maestro"))],
+        capture_output=True, text=True, timeout=300, env={**os.environ, "COLUMNS": "60"},
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 2, lines
+    assert lines[0].startswith("gains from maestro.toml") and lines[0].endswith("another set)")
+    assert lines[1].startswith("The ankle's springs") and lines[1].endswith(
+        "(held by the springs)."
+    )
+
+
 def test_summary_records_the_engine_that_ran_and_gains_by_name(tmp_path):
     r = run("simulate", "--out", str(tmp_path / "a"), *SHORT, "--gains", "searched")
     assert r.returncode == 0, r.stderr

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.progress import Progress
 
 from biobalance.cli.options import (
@@ -19,14 +18,14 @@ from biobalance.cli.options import (
     RobotOpt,
     TwinHardwareOpt,
     check_memory,
+    err,
     load_inputs,
+    out,
     progress_columns,
 )
 
 __all__ = ["diagnose", "register", "reproduce"]
 
-err = Console(stderr=True)
-out = Console()
 
 RobotSectionOpt = Annotated[
     bool,

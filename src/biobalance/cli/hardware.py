@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from biobalance.cli.options import (
@@ -31,6 +30,8 @@ from biobalance.cli.options import (
     RerunOpt,
     RerunSaveOpt,
     RerunServeWebOpt,
+    err,
+    out,
     rerun_viewer,
 )
 from biobalance.config.errors import InputError
@@ -41,8 +42,6 @@ if TYPE_CHECKING:
 
 __all__ = ["register"]
 
-err = Console(stderr=True, soft_wrap=True)
-out = Console()
 
 PortOpt = Annotated[
     str | None, typer.Option("--port", help="Serial device (default: the hardware file's).")
@@ -142,10 +141,13 @@ def _command_rate(budget, rate: float, command_rate: float | None) -> tuple[floa
     )
 
 
-def _check_run_options(hw, hardware: Path, duration, rate, command_rate, watchdog_ms, limit):
+def _check_run_options(
+    hw, hardware: Path, duration, rate, command_rate, watchdog_ms, limit, gain_scale, overruns_pct
+):
     """``run``'s timing and safety options inside their ranges (InputError, one line):
     finite durations and rates, the watchdog in 1-500 ms, the joint limit inside what every
-    potentiometer of the hardware file can read (and at most 90 deg)."""
+    potentiometer of the hardware file can read (and at most 90 deg), a finite gain scale >= 0
+    and a share of late samples in 0-100 %."""
     from biobalance.hardware.link import readable_angle_deg
     from biobalance.hardware.run_options import option_problems
 
@@ -161,6 +163,10 @@ def _check_run_options(hw, hardware: Path, duration, rate, command_rate, watchdo
             f"run: --joint-limit-deg {limit:g} is not in (0, {top:.3g}] deg (the "
             f"potentiometers of {hardware.name} read +-{readable_angle_deg(hw):.3g} deg)"
         )
+    if not (math.isfinite(gain_scale) and gain_scale >= 0):
+        raise InputError(f"run: --gain-scale {gain_scale:g} is not a finite number >= 0")
+    if not 0 <= overruns_pct <= 100:  # (nan fails too)
+        raise InputError(f"run: --max-overruns-pct {overruns_pct:g} is not in 0-100")
 
 
 def _usb_timeout(board) -> float | None:
@@ -245,11 +251,10 @@ def run(
     from biobalance.hardware.runner import Runner, RunOptions
 
     hw = load_hardware(hardware)
-    _check_run_options(hw, hardware, duration, rate, command_rate, watchdog_ms, joint_limit)
-    if not (math.isfinite(gain_scale) and gain_scale >= 0):
-        raise InputError(f"run: --gain-scale {gain_scale:g} is not a finite number >= 0")
-    if not 0 <= max_overruns_pct <= 100:  # (nan fails too)
-        raise InputError(f"run: --max-overruns-pct {max_overruns_pct:g} is not in 0-100")
+    _check_run_options(
+        hw, hardware, duration, rate, command_rate, watchdog_ms, joint_limit, gain_scale,
+        max_overruns_pct,
+    )  # fmt: skip
     p = load_params(params)
     # The gains the hardware file's realisation was tuned with (its [control] section)
     # replace the parameter file's: they mean something else in each realisation.

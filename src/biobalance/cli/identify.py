@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from biobalance.cli.options import (
     FeetOpt,
@@ -20,11 +19,10 @@ from biobalance.cli.options import (
     ParamsOpt,
     RobotOpt,
     check_feet,
+    err,
 )
 
 __all__ = ["identify", "register"]
-
-err = Console(stderr=True, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

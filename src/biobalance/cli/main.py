@@ -17,12 +17,11 @@ import warnings
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from biobalance.cli.experiments import register as add_experiments
 from biobalance.cli.hardware import register as add_hardware
 from biobalance.cli.identify import register as add_identify
-from biobalance.cli.options import readable_metavars
+from biobalance.cli.options import err, readable_metavars
 from biobalance.cli.params import register as add_params
 from biobalance.cli.pipeline import register as add_pipeline
 from biobalance.cli.show import register as add_show
@@ -45,7 +44,6 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Biomimetic balance control of a small humanoid robot (MuJoCo).",
 )
-err = Console(stderr=True)
 
 
 def _print_version(value: bool) -> None:

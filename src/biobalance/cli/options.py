@@ -1,6 +1,6 @@
-"""What several commands share, written once: their option types (one definition, one help
-text), the checks and loading behind them, the Rerun destinations, the progress bar and the
-value names ``--help`` shows."""
+"""What several commands share, written once: the consoles they print on, their option types
+(one definition, one help text), the checks and loading behind them, the Rerun destinations,
+the progress bar and the value names ``--help`` shows."""
 
 from __future__ import annotations
 
@@ -46,10 +46,12 @@ __all__ = [
     "TwinHardwareOpt",
     "check_feet",
     "check_memory",
+    "err",
     "hold_until_interrupted",
     "load_inputs",
     "log_bytes",
     "numbers",
+    "out",
     "progress_columns",
     "readable_metavars",
     "rerun_viewer",
@@ -57,7 +59,10 @@ __all__ = [
     "with_options",
 ]
 
+# What the commands print: results on stdout, notes and refusals on stderr, each a whole line
+# (a narrow terminal wraps it, not the program).
 err = Console(stderr=True, soft_wrap=True)
+out = Console()
 
 # What a run holds in memory per controller sample [estimate]: the log (<= 64 float64
 # columns, 512 B), its CSV text (~18 B a value, 1.2 kB), the ground reaction and the copies

@@ -17,20 +17,19 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from biobalance.cli.options import (
     CONNECT_HELP,
     SERVE_WEB_HELP,
     LazyProgress,
+    err,
     hold_until_interrupted,
+    out,
     viewer_of,
 )
 
 __all__ = ["animate", "register", "view"]
 
-err = Console(stderr=True, soft_wrap=True)
-out = Console()
 
 RunDirArg = Annotated[Path, typer.Argument(help="Run folder with trajectory.csv and summary.json.")]
 

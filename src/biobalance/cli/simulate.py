@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from biobalance.cli.options import (
@@ -33,10 +32,12 @@ from biobalance.cli.options import (
     SensorNoiseOpt,
     TwinHardwareOpt,
     check_memory,
+    err,
     hold_until_interrupted,
     load_inputs,
     log_bytes,
     numbers,
+    out,
     rerun_viewer,
 )
 from biobalance.config.errors import InputError
@@ -48,9 +49,6 @@ if TYPE_CHECKING:
     from biobalance.sim.twin import ServoOptions
 
 __all__ = ["print_summary", "register", "simulate"]
-
-err = Console(stderr=True)
-out = Console()
 
 
 # The choices of the options (each value its own name).

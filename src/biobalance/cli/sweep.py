@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
 
 from biobalance.cli.options import (
     DurationOpt,
@@ -31,8 +30,10 @@ from biobalance.cli.options import (
     RobotOpt,
     TwinHardwareOpt,
     check_memory,
+    err,
     load_inputs,
     numbers,
+    out,
     with_options,
 )
 from biobalance.config.errors import InputError
@@ -42,8 +43,6 @@ if TYPE_CHECKING:
 
 __all__ = ["register", "sweep", "tune"]
 
-err = Console(stderr=True, soft_wrap=True)
-out = Console()
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"  # Dask's own variable for the scheduler's address
 SchedulerOpt = Annotated[
