@@ -59,6 +59,8 @@ def _mutations(valid: bytes, rng: np.random.Generator, n: int) -> Iterator[bytes
     for _ in range(n):
         b = bytearray(valid)
         for _ in range(int(rng.integers(1, 6))):
+            if not b:  # all of it lost
+                break
             i = int(rng.integers(0, len(b)))
             kind = int(rng.integers(0, 3))
             if kind == 0:

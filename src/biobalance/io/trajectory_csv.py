@@ -124,7 +124,8 @@ def read_trajectory_csv(path: str | Path) -> Table:
     ------
     InputError
         In one line naming the file: it cannot be read, is not UTF-8 text, or holds a value
-        that is not a number or a row of another length.
+        that is not a number, a row of another length or rows of another length than the
+        header.
     """
     path = Path(path)
     if path.is_dir():
@@ -144,4 +145,8 @@ def read_trajectory_csv(path: str | Path) -> Table:
     except ValueError as exc:  # numpy's words, less its advice to select columns
         detail = " ".join(str(exc).split()).partition("; use `usecols`")[0]
         raise InputError(f"{path}: cannot parse the numbers: {detail}") from None
+    if data.shape[0] and data.shape[1] != len(header):
+        raise InputError(
+            f"{path}: {data.shape[1]} values per row but {len(header)} columns in the header"
+        )
     return Table(header, data)
