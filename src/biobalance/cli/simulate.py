@@ -330,8 +330,9 @@ def simulate(
 
     With --actuators servo --excite KIND the servos follow the identification excitation
     instead of the controller, on the Python twin: feet fixed (held) unless --feet, upright
-    unless --ic-*, as long as the schedule unless --duration (a log for `biobalance identify
-    --log`); --physical FILE gives the twin a known deviation from the model.
+    unless --ic-ankle, --ic-knee or --ic-hip, as long as the schedule unless --duration (a log
+    for `biobalance identify --log`); --physical FILE gives the twin a known deviation from the
+    model.
     """
     from biobalance.config.extras import require
     from biobalance.config.gains import gain_updates
