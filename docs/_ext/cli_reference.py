@@ -1,11 +1,12 @@
 """The ``{biobalance-cli}`` directive: the command-line reference, generated from the commands.
 
 It walks the click command that ``biobalance`` runs (``biobalance.cli.main``: the typer app as
-a click group, with the readable value names ``--help`` prints, ``options.readable_metavars``) and writes,
-for every command, its usage line, its help text and a table of its arguments and options,
-each with the help record ``--help`` shows (unit in brackets, default, ``[required]``). Nothing
-is typed twice, so the page cannot drift from the commands. (sphinx-click would do this for
-plain click; typer carries its own copy of click, whose classes sphinx-click does not accept.)
+a click group, with the readable value names ``--help`` prints, ``readable_metavars``) and
+writes, for every command, its usage line, its help text and a table of its arguments and
+options, each with the help record ``--help`` shows (unit in brackets, default,
+``[required]``). Nothing is typed twice, so the page cannot drift from the commands.
+(sphinx-click would do this for plain click; typer carries its own copy of click, whose
+classes sphinx-click does not accept.)
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ def _root_command() -> tuple[Any, Any]:
     """The ``biobalance`` click group and its root context, as ``biobalance`` builds them."""
     import typer
 
-    from biobalance.cli.options import readable_metavars
     from biobalance.cli.main import PROG, app
+    from biobalance.cli.options import readable_metavars
 
     command = readable_metavars(typer.main.get_command(app))
     return command, command.context_class(command, info_name=PROG)

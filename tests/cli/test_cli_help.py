@@ -10,8 +10,8 @@ import pytest
 import typer
 from click.testing import CliRunner
 
-from biobalance.cli.options import readable_metavars
 from biobalance.cli.main import app
+from biobalance.cli.options import readable_metavars
 
 COMMAND = readable_metavars(typer.main.get_command(app))
 NAMES = sorted(COMMAND.commands)
