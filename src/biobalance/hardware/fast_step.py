@@ -17,7 +17,7 @@ and step limit :func:`~biobalance.hardware.safety.shape_command` (what ``Command
 calls), the frame's bytes the vendor's encoder (what the driver's ``frame`` calls:
 :func:`~biobalance.hardware.pololu.maestro.maestro_encode`,
 :func:`~biobalance.hardware.pololu.ssc.ssc_encode`) following the driver's public
-``frame_plan`` (:func:`frame_plan`).
+``frame_plan``.
 
 What stays in Python (rare, and where the reference code must speak): a non-finite input to
 the pipeline (the kernel returns :data:`NONFINITE` and the runner calls the reference path,
@@ -54,7 +54,6 @@ __all__ = [
     "NONFINITE",
     "CompiledStep",
     "compiled_pulses",
-    "frame_plan",
     "sample_step",
 ]
 
@@ -62,42 +61,13 @@ __all__ = [
 NONFINITE = -100
 
 TORQUE, EQUILIBRIUM = 0, 1  # realisation codes, pipeline.REALISATIONS order
-MAESTRO, SSC = 0, 1  # the vendor encoder a frame plan is for (frame_plan)
+#: The vendor encoder of each driver that has one (``sample_step``'s ``encoder``).
+MAESTRO, SSC = 0, 1
+_ENCODERS = ((Maestro, MAESTRO), (SscChain, SSC))
 # Shaper scalars: the step limit [us] (NaN: none), the ramp's commands.
 _MAX_STEP, _N_RAMP = range(2)
 # Counters: commands so far, step-limited (total, last), clamped (total, last), driver clamps.
 _K, _HELD_ALL, _HELD_LAST, _CLAMP_ALL, _CLAMP_LAST, _DRIVER = range(6)
-
-
-def frame_plan(driver: ServoBus, keys: list[int]) -> tuple[int, np.ndarray]:
-    """Which vendor encoder writes the driver's frame, and the plan it follows.
-
-    Parameters
-    ----------
-    driver : ServoBus
-        A :class:`~biobalance.hardware.pololu.maestro.Maestro` or
-        :class:`~biobalance.hardware.pololu.ssc.SscChain`.
-    keys : list of int
-        Each servo's key on the bus, in the hardware file's servo order.
-
-    Returns
-    -------
-    encoder : int
-        :data:`MAESTRO` or :data:`SSC`.
-    plan : numpy.ndarray
-        The driver's ``frame_plan(keys)`` (an 8-servo controller's running frame: no Set
-        Parameters "on").
-
-    Raises
-    ------
-    TypeError
-        For a driver without a compiled encoder.
-    """
-    if isinstance(driver, Maestro):
-        return MAESTRO, driver.frame_plan(keys)
-    if isinstance(driver, SscChain):
-        return SSC, driver.frame_plan(keys)
-    raise TypeError(f"no compiled encoding for {type(driver).__name__}")
 
 
 # --- the kernels ----------------------------------------------------------------------------
@@ -208,7 +178,7 @@ def sample_step(
     target, pulses : numpy.ndarray, shape (n_servos,)
         Receive the pipeline's pulses and the shaped ones [us].
     encoder, plan : int, numpy.ndarray
-        :func:`frame_plan`.
+        :data:`MAESTRO` or :data:`SSC`, and the driver's ``frame_plan``.
     frame : numpy.ndarray of uint8
         Receives the bytes.
     row : numpy.ndarray
@@ -316,7 +286,10 @@ class CompiledStep:
         self.arms = np.ascontiguousarray(moment_arms, dtype=float)
         if self.arms.shape != (6, 3):
             raise ValueError("compiled step: need R (6, 3)")
-        encoder, plan = frame_plan(driver, keys)
+        encoder = next((e for cls, e in _ENCODERS if isinstance(driver, cls)), None)
+        if encoder is None:
+            raise TypeError(f"no compiled encoding for {type(driver).__name__}")
+        plan = driver.frame_plan(keys)  # a running frame: no 8-servo Set Parameters "on"
         self.bounds = np.full((2, n), np.nan)
         if bounds_us is not None:
             self.bounds[0], self.bounds[1] = bounds_us

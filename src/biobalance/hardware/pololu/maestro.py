@@ -43,11 +43,7 @@ from biobalance.hardware.pololu.wire import (
     PLAN_COLUMNS,
     PLAN_COMMAND,
     PLAN_DEVICE,
-    PLAN_HI_US,
-    PLAN_INDEX,
     PLAN_LO_US,
-    PLAN_VALUE_HI,
-    PLAN_VALUE_LO,
     POLOLU_PROTOCOL_START,
     ST_DATA,
     ST_POLOLU_COMMAND,
@@ -100,7 +96,6 @@ __all__ = [
     "maestro_error_names",
     "maestro_get_errors",
     "maestro_get_position",
-    "maestro_head",
     "maestro_off",
     "maestro_reply",
     "maestro_set_multiple_targets",
@@ -202,24 +197,9 @@ PLAN_SET_TARGET, PLAN_NEXT_TARGET = 0, -1
 
 
 @njit(cache=True, nogil=True)
-def maestro_head(out: np.ndarray, nb: int, device: int, command: int) -> int:
-    """Write a command's head at ``out[nb]`` [MAESTRO 5.c].
-
-    Parameters
-    ----------
-    out, nb : numpy.ndarray of uint8, int
-        As for :func:`~biobalance.hardware.pololu.wire.minissc_put`.
-    device : int
-        -1: the compact protocol (the command byte); 0-127: the Pololu protocol (0xAA, the
-        device number, the command byte without its most significant bit).
-    command : int
-        The compact command byte (0x84 ...).
-
-    Returns
-    -------
-    int
-        Where the command's data bytes go.
-    """
+def _head(out, nb, device, command):
+    # A command's head at out[nb]: the compact command byte (device -1), or the Pololu
+    # protocol's 0xAA, device number, command byte without its top bit [MAESTRO 5.c].
     if device < 0:
         out[nb] = command
         return nb + 1
@@ -236,7 +216,7 @@ def maestro_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tup
     "Set Target", "Set Multiple Targets"].
 
     Each pulse goes as a target in quarter-microseconds, two data bytes, low 7 bits first; a
-    row starting a command first writes its head (:func:`maestro_head`) and channel (Set
+    row starting a command first writes its head  and channel (Set
     Multiple Targets: its count, then the first channel).
 
     Parameters
@@ -258,7 +238,7 @@ def maestro_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tup
         cmd = int(plan[r, PLAN_COMMAND])
         if cmd != PLAN_NEXT_TARGET:
             op = MAESTRO_SET_TARGET if cmd == PLAN_SET_TARGET else MAESTRO_SET_MULTIPLE_TARGETS
-            nb = maestro_head(out, nb, int(plan[r, PLAN_DEVICE]), op)
+            nb = _head(out, nb, int(plan[r, PLAN_DEVICE]), op)
             if cmd != PLAN_SET_TARGET:
                 out[nb] = cmd
                 nb += 1
@@ -279,25 +259,22 @@ def _device(device: int | None) -> int:
 def _frame(command: int, data: Sequence[int], device: int | None) -> bytes:
     """A compact packet, or with a device number a Pololu-protocol packet [MAESTRO 5.c]."""
     out = np.empty(3 + len(data), dtype=np.uint8)
-    nb = maestro_head(out, 0, _device(device), command)
+    nb = _head(out, 0, _device(device), command)
     out[nb : nb + len(data)] = data
     return out[: nb + len(data)].tobytes()
 
 
-def _targets(first_channel: int, units: Sequence[int], device: int | None, multiple: bool) -> bytes:
-    """Targets given in quarter-us for consecutive channels, through :func:`maestro_encode`."""
-    n = len(units)
-    plan = np.empty((n, PLAN_COLUMNS))
-    plan[:, PLAN_INDEX] = np.arange(n)
-    plan[:, PLAN_DEVICE] = _device(device)
-    plan[:, PLAN_ADDRESS] = first_channel + np.arange(n)
-    plan[:, PLAN_VALUE_LO] = plan[:, PLAN_VALUE_HI] = units
-    pulses = plan[:, PLAN_VALUE_LO] / TARGET_UNITS_PER_US  # exact: the limits are the units
-    plan[:, PLAN_LO_US] = plan[:, PLAN_HI_US] = pulses
-    plan[:, PLAN_COMMAND] = PLAN_SET_TARGET
-    if multiple:
-        plan[0, PLAN_COMMAND], plan[1:, PLAN_COMMAND] = n, PLAN_NEXT_TARGET
-    return encoded(maestro_encode, pulses, plan)[0]
+def _targets(first: int, units: Sequence[int], device: int | None, multiple: bool) -> bytes:
+    """Targets in quarter-us for the channels from ``first`` (one Set Multiple Targets, or one
+    Set Target each), through :func:`maestro_encode`."""
+    n, dev = len(units), _device(device)
+    cmds = [n] + [PLAN_NEXT_TARGET] * (n - 1) if multiple else [PLAN_SET_TARGET] * n
+    rows = [
+        (i, dev, first + i, u / 4, u / 4, u, u, c)
+        for i, (u, c) in enumerate(zip(units, cmds, strict=True))
+    ]
+    plan = np.array(rows, dtype=float).reshape(-1, PLAN_COLUMNS)
+    return encoded(maestro_encode, plan[:, PLAN_LO_US].copy(), plan)[0]
 
 
 def _channel(channel: int) -> int:

@@ -51,7 +51,6 @@ from biobalance.hardware.pololu.wire import (
     UnsupportedCommandError,
     encoded,
     hi_lo7,
-    minissc_nearest,
     minissc_position,
     minissc_pulse,
     minissc_put,
@@ -94,7 +93,6 @@ __all__ = [
     "ssc_absolute_units",
     "ssc_encode",
     "ssc_first_servo",
-    "ssc_head",
     "ssc_minissc_position",
     "ssc_minissc_pulse",
     "ssc_minissc_value",
@@ -189,21 +187,8 @@ _ON = _parameters(True, False, SSC_DEFAULT_RANGE)
 
 
 @njit(cache=True, nogil=True)
-def ssc_head(out: np.ndarray, nb: int, device: int, command: int, servo: int) -> int:
-    """Write a Pololu-mode command's head ``0x80, device, command, servo`` at ``out[nb]``.
-
-    Parameters
-    ----------
-    out, nb : numpy.ndarray of uint8, int
-        As for :func:`~biobalance.hardware.pololu.wire.minissc_put`.
-    device, command, servo : int
-        Device ID (0x01), command number (0-5), servo number (0-127); not checked.
-
-    Returns
-    -------
-    int
-        Where the command's data bytes go [SSC "Pololu mode"].
-    """
+def _head(out, nb, device, command, servo):
+    # A Pololu-mode command's head at out[nb]: 0x80, device, command, servo [SSC "Pololu mode"].
     out[nb] = SSC_POLOLU_START
     out[nb + 1] = device
     out[nb + 2] = command
@@ -244,10 +229,10 @@ def ssc_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tuple[i
             continue
         dev = int(plan[r, PLAN_DEVICE])
         if cmd == PLAN_ON_ABSOLUTE:
-            nb = ssc_head(out, nb, dev, SSC_CMD_SET_PARAMETERS, servo)
+            nb = _head(out, nb, dev, SSC_CMD_SET_PARAMETERS, servo)
             out[nb] = _ON
             nb += 1
-        nb = ssc_head(out, nb, dev, SSC_CMD_SET_POSITION_ABSOLUTE, servo)
+        nb = _head(out, nb, dev, SSC_CMD_SET_POSITION_ABSOLUTE, servo)
         hi, lo = hi_lo7(plan_value(plan, r, round_half_even(x * ABSOLUTE_UNITS_PER_US)))
         out[nb] = hi
         out[nb + 1] = lo
@@ -259,7 +244,7 @@ def _frame(device: int, command: int, servo: int, data: Sequence[int]) -> bytes:
     d = checked_int("device ID", device, 0, 127)
     s = checked_int("servo number", servo, 0, _POLOLU_MAX_SERVO)
     out = np.empty(4 + len(data), dtype=np.uint8)
-    out[ssc_head(out, 0, d, command, s) :] = data
+    out[_head(out, 0, d, command, s) :] = data
     return out.tobytes()
 
 
@@ -570,8 +555,8 @@ class SscBoard:
             return nearest_units(
                 pulse_us, ABSOLUTE_UNITS_PER_US, SSC_ABSOLUTE_MIN, SSC_ABSOLUTE_MAX
             )
-        v = minissc_nearest(pulse_us, neutral_us=self.neutral_us, range_us=self.minissc_range_us)
-        return min(MINISSC_MAX_VALUE, max(0, v))
+        v = minissc_rounded(float(pulse_us), self.neutral_us, self.minissc_range_us)
+        return int(min(MINISSC_MAX_VALUE, max(0, v)))
 
 
 class SscChain(ServoBus):

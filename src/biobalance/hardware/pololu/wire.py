@@ -25,20 +25,15 @@ one position step is ``range / 127``: 3.94 us over the 90-degree range, 7.87 us 
 
 Frames, compiled once
 ---------------------
-A driver's frame (every servo's target in one write) is written by one numba function per
-vendor, :func:`~biobalance.hardware.pololu.maestro.maestro_encode` and
-:func:`~biobalance.hardware.pololu.ssc.ssc_encode`; the drivers' ``frame`` and the byte
-encoders call it from Python, the runner's compiled step (hardware/fast_step.py) from numba.
-Each is ``encode(pulses, plan, out) -> (bytes written, pulses clamped)``: ``pulses`` [us],
-``out`` a uint8 buffer of :data:`FRAME_ROW_BYTES` per plan row, and the *frame plan* a float
-array a driver gives (``frame_plan``), one row per servo in frame order, columns
-:data:`PLAN_INDEX` ... :data:`PLAN_COMMAND`: which pulse, the device number (-1: none), the
-address sent, the limits [us] the pulse is clamped into, the lowest and highest wire value,
-and the vendor's command code. Each pulse is clamped into its limits (counted,
-:func:`plan_pulse`), rounded to the wire's grid (ties to even, as Python's ``round``:
-:func:`round_half_even`) and clamped into the wire values (:func:`plan_value`), so the value
-*sent* lies inside the limits (:class:`~biobalance.hardware.bus.GridLimits`). No pulse may
-be NaN: the callers refuse one first (:func:`~biobalance.hardware.bus.target_pulses`).
+A driver's frame is written by one numba function per vendor, ``encode(pulses, plan, out) ->
+(bytes written, pulses clamped)`` (:func:`~biobalance.hardware.pololu.maestro.maestro_encode`,
+:func:`~biobalance.hardware.pololu.ssc.ssc_encode`), which the drivers' ``frame``, the byte
+encoders and the runner's compiled step all call. It follows the driver's *frame plan*
+(``frame_plan``), one row per servo in frame order, columns :data:`PLAN_INDEX` ...
+:data:`PLAN_COMMAND`; ``out`` holds :data:`FRAME_ROW_BYTES` per row. Each pulse (none NaN:
+:func:`~biobalance.hardware.bus.target_pulses`) is clamped into its limits (:func:`plan_pulse`),
+rounded to the wire's grid (:func:`round_half_even`) and clamped into its wire values
+(:func:`plan_value`), so the value *sent* lies inside the limits.
 """
 
 from __future__ import annotations
@@ -86,7 +81,6 @@ __all__ = [
     "encoded",
     "hi_lo7",
     "lo7_hi7",
-    "minissc_nearest",
     "minissc_position",
     "minissc_pulse",
     "minissc_put",
@@ -191,19 +185,13 @@ def plan_pulse(pulses: np.ndarray, plan: np.ndarray, r: int) -> tuple[float, int
 
     Parameters
     ----------
-    pulses : numpy.ndarray of float
-        The pulses [us] the plan's :data:`PLAN_INDEX` points into, none NaN.
-    plan : numpy.ndarray
-        A frame plan.
-    r : int
-        Its row.
+    pulses, plan, r : numpy.ndarray, numpy.ndarray, int
+        The pulses [us] (none NaN), a frame plan, its row.
 
     Returns
     -------
-    pulse_us : float
-        Inside [``PLAN_LO_US``, ``PLAN_HI_US``] [us].
-    clamped : int
-        1 where it had to be moved, else 0.
+    tuple
+        The pulse inside [``PLAN_LO_US``, ``PLAN_HI_US``] [us]; 1 where it was moved, else 0.
     """
     x = pulses[int(plan[r, PLAN_INDEX])]
     if x < plan[r, PLAN_LO_US]:
@@ -215,12 +203,12 @@ def plan_pulse(pulses: np.ndarray, plan: np.ndarray, r: int) -> tuple[float, int
 
 @njit(cache=True, nogil=True)
 def plan_value(plan: np.ndarray, r: int, value: float) -> int:
-    """A rounded wire value clamped into row ``r``'s (:func:`plan_pulse`) wire values.
+    """A rounded wire value clamped into row ``r``'s wire values.
 
     Parameters
     ----------
     plan, r, value : numpy.ndarray, int, float
-        The plan and its row; the nearest value on the wire's grid (:func:`round_half_even`).
+        The plan, its row, the nearest value on the wire's grid.
 
     Returns
     -------
@@ -231,23 +219,17 @@ def plan_value(plan: np.ndarray, r: int, value: float) -> int:
 
 
 def encoded(encoder, pulses: np.ndarray, plan: np.ndarray) -> tuple[bytes, int]:
-    """A vendor encoder's frame, as bytes (the Python side of the compiled encoders).
+    """A vendor encoder's frame as bytes, and the pulses it clamped (its Python side).
 
     Parameters
     ----------
-    encoder : numba dispatcher
-        ``maestro_encode`` or ``ssc_encode``.
-    pulses : numpy.ndarray of float
-        The pulses [us] the plan's :data:`PLAN_INDEX` points into, none NaN.
-    plan : numpy.ndarray
-        The frame plan.
+    encoder, pulses, plan
+        ``maestro_encode`` or ``ssc_encode``, and its pulses [us] and plan.
 
     Returns
     -------
-    frame : bytes
-        The frame.
-    clamped : int
-        Pulses clamped into their limits.
+    tuple
+        The frame, the number of pulses clamped into their limits.
     """
     out = np.empty(FRAME_ROW_BYTES * plan.shape[0], dtype=np.uint8)
     nb, clamped = encoder(pulses, plan, out)
@@ -277,7 +259,7 @@ def minissc_put(out: np.ndarray, nb: int, servo: int, position: int) -> int:
     Parameters
     ----------
     out, nb : numpy.ndarray of uint8, int
-        The buffer, and where the command starts (every vendor's ``*_head`` takes them so).
+        The buffer, and where the command starts.
     servo, position : int
         Servo number as sent and 8-bit position, each 0-254 (not checked).
 
@@ -321,7 +303,8 @@ def minissc_position(servo: int, position: int) -> bytes:
 
 @njit(cache=True, nogil=True)
 def minissc_rounded(pulse_us: float, neutral_us: float, range_us: float) -> float:
-    """``round(127 + 127 (pulse - neutral) / range)``, ties to even, as a float.
+    """The position nearest to a pulse, ``round(127 + 127 (pulse - neutral) / range)`` (ties to
+    even), as a float; not range-checked.
 
     Parameters
     ----------
@@ -337,35 +320,17 @@ def minissc_rounded(pulse_us: float, neutral_us: float, range_us: float) -> floa
     return round_half_even(127 + 127 * (pulse_us - neutral_us) / range_us)
 
 
-def minissc_nearest(
-    pulse_us: float, *, neutral_us: float = NOMINAL_NEUTRAL_US, range_us: float = NOMINAL_RANGE_US
-) -> int:
-    """The position nearest to a pulse by the module's convention, not range-checked.
-
-    Parameters
-    ----------
-    pulse_us, neutral_us, range_us : float
-        As for :func:`minissc_rounded` [us].
-
-    Returns
-    -------
-    int
-        :func:`minissc_rounded` as an int; may lie outside 0..254.
-    """
-    return int(minissc_rounded(float(pulse_us), float(neutral_us), float(range_us)))
-
-
 def minissc_value(
     pulse_us: float, *, neutral_us: float = NOMINAL_NEUTRAL_US, range_us: float = NOMINAL_RANGE_US
 ) -> int:
-    """The 8-bit position nearest to a pulse (:func:`minissc_nearest`), refused outside 0..254.
+    """The 8-bit position nearest to a pulse (:func:`minissc_rounded`), refused outside 0..254.
 
     Parameters
     ----------
     pulse_us : float
         Pulse width [us]; NaN and infinities are refused.
     neutral_us, range_us : float
-        The convention [us], as for :func:`minissc_nearest` (default: the nominal
+        The convention [us], as for :func:`minissc_rounded` (default: the nominal
         1500 us and 500 us).
 
     Returns
@@ -378,7 +343,7 @@ def minissc_value(
         raise ValueError(f"pulse must be finite, got {pulse_us!r}")
     if not range_us > 0:
         raise ValueError(f"range_us must be > 0, got {range_us!r}")
-    v = minissc_nearest(p, neutral_us=neutral_us, range_us=range_us)
+    v = int(minissc_rounded(p, float(neutral_us), float(range_us)))
     if not 0 <= v <= MINISSC_MAX_VALUE:
         raise ValueError(
             f"pulse {p:g} us is outside the Mini SSC span {neutral_us - range_us:g}.."
