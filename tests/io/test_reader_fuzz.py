@@ -217,6 +217,7 @@ class Reader:
     make: Callable[[Path, Path], None]
     read: Callable[[Path], Any] | tuple[Callable[[Path], Any], ...]  # each gets every case
     cli: tuple[str, ...] | None
+    names: str = ""  # what a refusal names, if not the file: a folder it is part of
 
 
 def _hw():
@@ -339,6 +340,13 @@ READERS = {
         (lambda c: finished_ids(c / "resume" / "sw"), lambda c: _sweep_data(c / "resume" / "sw")),
         ("sweep", "--spec", "{c}/resume/spec.toml", "--out", "{c}/resume/sw"),
     ),
+    "sweep.json (resume)": Reader(
+        "resume/sw/sweep.json",
+        _folder("resume"),
+        lambda c: _prepare_resume(c / "resume"),
+        ("sweep", "--spec", "{c}/resume/spec.toml", "--out", "{c}/resume/sw"),
+        names="resume/sw",  # a hash changed is another sweep's folder: the folder is named
+    ),
     # read by the Python API only (biobalance.load_run, load_sweep, read_trajectory_parquet)
     "trajectory.parquet": Reader(
         "pq/trajectory.parquet",
@@ -377,6 +385,13 @@ def _sweep_data(folder: Path) -> Any:
     return load_sweep(folder)
 
 
+def _prepare_resume(folder: Path) -> None:
+    """What a resumed sweep checks of its folder (its sweep.json: the spec's hash)."""
+    from biobalance.experiments.sweep.store import prepare_folder
+
+    prepare_folder(folder / "sw", load_spec(folder / "spec.toml", load_params(), load_robot()))
+
+
 def _recording(folder: Path, save: Path) -> Any:
     pytest.importorskip("rerun")
     from biobalance.report.rerun import record_run_folder
@@ -399,6 +414,10 @@ def _cases(what: str, tmp_path: Path, runs: Path) -> Iterator[tuple[int, Path, b
         yield k, case, data
 
 
+def _named(reader: Reader) -> str:
+    return reader.names or Path(reader.file).name
+
+
 def _refused(what: str, case: Path, data: bytes) -> bool:
     """Whether a reader refused the case (in one line naming the file); a pytest failure for
     anything else one raised."""
@@ -411,7 +430,7 @@ def _refused(what: str, case: Path, data: bytes) -> bool:
         except InputError as exc:
             msg = str(exc)
             assert "\n" not in msg.strip(), (what, i, msg)
-            assert Path(reader.file).name in msg, (what, i, msg)  # names the file
+            assert _named(reader) in msg, (what, i, msg)  # names the file
             refused = True
         except Exception as exc:  # anything else is a traceback for the user
             pytest.fail(f"{what} [{i}]: {type(exc).__name__}: {exc}\n{data[:200]!r}")
@@ -457,7 +476,7 @@ def test_the_command_that_reads_it_exits_2_with_one_line(tmp_path, runs, what):
         err = r.stderr.strip()
         assert r.returncode == 2, (what, k, r.returncode, err)
         assert "\n" not in err and err.startswith("error: "), (what, k, err)
-        assert "Traceback" not in err and Path(reader.file).name in err, (what, k, err)
+        assert "Traceback" not in err and _named(reader) in err, (what, k, err)
         assert _files(case) == before, (what, k)  # nothing written, nothing changed
 
 
@@ -471,3 +490,13 @@ def test_a_trajectory_csv_with_only_its_header_is_one_line_from_animate(tmp_path
     r = subprocess.run([*CLI, *argv], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr == f"error: {csv}: no samples after the header\n"
     assert not (tmp_path / "out.gif").exists()
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "3", "[" * 5000, "{", "\udcff"])
+def test_a_damaged_inverse_cache_is_computed_again(tmp_path, text):
+    """reproduce's inverse.json is a cache: one it cannot use is ignored, not a traceback."""
+    from biobalance.experiments.inverse.search import cached_inverse
+
+    (tmp_path / "inverse").mkdir()
+    (tmp_path / "inverse" / "inverse.json").write_bytes(text.encode("utf-8", "surrogateescape"))
+    assert cached_inverse(load_params(), load_robot(), tmp_path) is None

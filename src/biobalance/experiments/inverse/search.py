@@ -224,10 +224,10 @@ def cached_inverse(p: Params, robot: Robot, out: Path) -> dict[str, Any] | None:
     """
     path = out / "inverse" / "inverse.json"
     try:
-        result = json.loads(path.read_text())
-    except (OSError, ValueError):
+        result = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):  # none, or damaged: computed again
         return None
-    return result if result.get("key") == _key(p, robot) else None
+    return result if isinstance(result, dict) and result.get("key") == _key(p, robot) else None
 
 
 # --- figures --------------------------------------------------------------------------------

@@ -326,9 +326,13 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
     meta = out / "sweep.json"
     if meta.exists():
         try:
-            stored = json.loads(meta.read_text())
-        except (OSError, ValueError) as exc:
+            stored = json.loads(meta.read_bytes().decode("utf-8"))
+        except (OSError, ValueError) as exc:  # UnicodeDecodeError, JSONDecodeError
             raise InputError(f"{meta}: unreadable ({exc}); use another --out") from None
+        except RecursionError:  # a file of nested brackets, thousands deep
+            raise InputError(f"{meta}: unreadable (nested too deeply); use another --out") from None
+        if not isinstance(stored, dict) or not isinstance(stored.get("spec_hash"), str):
+            raise InputError(f"{meta}: not a sweep's record (no spec_hash); use another --out")
         if stored.get("spec_hash") != sweep.spec_hash:
             raise InputError(
                 f"{out}: holds a sweep of a different spec, parameters or robot "
