@@ -1,6 +1,7 @@
-"""The emulator's own clock of a fault: when its flaky A/D line lost the first reply and when
-the last powered servo went off (``serve``'s ``adc_first_lost_s`` and ``servos_off_s``, and
-the line ``emulate`` ends with), so a test can time a safe stop on the device's side."""
+"""The emulator's own clock of a fault: when its flaky A/D line lost the first reply, when the
+safe stop's slack command was in and when the last powered servo went off (``serve``'s
+``adc_first_lost_s``, ``slack_command_s`` and ``servos_off_s``, and the line ``emulate`` ends
+with), so a test can time a safe stop on the device's side."""
 
 from __future__ import annotations
 
@@ -26,9 +27,11 @@ class FakeRobot:
     def __init__(self, n: int) -> None:
         self.q = np.zeros(3)
         self.powered = np.zeros(n, dtype=bool)
+        self.commanded_us = np.full(n, np.nan)
 
     def command(self, servo: int, pulse_us: float | None) -> None:
         self.powered[servo] = pulse_us is not None
+        self.commanded_us[servo] = np.nan if pulse_us is None else pulse_us
 
     def advance(self, dt: float) -> None:
         pass
@@ -88,12 +91,16 @@ def test_the_emulator_times_the_first_lost_reply_and_the_servos_off(tmp_path):
             with contextlib.suppress(OSError):
                 os.close(port.fd)
     lost, off = result["adc_first_lost_s"], result["servos_off_s"]
+    slack = result["slack_command_s"]
     assert result["adc_lost"] == 1 and result["powered"] == 0
-    # on the emulator's clock: the 0.3 s wait for the lost reply and the 0.2 s sleep between
-    assert 0.4 < off - lost < 2.0, (lost, off)
+    # on the emulator's clock: the 0.3 s wait for the lost reply and the 0.2 s sleep between;
+    # the slack pulses (not the 1500 us sent first) in before the off, which waits 0 s here
+    assert 0.4 < slack - lost <= off - lost < 2.0, (lost, slack, off)
+    assert off - slack < 0.1, (slack, off)
     line = _fault_times(result)
     assert line == (
-        f"; first A/D reply lost at {lost:.3f} s, the last servo off at {off:.3f} s "
+        f"; first A/D reply lost at {lost:.3f} s, the slack command in at {slack:.3f} s "
+        f"({1e3 * (slack - lost):.0f} ms after), the last servo off at {off:.3f} s "
         f"({1e3 * (off - lost):.0f} ms after) (emulator time)"
     )
 
@@ -113,4 +120,5 @@ def test_the_emulator_times_the_first_lost_reply_and_the_servos_off(tmp_path):
     ],
 )
 def test_the_summary_says_the_fault_times_it_has(lost, off, said):
-    assert _fault_times({"adc_first_lost_s": lost, "servos_off_s": off}) == said
+    got = {"adc_first_lost_s": lost, "servos_off_s": off, "slack_command_s": None}
+    assert _fault_times(got) == said

@@ -420,8 +420,9 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
 
 
 FAULT_TIMES = re.compile(
-    r"first A/D reply lost at (\d+\.\d{3}) s, the last servo off at (\d+\.\d{3}) s "
-    r"\((\d+) ms after\) \(emulator time\)"
+    r"first A/D reply lost at (\d+\.\d{3}) s, the slack command in at (\d+\.\d{3}) s "
+    r"\((\d+) ms after\), the last servo off at (\d+\.\d{3}) s \((\d+) ms after\) "
+    r"\(emulator time\)"
 )
 
 
@@ -436,9 +437,10 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     The bound, by hand: the watchdog (90 ms) plus the stop's wait from the equilibrium rest
     (every wire 7 mm into its springs: degrees(0.007 / 0.012) = 33.4 deg at 316 deg/s, times
     the margin 1.25, plus a 20 ms servo frame: 152 ms) plus the slack command's 120 B at 38400
-    baud (31 ms): 273 ms, and 50 ms for this machine's stalls. A 90 ms watchdog and a wait
-    the servos' travel needs cannot have them off within 0.2 s of the first lost reply
-    (docs/servo-pipeline.md, "The lifecycle and the one safe stop")."""
+    baud (31 ms): 273 ms, and 50 ms for this machine's stalls. On the device the slack
+    command is complete within 0.2 s of the first lost reply (90 ms + 31 ms); the servos go
+    off once the slowest has had its travel's time: a 90 ms watchdog and that wait cannot have
+    them off within 0.2 s (docs/servo-pipeline.md, "The lifecycle and the one safe stop")."""
     link = tmp_path / "robot.tty"
     emu = start_emulator(
         link, "--ic-ankle", "0.01", "--lose-adc-replies-after", "300", hardware=SSC
@@ -475,10 +477,17 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     assert wait_s - 1e-4 < timing["extra"]["slack_wait_s"] < wait_s + 0.012, timing["extra"]
     got = FAULT_TIMES.search(emu_err)
     assert got, emu_err
-    lost_s, off_s, after_ms = float(got[1]), float(got[2]), int(got[3])
-    assert after_ms == round(1e3 * (off_s - lost_s))
+    lost_s, slack_s, off_s = float(got[1]), float(got[2]), float(got[4])
+    assert int(got[3]) == round(1e3 * (slack_s - lost_s))
+    assert int(got[5]) == round(1e3 * (off_s - lost_s))
+    # On the device: the slack command complete within 0.2 s of the first lost reply (the
+    # watchdog's 90 ms and the command's 31 ms of bytes), then the servos off once the slowest
+    # has had the time its travel to slack needs.
+    assert slack_s - lost_s < 0.2, (slack_s - lost_s, emu_err)
     bound_s = 0.090 + timing["extra"]["slack_wait_s"]
     assert off_s - lost_s < bound_s + 0.050, (off_s - lost_s, emu_err)
+    # (the wait counts the command's 31 ms of bytes, which the emulator has seen by then)
+    assert off_s - slack_s > timing["extra"]["slack_wait_s"] - 0.031 - 0.030, (slack_s, off_s)
 
 
 COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"

@@ -192,13 +192,19 @@ def emulate(
 
 
 def _fault_times(result: dict) -> str:
-    """The summary's times of a flaky A/D line and the servos' off, on the emulator's clock."""
-    lost, off = result.get("adc_first_lost_s"), result.get("servos_off_s")
+    """The summary's times of a flaky A/D line, the slack command and the servos' off, on the
+    emulator's clock."""
+    lost = result.get("adc_first_lost_s")
     if lost is None:
         return ""
     text = f"; first A/D reply lost at {lost:.3f} s"
-    if off is not None and off >= lost:
-        text += f", the last servo off at {off:.3f} s ({1e3 * (off - lost):.0f} ms after)"
+    for key, what in (
+        ("slack_command_s", "the slack command in"),
+        ("servos_off_s", "the last servo off"),
+    ):
+        t = result.get(key)
+        if t is not None and t >= lost:
+            text += f", {what} at {t:.3f} s ({1e3 * (t - lost):.0f} ms after)"
     return text + " (emulator time)"
 
 

@@ -260,8 +260,10 @@ def serve(
         replies_dropped, error_bits (the Maestro's register at the end, 0 otherwise), adc_link
         (str or None), adc_errors, adc_lost; on the emulator's clock (k ticks: k x
         ``period_s``, the tick whose bytes did it), adc_first_lost_s (when the first A/D
-        reply was lost, None: none was) and servos_off_s (when the last powered servo last
-        went off, None: never).
+        reply was lost, None: none was), servos_off_s (when the last powered servo last
+        went off, None: never) and slack_command_s (the last change of the pulses while
+        every servo was powered, before the first went off: a safe stop's slack command
+        complete; None: no servo went off).
     """
     handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
     # Before any link appears (a client may start sending the moment one does): see
@@ -294,6 +296,12 @@ def serve(
     first_lost_s: float | None = None  # emulator time of the first lost A/D reply [s]
     off_s: float | None = None  # emulator time the last powered servo went off [s]
     was_powered = False
+    # The safe stop's slack command: the last change of the pulses while every servo was
+    # powered, taken when the first one goes off [s] (emulator time).
+    slack_s: float | None = None
+    changed_s: float | None = None
+    last_pulses = np.full(len(hw.servos), np.nan)
+    all_were_on = False
     t0 = time.perf_counter()
     k = 0
     by_fd = {ln.master: ln for ln in lines}
@@ -329,6 +337,13 @@ def serve(
             if was_powered and not powered:
                 off_s = k * period_s
             was_powered = powered
+            all_on = bool(np.all(robot.powered))
+            if all_on and not np.array_equal(robot.commanded_us, last_pulses, equal_nan=True):
+                last_pulses[:] = robot.commanded_us
+                changed_s = k * period_s
+            if all_were_on and not all_on:
+                slack_s = changed_s
+            all_were_on = all_on
             robot.advance(period_s)
             if on_tick is not None:
                 on_tick()
@@ -354,6 +369,7 @@ def serve(
         "adc_lost": 0 if adc is None else adc.handler.lost,
         "adc_first_lost_s": first_lost_s,
         "servos_off_s": off_s,
+        "slack_command_s": slack_s,
     }
 
 
