@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from stand_ins import URDF
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import load_params
@@ -236,6 +237,12 @@ READERS = {
         _copy(DATA / "robot.xml", "robot.xml"),
         lambda c: load_robot(c / "robot.xml"),
         ("simulate", "--robot", "{c}/robot.xml", "--duration", "0.05", "--out", "{c}/out"),
+    ),
+    "robot (URDF)": Reader(
+        "robot.urdf",
+        lambda case, runs: (case / "robot.urdf").write_text(URDF),
+        lambda c: load_robot(c / "robot.urdf"),
+        ("simulate", "--robot", "{c}/robot.urdf", "--duration", "0.05", "--out", "{c}/out"),
     ),
     "hardware": Reader(
         "hw.toml",
