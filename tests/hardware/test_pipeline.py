@@ -17,7 +17,8 @@ import typer
 from test_hardware_config import EXAMPLES, base, write
 from typer.testing import CliRunner
 
-from biobalance.cli.pipeline import parse_torque, register, run_cli
+from biobalance.cli.main import run_cli
+from biobalance.cli.pipeline import parse_torque, register
 from biobalance.hardware import spring
 from biobalance.hardware.config import load_hardware, moment_arm, servos_on
 from biobalance.hardware.pipeline import (

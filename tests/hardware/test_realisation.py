@@ -179,7 +179,7 @@ def test_pipeline_cli_equilibrium_chain_by_hand(tmp_path):
 def test_pipeline_cli_chooses_the_chain(tmp_path, capsys):
     from test_hardware_config import base, write
 
-    from biobalance.cli.pipeline import run_cli
+    from biobalance.cli.main import run_cli
 
     data = base()
     data["control"] = {"realisation": "equilibrium"}

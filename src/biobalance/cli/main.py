@@ -29,7 +29,7 @@ from biobalance.cli.simulate import register as add_simulate
 from biobalance.cli.sweep import register as add_sweep
 from biobalance.config.errors import InputError
 
-__all__ = ["PROG", "app", "main"]
+__all__ = ["PROG", "app", "main", "run_cli"]
 
 # The command's name for usage lines and completion scripts, also under `python -m biobalance.cli`
 # (whose argv[0] would otherwise name the completion `__main__.py`).
@@ -107,14 +107,26 @@ def _one_line_engine_notes() -> None:
     warnings.showwarning = show
 
 
-def main() -> None:
-    """Run the command line; an InputError ends it with one line on stderr and exit code 2."""
+def main(args: list[str] | None = None) -> None:
+    """Run the command line (``args``, else the process's); an InputError ends it with one line
+    on stderr and exit code 2."""
     _one_line_engine_notes()
     try:
-        readable_metavars(typer.main.get_command(app))(prog_name=PROG)
+        readable_metavars(typer.main.get_command(app))(args=args, prog_name=PROG)
     except InputError as exc:
         err.print(f"error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(2)
+
+
+def run_cli(args: list[str]) -> int:
+    """Run ``biobalance <args>`` in this process; the exit code it ends with (0 done, 2 bad
+    input or usage, as :func:`main` gives)."""
+    try:
+        main(list(args))
+    except SystemExit as exc:  # typer ends every run with sys.exit
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
+    return 0
 
 
 if __name__ == "__main__":

@@ -20,8 +20,7 @@ gravity's toppling stiffness m g h and their ratio, and whether the springs hold
 alone. ``--json`` prints the same on stdout as JSON (the budget as ``stiffness_budget``). Bad
 input (an unreadable or invalid hardware file, a command that is not finite numbers, an input
 of the other realisation) raises InputError, which the main CLI prints as one line
-``error: ...`` with exit code 2; :func:`run_cli` does the same on its own (for tests and for
-running this command without the main app).
+``error: ...`` with exit code 2.
 
 Wire it into the main app with ``register(app)``.
 """
@@ -452,26 +451,3 @@ def _budget_table(budget: dict[str, Any]) -> tuple[Table, str]:
 def register(app: typer.Typer) -> None:
     """Add the ``pipeline`` command to ``app``."""
     app.command("pipeline")(pipeline)
-
-
-def run_cli(args: list[str]) -> int:
-    """Run ``biobalance <args>`` with only this command; the exit code, as the main CLI gives.
-
-    InputError -> one line ``error: ...`` on stderr, 2; usage errors -> typer's message, 2.
-    """
-    app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
-
-    @app.callback()
-    def _root() -> None:  # a group, so the command keeps its name as on the main app
-        pass
-
-    register(app)
-    try:
-        app(args=list(args), prog_name="biobalance")
-    except InputError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
-    except SystemExit as exc:  # typer ends every run with sys.exit
-        code = exc.code
-        return code if isinstance(code, int) else (0 if code is None else 1)
-    return 0
