@@ -18,6 +18,7 @@ from biobalance.cli.options import (
     RobotOpt,
     TwinHardwareOpt,
     check_memory,
+    duration_update,
     err,
     load_inputs,
     out,
@@ -63,7 +64,7 @@ def reproduce(
     from biobalance.experiments.reproduce import reproduce as run
     from biobalance.hardware.config import load_hardware
 
-    p, rob = load_inputs(params, robot, _duration(duration))
+    p, rob = load_inputs(params, robot, duration_update(duration))
     if hardware is not None and robot_section:
         load_hardware(hardware)  # a bad file's one line before anything runs
     total = n_tasks(robot_section)
@@ -95,7 +96,7 @@ def diagnose(
 
     hw_path = hardware or example_path("pololu-ssc")
     hw = load_hardware(hw_path)
-    p, rob = load_inputs(params, robot, _duration(duration))
+    p, rob = load_inputs(params, robot, duration_update(duration))
     with _writing(out_dir, overwrite, p, "diagnose", n_runs(robot_section)) as (folder, step):
         rows = run(
             p, rob, hw, folder, progress=step, on_robot=robot_section, hardware_name=hw_path.name
@@ -124,10 +125,6 @@ def _writing(
     with claim.writing() as folder, Progress(*progress_columns(), console=err) as bar:
         task = bar.add_task(what, total=total)
         yield folder, lambda: bar.advance(task)
-
-
-def _duration(duration: float | None) -> dict[str, float]:
-    return {} if duration is None else {"simulation.duration_s": duration}
 
 
 def register(app: typer.Typer) -> None:

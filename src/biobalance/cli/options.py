@@ -46,6 +46,7 @@ __all__ = [
     "TwinHardwareOpt",
     "check_feet",
     "check_memory",
+    "duration_update",
     "err",
     "hold_until_interrupted",
     "load_inputs",
@@ -235,6 +236,11 @@ def load_inputs(
     from biobalance.config.robot import load_robot
 
     return with_options(load_params(params), updates), load_robot(robot)
+
+
+def duration_update(duration: float | None) -> dict[str, float]:
+    """``--duration``'s parameter update (none without it)."""
+    return {} if duration is None else {"simulation.duration_s": duration}
 
 
 def with_options(p: Params, updates: dict[str, Any]) -> Params:

@@ -32,6 +32,7 @@ from biobalance.cli.options import (
     SensorNoiseOpt,
     TwinHardwareOpt,
     check_memory,
+    duration_update,
     err,
     hold_until_interrupted,
     load_inputs,
@@ -85,8 +86,7 @@ def _updates(
     if any(v is not None for v in ic):
         updates["initial.q_rad"] = [v or 0.0 for v in ic]
         updates["initial.qd_rad_s"] = [0.0, 0.0, 0.0]
-    if duration is not None:
-        updates["simulation.duration_s"] = duration
+    updates |= duration_update(duration)
     if controller is not None:
         updates["controller.variant"] = controller.value
     if no_passive:

@@ -30,6 +30,7 @@ from biobalance.cli.options import (
     RobotOpt,
     TwinHardwareOpt,
     check_memory,
+    duration_update,
     err,
     load_inputs,
     numbers,
@@ -373,9 +374,7 @@ def tune(
         )
         return
     ics = _search_sizes(extra_ics, budget, seed, popsize)
-    p, rob = load_inputs(
-        params, robot, {} if duration is None else {"simulation.duration_s": duration}
-    )
+    p, rob = load_inputs(params, robot, duration_update(duration))
     claim = _claim(p, ics, out_dir, overwrite)
     bar = LazyProgress("tune (CMA-ES)", "gain sets")
     totals = [tn.n_evaluations(budget, popsize)]
@@ -522,8 +521,7 @@ def _tune_robot(
             p = p.with_updates(twin.gain_updates())
     if twin is None:
         raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
-    if duration is not None:
-        p = with_options(p, {"simulation.duration_s": duration})
+    p = with_options(p, duration_update(duration))
     claim = _claim(p, ics, out_dir, overwrite)
     bar = LazyProgress("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
