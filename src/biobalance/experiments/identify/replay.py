@@ -92,10 +92,7 @@ def load_log(run_dir: Path, hw: HardwareConfig) -> RunLog:
     path = Path(run_dir) / "trajectory.csv"
     if not path.is_file():
         raise InputError(f"{run_dir}: no trajectory.csv (a biobalance run --log folder)")
-    try:
-        columns, data = read_trajectory_csv(path)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: cannot read ({exc})") from None
+    columns, data = read_trajectory_csv(path)  # an InputError naming it, if it must
     need = ["t", *(f"q_{j}" for j in JOINTS), "period_s", *(f"pulse_{s.name}" for s in hw.servos)]
     missing = [c for c in need if c not in columns]
     if missing:

@@ -396,10 +396,7 @@ def record_run_folder(
     columns, rows = list(run.header), run.data
     gpath = Path(run_dir) / "ground_reaction.csv"
     if gpath.is_file():
-        try:
-            gcols, gdata = read_trajectory_csv(gpath)
-        except ValueError as exc:
-            raise InputError(f"{gpath}: cannot parse the numbers: {exc}") from None
+        gcols, gdata = read_trajectory_csv(gpath)  # an InputError naming it, if it must
         if gcols[:1] != ["t"] or gdata.shape[0] != rows.shape[0] or gdata.shape[1] != len(gcols):
             raise InputError(f"{gpath}: does not match trajectory.csv (its rows or columns)")
         if not np.allclose(gdata[:, 0], rows[:, 0], rtol=0, atol=1e-9):
