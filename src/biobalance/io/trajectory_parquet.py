@@ -106,6 +106,11 @@ def parquet_refusals(path: Path) -> Iterator[None]:
     path : pathlib.Path
         The file read in the block.
 
+    Yields
+    ------
+    None
+        The block runs inside it.
+
     Raises
     ------
     InputError
