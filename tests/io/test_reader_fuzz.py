@@ -454,20 +454,9 @@ def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-# The tune draws its progress bar before it reads its checkpoint: a refused checkpoint prints
-# the bar's line and then the error (cli/sweep.py starts the bar before the search).
-_BAR_FIRST = pytest.mark.xfail(
-    strict=True, reason="tune's progress bar is drawn before its checkpoint is read"
-)
-
-
 @pytest.mark.parametrize(
     "what",
-    [
-        pytest.param(w, marks=_BAR_FIRST) if w == "tune checkpoint" else w
-        for w, r in READERS.items()
-        if r.cli is not None
-    ],
+    [w for w, r in READERS.items() if r.cli is not None],
 )
 def test_the_command_that_reads_it_exits_2_with_one_line(tmp_path, runs, what):
     """A case the reader refused, drawn at random, through the command: exit 2, one

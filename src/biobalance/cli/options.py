@@ -440,6 +440,10 @@ class LazyProgress:
         self._start()
         self.bar.update(self.task, completed=completed, total=total)
 
+    def set_total(self, total: int) -> None:
+        """The total, said before any progress without drawing the bar."""
+        self.bar.update(self.task, total=total)
+
     def advance(self, n: int) -> None:
         self._start()
         self.bar.advance(self.task, n)

@@ -378,7 +378,7 @@ def tune(
     claim = _claim(p, ics, out_dir, overwrite)
     bar = LazyProgress("tune (CMA-ES)", "gain sets")
     totals = [tn.n_evaluations(budget, popsize)]
-    bar.update(0, totals[0])
+    bar.set_total(totals[0])  # drawn at the first trial, after the checkpoint is read
 
     def new_total(n: int) -> None:  # tune re-announces it when margins are skipped
         totals[0] = n
@@ -525,7 +525,7 @@ def _tune_robot(
     claim = _claim(p, ics, out_dir, overwrite)
     bar = LazyProgress("tune on the twin (CMA-ES)", "gain sets")
     pop = max(2, min(popsize or 6, budget))
-    bar.update(0, 1 + pop * (budget // pop))
+    bar.set_total(1 + pop * (budget // pop))
 
     def search() -> dict[str, Any]:
         return tn.tune_robot(
