@@ -221,20 +221,9 @@ class ServoLink:
 
         Parameters
         ----------
-        cfg : ControllerConfig
-            The controller.
-        moment_arms : numpy.ndarray, shape (6, 3)
-            R [m], as for :func:`pulses_for`.
-        start_us : numpy.ndarray
-            Where the bumpless start ramps from [us].
-        max_step_us : float or None
-            The per-command step limit [us].
-        ramp_commands : int
-            Commands of the start ramp.
-        bounds_us : tuple of numpy.ndarray, optional
-            (min, max) per servo [us] for the clamp count.
-        n_columns : int
-            The log row's length.
+        cfg, moment_arms, start_us, max_step_us, ramp_commands, bounds_us, n_columns
+            As for :class:`~biobalance.hardware.fast_step.CompiledStep` (this link gives
+            its hardware file, bus and servo keys).
 
         Returns
         -------
