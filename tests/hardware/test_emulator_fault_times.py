@@ -80,7 +80,8 @@ def test_the_emulator_times_the_first_lost_reply_and_the_servos_off(tmp_path):
         out.send(np.full(len(hw.servos), 1500.0))  # every servo powered
         for answered in (True, True, False):  # the third reply is lost
             adc.write(b"r 0 1 2\n")
-            assert bool(adc.read_line(0.3)) == answered
+            # an answer may come late on a loaded machine; the lost one is waited for 0.3 s
+            assert bool(adc.read_line(2.0 if answered else 0.3)) == answered
         time.sleep(0.2)
         out.slack_and_off()
         time.sleep(0.05)

@@ -149,11 +149,13 @@ class FakeRobot:
     def __init__(self, n: int, q=(0.0, 0.0, 0.0)) -> None:
         self.q = np.array(q, dtype=float)
         self.powered = np.zeros(n, dtype=bool)
+        self.commanded_us = np.full(n, np.nan)
         self.pulse: list[float | None] = [None] * n
 
     def command(self, servo: int, pulse_us: float | None) -> None:
         self.pulse[servo] = pulse_us
         self.powered[servo] = pulse_us is not None
+        self.commanded_us[servo] = np.nan if pulse_us is None else pulse_us
 
     def advance(self, dt: float) -> None:
         pass

@@ -42,10 +42,14 @@ class RobotPhysics(Protocol):
         The joints' angles [rad] (ankle, knee, hip), which the potentiometers read.
     powered : numpy.ndarray of bool
         Per servo: it holds its pulse (False: limp, no pulse).
+    commanded_us : numpy.ndarray
+        Per servo: the latest pulse on the line [us] (nan: none, or off), which the emulator
+        watches to time a safe stop's slack command.
     """
 
     q: np.ndarray
     powered: np.ndarray
+    commanded_us: np.ndarray
 
     def command(self, servo: int, pulse_us: float | None) -> None:
         """Command one servo.
