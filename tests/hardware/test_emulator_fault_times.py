@@ -76,7 +76,9 @@ def test_the_emulator_times_the_first_lost_reply_and_the_servos_off(tmp_path):
         time.sleep(0.01)
     adc, servos = Pty(link.with_name(link.name + ".adc")), Pty(link)
     try:
-        out = link_mod.ServoLink(hw, servos, settle_s=0.0)
+        # A stop waits at least a servo frame between the slack pulses and the off (the
+        # emulator tells them apart by it): 50 ms here.
+        out = link_mod.ServoLink(hw, servos, settle_s=0.05)
         out.send(np.full(len(hw.servos), 1500.0))  # every servo powered
         for answered in (True, True, False):  # the third reply is lost
             adc.write(b"r 0 1 2\n")
@@ -95,9 +97,9 @@ def test_the_emulator_times_the_first_lost_reply_and_the_servos_off(tmp_path):
     slack = result["slack_command_s"]
     assert result["adc_lost"] == 1 and result["powered"] == 0
     # on the emulator's clock: the 0.3 s wait for the lost reply and the 0.2 s sleep between;
-    # the slack pulses (not the 1500 us sent first) in before the off, which waits 0 s here
+    # the slack pulses (not the 1500 us sent first) in before the off, 50 ms later
     assert 0.4 < slack - lost <= off - lost < 2.0, (lost, slack, off)
-    assert off - slack < 0.1, (slack, off)
+    assert 0.04 < off - slack < 0.5, (slack, off)
     line = _fault_times(result)
     assert line == (
         f"; first A/D reply lost at {lost:.3f} s, the slack command in at {slack:.3f} s "

@@ -263,7 +263,8 @@ def serve(
         reply was lost, None: none was), servos_off_s (when the last powered servo last
         went off, None: never) and slack_command_s (the last change of the pulses while
         every servo was powered, before the first went off: a safe stop's slack command
-        complete; None: no servo went off).
+        complete, which the stop's wait of at least a servo frame keeps apart from the off;
+        None: no servo went off).
     """
     handler = LineHandler(hw, robot, serial_timeout_s, pot_noise)
     # Before any link appears (a client may start sending the moment one does): see
