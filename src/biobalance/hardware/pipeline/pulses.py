@@ -53,7 +53,6 @@ __all__ = [
     "contraction",
     "contraction_stages",
     "equilibrium_pulses",
-    "equilibrium_servo",
     "equilibrium_windings",
     "grid_pulses",
     "posture_pulses",
@@ -247,9 +246,8 @@ def equilibrium_pulses(
 ) -> None:
     """The equilibrium realisation: filtered stretch commands s_f [m] -> pulses [us].
 
-    u_f = s_f[m_i] / |R[m_i, j]| (the muscle's command in joint space, 0 where R is 0);
-    c_i = max(travel + pretension + a_j u_f, 0) (unwinding past taut only loosens the wire);
-    then stages 6-8 (:func:`pulse_of_contraction`).
+    Each servo's winding (:func:`equilibrium_windings`), then stages 6-8
+    (:func:`pulse_of_contraction`).
 
     Parameters
     ----------
@@ -264,41 +262,21 @@ def equilibrium_pulses(
     out : numpy.ndarray, shape (n_servos,)
         Receives the clamped pulses [us].
     """
+    equilibrium_windings(c, spring, s_f, arms, out)
     for i in range(c.shape[0]):
-        out[i] = pulse_of_contraction(c, i, equilibrium_servo(c, spring, s_f, arms, i))
+        out[i] = pulse_of_contraction(c, i, out[i])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def equilibrium_servo(
-    c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, i: int
-) -> float:
-    """The equilibrium realisation's winding for one servo, c_i [m] (>= 0).
-
-    Parameters
-    ----------
-    c, spring, s_f, arms
-        As for :func:`equilibrium_pulses`.
-    i : int
-        The servo.
-
-    Returns
-    -------
-    float
-        max(travel + pretension + a_j s_f[m_i] / |R[m_i, j]|, 0) [m] (0 where R is 0).
-    """
-    j = int(c[i, C_JOINT])
-    m = int(c[i, C_MUSCLE])
-    arm = abs(arms[m, j])
-    u_f = s_f[m] / arm if arm > 0 else 0.0
-    return max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
-
-
-@njit(cache=True, nogil=True)
 def equilibrium_windings(
     c: np.ndarray, spring: np.ndarray, s_f: np.ndarray, arms: np.ndarray, out: np.ndarray
 ) -> None:
-    """:func:`equilibrium_servo` for every servo (what the pipeline's table and the safety
-    checks show).
+    """The equilibrium realisation's winding of every servo, c_i [m] (>= 0): what
+    :func:`equilibrium_pulses` turns into pulses, and what the pipeline's table and the safety
+    checks show.
+
+    u_f = s_f[m_i] / |R[m_i, j]| (the muscle's command in joint space, 0 where R is 0);
+    c_i = max(travel + pretension + a_j u_f, 0) (unwinding past taut only loosens the wire).
 
     Parameters
     ----------
@@ -308,7 +286,11 @@ def equilibrium_windings(
         Receives each servo's winding c_i [m].
     """
     for i in range(c.shape[0]):
-        out[i] = equilibrium_servo(c, spring, s_f, arms, i)
+        j = int(c[i, C_JOINT])
+        m = int(c[i, C_MUSCLE])
+        arm = abs(arms[m, j])
+        u_f = s_f[m] / arm if arm > 0 else 0.0
+        out[i] = max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
 
 
 @njit(cache=True, nogil=True, inline="always")

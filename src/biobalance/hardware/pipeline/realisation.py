@@ -88,7 +88,7 @@ def equilibrium_contraction(
     -------
     numpy.ndarray
         ``max(travel + pretension + a_j s_f / |R|, 0)`` per servo [m], ``cfg.servos`` order
-        (``pulses.equilibrium_servo``, the loop's own kernel).
+        (``pulses.equilibrium_windings``, the loop's own kernel).
     """
     a = ServoArrays.of(cfg)
     s_f, r_m = _check_equilibrium(stretch_filt, moment_arms)
