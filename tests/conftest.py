@@ -44,12 +44,44 @@ def robot():
     return load_robot()
 
 
+# The test files that take longest (``pytest --durations``, this machine), longest first. On
+# two processes (``make test``: ``-n 2 --dist loadfile``, each file on one process) they are
+# handed out first, so that the two finish together instead of one waiting out the last big
+# file. A file missing here only runs in its usual place; nothing depends on the order.
+LONGEST_FILES = (
+    "tests/experiments/test_identify.py",
+    "tests/docs/test_readme.py",
+    "tests/io/test_reader_fuzz.py",
+    "tests/golden/test_golden.py",
+    "tests/experiments/test_reproduce.py",
+    "tests/cli/test_cli_edges.py",
+    "tests/experiments/test_sweep.py",
+    "tests/docs/test_examples.py",
+    "tests/report/test_rerun.py",
+    "tests/hardware/test_runner_clock.py",
+    "tests/experiments/test_sweep_twin.py",
+    "tests/experiments/test_dask_cluster.py",
+    "tests/docs/test_notebook.py",
+    "tests/docs/test_studies.py",
+    "tests/sim/test_energy_claim.py",
+)
+
+
 def pytest_collection_modifyitems(config, items):
     """In a mutant's run of ``make mutate`` (mutmut sets MUTANT_UNDER_TEST to the mutant's
     name): the tests that call the mutated function in order of their duration in mutmut's
     stats run, fastest first, so a mutant that one fast test kills stops there (mutmut runs
-    with -x). Any other run keeps pytest's order."""
+    with -x). On several processes (pytest-xdist): :data:`LONGEST_FILES` first, each file's
+    tests in their order. Any other run keeps pytest's order."""
     if "__mutmut_" not in os.environ.get("MUTANT_UNDER_TEST", ""):
+        if os.environ.get("PYTEST_XDIST_WORKER"):
+            rank = {f: i for i, f in enumerate(LONGEST_FILES)}
+            root = Path(str(config.rootpath))
+
+            def place(item) -> int:
+                return rank.get(Path(str(item.path)).relative_to(root).as_posix(), len(rank))
+
+            items.sort(key=place)  # stable: a file's tests keep their order
         return
     stats = Path("mutmut-stats.json")  # mutmut runs the tests inside its mutants/ folder
     if not stats.is_file():
