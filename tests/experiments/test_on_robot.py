@@ -16,6 +16,7 @@ from biobalance.experiments.reproduce.on_robot import (
     ROBOT_MAX_S,
     ROBOT_MIN_S,
     equilibrium_gains,
+    n_robot_runs,
     on_robot_section,
     robot_duration,
     run_on_robot,
@@ -40,7 +41,10 @@ def nominal():
     p = load_params().with_updates({"simulation.duration_s": SHORT_S})
     robot = load_robot()
     hw = load_hardware(example_path("pololu-ssc"))
-    runs = run_on_robot(p, robot, hw, "pololu-ssc.toml", SHORT_S)
+    ticks: list[int] = []
+    runs = run_on_robot(p, robot, hw, "pololu-ssc.toml", SHORT_S, lambda: ticks.append(1))
+    # the progress bar's total: one tick per twin run, the controller-off ones included
+    assert len(ticks) == n_robot_runs()
     return p, robot, runs, "\n".join(on_robot_section(runs, p, robot))
 
 

@@ -118,9 +118,10 @@ def test_variants_csv_and_figures(swaying):
 
 
 def test_n_tasks_counts_the_twelve_variant_runs():
-    # and the section "On the robot": 2 realisations x the paper's 4 initial angles
+    # and the section "On the robot": 2 realisations x the paper's 4 initial angles, and the
+    # equilibrium ones again with the controller off (its runs are counted in test_on_robot.py)
     assert n_tasks(on_robot=False) == 2 * 4 + len(grid_points(GRID)) + 2 + 12
-    assert n_tasks() == n_tasks(on_robot=False) + 2 * 4
+    assert n_tasks() == n_tasks(on_robot=False) + 3 * 4
 
 
 def test_variants_use_the_searched_gains(swaying):

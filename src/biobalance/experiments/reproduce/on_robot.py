@@ -121,9 +121,10 @@ def n_robot_runs() -> int:
     Returns
     -------
     int
-        Two realisations x the paper's four initial angles.
+        Two realisations x the paper's four initial angles, and the equilibrium ones again
+        with the controller off (SPEC 7).
     """
-    return len(REALISATIONS) * len(PAPER_ICS_RAD)
+    return (len(REALISATIONS) + 1) * len(PAPER_ICS_RAD)
 
 
 def equilibrium_gains(hw: HardwareConfig) -> tuple[list[float], float, str]:
