@@ -266,7 +266,7 @@ def test_diagnose_writes_a_consistent_report(robot, tmp_path):
     rows = diagnose(p, robot, load_hardware(example_path("pololu-ssc")), tmp_path)
     # one row per mode x gain scale x IC; n_runs also counts "On the robot"'s 2 x 4 twin runs
     assert len(rows) == n_runs(on_robot=False) == len(MODES) * 3 * 4
-    assert n_runs() == n_runs(on_robot=False) + 2 * 4
+    assert n_runs() == n_runs(on_robot=False) + 3 * 4  # the twin runs, controller off too
     assert "## On the robot" in (tmp_path / "report.md").read_text()
     on_disk = list(csv.DictReader((tmp_path / "diagnose.csv").open()))
     assert len(on_disk) == len(rows)
