@@ -264,7 +264,7 @@ def test_diagnose_writes_a_consistent_report(robot, tmp_path):
 
     p = load_params().with_updates({"simulation.duration_s": 0.5})
     rows = diagnose(p, robot, load_hardware(example_path("pololu-ssc")), tmp_path)
-    # one row per mode x gain scale x IC; n_runs also counts "On the robot"'s 2 x 4 twin runs
+    # one row per mode x gain scale x IC; n_runs also counts "On the robot"'s 3 x 4 twin runs
     assert len(rows) == n_runs(on_robot=False) == len(MODES) * 3 * 4
     assert n_runs() == n_runs(on_robot=False) + 3 * 4  # the twin runs, controller off too
     assert "## On the robot" in (tmp_path / "report.md").read_text()
