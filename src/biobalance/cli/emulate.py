@@ -19,7 +19,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from biobalance.cli import options
+import biobalance.cli.options as options
 from biobalance.config.errors import InputError
 
 __all__ = ["emulate"]
