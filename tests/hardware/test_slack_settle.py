@@ -86,6 +86,28 @@ def test_a_pulse_beyond_the_limits_counts_at_the_limit(hw):
     assert safety.slack_settle_s(hw, last) == pytest.approx(wait_for(travel), rel=1e-9)
 
 
+def test_a_pulse_below_the_limits_counts_at_the_limit(hw):
+    """r_ankle_pos sent 100 us, which the driver clamps to 1000 us: (1515.52 - 1000) / 10 =
+    51.552 deg to its slack pulse, not the 141.552 deg from 100 us."""
+    last = safety.slack_pulses(hw)
+    last[0] = 100.0
+    travel = ((1500 + 10 * (30.2 - SOFT_DEG)) - 1000) / 10
+    assert travel == pytest.approx(51.552, abs=1e-3)
+    assert safety.slack_settle_s(hw, last) == pytest.approx(wait_for(travel), rel=1e-9)
+
+
+def test_the_servos_named_by_zeros_and_ones_are_a_mask_not_indices(hw):
+    """``which`` as 0/1 numbers names the servos whose entry is 1 (here the sixth, far from
+    slack), as the same mask of bools does; read as indices it would name servos 0 and 1."""
+    last = safety.slack_pulses(hw)
+    last[5] = last[5] + 300.0 * hw.servos[5].direction
+    ones = [1 if i == 5 else 0 for i in range(len(last))]
+    mask = np.array(ones, dtype=bool)
+    expected = safety.slack_settle_s(hw, last, mask)
+    assert expected == pytest.approx(wait_for(30.0), rel=1e-9)
+    assert safety.slack_settle_s(hw, last, ones) == expected
+
+
 def test_an_unknown_pulse_counts_at_the_worst_case_over_the_pulse_range(hw):
     """l_hip_neg_2's slack is 541.52 us below 2000 us (54.152 deg): 1.25 x 54.152 / 316 +
     0.02 = 0.2342 s, for any one servo unknown or all."""
