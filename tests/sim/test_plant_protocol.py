@@ -13,12 +13,14 @@ import inspect
 import numpy as np
 import pytest
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
 from biobalance.hardware.config import example_path, load_hardware
-from biobalance.sim import loop
-from biobalance.sim.factory import build_plant
+from biobalance.sim import compiled, loop
+from biobalance.sim.factory import build_plant, resolve_engine
 from biobalance.sim.plant import Plant
+from biobalance.sim.twin import ServoTwinPlant
 from biobalance.trajectory import SLICES
 from studies.realisations import Case, build_case_plant, case_params
 
@@ -84,9 +86,39 @@ def test_a_plant_without_a_sensor_model_passes_the_joints_through():
 
 
 def test_the_loop_asks_no_plant_what_it_can_do():
-    # No probing for optional members, no special case for one kind of plant.
-    source = inspect.getsource(loop)
-    assert "getattr(plant" not in source and "isinstance(plant, MujocoPlant)" not in source
+    # No probing for optional members, no special case for one kind of plant, in either loop.
+    for engine in (loop, compiled):
+        source = inspect.getsource(engine)
+        assert "getattr(plant" not in source, engine
+        for kind in ("MujocoPlant", "ServoTwinPlant", "Plant)"):
+            assert f"isinstance(plant, {kind}" not in source, (engine, kind)
+
+
+@pytest.mark.parametrize("name", list(PLANTS))
+def test_a_plant_says_whether_the_compiled_engine_runs_it(name):
+    # The package's plants have a compiled stage; the study's own plant (a Plant of its own,
+    # as a user's would be) has the protocol's default: the Python loop runs it, on auto too,
+    # and asking for the compiled engine is refused before anything runs.
+    p, plant = _plants()[name]  # not run yet: a twin run once has its servos powered
+    assert plant.compiled is (name != "discrete-damping twin")
+    if plant.compiled:
+        assert resolve_engine(plant, p, "auto") == "compiled"
+        return
+    assert resolve_engine(plant, p, "auto") == "python"
+    with pytest.raises(InputError, match="compiled engine"):
+        resolve_engine(plant, p, "compiled")
+    with pytest.raises(TypeError, match="DiscreteDampingTwin has no compiled stage"):
+        plant.compiled_stage()
+
+
+def test_a_twin_driven_by_a_pulse_schedule_runs_on_the_python_loop():
+    # simulate --excite: the pulses come from a reference, not the controller.
+    p, plant = _plants()["servo twin"]
+    hw = load_hardware(example_path("maestro"))
+    pulses = np.full(len(hw.servos), 1500.0)
+    excited = ServoTwinPlant.build(ROBOT, p, hw, reference=lambda t: pulses)
+    assert plant.compiled and not excited.compiled
+    assert resolve_engine(excited, p, "auto") == "python"
 
 
 @pytest.mark.parametrize("name", list(PLANTS))

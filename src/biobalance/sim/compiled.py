@@ -46,9 +46,7 @@ start-up.
 from __future__ import annotations
 
 import ctypes
-import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -58,8 +56,6 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from biobalance.config.errors import InputError
-from biobalance.config.params import Params
 from biobalance.control.controller import (
     ControllerConfig,
     ControllerState,
@@ -69,22 +65,22 @@ from biobalance.control.controller import (
     new_signals,
 )
 from biobalance.hardware.actuators import advance_servos, pulse_angle, springs_torque
-from biobalance.hardware.pipeline import REALISATIONS, ServoArrays, spring_row
 from biobalance.hardware.pipeline.pulses import (
     equilibrium_pulses,
     grid_pulses,
     posture_pulses,
     torque_pulses,
 )
-from biobalance.hardware.safety import CommandShaper, shape_command, start_stretch_m
+from biobalance.hardware.safety import shape_command
 from biobalance.hardware.sensors import filter_velocity, pot_reading
 from biobalance.sim.disturbances import Disturbances, sensor_errors
-from biobalance.sim.mujoco_plant import MujocoPlant, foot_forces
-from biobalance.sim.twin import ServoTwinPlant
+from biobalance.sim.mujoco_plant import foot_forces
+from biobalance.sim.plant import CONTINUOUS_MUSCLES, SAMPLED_MUSCLES, SERVOS, Plant
+from biobalance.sim.twin import ServoStage
 from biobalance.trajectory import COLUMNS, COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
 # MJ_STEP and void_pointer are shared with the identification replay (it calls MuJoCo too).
-__all__ = ["FINISH", "can_run", "mujoco_library", "run_compiled"]
+__all__ = ["FINISH", "mujoco_library", "run_compiled"]
 
 
 def mujoco_library() -> ctypes.CDLL:
@@ -139,7 +135,6 @@ _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)  # forward from the start: a ful
 _MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
 # The actuator stage: the twin's servos and springs, or MuJoCo's muscles (continuous: s_f on
 # the muscle actuators; sampled: the torque held on the joints).
-SERVOS, CONTINUOUS_MUSCLES, SAMPLED_MUSCLES = 0, 1, 2
 #: The integrator the first step may finish with: 0 none (RK4 re-evaluates: plain mj_step).
 FINISH = {
     int(mujoco.mjtIntegrator.mjINT_EULER): 1,
@@ -372,38 +367,8 @@ def _loop(
     return log.shape[0], COMPLETED
 
 
-def can_run(plant: object, p: Params) -> bool:
-    """Whether the compiled engine can run this case.
-
-    Parameters
-    ----------
-    plant : Plant
-        The plant to run.
-    p : Params
-        The parameters (unused: every disturbance is modelled).
-
-    Returns
-    -------
-    bool
-        True for a :class:`~biobalance.sim.mujoco_plant.MujocoPlant` (any feet, muscles,
-        cable, disturbances) and for a :class:`~biobalance.sim.twin.ServoTwinPlant` whose
-        servos are powered only through the loop (not held), whose realisation the kernel
-        knows and whose pulses come from the controller (not a ``reference``:
-        ``simulate --excite`` runs the Python twin); ``sensing`` included.
-    """
-    if type(plant) is MujocoPlant:
-        return True
-    return (
-        isinstance(plant, ServoTwinPlant)
-        and plant.reference is None
-        and not plant.emu.held
-        and plant.realisation in REALISATIONS
-        and not np.any(plant.emu.powered)
-    )
-
-
 def run_compiled(
-    plant: MujocoPlant | ServoTwinPlant,
+    plant: Plant,
     cfg: ControllerConfig,
     log: np.ndarray,
     fall_rad: float,
@@ -413,8 +378,9 @@ def run_compiled(
 
     Parameters
     ----------
-    plant : MujocoPlant or ServoTwinPlant
-        Reset to the initial state already (:func:`can_run`).
+    plant : Plant
+        One whose :attr:`~biobalance.sim.plant.Plant.compiled` is True, reset to the initial
+        state already: the loop runs its :meth:`~biobalance.sim.plant.Plant.compiled_stage`.
     cfg : ControllerConfig
         From :func:`~biobalance.control.controller.configure`.
     log : numpy.ndarray, shape (n_samples, n_columns)
@@ -432,12 +398,9 @@ def run_compiled(
         returns them for this plant (the same bytes, tests/sim/test_engines.py and
         tests/sim/test_twin_engine.py).
     """
-    if isinstance(plant, ServoTwinPlant):
-        mp, servos = plant.plant, _servo_stage(plant)
-        actuator = SERVOS
-    else:
-        mp, servos = plant, _NO_SERVOS
-        actuator = CONTINUOUS_MUSCLES if plant.continuous_muscles else SAMPLED_MUSCLES
+    stage = plant.compiled_stage()
+    mp, actuator = stage.physics, stage.actuator
+    servos = _NO_SERVOS if stage.servos is None else stage.servos
     m, d = mp.model, mp.data
     n = log.shape[0]
     contact = mp.feet == "contact"
@@ -533,104 +496,15 @@ def run_compiled(
         log,
         fall_rad,
     )
-    if isinstance(plant, ServoTwinPlant):
-        if s.shaping and rows > 0:  # the shaper where the Python loop leaves it
-            plant.shaper = CommandShaper(s.shape[0].copy(), s.max_step, plant.ramp_commands)
-            plant.shaper.last = s.shape[1].copy()
-            plant.shaper.k = (rows - 1) // plant.command_every + 1
-        plant.k = rows
+    stage.finish(rows)
     if with_dist:
         dist.k = rows
     return rows, code
 
 
-@dataclass(frozen=True)
-class _ServoStage:
-    """The servo stage's arrays (the plants' own, advanced in place) and settings."""
-
-    c_pipe: np.ndarray  # what the pipeline believes: its servo table with the grid
-    c_phys: np.ndarray  # what the robot has (EmulatedRobot.table)
-    spring_pipe: np.ndarray
-    spring_phys: np.ndarray
-    servo: np.ndarray  # update rate, speed, dead band (EmulatedRobot.servo)
-    arms: np.ndarray  # R [m], the equilibrium realisation's
-    angle: np.ndarray
-    target: np.ndarray
-    commanded: np.ndarray
-    powered: np.ndarray
-    clock: np.ndarray
-    pots: np.ndarray  # ServoTwinPlant.pots
-    vel: np.ndarray  # its VelocityFilter.state
-    shape: np.ndarray  # the shaper's start pulses and last command, made in the kernel
-    every: int = 1
-    realisation: int = 0
-    correct: int = 0
-    quantise: int = 0
-    sensing: int = 0
-    shaping: int = 0
-    ramp_commands: int = 0
-    damping: float = 0.0
-    period: float = 0.0
-    vf_a: float = 0.0
-    vf_period: float = 1.0
-    max_step_us: float = math.nan
-    max_step: float | None = None
-    start_stretch_m: float = 0.0
-
-
 _EMPTY = np.zeros((0, 15))
-_NO_SERVOS = _ServoStage(
+_NO_SERVOS = ServoStage(
     _EMPTY, _EMPTY, np.zeros(4), np.zeros(4), np.ones(3), np.zeros((6, 3)), np.zeros(0),
     np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), np.zeros(2), np.ones((2, 3)),
     np.zeros((3, 3)), np.zeros((2, 0)),
 )  # fmt: skip
-
-
-def _servo_stage(plant: ServoTwinPlant) -> _ServoStage:
-    emu = plant.emu
-    # What the pipeline believes (plant.hw) and what the robot has (emu.hw): the pulses come
-    # from the first, the servos' and springs' response from the second.
-    a_b, a_r = ServoArrays.of(plant.hw), ServoArrays.of(emu.hw)
-    if not (
-        np.array_equal(a_b.joint_index, a_r.joint_index)
-        and np.array_equal(a_b.side_sign, a_r.side_sign)
-    ):
-        raise InputError("twin: the physical hardware must have the believed servos")
-    shaping = plant.opts.command_shaping
-    if shaping and plant.shaper is not None:  # the runner's shaping: made at the first command
-        raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
-    pots, vel, vf_a, vf_period = np.ones((2, 3)), np.zeros((3, 3)), 0.0, 1.0
-    if plant.sensing:  # ServoTwinPlant.digitise's calibration and its VelocityFilter
-        pots, vel = plant.pots, plant.velocity.state
-        vf_a, vf_period = plant.velocity.a, plant.velocity.period_s
-    max_step = plant.hw.safety.max_step_us
-    return _ServoStage(
-        plant.table,
-        emu.table,
-        spring_row(plant.hw),
-        emu.spring,
-        emu.servo,
-        plant.moment_arms,
-        emu.angle_deg,
-        emu.target_deg,
-        emu.commanded_us,
-        emu.powered,
-        emu.clock,
-        pots,
-        vel,
-        np.zeros((2, plant.table.shape[0])),
-        every=plant.command_every,
-        realisation=REALISATIONS.index(plant.realisation),
-        correct=0 if plant.opts.joint_angle_error else 1,
-        quantise=1 if plant.opts.quantization else 0,
-        sensing=1 if plant.sensing else 0,
-        shaping=1 if shaping else 0,
-        ramp_commands=plant.ramp_commands,
-        damping=emu.joint_damping,
-        period=plant.period,
-        vf_a=vf_a,
-        vf_period=vf_period,
-        max_step_us=math.nan if max_step is None else max_step,
-        max_step=max_step,
-        start_stretch_m=start_stretch_m(plant.hw, plant.realisation),
-    )

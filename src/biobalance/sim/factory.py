@@ -62,12 +62,11 @@ def can_compile(plant: Plant, p: Params) -> bool:
     Returns
     -------
     bool
-        :func:`biobalance.sim.compiled.can_run`: the muscle plant with any feet and
-        disturbances, and the actuator twin ready to run from the controller's pulses.
+        The plant's :attr:`~biobalance.sim.plant.Plant.compiled`: the muscle plant with any
+        feet and disturbances, and the actuator twin ready to run from the controller's
+        pulses (every disturbance is modelled, so ``p`` does not change it).
     """
-    from biobalance.sim.compiled import can_run
-
-    return can_run(plant, p)
+    return plant.compiled
 
 
 def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:

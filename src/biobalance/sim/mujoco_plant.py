@@ -46,7 +46,7 @@ from biobalance.config import params
 from biobalance.config.errors import InputError
 from biobalance.config.robot import Robot
 from biobalance.control.controller import Signals
-from biobalance.sim.plant import Plant
+from biobalance.sim.plant import CONTINUOUS_MUSCLES, SAMPLED_MUSCLES, CompiledStage, Plant
 
 __all__ = [
     "BODY_SCALES",
@@ -532,6 +532,18 @@ class MujocoPlant(Plant):
     def continuous_muscles(self) -> bool:
         """True when the muscles are MuJoCo actuators (``simulation.muscles = "continuous"``)."""
         return self.ctrl_index.size > 0
+
+    @property
+    def compiled(self) -> bool:
+        """:attr:`~biobalance.sim.plant.Plant.compiled`: always (any feet, muscles, cable,
+        disturbances)."""
+        return True
+
+    def compiled_stage(self) -> CompiledStage:
+        """:meth:`~biobalance.sim.plant.Plant.compiled_stage`: its muscles, continuous or
+        sampled."""
+        muscles = CONTINUOUS_MUSCLES if self.continuous_muscles else SAMPLED_MUSCLES
+        return CompiledStage(self, muscles)
 
     def scale_bodies(self, scales: Mapping[str, float]) -> float:
         """:meth:`~biobalance.sim.plant.Plant.scale_bodies`, by :func:`scale_bodies`."""

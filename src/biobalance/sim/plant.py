@@ -15,7 +15,8 @@ loop has the same shape, with the robot itself behind a serial line. dm_control 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -25,7 +26,46 @@ if TYPE_CHECKING:
 
     from biobalance.control.controller import Signals
 
-__all__ = ["Plant"]
+__all__ = ["CONTINUOUS_MUSCLES", "SAMPLED_MUSCLES", "SERVOS", "CompiledStage", "Plant"]
+
+# The compiled loop's actuator stages (sim.compiled): the twin's servos and springs, MuJoCo's
+# muscle actuators driven by s_f, or the muscles' torque held on the joints.
+SERVOS, CONTINUOUS_MUSCLES, SAMPLED_MUSCLES = 0, 1, 2
+
+
+def _keep_nothing(rows: int) -> None:
+    """The default :attr:`CompiledStage.finish`: nothing kept beyond the plant's arrays.
+
+    Parameters
+    ----------
+    rows : int
+        The rows the loop filled.
+    """
+
+
+@dataclass(frozen=True)
+class CompiledStage:
+    """What the compiled engine (:mod:`biobalance.sim.compiled`) runs of a plant.
+
+    Attributes
+    ----------
+    physics : MujocoPlant
+        The MuJoCo plant whose ``MjData`` the loop steps (the plant itself, or the twin's
+        robot).
+    actuator : int
+        :data:`SERVOS`, :data:`CONTINUOUS_MUSCLES` or :data:`SAMPLED_MUSCLES`.
+    servos : ServoStage, optional
+        The servo stage's arrays, the plant's own, advanced in place (the twin's); None for
+        the muscles.
+    finish : callable, optional
+        Called with the number of rows the loop filled: what the plant keeps of a run beyond
+        its arrays (the twin's command count and shaper).
+    """
+
+    physics: Any
+    actuator: int
+    servos: Any = None
+    finish: Callable[[int], None] = _keep_nothing
 
 
 @runtime_checkable
@@ -46,6 +86,9 @@ class Plant(Protocol):
     sensing : bool
         The plant models its sensors (:meth:`digitise` changes the readings): the loop then
         logs the true joints beside the sensed ones. False unless a plant says otherwise.
+    compiled : bool
+        The compiled engine runs the plant as it is now (:meth:`compiled_stage`). False unless
+        a plant says otherwise: the Python loop runs every plant.
     """
 
     model: mujoco.MjModel
@@ -53,6 +96,25 @@ class Plant(Protocol):
     extra_columns: tuple[str, ...]
     meta: dict[str, Any]
     sensing: bool = False
+
+    @property
+    def compiled(self) -> bool:
+        """The compiled engine runs the plant as it is now (by default: no)."""
+        return False
+
+    def compiled_stage(self) -> CompiledStage:
+        """The plant's stages for the compiled engine, on its own arrays, after :meth:`reset`.
+
+        Returns
+        -------
+        CompiledStage
+
+        Raises
+        ------
+        TypeError
+            By default, and wherever :attr:`compiled` is False: the Python loop runs it.
+        """
+        raise TypeError(f"{type(self).__name__} has no compiled stage: the Python loop runs it")
 
     def scale_bodies(self, scales: Mapping[str, float]) -> float:
         """Scale the robot's bodies in the model, before the first :meth:`reset` (the contact

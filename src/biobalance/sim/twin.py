@@ -45,7 +45,7 @@ Three options, all off by default:
   its output is not sent. The log gains ``t_sent_s`` (when the row's pulses were applied,
   from the start [s]) and ``period_s`` (the time since the previous sample [s], 0 on the
   first), the columns ``biobalance identify`` reads from a ``run`` log. Only the Python
-  engine runs it (``sim.compiled.can_run``).
+  engine runs it (:attr:`ServoTwinPlant.compiled`).
 
 Every imperfection can be switched off on its own (:class:`ServoOptions`); with all of them
 off ("ideal servos") the springs deliver exactly the commanded torque at every sample, and the
@@ -57,10 +57,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields, replace
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params, moment_arms
 from biobalance.config.robot import Robot
 from biobalance.control.controller import Signals
@@ -68,15 +70,15 @@ from biobalance.hardware import boards, pipeline
 from biobalance.hardware.budget import budget
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.pipeline.pulses import grid_pulses
-from biobalance.hardware.safety import CommandShaper, start_pulses
+from biobalance.hardware.safety import CommandShaper, start_pulses, start_stretch_m
 from biobalance.hardware.sensors import VelocityFilter, pot_reading
-from biobalance.sim.plant import Plant
+from biobalance.sim.plant import SERVOS, CompiledStage, Plant
 from biobalance.sim.servo_robot import JOINT_DAMPING_N_M_S, STALL_TORQUE_N_M, EmulatedRobot
 
 if TYPE_CHECKING:
     import mujoco
 
-__all__ = ["ServoOptions", "ServoTwinPlant", "twin_hardware"]
+__all__ = ["ServoOptions", "ServoStage", "ServoTwinPlant", "twin_hardware"]
 
 BIG = 1e12  # "infinite" rate or speed
 
@@ -195,6 +197,42 @@ def twin_hardware(hw: HardwareConfig, opts: ServoOptions) -> HardwareConfig:
         else tuple(s.model_copy(update={"min_us": -BIG, "max_us": BIG}) for s in hw.servos)
     )
     return hw.model_copy(update={"servo_model": model, "spring": spring, "servos": servos})
+
+
+@dataclass(frozen=True)
+class ServoStage:
+    """The twin's servo stage as the compiled engine runs it
+    (:meth:`ServoTwinPlant.compiled_stage`): the plant's own arrays, advanced in place, and
+    its settings as numbers."""
+
+    c_pipe: np.ndarray  # what the pipeline believes: its servo table with the grid
+    c_phys: np.ndarray  # what the robot has (EmulatedRobot.table)
+    spring_pipe: np.ndarray
+    spring_phys: np.ndarray
+    servo: np.ndarray  # update rate, speed, dead band (EmulatedRobot.servo)
+    arms: np.ndarray  # R [m], the equilibrium realisation's
+    angle: np.ndarray
+    target: np.ndarray
+    commanded: np.ndarray
+    powered: np.ndarray
+    clock: np.ndarray
+    pots: np.ndarray  # ServoTwinPlant.pots
+    vel: np.ndarray  # the twin's VelocityFilter.state
+    shape: np.ndarray  # the shaper's start pulses and last command, made in the kernel
+    every: int = 1
+    realisation: int = 0
+    correct: int = 0
+    quantise: int = 0
+    sensing: int = 0
+    shaping: int = 0
+    ramp_commands: int = 0
+    damping: float = 0.0
+    period: float = 0.0
+    vf_a: float = 0.0
+    vf_period: float = 1.0
+    max_step_us: float = math.nan
+    max_step: float | None = None
+    start_stretch_m: float = 0.0
 
 
 class ServoTwinPlant(Plant):
@@ -496,6 +534,91 @@ class ServoTwinPlant(Plant):
         """
         command_hz = 1.0 / (self.command_every * self.period)
         return round(self.hw.safety.start_ramp_s * command_hz)
+
+    @property
+    def compiled(self) -> bool:
+        """:attr:`~biobalance.sim.plant.Plant.compiled`: the servos powered only through the
+        loop (not held), a realisation the kernel knows, the pulses from the controller (a
+        ``reference``, ``simulate --excite``, runs on the Python twin); ``sensing`` included."""
+        return (
+            self.reference is None
+            and not self.emu.held
+            and self.realisation in pipeline.REALISATIONS
+            and not np.any(self.emu.powered)
+        )
+
+    def compiled_stage(self) -> CompiledStage:
+        """:meth:`~biobalance.sim.plant.Plant.compiled_stage`: the robot plant, and the servo
+        stage over the pipeline's and the emulated robot's arrays.
+
+        Returns
+        -------
+        CompiledStage
+            Its ``finish`` leaves the command count and the shaper where the Python loop
+            leaves them.
+
+        Raises
+        ------
+        InputError
+            The physical hardware has other servos than the believed one.
+        RuntimeError
+            The plant has run since its last :meth:`reset`.
+        """
+        emu = self.emu
+        # What the pipeline believes (self.hw) and what the robot has (emu.hw): the pulses come
+        # from the first, the servos' and springs' response from the second.
+        a_b, a_r = pipeline.ServoArrays.of(self.hw), pipeline.ServoArrays.of(emu.hw)
+        if not (
+            np.array_equal(a_b.joint_index, a_r.joint_index)
+            and np.array_equal(a_b.side_sign, a_r.side_sign)
+        ):
+            raise InputError("twin: the physical hardware must have the believed servos")
+        shaping = self.opts.command_shaping
+        if shaping and self.shaper is not None:  # the runner's shaping: made at the first command
+            raise RuntimeError("twin: the compiled engine starts a run; reset the plant first")
+        pots, vel, vf_a, vf_period = np.ones((2, 3)), np.zeros((3, 3)), 0.0, 1.0
+        if self.sensing:  # digitise's calibration and the VelocityFilter
+            pots, vel = self.pots, self.velocity.state
+            vf_a, vf_period = self.velocity.a, self.velocity.period_s
+        max_step = self.hw.safety.max_step_us
+        stage = ServoStage(
+            self.table,
+            emu.table,
+            pipeline.spring_row(self.hw),
+            emu.spring,
+            emu.servo,
+            self.moment_arms,
+            emu.angle_deg,
+            emu.target_deg,
+            emu.commanded_us,
+            emu.powered,
+            emu.clock,
+            pots,
+            vel,
+            np.zeros((2, self.table.shape[0])),
+            every=self.command_every,
+            realisation=pipeline.REALISATIONS.index(self.realisation),
+            correct=0 if self.opts.joint_angle_error else 1,
+            quantise=1 if self.opts.quantization else 0,
+            sensing=1 if self.sensing else 0,
+            shaping=1 if shaping else 0,
+            ramp_commands=self.ramp_commands,
+            damping=emu.joint_damping,
+            period=self.period,
+            vf_a=vf_a,
+            vf_period=vf_period,
+            max_step_us=math.nan if max_step is None else max_step,
+            max_step=max_step,
+            start_stretch_m=start_stretch_m(self.hw, self.realisation),
+        )
+        return CompiledStage(self.plant, SERVOS, stage, partial(self._compiled_finish, stage))
+
+    def _compiled_finish(self, stage: ServoStage, rows: int) -> None:
+        if stage.shaping and rows > 0:  # the shaper where the Python loop leaves it
+            self.shaper = CommandShaper(stage.shape[0].copy(), stage.max_step, self.ramp_commands)
+            self.shaper.last = stage.shape[1].copy()
+            self.shaper.k = (rows - 1) // self.command_every + 1
+        self.k = rows
 
     def push(self, xfrc: np.ndarray) -> None:
         """:meth:`~biobalance.sim.plant.Plant.push` on the robot."""
