@@ -40,3 +40,25 @@ def test_the_figures_and_study_commands_exist():
         assert (ROOT / "docs" / fig).is_file(), fig
     for module in set(re.findall(r"python -m (studies\.\w+)", DOC)):
         assert (ROOT / (module.replace(".", "/") + ".py")).is_file(), module
+
+
+def test_the_page_quotes_how_soon_the_robot_falls_without_its_controller():
+    """The pseudo-terminal check's counterfactual: the nominal compliant robot, the check's
+    start and noise, the controller off, falls at the time the page gives."""
+    from biobalance.config.params import load_params
+    from biobalance.experiments.trials import Trial, robot_output, run_trials
+
+    hw = load_hardware(ROOT / "examples" / "hardware" / "maestro-compliant.toml")
+    off = Trial(
+        {"initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": 10.0,
+         "plant.feet": "contact", "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
+         "controller.variant": "off", "controller.rate_hz": 500.0, **hw.control.gain_updates()},
+        hw, sensing=True,
+    )  # fmt: skip
+    s = run_trials(load_params(), load_robot(), [off], robot_output(), threads=1)[0]
+    assert s["fell"]
+    quoted = re.search(r"the nominal robot falls at ([\d.]+) s without its controller", DOC)
+    assert quoted and float(quoted[1]) == round(s["t_end_s"], 1), (quoted, s["t_end_s"])
+    ratio = re.search(r"for about (\w+) times as long as it stands alone", DOC)
+    words = {"eight": 8, "nine": 9, "seven": 7, "six": 6, "ten": 10}
+    assert ratio and words[ratio[1]] == int(10.0 / s["t_end_s"]), (ratio, s["t_end_s"])

@@ -16,7 +16,6 @@ import tty
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
@@ -24,8 +23,8 @@ from biobalance.hardware.config import load_hardware
 from biobalance.hardware.emulator import serve
 from biobalance.sim.servo_robot import EmulatedRobot
 
-# Wall-clock loops over a pseudo-terminal: run alone, not beside other tests (make test).
-pytestmark = pytest.mark.realtime
+# Not marked realtime: nothing here is judged on the clock (the loop must survive the flood
+# and answer exactly after it, however late its ticks), so it runs beside the other tests.
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "hardware"
 FUZZ_S = 10.5

@@ -491,6 +491,7 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
 
 
 COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"
+COMPLIANT_RUN_S = 10.0  # wall time driven [s]; unaided, the robot falls in its first quarter
 
 
 @pytest.mark.realtime
@@ -498,12 +499,13 @@ COMPLIANT = MAESTRO.parent / "maestro-compliant.toml"
 def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_path, perturb):
     """The compliant profile (ankle springs 0.80 m g h: it falls with the controller off) over
     the pseudo-terminal: ``run`` with the profile's own [control] (the equilibrium realisation,
-    its gains, the Kalman estimate of the pots) drives ``emulate --feet contact`` for 20 s of
-    wall time from the paper's +0.02 rad, 0.1 deg rms noise on every pot, the nominal robot and
-    one with hidden deviations (``--perturb``); the emulator's own truth says it stood, feet
-    down, all the while it was driven. The same robot in the twin with the controller off
-    falls (in-process, the deviations from the emulator's ``--truth``): balanced by the
-    controller, not held by the springs.
+    its gains, the Kalman estimate of the pots) drives ``emulate --feet contact`` for
+    :data:`COMPLIANT_RUN_S` of wall time from the paper's +0.02 rad, 0.1 deg rms noise on every
+    pot, the nominal robot and one with hidden deviations (``--perturb``); the emulator's own
+    truth says it stood, feet down, all the while it was driven. The same robot in the twin
+    with the controller off falls (in-process, the deviations from the emulator's ``--truth``)
+    within the run's first quarter (the nominal one at 1.2 s): balanced by the controller, not
+    held by the springs, for several times as long as it stands without it.
 
     The loop samples at 500 Hz (``run --rate 500``). A robot its springs do not hold needs the
     loop to keep time: the runner re-anchors a late sample instead of bursting through it, so
@@ -531,8 +533,8 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     try:
         r = subprocess.run(
             [*CLI, "run", "--hardware", str(COMPLIANT), "--port", str(link), "--log",
-             str(tmp_path / "log"), "--duration", "20", "--rate", "500", "--watchdog-ms",
-             "500", "--max-overruns-pct", "100"],
+             str(tmp_path / "log"), "--duration", f"{COMPLIANT_RUN_S:g}", "--rate", "500",
+             "--watchdog-ms", "500", "--max-overruns-pct", "100"],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
     finally:
@@ -541,15 +543,15 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
     assert r.returncode == 0, (r.stderr[-300:], emu_err[-300:])
     verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
     assert verdict["stands"] and not verdict["feet_lifted"], (verdict, emu_err)
-    assert verdict["controlled_s"] >= 19.5, verdict  # driven the whole run, not a short one
+    assert verdict["controlled_s"] >= COMPLIANT_RUN_S - 0.5, verdict  # the whole run, driven
     # the same robot, the controller off: the twin's verdict on the emulator's deviations
     hw = load_hardware(COMPLIANT)
     dev = None if perturb is None else load_physical(tmp_path / "dev.json", hw, "test")
     off = Trial(
-        {"initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": 20.0,
+        {"initial.q_rad": [0.02, 0.0, 0.0], "simulation.duration_s": COMPLIANT_RUN_S,
          "plant.feet": "contact", "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1],
          "controller.variant": "off", "controller.rate_hz": 500.0, **hw.control.gain_updates()},
         hw, sensing=True, deviation=dev,
     )  # fmt: skip
     s = run_trials(load_params(), load_robot(), [off], robot_output(), threads=1)[0]
-    assert s["fell"], s["outcome"]
+    assert s["fell"] and s["t_end_s"] < COMPLIANT_RUN_S / 4, (s["outcome"], s["t_end_s"])
