@@ -184,6 +184,22 @@ def test_auto_picks_the_compiled_twin():
     assert can_compile(build_plant(p, ROBOT, MAESTRO), p)
 
 
+@pytest.mark.parametrize("first", ["compiled", "python"])
+def test_a_twin_runs_again_on_either_engine_as_a_fresh_one(first):
+    """One twin plant simulated twice (a user's loop over initial conditions): the second run
+    starts with the servos off, as a fresh plant's first, and gives a fresh plant's bytes on
+    either engine. (A run used to leave the servos powered: the compiled engine refused the
+    plant from then on, and auto fell back to Python.)"""
+    p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.3})
+    again = p.with_updates({"initial.q_rad": [-0.01, 0.0, 0.01]})
+    fresh = simulate(again, build_plant(again, ROBOT, MAESTRO), "python")
+    plant = build_plant(p, ROBOT, MAESTRO)
+    simulate(p, plant, first)
+    for engine in ("compiled", "python"):
+        second = simulate(again, plant, engine)
+        assert np.array_equal(second.log, fresh.log, equal_nan=True), engine
+
+
 def test_unknown_realisation_is_an_input_error():
     from biobalance.config.errors import InputError
     from biobalance.sim.twin import ServoTwinPlant

@@ -164,11 +164,9 @@ class EmulatedRobot:
 
     def __post_init__(self) -> None:
         n = len(self.hw.servos)
-        rest = np.array([pipeline.pulse_to_servo_angle(s, s.neutral_us) for s in self.hw.servos])
-        self.angle_deg = rest.copy()
-        self.target_deg = rest.copy()
-        self.commanded_us = np.full(n, np.nan)
-        self.powered = np.zeros(n, dtype=bool)
+        self.angle_deg, self.target_deg = np.empty(n), np.empty(n)
+        self.commanded_us, self.powered = np.empty(n), np.empty(n, dtype=bool)
+        self.switch_off()
         arrays = pipeline.ServoArrays.of(self.hw)
         # The tension above which a servo is back-driven [N]: stall torque over horn radius.
         self.stall_force_N = self.stall_torque_N_m / arrays.horn_radius_m
@@ -263,6 +261,17 @@ class EmulatedRobot:
             self.powered[servo] = True
             self.commanded_us[servo] = pulse_us
             self.held = self.jig
+
+    def switch_off(self) -> None:
+        """Every servo as at power-up: off, nothing commanded, its horn at the neutral pulse's
+        angle; the emulated clock at 0. In place (the arrays stay the same objects)."""
+        self.angle_deg[:] = self.target_deg[:] = [
+            pipeline.pulse_to_servo_angle(s, s.neutral_us) for s in self.hw.servos
+        ]
+        self.commanded_us[:] = np.nan
+        self.powered[:] = False
+        self.clock[:] = 0.0
+        self.springs_mean_N_m[:] = np.nan
 
     def hold_at(self, q_rad: np.ndarray) -> None:
         """Hold the robot still at a posture (a jig, or the experimenter's hands).

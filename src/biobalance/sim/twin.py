@@ -423,8 +423,11 @@ class ServoTwinPlant(Plant):
         return weight
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """:meth:`~biobalance.sim.plant.Plant.reset` of the robot; commands start afresh."""
+        """:meth:`~biobalance.sim.plant.Plant.reset` of the robot; the servos switched off
+        (:meth:`~biobalance.sim.servo_robot.EmulatedRobot.switch_off`), so commands start
+        afresh, and either engine can run the plant again."""
         self.plant.reset(q, qd)
+        self.emu.switch_off()
         self.k = 0
         self._t_sent = self._t_sample = 0.0
         self._q_read = None  # the controller's first reading: the posture the start ramps from
@@ -537,14 +540,14 @@ class ServoTwinPlant(Plant):
 
     @property
     def compiled(self) -> bool:
-        """:attr:`~biobalance.sim.plant.Plant.compiled`: the servos powered only through the
-        loop (not held), a realisation the kernel knows, the pulses from the controller (a
-        ``reference``, ``simulate --excite``, runs on the Python twin); ``sensing`` included."""
+        """:attr:`~biobalance.sim.plant.Plant.compiled`: the robot not held (a jig's), a
+        realisation the kernel knows, the pulses from the controller (a ``reference``,
+        ``simulate --excite``, runs on the Python twin); ``sensing`` included. The servos
+        start switched off whatever the last run left (:meth:`reset`)."""
         return (
             self.reference is None
             and not self.emu.held
             and self.realisation in pipeline.REALISATIONS
-            and not np.any(self.emu.powered)
         )
 
     def compiled_stage(self) -> CompiledStage:
