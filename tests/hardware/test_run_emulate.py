@@ -126,25 +126,33 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
 @pytest.mark.realtime
 def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     link = tmp_path / "robot.tty"
-    # the emulator's 8 s count from its own start: the runner's start-up (2-3 s, more on a
-    # loaded machine) must leave it samples to run before the line goes
-    emu = start_emulator(link, "--duration", "8")
-    r = subprocess.run(
-        # a wide joint limit: the runner must still be running when it is killed
+    emu = start_emulator(link)
+    run = subprocess.Popen(
+        # a wide joint limit: the runner must still be running when the line goes
         run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=120,
     )
-    stop_emulator(emu, ends_itself=True)
-    assert r.returncode == 1
-    last = r.stderr.strip().splitlines()[-1]
-    assert last.startswith("stopped: serial error")
+    try:
+        csv = tmp_path / "log" / "trajectory.csv"
+        t_end = time.monotonic() + 60
+        while not (csv.exists() and csv.stat().st_size > 20_000):  # running for a while
+            assert run.poll() is None and time.monotonic() < t_end, run.stderr
+            time.sleep(0.05)
+    finally:
+        stop_emulator(emu)  # the emulator exits and its end of the line closes
+    t_gone = time.monotonic()
+    _, stderr = run.communicate(timeout=30)
+    assert time.monotonic() - t_gone < 5.0  # it stopped when the line went, not at 30 s
+    assert run.returncode == 1
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("stopped: serial error"), last
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     assert timing["extra"]["stop_latency_ms"] < 100.0
     data = read_log(tmp_path / "log" / "trajectory.csv")
     assert data.shape[0] == timing["samples"] > 100  # every sample run is on disk
-    assert data[-1, 0] < 8.0  # it stopped when the emulator went, not at 30 s
+    assert data[-1, 0] < 25.0
 
 
 @pytest.mark.parametrize(
