@@ -7,9 +7,12 @@
 Each case is the ``biobalance`` executable in a subprocess, timed wall-clock (and its CPU
 time, user + system over all its threads, from ``wait4``: what other load on the machine
 disturbs least). Start-up (imports, numba's cache, MuJoCo's compile of the robot) is
-subtracted as (t(21 s) - t(1 s)) / 20 s: the time per simulated second, whose inverse is the
-real-time factor of the work that grows with the run. The 1 s and 21 s runs alternate, best
-of ``repeats`` each after one warm-up, so a burst of load elsewhere hits both alike. The load
+subtracted as (t(101 s) - t(1 s)) / 100 s: the time per simulated second, whose inverse is the
+real-time factor of the work that grows with the run (100 s, not less: the batch engine's
+20 s cost less than the start-up's own scatter, and their difference came out negative).
+The 1 s and 101 s runs alternate, best of ``repeats`` each after one warm-up, so a burst of
+load elsewhere hits both alike; a difference that is still not positive is reported as n/a,
+never as a factor. The load
 average is printed beside the results: on a shared machine the wall times mean little without
 it.
 
@@ -29,6 +32,16 @@ invalidated numba's cache mid-run; ``--repeats 5``). Wall x; CPU x per run:
     3.6-4.6  0.51 s  2.99 s    136x; 124x  333x; 201x  118x; 212x     5.9x            22x
     4.3-4.9  0.62 s  3.44 s     83x;  70x  212x; 181x  222x; 345x     8.7x            27x
     (before: compiled 17x, batch 19x wall at load ~1.2, --repeats 1; first reported: 49-67x)
+
+On the 2-core AMD EPYC VM (load 0.9-1.4, ``--repeats 3``, the 100 s difference), this tree
+and the tree before the robot side's consolidation (6b87223) in one session:
+
+    tree     --help  1 s sim   auto        compiled    batch       batch+parquet  CSV    GRF
+    now      0.26 s  1.50 s    210x; 158x  100x;  85x  304x; 213x  228x; 181x     10.8x  36x
+    6b87223  0.33 s  1.83 s    368x; 237x  123x; 104x  300x; 219x  350x; 252x      9.3x  42x
+
+``auto`` runs the batch engine here, so its column and ``batch``'s time the same work: their
+spread (210-368x) is this machine's, and the other columns' differences lie within it.
 
 In-process, best of 7, ms per simulated second (same machine, load 4-7): batch engine
 1.1-1.4; trajectory.csv formatting 1.7-2.2 (2 threads); ground reaction 0.33-0.6 in closed
@@ -55,6 +68,7 @@ from pathlib import Path
 from machine import cpu_name
 
 EXE = str(Path(sys.executable).parent / "biobalance")
+EXTRA_S = 100.0  # the longer run's extra simulated seconds [s]
 
 
 def once(args: list[str]) -> tuple[float, float]:
@@ -85,24 +99,35 @@ def best(cases: dict[str, list[str]], repeats: int) -> dict[str, dict[str, float
     return out
 
 
-def per_second(extra: list[str], repeats: int) -> dict[str, float]:
-    """t(1 s), t(21 s) [s] and the real-time factor of the marginal cost (wall and CPU)."""
+def per_second(extra: list[str], repeats: int) -> dict[str, float | None]:
+    """t(1 s), t(1 s + EXTRA_S) [s] and the real-time factor of the marginal cost (wall and
+    CPU); a factor is None where the difference is lost in the machine's noise."""
+    long = f"{1 + EXTRA_S:g}"
     r = best(
         {
             "1": ["simulate", "--out", "{out}", "--duration", "1", *extra],
-            "21": ["simulate", "--out", "{out}", "--duration", "21", *extra],
+            long: ["simulate", "--out", "{out}", "--duration", long, *extra],
         },
         repeats,
     )
-    t1, t21 = r["1"], r["21"]
+    t1, tl = r["1"], r[long]
+
+    def factor(dt: float) -> float | None:
+        return EXTRA_S / dt if dt > 0 else None
+
     return {
         "t_1s_s": t1["wall_s"],
-        "t_21s_s": t21["wall_s"],
-        "realtime_x": 20.0 / (t21["wall_s"] - t1["wall_s"]),
+        "t_long_s": tl["wall_s"],
+        "long_duration_s": 1 + EXTRA_S,
+        "realtime_x": factor(tl["wall_s"] - t1["wall_s"]),
         "cpu_1s_s": t1["cpu_s"],
-        "cpu_21s_s": t21["cpu_s"],
-        "realtime_cpu_x": 20.0 / (t21["cpu_s"] - t1["cpu_s"]),
+        "cpu_long_s": tl["cpu_s"],
+        "realtime_cpu_x": factor(tl["cpu_s"] - t1["cpu_s"]),
     }
+
+
+def _x(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.0f}x"
 
 
 def in_process_baselines(repeats: int) -> dict[str, dict[str, float]]:
@@ -165,16 +190,18 @@ def main() -> None:
     r["load_average_after"] = os.getloadavg()
     print(json.dumps(r, indent=2))
     d, c, b, bp = r["default"], r["compiled"], r["batch"], r["batch_parquet"]
+    factors = [x[k] for x in (d, c, b, bp) for k in ("realtime_x", "realtime_cpu_x")]
+    noise = " (n/a: the difference within the noise)" if None in factors else ""
     print(
         f"{r['cpu']}, {r['cores']} cores, load {r['load_average_before'][0]:.1f} -> "
         f"{r['load_average_after'][0]:.1f}\n"
         f"--help {r['help']['wall_s']:.2f} s (target < 0.6); 1 s simulate "
         f"{d['t_1s_s']:.2f} s (target < 1.5)\n"
         f"real time, files included (wall; CPU): simulate as typed (auto) "
-        f"{d['realtime_x']:.0f}x; {d['realtime_cpu_x']:.0f}x (target >= 300x); baselines: "
-        f"compiled {c['realtime_x']:.0f}x; "
-        f"{c['realtime_cpu_x']:.0f}x, batch {b['realtime_x']:.0f}x; {b['realtime_cpu_x']:.0f}x, "
-        f"batch+parquet {bp['realtime_x']:.0f}x; {bp['realtime_cpu_x']:.0f}x\n"
+        f"{_x(d['realtime_x'])}; {_x(d['realtime_cpu_x'])} (target >= 300x); baselines: "
+        f"compiled {_x(c['realtime_x'])}; {_x(c['realtime_cpu_x'])}, batch "
+        f"{_x(b['realtime_x'])}; {_x(b['realtime_cpu_x'])}, batch+parquet "
+        f"{_x(bp['realtime_x'])}; {_x(bp['realtime_cpu_x'])}{noise}\n"
         f"CSV writer {r['csv_writer']['speedup_x']:.1f}x np.savetxt; ground reaction "
         f"{r['ground_reaction']['speedup_x']:.0f}x MuJoCo's inverse dynamics"
     )

@@ -12,14 +12,16 @@ machine, one core each (``taskset``-free: the loop is single-threaded):
 
 The shipped profile uses the equilibrium realisation and carries its gains
 (docs/realisations.md), so both engines simulate the whole run (its summary's ``stop`` is
-printed to show it). Each engine's time is the subprocess's, less that of
-``biobalance simulate --duration 0.001`` (start-up, imports, loading the numba cache, writing
-a 2-row log): the loop plus the duration-dependent part of writing the files. It is measured
-as CPU time (user + system of the subprocess), which other processes on a shared machine
-inflate far less than wall time; the wall-time factor is printed beside it. The best of
-``--repeat`` runs is reported (the first run after an edit of the package recompiles the
-kernels: rerun). ``--parquet`` times the compiled run once more writing
-``trajectory.parquet``, which shows the CSV formatting's share.
+printed to show it). Each engine is timed as typed (the trial of ``--duration``, start-up
+and files included) and by its loop alone: the trial alternates with one :data:`LONG` times
+as long, and the cost of the extra simulated seconds is their difference (start-up, imports,
+loading the numba cache cancel), the median over ``--repeat`` such pairs, their range beside
+it. Subtracting a separately timed 1 ms run instead gave negative factors on a shared VM,
+where the start-up's scatter exceeded a compiled 20 s loop. It is measured as CPU time (user
++ system of the subprocess), which other processes on a shared machine inflate far less than
+wall time; the wall-time factor is printed beside it. A warm-up run comes first (after an
+edit of the package it compiles the kernels). ``--parquet`` times the compiled run again
+writing ``trajectory.parquet``, which shows the CSV formatting's share.
 
 ``--sweep-trials N`` also times ``biobalance sweep --workers 1`` over the first N trials of
 ``examples/sweeps/robot-robust.toml`` (the robustness Monte Carlo: 38 unknowns drawn, 10-bit pots,
@@ -28,7 +30,8 @@ its figures included; the simulated seconds over its wall and CPU seconds. ``--f
 draws the factors (docs/figures/twin_speed.png).
 
 Measured on the 2-core Intel Xeon development VM, load 1-2 (other sessions),
-``--duration 20 --repeat 3 --sweep-trials 150``:
+``--duration 20 --repeat 3 --sweep-trials 150``, when a compiled run was timed less a 1 ms
+run's start-up:
 
 - ``sweep``, 150 trials of 20 s on one worker, as typed: 3000 s simulated in 54.0 s wall,
   54.4 s CPU: **55x real time** (the target: 50x on one core for a 20 s trial); the
@@ -39,6 +42,20 @@ Measured on the 2-core Intel Xeon development VM, load 1-2 (other sessions),
   20 s run takes ~1.4 s wall (~15x). No single ``simulate`` can reach 50x as typed: the
   start-up alone is 2.5x the 0.4 s a 20 s trial may take.
 - ``simulate --engine python``: 3.1 s CPU (6.4x); the compiled twin 7.5x faster.
+
+On the 2-core AMD EPYC VM (load 0.3-1.4), ``--duration 20 --repeat 3``, two rounds of three
+trees interleaved in one session (each tree's package on PYTHONPATH, this script for all):
+this tree, the session's start before it (8b52119), and the tree before the robot side's
+consolidation (6b87223). The compiled loop alone, ms CPU per simulated second (median of 3
+pairs; as typed, the 20 s trial's s CPU):
+
+    tree      round 1                round 2
+    now       22.2 (45x); 1.99 s     27.6 (36x); 2.29 s
+    8b52119   22.2 (45x); 2.25 s     23.2 (43x); 2.09 s
+    6b87223   26.9 (37x); 2.57 s     23.5 (43x); 2.46 s
+
+The Python loop's pairs scattered too widely here to compare (20-220 ms per simulated s
+within one tree's three pairs).
 
 Where a compiled trial's time goes (``time.thread_time``, in one process): MuJoCo is ~90 % of
 the kernel (per sample the contact columns' ``mj_forward`` at the sample instant and two 0.5 ms
@@ -54,6 +71,7 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -65,6 +83,7 @@ from machine import cpu_name
 ROOT = Path(__file__).resolve().parents[1]
 HW = ROOT / "examples" / "hardware" / "maestro.toml"
 EXE = Path(sys.executable).parent / "biobalance"
+LONG = {"compiled": 5, "python": 2}  # the longer run's multiple of --duration, per engine
 
 
 def run(
@@ -147,30 +166,38 @@ def main() -> None:
         if a.parquet:  # the same loop, the log written by pyarrow: the CSV formatting's share
             variants["compiled-parquet"] = ("compiled", "parquet")
         for name, (engine, fmt) in variants.items():
-            # start-up, imports, the numba cache, writing a 2-row log; the first run also
-            # compiles the kernels if the package changed since they were cached
-            zero = [run(engine, 0.001, Path(tmp) / f"z{name}{i}", hw, fmt) for i in range(3)]
-            base_wall = min(z[0] for z in zero[1:])
-            base_cpu = min(z[1] for z in zero[1:])
-            walls, cpus, summary = [], [], None
-            for i in range(a.repeat if engine == "compiled" else 1):
+            # A warm-up run: after an edit of the package it compiles the kernels.
+            run(engine, 0.001, Path(tmp) / f"z{name}", hw, fmt)
+            k = LONG[engine]
+            typed, per_cpu, per_wall, summary = [], [], [], None
+            # Alternate the trial and one k times as long, so that a burst of load elsewhere
+            # hits both alike; the difference is the cost of the simulated seconds alone.
+            for i in range(a.repeat):
                 wall, cpu, summary = run(engine, a.duration, Path(tmp) / f"{name}{i}", hw, fmt)
-                walls.append(wall)
-                cpus.append(cpu)
-            sim_s = float(summary.get("t_end_s", a.duration))
-            loop_wall = max(min(walls) - base_wall, 1e-9)
-            loop_cpu = max(min(cpus) - base_cpu, 1e-9)
+                w_long, c_long, s_long = run(
+                    engine, k * a.duration, Path(tmp) / f"{name}{i}long", hw, fmt
+                )
+                sim_s = float(summary.get("t_end_s", a.duration))
+                extra_s = float(s_long.get("t_end_s", k * a.duration)) - sim_s
+                if extra_s <= 0:
+                    raise SystemExit(f"{name}: the longer run simulated no longer (it fell?)")
+                typed.append((wall, cpu))
+                per_cpu.append((c_long - cpu) / extra_s)
+                per_wall.append((w_long - wall) / extra_s)
+            cpu_per_s, wall_per_s = statistics.median(per_cpu), statistics.median(per_wall)
             rows[name] = {
-                "wall_s": min(walls),
-                "cpu_s": min(cpus),
-                "startup_wall_s": base_wall,
-                "startup_cpu_s": base_cpu,
-                "loop_wall_s": loop_wall,
-                "loop_cpu_s": loop_cpu,
+                "wall_s": min(t[0] for t in typed),
+                "cpu_s": min(t[1] for t in typed),
                 "stop": summary.get("stop"),
                 "simulated_s": sim_s,
-                "x_real_time_cpu": sim_s / loop_cpu,
-                "x_real_time_wall": sim_s / loop_wall,
+                "long_run_x": k,
+                "cpu_s_per_simulated_s": cpu_per_s,
+                "cpu_s_per_simulated_s_range": [min(per_cpu), max(per_cpu)],
+                "wall_s_per_simulated_s": wall_per_s,
+                # the loop alone: None where the difference is lost in the machine's noise
+                "x_real_time_cpu": 1.0 / cpu_per_s if cpu_per_s > 0 else None,
+                "x_real_time_wall": 1.0 / wall_per_s if wall_per_s > 0 else None,
+                "startup_cpu_s": min(t[1] for t in typed) - cpu_per_s * sim_s,
             }
         if a.sweep_trials:
             wall, cpu, simulated = run_sweep(a.sweep_trials, a.duration, Path(tmp) / "sweep")
@@ -182,19 +209,31 @@ def main() -> None:
                 "x_real_time_cpu": simulated / cpu,
                 "x_real_time_wall": simulated / wall,
             }
-    per = {k: r["loop_cpu_s"] / r["simulated_s"] for k, r in rows.items() if k in variants}
-    rows["speedup_cpu"] = per["python"] / per["compiled"]
+    per = {k: r["cpu_s_per_simulated_s"] for k, r in rows.items() if k in variants}
+    rows["speedup_cpu"] = (
+        per["python"] / per["compiled"] if per["python"] > 0 and per["compiled"] > 0 else None
+    )
     rows["cpu"] = cpu_name()
     print(f"machine: {rows['cpu']}")
     for name in variants:
         r = rows[name]
+        lo, hi = r["cpu_s_per_simulated_s_range"]
         print(
-            f"{name:16s} stop={r['stop']} simulated {r['simulated_s']:.2f} s: "
-            f"loop {r['loop_cpu_s']:.3f} s CPU -> {r['x_real_time_cpu']:.1f}x real time "
-            f"(wall: loop {r['loop_wall_s']:.3f} s, {r['x_real_time_wall']:.1f}x; "
-            f"start-up {r['startup_wall_s']:.2f} s wall, {r['startup_cpu_s']:.2f} s CPU)"
+            f"{name:16s} stop={r['stop']}: as typed, {r['simulated_s']:.0f} s simulated in "
+            f"{r['cpu_s']:.2f} s CPU, {r['wall_s']:.2f} s wall "
+            f"({r['simulated_s'] / r['cpu_s']:.1f}x real time); the loop alone "
+            f"{1e3 * r['cpu_s_per_simulated_s']:.1f} ms CPU per simulated s "
+            f"({1e3 * lo:.1f}-{1e3 * hi:.1f} over {a.repeat} pairs with a {r['long_run_x']}x "
+            f"longer run): {_factor(r['x_real_time_cpu'])} "
+            f"(wall {_factor(r['x_real_time_wall'])}); start-up and files "
+            f"~{r['startup_cpu_s']:.2f} s CPU"
         )
-    print(f"compiled / python: {rows['speedup_cpu']:.1f}x faster per simulated second (CPU)")
+    speedup = rows["speedup_cpu"]
+    print(
+        "compiled / python: "
+        + ("n/a" if speedup is None else f"{speedup:.1f}x faster")
+        + " per simulated second (CPU)"
+    )
     if "sweep" in rows:
         r = rows["sweep"]
         print(
@@ -207,6 +246,10 @@ def main() -> None:
         a.json.write_text(json.dumps(rows, indent=2))
     if a.figure:
         figure(rows, a.figure)
+
+
+def _factor(x: float | None) -> str:
+    return "n/a (within the machine's noise)" if x is None else f"{x:.1f}x real time"
 
 
 def figure(rows: dict, path: Path) -> None:
@@ -225,7 +268,7 @@ def figure(rows: dict, path: Path) -> None:
                 + ("\nparquet" if "parquet" in name else "")
             )
             typed.append(r["simulated_s"] / r["cpu_s"])
-            loop.append(r["x_real_time_cpu"])
+            loop.append(r["x_real_time_cpu"] or float("nan"))
     if "sweep" in rows:
         r = rows["sweep"]
         labels.append(f"sweep --workers 1\n{r['trials']} trials")
