@@ -14,10 +14,14 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from biobalance.config.params import Params, moment_arms, muscle_gains
 from biobalance.config.robot import Robot
-from biobalance.control.gain_schedule import gain_multiplier_deg
+from biobalance.control.gain_schedule import gain_multiplier
+from biobalance.control.muscle import muscle_forces
+from biobalance.control.muscle_map import joint_to_muscle, muscle_to_joint
+from biobalance.control.pd import neural_input
 from biobalance.sim.unknowns import scale_bodies
 
 __all__ = [
@@ -83,22 +87,20 @@ def continuous_run(
     k_pass, b_pass, k_act, b_act = muscle_gains(p)
     c = p.controller
     kp, kd = np.array(c.kp), np.array(c.kp) * c.kd_over_kp
+    reference = np.array(c.reference_rad)
     rho = c.rho_rad_s
     fall = math.radians(p.simulation.fall_angle_deg)
+    s, tau = np.empty(6), np.empty(3)
 
     def rhs(_t: float, x: np.ndarray) -> np.ndarray:
         q, qd, f1, f2 = x[:3], x[3:6], x[6:12], x[12:18]
-        e, e_dot = np.array(c.reference_rad) - q, -qd
-        g = gain_multiplier_deg(np.degrees(e), c.schedule_slope_per_deg, c.schedule_half_width_deg)
-        u = g * (kp * e) + g * (kd * e_dot)
-        s = R @ u
-        dl, dl_dot = -R @ q, -R @ qd
-        f = np.maximum(0.0, k_pass * dl + b_pass * dl_dot) + np.maximum(
-            0.0, k_act * (dl + f2) + b_act * dl_dot
-        )
+        _muscle_torque(q, qd, f2, reference, c.schedule_slope_per_deg,
+                       c.schedule_half_width_deg, kp, kd, R, k_pass, b_pass, k_act, b_act, s,
+                       tau)  # fmt: skip
         data.qpos[qi], data.qvel[di] = q, qd
-        data.qfrc_applied[di] = R.T @ f
+        data.qfrc_applied[di] = tau
         mujoco.mj_forward(model, data)
+        # Eq. 5's filter as the ODE it is (the sampled loop runs its discretization)
         return np.concatenate([qd, data.qacc[di], rho * (s - f1), rho * (f1 - f2)])
 
     def fell(_t: float, x: np.ndarray) -> float:
@@ -119,6 +121,40 @@ def continuous_run(
         events=fell,
     )
     return sol.t, np.degrees(sol.y[:3].T), ("fell" if sol.status == 1 else "completed")
+
+
+@njit(cache=True)
+def _muscle_torque(
+    q: np.ndarray,
+    qd: np.ndarray,
+    stretch_filt: np.ndarray,
+    reference: np.ndarray,
+    slope_per_deg: float,
+    half_width_deg: float,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    R: np.ndarray,
+    k_pass: np.ndarray,
+    b_pass: np.ndarray,
+    k_act: np.ndarray,
+    b_act: np.ndarray,
+    s: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """Eqs. 1-4 at one solver stage, by the controller's and muscles' own stages (control/):
+    writes the stretch command ``s`` = R u [m] and the muscles' joint torques ``tau`` [N m]
+    (the scheduled variant: no integral term)."""
+    e = reference - q
+    g, u, none = np.empty(3), np.empty(3), np.zeros(3)
+    gain_multiplier(e, slope_per_deg, half_width_deg, g)  # Eq. 4's G
+    neural_input(e, -qd, g, kp, kd, none, none, u)
+    joint_to_muscle(R, u, 1.0, s)
+    dl, dl_dot = np.empty(6), np.empty(6)
+    joint_to_muscle(R, q, -1.0, dl)  # dl = -R theta
+    joint_to_muscle(R, qd, -1.0, dl_dot)
+    f_pass, f_act = np.empty(6), np.empty(6)
+    muscle_forces(dl, dl_dot, stretch_filt, k_pass, b_pass, k_act, b_act, f_pass, f_act)
+    muscle_to_joint(R, f_pass + f_act, tau)  # Eq. 1's F on the joints
 
 
 def _scaled_model(robot: Robot, scales: dict[str, float]) -> mujoco.MjModel:
