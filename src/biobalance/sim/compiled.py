@@ -133,8 +133,6 @@ _MJ_IMPLICIT = types.ExternalFunction("mj_implicit", types.void(types.voidptr, t
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)  # forward from the start: a full step
 _MEAN = SLICES["tau_mean"].start  # the row's tau_mean_* columns
-# The actuator stage: the twin's servos and springs, or MuJoCo's muscles (continuous: s_f on
-# the muscle actuators; sampled: the torque held on the joints).
 #: The integrator the first step may finish with: 0 none (RK4 re-evaluates: plain mj_step).
 FINISH = {
     int(mujoco.mjtIntegrator.mjINT_EULER): 1,
