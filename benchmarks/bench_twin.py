@@ -14,14 +14,15 @@ The shipped profile uses the equilibrium realisation and carries its gains
 (docs/realisations.md), so both engines simulate the whole run (its summary's ``stop`` is
 printed to show it). Each engine is timed as typed (the trial of ``--duration``, start-up
 and files included) and by its loop alone: the trial alternates with one :data:`LONG` times
-as long, and the cost of the extra simulated seconds is their difference (start-up, imports,
-loading the numba cache cancel), the median over ``--repeat`` such pairs, their range beside
-it. Subtracting a separately timed 1 ms run instead gave negative factors on a shared VM,
-where the start-up's scatter exceeded a compiled 20 s loop. It is measured as CPU time (user
-+ system of the subprocess), which other processes on a shared machine inflate far less than
-wall time; the wall-time factor is printed beside it. A warm-up run comes first (after an
-edit of the package it compiles the kernels). ``--parquet`` times the compiled run again
-writing ``trajectory.parquet``, which shows the CSV formatting's share.
+as long (5x compiled, 4x python), and the cost of the extra simulated seconds is their
+difference (start-up, imports, loading the numba cache cancel), the median over ``--repeat``
+such pairs, their range beside it. Subtracting a separately timed 1 ms run instead gave
+negative factors on a shared VM, where the start-up's scatter exceeded a compiled 20 s loop.
+It is measured as CPU time (user + system of the subprocess), which other processes on a
+shared machine inflate far less than wall time; the wall-time factor is printed beside it. A
+warm-up run comes first (after an edit of the package it compiles the kernels).
+``--parquet`` times the compiled run again writing ``trajectory.parquet``, which shows the
+CSV formatting's share.
 
 ``--sweep-trials N`` also times ``biobalance sweep --workers 1`` over the first N trials of
 ``examples/sweeps/robot-robust.toml`` (the robustness Monte Carlo: 38 unknowns drawn, 10-bit pots,
@@ -43,19 +44,20 @@ run's start-up:
   start-up alone is 2.5x the 0.4 s a 20 s trial may take.
 - ``simulate --engine python``: 3.1 s CPU (6.4x); the compiled twin 7.5x faster.
 
-On the 2-core AMD EPYC VM (load 0.3-1.4), ``--duration 20 --repeat 3``, two rounds of three
-trees interleaved in one session (each tree's package on PYTHONPATH, this script for all):
-this tree, the session's start before it (8b52119), and the tree before the robot side's
-consolidation (6b87223). The compiled loop alone, ms CPU per simulated second (median of 3
-pairs; as typed, the 20 s trial's s CPU):
+On the 2-core AMD EPYC VM (load 0.3-1.4), ``--duration 20 --repeat 3``, the trees run in
+turn in one session (each tree's package on PYTHONPATH, this script for all): this tree, the
+session's start before it (8b52119), and the tree before the robot side's consolidation
+(6b87223). Per run, the loop alone in ms CPU per simulated second (the median of 3 pairs),
+and as typed the 20 s trial's s CPU:
 
-    tree      round 1                round 2
-    now       22.2 (45x); 1.99 s     27.6 (36x); 2.29 s
-    8b52119   22.2 (45x); 2.25 s     23.2 (43x); 2.09 s
-    6b87223   26.9 (37x); 2.57 s     23.5 (43x); 2.46 s
+    tree      compiled loop        compiled, as typed    python loop (4x pairs)
+    now       22.2, 27.6, 20.9     1.99, 2.29, 2.06      56.5, 54.6
+    8b52119   22.2, 23.2           2.25, 2.09
+    6b87223   26.9, 23.5, 20.4     2.57, 2.46, 1.98      102.8
 
-The Python loop's pairs scattered too widely here to compare (20-220 ms per simulated s
-within one tree's three pairs).
+The Python loop's pairs agree within a tree at 4x (43.8-67.4 ms on this one); at 2x, a 1 s
+difference against the start-up's +-0.5 s, they scattered over 20-220 ms. The compiled loop
+is 2.6x the Python one per simulated second, the CSV's share included.
 
 Where a compiled trial's time goes (``time.thread_time``, in one process): MuJoCo is ~90 % of
 the kernel (per sample the contact columns' ``mj_forward`` at the sample instant and two 0.5 ms
@@ -83,7 +85,7 @@ from machine import cpu_name
 ROOT = Path(__file__).resolve().parents[1]
 HW = ROOT / "examples" / "hardware" / "maestro.toml"
 EXE = Path(sys.executable).parent / "biobalance"
-LONG = {"compiled": 5, "python": 2}  # the longer run's multiple of --duration, per engine
+LONG = {"compiled": 5, "python": 4}  # the longer run's multiple of --duration, per engine
 
 
 def run(
