@@ -135,3 +135,22 @@ def test_a_sensor_error_past_a_servos_travel_is_refused(key, value):
     assert key.split(".")[1] in str(exc.value) and "\n" not in str(exc.value)
     edge = [90.0 if key.endswith("noise_deg") else -90.0, 0.0, 0.0]
     assert getattr(base.with_updates({key: edge}).disturbances, key.split(".")[1]) == edge
+
+
+def test_dotted_keys_spell_nested_tables_as_the_files_dotted_keys():
+    import tomllib
+
+    from biobalance.config.errors import dotted_keys
+
+    doc = tomllib.loads(
+        "[base.simulation]\nduration_s = 1.0\n[random]\n"
+        "'mass_scale.trunk' = {low = 0.8, high = 1.2}\nn = 3\n"
+    )
+    assert dotted_keys(doc) == {
+        "base.simulation.duration_s": 1.0,
+        "random.mass_scale.trunk.low": 0.8,
+        "random.mass_scale.trunk.high": 1.2,
+        "random.n": 3,
+    }
+    ranges = dotted_keys(doc["random"], leaf=lambda t: "low" in t)  # a range is a value
+    assert ranges == {"mass_scale.trunk": {"low": 0.8, "high": 1.2}, "n": 3}

@@ -17,16 +17,6 @@ __all__ = ["params_cmd", "register", "toml_with_marks"]
 MARK = "  # <- set by "  # the comment that marks a key the user's file set
 
 
-def _leaves(data: dict[str, Any], prefix: str = "") -> set[str]:
-    keys: set[str] = set()
-    for key, value in data.items():
-        if isinstance(value, dict):
-            keys |= _leaves(value, f"{prefix}{key}.")
-        else:
-            keys.add(f"{prefix}{key}")
-    return keys
-
-
 def toml_with_marks(params: dict[str, Any], overridden: set[str], source: str) -> str:
     """The validated parameters as TOML, each key the user's file set marked with a comment.
 
@@ -89,12 +79,12 @@ def params_cmd(
 ) -> None:
     """Print the default parameters (--show), or check a parameter file (--params FILE) and
     print the parameters it gives as TOML, its own keys marked."""
-    from biobalance.config.errors import read_toml
+    from biobalance.config.errors import dotted_keys, read_toml
     from biobalance.config.params import default_text, load_params
 
     if params is not None:
         p = load_params(params)
-        overridden = _leaves(read_toml(params, "parameter file"))
+        overridden = set(dotted_keys(read_toml(params, "parameter file")))
         text = toml_with_marks(p.model_dump(), overridden, params.name)
         if tomllib.loads(text) != p.model_dump():  # what is printed reads back as itself
             raise RuntimeError("params: the TOML written does not read back")  # a bug, not input

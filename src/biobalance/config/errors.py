@@ -1,6 +1,6 @@
 """The one exception type for bad input: the CLI prints its message on one line, exits 2."""
 
-__all__ = ["InputError", "read_toml"]
+__all__ = ["InputError", "dotted_keys", "read_toml"]
 
 
 class InputError(Exception):
@@ -51,3 +51,31 @@ def read_toml(path, what: str) -> dict:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
     except RecursionError:  # a file of nested brackets, thousands deep
         raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
+
+
+def dotted_keys(table: dict, leaf=None, prefix: str = "") -> dict:
+    """A parsed TOML document's nested tables as dotted keys: ``[base.simulation]
+    duration_s = 1`` as ``{"base.simulation.duration_s": 1}``.
+
+    Parameters
+    ----------
+    table : dict
+        Nested tables, as :func:`read_toml` returns them.
+    leaf : callable, optional
+        ``leaf(table)`` True for a table that is a value, not more keys (a sweep's range
+        ``{low, high}``); None: every table is more keys.
+    prefix : str, optional
+        Put before every key.
+
+    Returns
+    -------
+    dict
+        Dotted key to value, in the document's order.
+    """
+    flat: dict = {}
+    for key, value in table.items():
+        if isinstance(value, dict) and not (leaf and leaf(value)):
+            flat.update(dotted_keys(value, leaf, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat

@@ -31,7 +31,7 @@ from pydantic import (
     model_validator,
 )
 
-from biobalance.config.errors import InputError, read_toml
+from biobalance.config.errors import InputError, dotted_keys, read_toml
 from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.sweep.axes import (
@@ -167,19 +167,6 @@ class SweepSpec(_Strict):
 # --- from TOML to the schema ------------------------------------------------------------------
 
 
-def _flatten(table: Mapping[str, Any], prefix: str = "", leaf=None) -> dict[str, Any]:
-    """Nested TOML tables to dotted keys (``simulation.duration_s = 1`` inside ``[base]``
-    parses as a nested table); ``leaf(value)`` says which tables are values."""
-    flat: dict[str, Any] = {}
-    for key, value in table.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, dict) and not (leaf and leaf(value)):
-            flat.update(_flatten(value, dotted + ".", leaf))
-        else:
-            flat[dotted] = value
-    return flat
-
-
 def _is_range_table(value: dict) -> bool:
     return "low" in value or "high" in value or "choices" in value
 
@@ -210,7 +197,7 @@ def _normalise_values(values: list[Any]) -> list[Any]:
 def _raw_spec(data: dict[str, Any], where: str) -> tuple[SweepSpec, dict[str, Any]]:
     raw: dict[str, Any] = {}
     data = dict(data)
-    base = _flatten(data["base"]) if isinstance(data.get("base"), dict) else {}
+    base = dotted_keys(data["base"]) if isinstance(data.get("base"), dict) else {}
     twin_keys = pop_twin_keys(data, base, where)
     for section, value in data.items():
         if section not in ("base", "grid", "random", "map"):
@@ -222,7 +209,7 @@ def _raw_spec(data: dict[str, Any], where: str) -> tuple[SweepSpec, dict[str, An
     if "base" in data:
         raw["base"] = base
     if "grid" in data:
-        grid = _flatten(data["grid"])
+        grid = dotted_keys(data["grid"])
         for key, values in grid.items():
             if not isinstance(values, list) or not values:
                 raise InputError(f"{where}: 'grid.{key}': must be a non-empty list of values")
@@ -237,7 +224,7 @@ def _raw_spec(data: dict[str, Any], where: str) -> tuple[SweepSpec, dict[str, An
     if "random" in data:
         rnd = dict(data["random"])
         top = {k: rnd.pop(k) for k in ("n", "seed", "vary_noise_seed") if k in rnd}
-        axes = _flatten(rnd, leaf=_is_range_table)
+        axes = dotted_keys(rnd, leaf=_is_range_table)
         top["axes"] = {}
         for k, v in axes.items():
             try:

@@ -37,7 +37,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from biobalance.config.errors import InputError
+from biobalance.config.errors import InputError, dotted_keys
 from biobalance.config.params import Params
 from biobalance.experiments.identify.deviation import Deviation, load_physical
 from biobalance.experiments.trials import STAND_ANKLE_DEG, Trial
@@ -343,7 +343,7 @@ def load_twin_spec(
     raw_base = data.get("base", {})
     if not isinstance(raw_base, dict):
         raise InputError(f"{where}: 'base' must be a table")
-    flat = _flatten_base(raw_base)
+    flat = dotted_keys(raw_base)
     keys = pop_twin_keys(data, flat, where)
     keys.update(overrides or {})
     twin, feet = twin_setup(keys, where, path.parent)
@@ -357,13 +357,3 @@ def load_twin_spec(
     except InputError as exc:
         raise InputError(f"{where}: [base] {str(exc).removeprefix('<override>: ')}") from None
     return p, twin
-
-
-def _flatten_base(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    flat: dict[str, Any] = {}
-    for key, value in table.items():
-        if isinstance(value, dict):
-            flat.update(_flatten_base(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
