@@ -8,6 +8,7 @@ happen in exactly one place.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -41,6 +42,7 @@ __all__ = [
     "SuspensionParams",
     "cross_section_cm2",
     "default_text",
+    "is_finite_number",
     "load_params",
     "moment_arms",
     "muscle_gains",
@@ -48,6 +50,22 @@ __all__ = [
 
 JOINTS = ("ankle", "knee", "hip")
 MUSCLES = ("hip_pos", "hip_neg", "knee_pos", "knee_neg", "ankle_pos", "ankle_neg")
+
+
+def is_finite_number(v: Any) -> bool:
+    """Whether a value read from a file is a finite real number (a TOML integer or float, not
+    a bool, which Python counts as an int).
+
+    Parameters
+    ----------
+    v : Any
+        The value.
+
+    Returns
+    -------
+    bool
+    """
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _number(v: Any) -> Any:

@@ -27,7 +27,6 @@ fixes them.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -36,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from biobalance.config.errors import InputError
-from biobalance.config.params import Params
+from biobalance.config.params import Params, is_finite_number
 from biobalance.sim.unknowns import (
     BODY_SCALES,
     HARDWARE_SCALES,
@@ -57,10 +56,6 @@ PUSH_DEFAULTS: dict[str, Any] = {
 _ELEMENT = re.compile(r"^(?P<param>[a-z_]+\.[A-Za-z_0-9]+)\[(?P<index>\d+)\]$")
 
 
-def _number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def _range(key: str, value: Any) -> tuple[str, tuple]:
     if isinstance(value, Mapping):
         if set(value) != {"choices"} or not list(value["choices"]):
@@ -69,7 +64,7 @@ def _range(key: str, value: Any) -> tuple[str, tuple]:
     if (
         isinstance(value, list | tuple)
         and len(value) == 2
-        and all(_number(v) for v in value)
+        and all(is_finite_number(v) for v in value)
         and value[0] <= value[1]
     ):
         return "uniform", (float(value[0]), float(value[1]))

@@ -57,7 +57,7 @@ import numpy as np
 from biobalance.analysis.ground import contact_summary
 from biobalance.analysis.outcome import summarize
 from biobalance.config.errors import InputError
-from biobalance.config.params import Params
+from biobalance.config.params import Params, is_finite_number
 from biobalance.config.robot import Robot
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import simulate
@@ -168,17 +168,13 @@ def split_updates(updates: Mapping[str, Any]) -> tuple[dict[str, Any], Deviation
     for key, value in updates.items():
         if kind_of(key) is None:
             params[key] = value
-        elif nominal(key) == 1.0 and not (_number(value) and value > 0):
+        elif nominal(key) == 1.0 and not (is_finite_number(value) and value > 0):
             raise InputError(f"'{key}' must be a number > 0, got {value!r}")
-        elif not _number(value):
+        elif not is_finite_number(value):
             raise InputError(f"'{key}' must be a finite number [deg], got {value!r}")
         else:
             unknowns[key] = float(value)
     return params, Deviation(unknowns)
-
-
-def _number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def trial_deviation(trial: Trial) -> Deviation:

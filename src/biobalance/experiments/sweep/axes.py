@@ -16,14 +16,13 @@ the robot's unknowns (:mod:`biobalance.sim.unknowns`, the deviation files' vocab
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from biobalance.config.errors import InputError
-from biobalance.config.params import JOINTS, Params
+from biobalance.config.params import JOINTS, Params, is_finite_number
 from biobalance.experiments.paper import ic_updates
 from biobalance.experiments.trials import HARDWARE_SCALES, MODEL_BODIES, SLACK_KEY
 from biobalance.sim.unknowns import JOINT_OFFSETS, SPRING_KEYS, value_problem
@@ -286,10 +285,6 @@ def trial_updates(
     return updates
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _in_range(key: str, value: Any) -> None:
     """An unknown's value inside its physical range (:func:`~biobalance.sim.unknowns.value_problem`
     names it)."""
@@ -323,17 +318,17 @@ def check_value(base: Params, axes: Mapping[str, Axis], key: str, value: Any) ->
     axis = axes[key]
     slack = axis.key.partition(".")[0] in (SLACK_KEY, *JOINT_OFFSETS)  # offsets [deg]
     if axis.kind in ("body_scale", "stiffness_scale", "unknown") and not slack:
-        if not (_is_number(value) and value > 0):
+        if not (is_finite_number(value) and value > 0):
             raise InputError(f"{value!r}: a scale must be a number > 0")
         if axis.kind != "stiffness_scale":  # the robot's unknowns: their physical range
             _in_range(axis.key, value)
         return
     if slack:
-        if not _is_number(value):
+        if not is_finite_number(value):
             raise InputError(f"{value!r}: an offset must be a finite number [deg]")
         _in_range(axis.key, value)
         return
-    if axis.kind in ("element", "ic") and not _is_number(value):
+    if axis.kind in ("element", "ic") and not is_finite_number(value):
         raise InputError(f"{value!r}: must be a finite number")
     updates = trial_updates(base, axes, {key: value})
     base.with_updates(updates).substeps()  # also: the plant step divides the sample period
