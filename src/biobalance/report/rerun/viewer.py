@@ -24,25 +24,13 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from biobalance.config.errors import InputError
+from biobalance.envs.render import has_display
 
-__all__ = ["GRPC_PORT", "WEB_PORT", "Viewer", "connect_url", "has_display"]
+__all__ = ["GRPC_PORT", "WEB_PORT", "Viewer", "connect_url"]
 
 GRPC_PORT = 9876  # Rerun's own default for its gRPC server
 WEB_PORT = 9090  # and for its web viewer
 _URL = re.compile(r"^rerun(\+https?)?://[^/\s]+/(proxy|relay)$")
-
-
-def has_display() -> bool:
-    """Whether a native viewer can open a window here (macOS and Windows always; Linux with
-    X11 or Wayland).
-
-    Returns
-    -------
-    bool
-    """
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def connect_url(address: str, option: str = "--connect") -> str:
