@@ -32,6 +32,7 @@ from pydantic import (
 )
 
 from biobalance.config.errors import InputError, read_toml
+from biobalance.hardware import spring
 from biobalance.hardware.pololu import maestro, ssc
 
 __all__ = [
@@ -636,9 +637,9 @@ def slack_force(cfg: HardwareConfig) -> float:
     Returns
     -------
     float
-        ``soft * travel`` [N].
+        ``soft * travel`` [N] (:func:`biobalance.hardware.spring.slack_force`).
     """
-    return cfg.spring.soft_N_per_m * cfg.spring.soft_travel_m
+    return spring.slack_force(cfg.spring.soft_N_per_m, cfg.spring.soft_travel_m)
 
 
 def taut_angle_deg(cfg: HardwareConfig, servo: ServoConfig) -> float:
