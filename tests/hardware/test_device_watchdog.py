@@ -7,7 +7,7 @@ import pytest
 
 from biobalance.cli import hardware as cli
 from biobalance.config.errors import InputError
-from biobalance.hardware import link
+from biobalance.hardware import link, safety
 from biobalance.hardware.config import example_path, load_hardware, validate_hardware
 from biobalance.hardware.emulator.maestro_board import MaestroState
 from biobalance.hardware.pololu.maestro_usb import MaestroUsb
@@ -22,31 +22,31 @@ def maestro_with(timeout_s):
 
 
 def test_a_file_timeout_that_rounds_to_zero_is_off():
-    dog = link.device_watchdog(maestro_with(0.004))
+    dog = safety.device_watchdog(maestro_with(0.004))
     assert not dog.ok and dog.can_have
     assert "the file's 0.004 s rounds to 0 in the device's 10 ms units" in dog.line
 
 
 def test_a_file_timeout_is_said_in_the_devices_units_and_unverified_without_usb():
-    dog = link.device_watchdog(maestro_with(0.016), lambda b: None)
+    dog = safety.device_watchdog(maestro_with(0.016), lambda b: None)
     assert dog.ok
     assert "'maestro' 0.02 s by the hardware file, not read from the device" in dog.line
     assert "unverified" in dog.line
 
 
 def test_the_device_is_believed_over_the_file():
-    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.0)  # the device: off
+    dog = safety.device_watchdog(maestro_with(0.5), lambda b: 0.0)  # the device: off
     assert not dog.ok and "the device is set to off (read over USB)" in dog.line
-    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.25)
+    dog = safety.device_watchdog(maestro_with(0.5), lambda b: 0.25)
     assert not dog.ok and "the device is set to 0.25 s" in dog.line
-    dog = link.device_watchdog(maestro_with(0.5), lambda b: 0.5)
+    dog = safety.device_watchdog(maestro_with(0.5), lambda b: 0.5)
     assert dog.ok and "off 0.5 s after the last command (read from the device" in dog.line
-    dog = link.device_watchdog(maestro_with(None), lambda b: 0.3)
+    dog = safety.device_watchdog(maestro_with(None), lambda b: 0.3)
     assert dog.ok and "0.3 s" in dog.line
 
 
 def test_an_ssc_has_no_device_watchdog():
-    dog = link.device_watchdog(load_hardware(example_path("pololu-ssc")))
+    dog = safety.device_watchdog(load_hardware(example_path("pololu-ssc")))
     assert not dog.ok and not dog.can_have and "have no serial timeout" in dog.line
 
 

@@ -71,7 +71,7 @@ def test_cli_sets_the_hardware_files_watchdog_then_shows_it(fake):
     from biobalance.hardware.config import validate_hardware
 
     state = safety.device_watchdog(validate_hardware(data), lambda b: dev.serial_timeout_s())
-    assert state.ok and "0.5 s (USB)" in state.line
+    assert state.ok and "off 0.5 s after the last command (read from the device" in state.line
 
 
 def test_cli_without_pyusb_backend_says_so_in_one_line(monkeypatch):

@@ -330,18 +330,22 @@ def test_timing_json_that_cannot_be_written_is_said(tmp_path, monkeypatch):
 
 
 def test_device_watchdog_verdicts():
+    from biobalance.hardware.safety import device_watchdog
+
     hw = load_hardware(MAESTRO)
-    assert safety.device_watchdog(hw).ok  # the example declares 0.5 s
+    assert device_watchdog(hw).ok  # the example declares 0.5 s (unverified without USB)
     data = hw.model_dump()
     data["boards"][0]["serial_timeout_s"] = None
     from biobalance.hardware.config import validate_hardware
 
     unknown = validate_hardware(data)
-    assert not safety.device_watchdog(unknown).ok
-    assert safety.device_watchdog(unknown, lambda b: 0.25).line.endswith("0.25 s (USB)")
-    off = safety.device_watchdog(unknown, lambda b: 0.0)
-    assert not off.ok and off.can_have and "serial timeout off (USB)" in off.line
-    ssc = safety.device_watchdog(load_hardware(SSC))
+    assert not device_watchdog(unknown).ok
+    assert device_watchdog(unknown, lambda b: 0.25).line.endswith(
+        "0.25 s after the last command (read from the device over USB)"
+    )
+    off = device_watchdog(unknown, lambda b: 0.0)
+    assert not off.ok and off.can_have and "serial timeout off (read over USB)" in off.line
+    ssc = device_watchdog(load_hardware(SSC))
     assert not ssc.ok and not ssc.can_have
 
 

@@ -270,7 +270,7 @@ def run(
     cmd_rate, chosen = _command_rate(budget, rate, command_rate)
     # The device-side watchdog: refuse a Maestro whose serial timeout is off or unknown
     # (docs/servo-pipeline.md, "Device-side watchdog"); a dry run powers nothing, so it only warns.
-    dog = hwlink.device_watchdog(hw, None if dry_run else _usb_timeout)
+    dog = safety.device_watchdog(hw, None if dry_run else _usb_timeout)
     if not dog.ok and dog.can_have and not (dry_run or no_device_watchdog):
         raise InputError(
             f"run: {dog.line}; set it (biobalance maestro-settings --set --hardware FILE, and "

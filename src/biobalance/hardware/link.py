@@ -11,8 +11,6 @@
 - :class:`UprightPots`      a stand-in AngleSource for dry runs
 - :func:`raw_counts_reader` the raw potentiometer counts, for calibration
 - :func:`readable_angle_deg` how far from zero every potentiometer reads off its rails
-- :func:`device_watchdog`   what the servo controllers do if this process dies: the
-  Maestro's serial timeout read back from the device, in its 10 ms units
 - :func:`angle_reader`      any AngleSource -> the runner's AngleReader: (q [rad], qd [rad/s])
 
 Loop side: the simulated twin must not import this (it uses :mod:`.boards` and :mod:`.budget`).
@@ -34,14 +32,12 @@ from biobalance.hardware.bus import SerialPort, checked_int, write_all
 from biobalance.hardware.config import HardwareConfig, PotentiometerConfig
 from biobalance.hardware.link_lock import stale_link
 from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
-from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 from biobalance.hardware.pololu.wire import request_reply
 from biobalance.hardware.run_options import ServoOutput
 from biobalance.hardware.runner import AngleReader
 from biobalance.hardware.sensors import AngleSource, VelocityFilter
 
 __all__ = [
-    "MAESTRO_TIMEOUT_UNIT_S",
     "AdcPots",
     "DryRunLine",
     "MaestroPots",
@@ -49,7 +45,6 @@ __all__ = [
     "UprightPots",
     "angle_reader",
     "angle_source",
-    "device_watchdog",
     "open_serial",
     "pulses_for",
     "raw_counts_reader",
@@ -542,88 +537,6 @@ class UprightPots(AngleSource):
             (3,) counts, ankle, knee, hip.
         """
         return self.counts.copy()
-
-
-#: The Maestro keeps its serial timeout in units of 10 ms (0: off; the device's settings,
-#: :mod:`biobalance.hardware.pololu.maestro_usb`); what the file asks is rounded to them, as
-#: ``maestro-settings --set`` writes it.
-MAESTRO_TIMEOUT_UNIT_S = TIMEOUT_UNIT_S
-
-
-def device_watchdog(hw: HardwareConfig, read_timeout_s=None) -> safety.WatchdogState:
-    """What the servo controllers themselves will do if this process dies.
-
-    A Maestro's serial timeout is what the *device* holds: read back over USB where
-    ``read_timeout_s`` can (the file's ``boards.*.serial_timeout_s`` must then agree, in the
-    device's 10 ms units). Where it cannot be read, the file's value is rounded to those
-    units and said as the file's, unverified: a value that rounds to 0 is off. A Pololu
-    Serial 8-Servo Controller has no timeout: its servos keep their last pulse.
-
-    Parameters
-    ----------
-    hw : HardwareConfig
-        The description.
-    read_timeout_s : callable, optional
-        board -> the device's timeout [s] (0: off), or None where it cannot be read
-        (no pyusb, no device, a pty); None: nothing is read (a dry run).
-
-    Returns
-    -------
-    biobalance.hardware.safety.WatchdogState
-        ``ok`` only when every board will switch its servos off by itself, with one line
-        that says what each device will do.
-    """
-    unit = MAESTRO_TIMEOUT_UNIT_S
-    problems, ok_boards = [], []
-    ssc = [b.name for b in hw.boards if b.kind != "maestro"]
-    if ssc:
-        problems.append(f"boards {', '.join(ssc)} (8-servo controllers) have no serial timeout")
-    for b in hw.boards:
-        if b.kind != "maestro":
-            continue
-        asked = b.serial_timeout_s
-        asked_units = None if asked is None else round(asked / unit)
-        held = None if read_timeout_s is None else read_timeout_s(b)
-        if held is not None:
-            held_units = round(held / unit)
-            if asked_units is not None and asked_units != held_units:
-                problems.append(
-                    f"board '{b.name}': the file says {asked:g} s "
-                    f"({asked_units * unit:g} s in the device's 10 ms units), the device is "
-                    + (f"set to {held_units * unit:g} s" if held_units else "set to off")
-                    + " (read over USB)"
-                )
-            elif held_units == 0:
-                problems.append(f"board '{b.name}': serial timeout off (read over USB)")
-            else:
-                ok_boards.append(
-                    f"'{b.name}' switches its servos off {held_units * unit:g} s after the "
-                    "last command (read from the device over USB)"
-                )
-        elif asked is None:
-            problems.append(f"board '{b.name}': serial timeout unknown (not in the file, no USB)")
-        elif asked_units == 0:
-            problems.append(
-                f"board '{b.name}': serial timeout off"
-                + (
-                    f" (the file's {asked:g} s rounds to 0 in the device's 10 ms units)"
-                    if asked > 0
-                    else " (hardware file)"
-                )
-            )
-        else:
-            ok_boards.append(
-                f"'{b.name}' {asked_units * unit:g} s by the hardware file, not read from the "
-                "device (no USB access): unverified"
-            )
-    if problems:
-        line = (
-            "device watchdog: "
-            + "; ".join(problems)
-            + ": if this process dies the servos keep their last pulse"
-        )
-        return safety.WatchdogState(False, not ssc, line)
-    return safety.WatchdogState(True, True, "device watchdog: " + ", ".join(ok_boards))
 
 
 def readable_angle_deg(hw: HardwareConfig) -> float:

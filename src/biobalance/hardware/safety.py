@@ -13,7 +13,8 @@
   controller's command over ``safety.start_ramp_s``) and the per-command step limit
   (``safety.max_step_us``, LeRobot's ``max_relative_target``), counting what it held back
 - :func:`device_watchdog` whether the servo controllers' own serial timeout will stop the
-  servos if this process dies (the Maestro's; an 8-servo controller has none)
+  servos if this process dies: the Maestro's as the device holds it (read over USB where it
+  can be), an 8-servo controller having none
 
 The slack position. The wire of a servo at horn angle theta, its joint at q, is stretched by
 x = r (theta - theta_taut) - s a q (``pipeline.spring_tension``); theta_taut = theta_s -
@@ -34,8 +35,10 @@ from numba import njit
 from biobalance.hardware import pipeline
 from biobalance.hardware.config import HardwareConfig, taut_angle_deg
 from biobalance.hardware.pipeline.pulses import posture_pulses as posture_pulses_into
+from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 
 __all__ = [
+    "MAESTRO_TIMEOUT_UNIT_S",
     "SLACK_SPEED_MARGIN",
     "CommandShaper",
     "WatchdogState",
@@ -345,49 +348,83 @@ class WatchdogState:
     line: str
 
 
-def device_watchdog(hw: HardwareConfig, read_timeout_s=None) -> WatchdogState:
-    """The device-side watchdog of a hardware file's boards.
+#: The Maestro keeps its serial timeout in units of 10 ms (0: off; the device's settings,
+#: :mod:`biobalance.hardware.pololu.maestro_usb`); what the file asks is rounded to them, as
+#: ``maestro-settings --set`` writes it.
+MAESTRO_TIMEOUT_UNIT_S = TIMEOUT_UNIT_S
 
-    A Maestro's timeout is the file's ``boards.*.serial_timeout_s`` when declared, else
-    ``read_timeout_s(board)`` (a USB read, :mod:`biobalance.hardware.pololu.maestro_usb`),
-    which may answer None (no device found: unknown). A Pololu Serial 8-Servo Controller has
-    no such setting: its servos keep their last pulse if the host stops sending.
+
+def device_watchdog(hw: HardwareConfig, read_timeout_s=None) -> WatchdogState:
+    """What the servo controllers themselves will do if this process dies.
+
+    A Maestro's serial timeout is what the *device* holds: read back over USB where
+    ``read_timeout_s`` can (the file's ``boards.*.serial_timeout_s`` must then agree, in the
+    device's 10 ms units). Where it cannot be read, the file's value is rounded to those
+    units and said as the file's, unverified: a value that rounds to 0 is off. A Pololu
+    Serial 8-Servo Controller has no timeout: its servos keep their last pulse.
 
     Parameters
     ----------
     hw : HardwareConfig
         The description.
     read_timeout_s : callable, optional
-        board -> its timeout [s] or None; not called when the file declares it.
+        board -> the device's timeout [s] (0: off), or None where it cannot be read
+        (no pyusb, no device, a pty); None: nothing is read (a dry run).
 
     Returns
     -------
     WatchdogState
-        The verdict and its one line.
+        ``ok`` only when every board will switch its servos off by itself, with one line
+        that says what each device will do.
     """
+    unit = MAESTRO_TIMEOUT_UNIT_S
     problems, ok_boards = [], []
     ssc = [b.name for b in hw.boards if b.kind != "maestro"]
-    can_have = not ssc
     if ssc:
         problems.append(f"boards {', '.join(ssc)} (8-servo controllers) have no serial timeout")
     for b in hw.boards:
         if b.kind != "maestro":
             continue
-        t = b.serial_timeout_s
-        source = "hardware file"
-        if t is None and read_timeout_s is not None:
-            t, source = read_timeout_s(b), "USB"
-        if t is None:
+        asked = b.serial_timeout_s
+        asked_units = None if asked is None else round(asked / unit)
+        held = None if read_timeout_s is None else read_timeout_s(b)
+        if held is not None:
+            held_units = round(held / unit)
+            if asked_units is not None and asked_units != held_units:
+                problems.append(
+                    f"board '{b.name}': the file says {asked:g} s "
+                    f"({asked_units * unit:g} s in the device's 10 ms units), the device is "
+                    + (f"set to {held_units * unit:g} s" if held_units else "set to off")
+                    + " (read over USB)"
+                )
+            elif held_units == 0:
+                problems.append(f"board '{b.name}': serial timeout off (read over USB)")
+            else:
+                ok_boards.append(
+                    f"'{b.name}' switches its servos off {held_units * unit:g} s after the "
+                    "last command (read from the device over USB)"
+                )
+        elif asked is None:
             problems.append(f"board '{b.name}': serial timeout unknown (not in the file, no USB)")
-        elif t <= 0:
-            problems.append(f"board '{b.name}': serial timeout off ({source})")
+        elif asked_units == 0:
+            problems.append(
+                f"board '{b.name}': serial timeout off"
+                + (
+                    f" (the file's {asked:g} s rounds to 0 in the device's 10 ms units)"
+                    if asked > 0
+                    else " (hardware file)"
+                )
+            )
         else:
-            ok_boards.append(f"'{b.name}' {t:g} s ({source})")
+            ok_boards.append(
+                f"'{b.name}' {asked_units * unit:g} s by the hardware file, not read from the "
+                "device (no USB access): unverified"
+            )
     if problems:
         line = (
             "device watchdog: "
             + "; ".join(problems)
             + ": if this process dies the servos keep their last pulse"
         )
-        return WatchdogState(False, can_have, line)
-    return WatchdogState(True, True, "device watchdog: serial timeout " + ", ".join(ok_boards))
+        return WatchdogState(False, not ssc, line)
+    return WatchdogState(True, True, "device watchdog: " + ", ".join(ok_boards))
