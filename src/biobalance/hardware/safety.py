@@ -38,7 +38,6 @@ from biobalance.hardware.pipeline.pulses import posture_pulses as posture_pulses
 from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 
 __all__ = [
-    "MAESTRO_TIMEOUT_UNIT_S",
     "SLACK_SPEED_MARGIN",
     "CommandShaper",
     "WatchdogState",
@@ -348,12 +347,6 @@ class WatchdogState:
     line: str
 
 
-#: The Maestro keeps its serial timeout in units of 10 ms (0: off; the device's settings,
-#: :mod:`biobalance.hardware.pololu.maestro_usb`); what the file asks is rounded to them, as
-#: ``maestro-settings --set`` writes it.
-MAESTRO_TIMEOUT_UNIT_S = TIMEOUT_UNIT_S
-
-
 def device_watchdog(hw: HardwareConfig, read_timeout_s=None) -> WatchdogState:
     """What the servo controllers themselves will do if this process dies.
 
@@ -377,7 +370,9 @@ def device_watchdog(hw: HardwareConfig, read_timeout_s=None) -> WatchdogState:
         ``ok`` only when every board will switch its servos off by itself, with one line
         that says what each device will do.
     """
-    unit = MAESTRO_TIMEOUT_UNIT_S
+    # The Maestro keeps its timeout in units of 10 ms (0: off; its settings, maestro_usb);
+    # what the file asks is rounded to them, as ``maestro-settings --set`` writes it.
+    unit = TIMEOUT_UNIT_S
     problems, ok_boards = [], []
     ssc = [b.name for b in hw.boards if b.kind != "maestro"]
     if ssc:
