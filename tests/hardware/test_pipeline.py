@@ -69,18 +69,18 @@ def test_spring_force_in_each_zone(x, f):
         assert spring.contraction(f, K1, K2, D) == pytest.approx(x, rel=1e-12)
 
 
-def test_spring_inverse_round_trip_vectorised_continuous_monotonic():
+def test_spring_inverse_round_trip_continuous_monotonic():
     x = np.linspace(0.0, 0.02, 20001)
-    f = spring.force(x, K1, K2, D)
-    assert f.shape == x.shape
-    np.testing.assert_allclose(spring.contraction(f, K1, K2, D), x, rtol=1e-12, atol=1e-15)
+    f = np.array([spring.force(v, K1, K2, D) for v in x])
+    back = [spring.contraction(v, K1, K2, D) for v in f]
+    np.testing.assert_allclose(back, x, rtol=1e-12, atol=1e-15)
     df = np.diff(f)
     assert np.all(df > 0)  # strictly increasing once taut
     assert df.max() <= K2 * (x[1] - x[0]) * (1 + 1e-9)  # no jump beyond the stiff slope
     assert spring.slack_force(K1, D) == pytest.approx(1.146)
-    np.testing.assert_array_equal(spring.stiffness([-1.0, 0.003, 0.01], K1, K2, D), [0, K1, K2])
-    with pytest.raises(ValueError):
-        spring.contraction(-0.1, K1, K2, D)
+    assert [spring.stiffness(v, K1, K2, D) for v in (-1.0, 0.003, 0.01)] == [0, K1, K2]
+    assert math.isnan(spring.contraction(-0.1, K1, K2, D))  # a wire can only pull
+    assert math.isnan(spring.contraction(math.nan, K1, K2, D))
 
 
 # --- single stages --------------------------------------------------------------------------
@@ -301,9 +301,8 @@ def test_spring_tension_with_joint_motion_by_hand(cfg):
     assert spring_tension(cfg, ankle_pos, THETA_S + 1.0, 0.0) == pytest.approx(
         1.0 + 5000.0 * x_extra
     )
-    # vectorised over angles
-    out = spring_tension(cfg, ankle_pos, np.array([THETA_TAUT, THETA_S]), 0.0)
-    np.testing.assert_allclose(out, [0.0, 1.0], atol=1e-12)
+    # at its taut angle the wire is just taut
+    assert spring_tension(cfg, ankle_pos, THETA_TAUT, 0.0) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_joint_torques_by_hand(cfg):

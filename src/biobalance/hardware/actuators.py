@@ -39,6 +39,7 @@ from biobalance.hardware.pipeline.servo_arrays import (
     C_US_PER_DEG,
 )
 from biobalance.hardware.pipeline.stages import GEAR_RATIO
+from biobalance.hardware.spring import force
 
 __all__ = ["advance_servos", "pulse_angle", "springs_torque"]
 
@@ -150,7 +151,7 @@ def springs_torque(
             c[i, C_HORN] * ((angle[i] / GEAR_RATIO - c[i, C_TAUT]) * _RAD_PER_DEG)
             - c[i, C_SIDE] * c[i, C_ARM] * q[j]
         )
-        f = spring[0] * min(max(x, 0.0), spring[2]) + spring[1] * max(x - spring[2], 0.0)
-        f = min(f, c[i, C_STALL])  # above it the servo is back-driven
+        # above the stall force the servo is back-driven
+        f = min(force(x, spring[0], spring[1], spring[2]), c[i, C_STALL])
         tension[i] = f if powered[i] else 0.0  # a servo that is off is limp
         tau[j] += c[i, C_SIDE] * c[i, C_ARM] * tension[i]

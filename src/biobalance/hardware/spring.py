@@ -16,13 +16,19 @@ be 185 N/m; the paper's curve, Fig. 6, is drawn as the two straight pieces, and 
 x > 0, so it has an inverse on F >= 0, :func:`contraction`.
 
 ``slack_force = soft * travel`` is the paper's "force required to eliminate slack".
-Everything here is vectorised with numpy: scalars in give numpy scalars out.
+
+The curve, its inverse and its slope are numba functions of one value, written once: the
+Fig. 5 pulse stages (:mod:`biobalance.hardware.pipeline.pulses`), the emulated servos'
+springs (:mod:`biobalance.hardware.actuators`) and the Python-side stages call these. Each is
+``inline="always"``, as the pulse stages are (that module says why); from Python it is an
+ordinary compiled function of floats.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import ArrayLike
+import math
+
+from numba import njit
 
 __all__ = ["contraction", "force", "slack_force", "stiffness"]
 
@@ -45,12 +51,13 @@ def slack_force(soft: float, travel: float) -> float:
     return soft * travel
 
 
-def force(x: ArrayLike, soft: float, stiff: float, travel: float) -> np.ndarray:
+@njit(cache=True, nogil=True, inline="always")
+def force(x: float, soft: float, stiff: float, travel: float) -> float:
     """Tension of the element for a contraction (the module's two-piece curve).
 
     Parameters
     ----------
-    x : array_like
+    x : float
         Contraction from just taut [m]; x <= 0 is a loose wire.
     soft, stiff : float
         The two springs' stiffnesses [N/m].
@@ -59,52 +66,53 @@ def force(x: ArrayLike, soft: float, stiff: float, travel: float) -> np.ndarray:
 
     Returns
     -------
-    numpy.ndarray
-        Tension [N], 0 for x <= 0 (a numpy scalar for a scalar ``x``).
+    float
+        Tension [N], 0 for x <= 0.
     """
-    x = np.asarray(x, dtype=float)
-    soft_part = soft * np.clip(x, 0.0, travel)
-    stiff_part = stiff * np.maximum(x - travel, 0.0)
-    return (soft_part + stiff_part)[()]
+    return soft * min(max(x, 0.0), travel) + stiff * max(x - travel, 0.0)
 
 
-def contraction(f: ArrayLike, soft: float, stiff: float, travel: float) -> np.ndarray:
-    """The inverse of :func:`force` on f >= 0.
+@njit(cache=True, nogil=True, inline="always")
+def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
+    """The inverse of :func:`force` on f >= 0: the element's shortening that carries a tension.
 
     Parameters
     ----------
-    f : array_like
-        Tension [N], >= 0 (ValueError for a negative or NaN one: a wire can only pull).
+    f : float
+        Tension [N], >= 0.
     soft, stiff, travel : float
         As for :func:`force` [N/m, N/m, m].
 
     Returns
     -------
-    numpy.ndarray
-        The contraction [m] that carries ``f``.
+    float
+        f / soft up to the slack force soft x travel, then travel + (f - soft x travel) /
+        stiff [m]; NaN for a negative or NaN tension (a wire can only pull).
     """
-    f = np.asarray(f, dtype=float)
-    if np.any(f < 0) or np.any(np.isnan(f)):
-        raise ValueError("contraction: the tension must be >= 0 (a wire can only pull)")
-    fs = soft * travel
-    x = np.where(f <= fs, f / soft, travel + (f - fs) / stiff)
-    return x[()]
+    if f < 0.0:
+        return math.nan
+    fs = soft * travel  # the slack force: the soft spring bottomed out
+    if f <= fs:
+        return f / soft
+    return travel + (f - fs) / stiff
 
 
-def stiffness(x: ArrayLike, soft: float, stiff: float, travel: float) -> np.ndarray:
+@njit(cache=True, nogil=True, inline="always")
+def stiffness(x: float, soft: float, stiff: float, travel: float) -> float:
     """The element's local stiffness, dF/dx.
 
     Parameters
     ----------
-    x : array_like
+    x : float
         Contraction [m].
     soft, stiff, travel : float
         The springs and the soft travel [N/m, N/m, m].
 
     Returns
     -------
-    numpy.ndarray
+    float
         [N/m]: 0 when loose, ``soft`` in the slack zone, ``stiff`` beyond it.
     """
-    x = np.asarray(x, dtype=float)
-    return np.where(x <= 0, 0.0, np.where(x <= travel, soft, stiff))[()]
+    if x <= 0.0:
+        return 0.0
+    return soft if x <= travel else stiff

@@ -47,10 +47,10 @@ from biobalance.hardware.pipeline.servo_arrays import (
     C_US_PER_DEG,
 )
 from biobalance.hardware.pipeline.stages import GEAR_RATIO
+from biobalance.hardware.spring import contraction
 
 __all__ = [
     "STAGES",
-    "contraction",
     "contraction_stages",
     "equilibrium_pulses",
     "equilibrium_windings",
@@ -63,33 +63,6 @@ __all__ = [
 ]
 
 _DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def contraction(f: float, soft: float, stiff: float, travel: float) -> float:
-    """The element's shortening that carries a tension (``spring.contraction``).
-
-    Fig. 6's two springs in series: the soft one's travel first, then the stiff one.
-
-    Parameters
-    ----------
-    f : float
-        Tension [N], >= 0.
-    soft, stiff : float
-        The springs' stiffness [N/m].
-    travel : float
-        The soft spring's travel [m].
-
-    Returns
-    -------
-    float
-        f / soft up to the slack force soft x travel, then travel + (f - soft x travel) /
-        stiff [m].
-    """
-    fs = soft * travel  # the slack force: the soft spring bottomed out
-    if f <= fs:
-        return f / soft
-    return travel + (f - fs) / stiff
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -143,9 +116,9 @@ def torque_servo(
 
     On joint j the agonist side pulls F = |tau_j| / a_j (stages 1-2), shared by the n_j
     motors of that side (stage 3), which wind the contraction that carries it (stages 4-5,
-    :func:`contraction`); the antagonist is commanded F = 0 (just taut). With ``correct``,
-    the joint's rotation is added to the winding (``pipeline.joint_angle_correction``:
-    s a q_j).
+    :func:`~biobalance.hardware.spring.contraction`); the antagonist is commanded F = 0 (just
+    taut). With ``correct``, the joint's rotation is added to the winding
+    (``pipeline.joint_angle_correction``: s a q_j).
 
     Parameters
     ----------

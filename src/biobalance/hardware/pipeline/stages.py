@@ -202,8 +202,8 @@ def pulse_to_servo_angle(servo: ServoConfig, pulse_us: ArrayLike) -> np.ndarray:
 
 
 def spring_tension(
-    cfg: HardwareConfig, servo: ServoConfig, servo_angle_deg: ArrayLike, joint_angle_rad: ArrayLike
-) -> np.ndarray:
+    cfg: HardwareConfig, servo: ServoConfig, servo_angle_deg: float, joint_angle_rad: float
+) -> float:
     """Wire tension [N] of ``servo`` at a servo angle [deg] and its joint's angle [rad].
 
     x = r * (radians(angle / gear) - radians(theta_taut)) - s * a * q, s = +1 for a "pos"
@@ -216,21 +216,21 @@ def spring_tension(
         Gives the springs and the joint's moment arm.
     servo : ServoConfig
         The servo whose wire it is.
-    servo_angle_deg : array_like
+    servo_angle_deg : float
         Its shaft angle from rest [deg].
-    joint_angle_rad : array_like
+    joint_angle_rad : float
         Its joint's angle q [rad].
 
     Returns
     -------
-    numpy.ndarray
+    float
         Wire tension [N].
     """
     r = servo.horn_radius_m
     s = 1.0 if servo.side == "pos" else -1.0
-    horn = np.asarray(servo_angle_deg, dtype=float) / GEAR_RATIO
-    q = np.asarray(joint_angle_rad, dtype=float)
-    x = r * np.radians(horn - taut_angle_deg(cfg, servo)) - s * moment_arm(cfg, servo.joint) * q
+    horn = float(servo_angle_deg) / GEAR_RATIO
+    q = float(joint_angle_rad)
+    x = r * math.radians(horn - taut_angle_deg(cfg, servo)) - s * moment_arm(cfg, servo.joint) * q
     sp = cfg.spring
     return spring.force(x, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m)
 
