@@ -22,8 +22,9 @@ from biobalance.cli.pipeline import parse_torque, register
 from biobalance.hardware import spring
 from biobalance.hardware.config import load_hardware, moment_arm, servos_on
 from biobalance.hardware.pipeline import (
+    GEAR_RATIO,
+    ServoArrays,
     agonist_side,
-    clamp_pulse,
     effective_moment_arm,
     joint_torques,
     protocol_address,
@@ -33,6 +34,8 @@ from biobalance.hardware.pipeline import (
     spring_tension,
     torque_to_servos,
 )
+from biobalance.hardware.pipeline.pulses import contraction_stages
+from biobalance.hardware.pipeline.servo_arrays import C_TAUT
 
 DEG_PER_RAD = 180.0 / math.pi
 
@@ -322,9 +325,14 @@ def test_joint_torques_by_hand(cfg):
 def test_pulse_inverse_and_clamp(cfg):
     s = cfg.servos[1]  # direction -1
     assert pulse_to_servo_angle(s, 1400.0) == pytest.approx(10.0)
-    p, clamped = clamp_pulse(s, np.array([900.0, 1500.0, 2100.0]))
-    np.testing.assert_array_equal(p, [1000.0, 1500.0, 2000.0])
-    np.testing.assert_array_equal(clamped, [True, False, True])
+    # stage 8 clamps a winding's pulse into the servo's limits: 1000-2000 us
+    table = ServoArrays.of(cfg).pipeline_table
+    r, taut = cfg.servos[1].horn_radius_m, float(table[1, C_TAUT])
+    for pulse_us, want in ((900.0, 1000.0), (1500.0, 1500.0), (2100.0, 2000.0)):
+        shaft = -(pulse_us - 1500.0) / 10.0  # direction -1, 10 us/deg (the fixture's servo)
+        x = r * math.radians(shaft / GEAR_RATIO - taut)
+        *_, raw, clamped = contraction_stages(table, 1, x)
+        assert raw == pytest.approx(pulse_us) and clamped == pytest.approx(want)
 
 
 def test_bad_torque_is_refused(cfg):

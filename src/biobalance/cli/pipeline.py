@@ -173,6 +173,7 @@ def equilibrium_report(
     from biobalance.config.params import MUSCLES
     from biobalance.hardware import pipeline as pl
     from biobalance.hardware.config import load_hardware, moment_arm, servos_on
+    from biobalance.hardware.pipeline.pulses import contraction_stages
 
     cfg = load_hardware(hardware)
     r_m = np.asarray(moment_arms_m, dtype=float)
@@ -185,11 +186,10 @@ def equilibrium_report(
     arm = np.abs(r_m[a.muscle_index, a.joint_index])
     u_i = np.divide(s_f[a.muscle_index], arm, out=np.zeros(arm.shape), where=arm > 0)
     c = pl.equilibrium_contraction(cfg, s_f, r_m, pre)
-    horn = pl.horn_angle(c, a.horn_radius_m, a.taut_angle_deg)
-    shaft = pl.servo_angle(horn)
-    raw = np.array(
-        [pl.pulse_from_servo_angle(s, x) for s, x in zip(cfg.servos, shaft, strict=True)]
-    )
+    # stages 6-8 of each winding, as the pulse stages compute them: horn, shaft, raw pulse
+    horn, shaft, raw = np.array(
+        [contraction_stages(a.pipeline_table, i, c[i])[:3] for i in range(c.size)]
+    ).T
     pulse = pl.equilibrium_pulses(cfg, s_f, r_m, pre)  # the call the twin and the robot make
     tension = np.array(
         [

@@ -44,7 +44,8 @@ import numpy as np
 
 from biobalance.config.errors import InputError
 from biobalance.hardware.config import HardwareConfig
-from biobalance.hardware.pipeline import ServoArrays, horn_angle, servo_angle
+from biobalance.hardware.pipeline import ServoArrays
+from biobalance.hardware.pipeline.pulses import pulse_of_contraction
 
 __all__ = ["KINDS", "Excitation"]
 
@@ -176,8 +177,8 @@ class Excitation:
         a = ServoArrays.of(hw)
         c = hw.spring.soft_travel_m + self.pretension_m
         c = c + a.side_sign * self.contraction_offset(t_s)[a.joint_index]
-        shaft = servo_angle(horn_angle(c, a.horn_radius_m, a.taut_angle_deg))
-        return np.clip(a.neutral_us + a.direction * a.us_per_deg * shaft, a.min_us, a.max_us)
+        table = a.pipeline_table
+        return np.array([pulse_of_contraction(table, i, c[i]) for i in range(c.size)])
 
     def describe(self) -> str:
         """One line for the user.

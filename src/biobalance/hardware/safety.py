@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from biobalance.hardware import pipeline
-from biobalance.hardware.config import HardwareConfig, taut_angle_deg
+from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.pipeline.pulses import posture_pulses as posture_pulses_into
 from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 
@@ -64,14 +64,9 @@ def slack_pulses(hw: HardwareConfig) -> np.ndarray:
     -------
     numpy.ndarray
         ``neutral_us + direction * us_per_deg * theta_taut`` per servo, clamped to its limits
-        [us], ``hw.servos`` order.
+        [us], ``hw.servos`` order: :func:`posture_pulses` at q = 0 with no stretch.
     """
-    out = []
-    for s in hw.servos:
-        shaft = pipeline.servo_angle(taut_angle_deg(hw, s))  # horn -> shaft (stage 7)
-        pulse, _ = pipeline.clamp_pulse(s, pipeline.pulse_from_servo_angle(s, shaft))
-        out.append(float(pulse))
-    return np.array(out)
+    return posture_pulses(hw, np.zeros(3))
 
 
 #: [estimate] The safe stop's wait is the rated-speed travel time times this. The hardware

@@ -1,10 +1,11 @@
 """The stages of the paper's Fig. 5 (Section 2.2, SPEC 6), each on its own, and their inverse.
 
-Torque -> agonist side -> force per motor -> minus the slack -> horn angle -> servo angle ->
-pulse, clamped; and :func:`pulse_to_servo_angle`, the last stage backwards. Each works on one
-servo's numbers or on arrays of them, for the CLI and the safety checks; the loops and the
-pipeline's table run the chain from the numba stages of :mod:`biobalance.hardware.pipeline.
-pulses` (one source).
+Torque -> agonist side -> force per motor -> minus the slack; the servo angle and the
+unclamped pulse of a servo angle; and :func:`pulse_to_servo_angle`, the last stage backwards.
+Each works on one servo's numbers or on arrays of them, for the CLI and the configuration
+checks. The chain itself, contraction -> horn -> shaft -> clamped pulse, is the numba stages
+of :mod:`biobalance.hardware.pipeline.pulses`, which every loop, the pipeline's table, the
+excitation and the safety layer call (one source).
 
 The inverse pieces, what the springs do with a servo angle (for the emulator and checks):
 :func:`spring_tension` is a wire's tension at a servo angle and its joint's angle (the series
@@ -26,10 +27,8 @@ from biobalance.hardware.pipeline.servo_arrays import ServoArrays
 __all__ = [
     "GEAR_RATIO",
     "agonist_side",
-    "clamp_pulse",
     "effective_moment_arm",
     "force_after_slack",
-    "horn_angle",
     "joint_torques",
     "pulse_from_servo_angle",
     "pulse_to_servo_angle",
@@ -100,29 +99,6 @@ def force_after_slack(force_per_motor_N: ArrayLike, slack_force_N: float) -> np.
     return (np.asarray(force_per_motor_N, dtype=float) - slack_force_N)[()]
 
 
-def horn_angle(
-    contraction_m: ArrayLike, horn_radius_m: ArrayLike, taut_deg: ArrayLike
-) -> np.ndarray:
-    """Stage 6: the horn's rotation from rest.
-
-    Parameters
-    ----------
-    contraction_m : array_like
-        The element's contraction x [m].
-    horn_radius_m : array_like
-        Horn radius r [m].
-    taut_deg : array_like
-        theta_taut [deg].
-
-    Returns
-    -------
-    numpy.ndarray
-        ``theta_taut + degrees(x / r)`` [deg].
-    """
-    x = np.asarray(contraction_m, dtype=float)
-    return (np.asarray(taut_deg, dtype=float) + np.degrees(x / horn_radius_m))[()]
-
-
 def servo_angle(horn_angle_deg: ArrayLike, gear_ratio: float = GEAR_RATIO) -> np.ndarray:
     """Stage 7: the servo shaft's angle for a horn angle.
 
@@ -158,28 +134,6 @@ def pulse_from_servo_angle(servo: ServoConfig, servo_angle_deg: ArrayLike) -> np
     """
     a = np.asarray(servo_angle_deg, dtype=float)
     return (servo.neutral_us + servo.direction * servo.us_per_deg * a)[()]
-
-
-def clamp_pulse(servo: ServoConfig, pulse_us: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """Stage 8: the pulse clamped into the servo's limits.
-
-    Parameters
-    ----------
-    servo : ServoConfig
-        Gives min_us and max_us.
-    pulse_us : array_like
-        The unclamped pulse [us].
-
-    Returns
-    -------
-    pulse_us : numpy.ndarray
-        Inside [min_us, max_us] [us].
-    clamped : numpy.ndarray
-        Whether it had to be moved (bool).
-    """
-    p = np.asarray(pulse_us, dtype=float)
-    out = np.clip(p, servo.min_us, servo.max_us)
-    return out[()], (out != p)[()]
 
 
 def pulse_to_servo_angle(servo: ServoConfig, pulse_us: ArrayLike) -> np.ndarray:
