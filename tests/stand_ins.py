@@ -1,4 +1,5 @@
-"""Stand-ins the tests share: a fake Mini Maestro on USB and a three-link URDF robot.
+"""Stand-ins the tests share: a fake Mini Maestro on USB, a three-link URDF robot, and the
+pulses a hardware file's wire carries (:func:`on_grid`).
 
 The fake Maestro follows the request table Pololu documents (pololu-usb-sdk Maestro/protocol.h,
 the Maestro User's Guide 4.b/4.d), not the driver: a vendor IN request 0x81 reads ``wLength``
@@ -9,6 +10,12 @@ home at 30 + 9c (2 bytes, quarter-us, 0 = off), min at 32 + 9c and max at 33 + 9
 16 us units)."""
 
 from __future__ import annotations
+
+import numpy as np
+
+from biobalance.hardware import boards
+from biobalance.hardware.pipeline import ServoArrays
+from biobalance.hardware.pipeline.pulses import grid_pulses
 
 
 class FakeMaestro:
@@ -69,3 +76,12 @@ URDF = """<?xml version="1.0"?>
   </joint>
 </robot>
 """
+
+
+def on_grid(hw, pulses_us) -> np.ndarray:
+    """The pulses the wire carries: the pulse stages' rounding to each protocol's grid."""
+    res = boards.pulse_resolution(hw)
+    c = ServoArrays.of(hw).table(step_us=res.step_us, origin_us=res.origin_us)
+    out = np.empty(len(hw.servos))
+    grid_pulses(c, np.asarray(pulses_us, dtype=float), out)
+    return out

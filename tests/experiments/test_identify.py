@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from emulator_process import CLI, MAESTRO, start_emulator, stop_emulator
+from stand_ins import on_grid
 
 from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, load_params
@@ -33,7 +34,6 @@ from biobalance.experiments.identify.fit import (
     rounding_covariance,
 )
 from biobalance.experiments.identify.replay import RunLog, load_log, replay
-from biobalance.hardware.boards import pulse_resolution
 from biobalance.hardware.config import load_hardware
 from biobalance.hardware.excite import Excitation
 from biobalance.io.trajectory_csv import read_trajectory_csv
@@ -267,7 +267,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
     log = load_log(run_dir, hw)
     columns, data = read_trajectory_csv(run_dir / "trajectory.csv")
     sent = data[:, columns.index("t_sent_s")]
-    expect = np.array([pulse_resolution(hw).quantize(ex.pulses(hw, t)) for t in sent])
+    expect = np.array([on_grid(hw, ex.pulses(hw, t)) for t in sent])
     np.testing.assert_array_equal(log.pulses_us, expect)
     np.testing.assert_allclose(log.t_s, data[:, columns.index("t")], atol=1e-9)
     q_true = np.degrees(data[:, [columns.index(f"q_true_{j}") for j in JOINTS]])

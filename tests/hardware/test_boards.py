@@ -15,6 +15,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from stand_ins import on_grid
 
 from biobalance.hardware import boards
 from biobalance.hardware.budget import budget
@@ -66,12 +67,10 @@ def test_pulse_resolution_per_protocol(maestro, mixed):
     assert boards.pulse_step_us(mini180) == pytest.approx(2000 / 254)  # ~7.87 us
 
 
-def test_quantize_matches_what_the_wire_carries(maestro, mixed):
+def test_the_pulse_grid_is_what_the_wire_carries(maestro, mixed):
     rng = np.random.default_rng(3)
-    res = boards.pulse_resolution(maestro)
     p = rng.uniform(1000, 2000, len(maestro.servos))
-    np.testing.assert_array_equal(res.quantize(p), [maestro_target_units(x) / 4 for x in p])
-    res = boards.pulse_resolution(mixed)
+    np.testing.assert_array_equal(on_grid(maestro, p), [maestro_target_units(x) / 4 for x in p])
     for _ in range(50):
         p = rng.uniform(1000, 2000, len(mixed.servos))
         want = []
@@ -82,7 +81,7 @@ def test_quantize_matches_what_the_wire_carries(maestro, mixed):
             else:
                 r = 1000.0 if b.minissc_range == 180 else 500.0
                 want.append(ssc_minissc_pulse(ssc_minissc_value(x, range_us=r), range_us=r))
-        np.testing.assert_allclose(res.quantize(p), want, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(on_grid(mixed, p), want, rtol=0, atol=1e-9)
 
 
 def test_make_bus_gives_the_vendor_driver_behind_one_interface(ssc, maestro, mixed):

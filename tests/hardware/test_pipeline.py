@@ -24,8 +24,6 @@ from biobalance.hardware.config import load_hardware, moment_arm, servos_on
 from biobalance.hardware.pipeline import (
     GEAR_RATIO,
     ServoArrays,
-    agonist_side,
-    effective_moment_arm,
     joint_torques,
     protocol_address,
     protocol_value,
@@ -87,12 +85,6 @@ def test_spring_inverse_round_trip_continuous_monotonic():
 
 
 # --- single stages --------------------------------------------------------------------------
-
-
-def test_stage_helpers():
-    assert effective_moment_arm(0.05, 30.0) == pytest.approx(0.025)
-    assert agonist_side(0.1) == "pos" and agonist_side(-0.1) == "neg"
-    assert agonist_side(0.0) is None
 
 
 def test_protocol_values_for_known_pulses(cfg):

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from biobalance.config.errors import InputError
 from biobalance.hardware.bus import SerialPort, ServoBus, nearest_units
@@ -173,7 +172,8 @@ def pulse_step_us(board: BoardConfig) -> float:
 
 @dataclass(frozen=True)
 class PulseResolution:
-    """Each servo's pulse grid: the pulses its board's protocol can send.
+    """Each servo's pulse grid: the pulses its board's protocol can send (the pulse stages'
+    ``grid_pulses`` rounds to it, from the servo table's columns).
 
     Parameters
     ----------
@@ -186,22 +186,6 @@ class PulseResolution:
 
     step_us: np.ndarray
     origin_us: np.ndarray
-
-    def quantize(self, pulses_us: ArrayLike) -> np.ndarray:
-        """Round each servo's pulse to the nearest on its grid (ties to even).
-
-        Parameters
-        ----------
-        pulses_us : array_like
-            One pulse per servo [us], in the hardware file's servo order.
-
-        Returns
-        -------
-        numpy.ndarray
-            The pulses the wire carries [us].
-        """
-        o = self.origin_us
-        return o + np.round((np.asarray(pulses_us, dtype=float) - o) / self.step_us) * self.step_us
 
 
 def pulse_resolution(hw: HardwareConfig) -> PulseResolution:

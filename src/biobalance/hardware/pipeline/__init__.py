@@ -65,8 +65,8 @@ joint stiffness, continuously in time (only the rest length is sampled and held)
 The inverse pieces (for the emulator and for checks): :func:`pulse_to_servo_angle`,
 :func:`spring_tension`, :func:`joint_torques`.
 
-Modules: :mod:`~biobalance.hardware.pipeline.stages` (each stage on its own, and the springs'
-side: the inverse pieces),
+Modules: :mod:`~biobalance.hardware.pipeline.stages` (stages 7-8 on their own, and the
+springs' side: the inverse pieces),
 :mod:`~biobalance.hardware.pipeline.servo_arrays` (per-servo constants as arrays and as the
 numba stages' servo table), :mod:`~biobalance.hardware.pipeline.pulses` (the numba stages
 every loop calls: torque, equilibrium and posture pulses, the protocol grid),
@@ -90,9 +90,6 @@ from biobalance.hardware.pipeline.realisation import (
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 from biobalance.hardware.pipeline.stages import (
     GEAR_RATIO,
-    agonist_side,
-    effective_moment_arm,
-    force_after_slack,
     joint_torques,
     pulse_from_servo_angle,
     pulse_to_servo_angle,
@@ -112,13 +109,10 @@ __all__ = [
     "REALISATIONS",
     "PipelineResult",
     "ServoArrays",
-    "agonist_side",
     "check_realisation",
     "command_pulses",
-    "effective_moment_arm",
     "equilibrium_contraction",
     "equilibrium_pulses",
-    "force_after_slack",
     "joint_angle_correction",
     "joint_torques",
     "protocol_address",

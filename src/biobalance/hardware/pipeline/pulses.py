@@ -290,7 +290,7 @@ def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarr
 
 @njit(cache=True, nogil=True, inline="always")
 def grid_pulses(c: np.ndarray, pulses: np.ndarray, out: np.ndarray) -> None:
-    """Each pulse rounded to its protocol's grid (``boards.PulseResolution.quantize``).
+    """Each pulse rounded to its protocol's grid (``boards.pulse_resolution``).
 
     Parameters
     ----------

@@ -1,11 +1,10 @@
-"""The stages of the paper's Fig. 5 (Section 2.2, SPEC 6), each on its own, and their inverse.
+"""The servo-angle end of the paper's Fig. 5 (Section 2.2, SPEC 6), and the springs' side.
 
-Torque -> agonist side -> force per motor -> minus the slack; the servo angle and the
-unclamped pulse of a servo angle; and :func:`pulse_to_servo_angle`, the last stage backwards.
-Each works on one servo's numbers or on arrays of them, for the CLI and the configuration
-checks. The chain itself, contraction -> horn -> shaft -> clamped pulse, is the numba stages
-of :mod:`biobalance.hardware.pipeline.pulses`, which every loop, the pipeline's table, the
-excitation and the safety layer call (one source).
+Stage 7 (:func:`servo_angle`) and stage 8 before its clamp (:func:`pulse_from_servo_angle`)
+on one servo's numbers or arrays of them, for the configuration checks, and stage 8
+backwards (:func:`pulse_to_servo_angle`). The chain itself, torque -> contraction -> horn ->
+shaft -> clamped pulse, is the numba stages of :mod:`biobalance.hardware.pipeline.pulses`,
+which every loop, the pipeline's table, the excitation and the safety layer call (one source).
 
 The inverse pieces, what the springs do with a servo angle (for the emulator and checks):
 :func:`spring_tension` is a wire's tension at a servo angle and its joint's angle (the series
@@ -26,9 +25,6 @@ from biobalance.hardware.pipeline.servo_arrays import ServoArrays
 
 __all__ = [
     "GEAR_RATIO",
-    "agonist_side",
-    "effective_moment_arm",
-    "force_after_slack",
     "joint_torques",
     "pulse_from_servo_angle",
     "pulse_to_servo_angle",
@@ -40,63 +36,7 @@ __all__ = [
 GEAR_RATIO = 1.0  # servo output shaft turns per horn turn (the horn is on the shaft)
 
 
-# --- the stages, each on its own ------------------------------------------------------------
-
-
-def effective_moment_arm(attach_distance_m: float, wire_angle_deg: float) -> float:
-    """Stage 2's effective moment arm.
-
-    Parameters
-    ----------
-    attach_distance_m : float
-        Joint centre to the wire's attachment [m].
-    wire_angle_deg : float
-        Angle between the wire and that line [deg].
-
-    Returns
-    -------
-    float
-        The distance times the sine of the angle [m].
-    """
-    return attach_distance_m * math.sin(math.radians(wire_angle_deg))
-
-
-def agonist_side(tau_joint: float) -> str | None:
-    """Stage 1: which side of a joint pulls.
-
-    Parameters
-    ----------
-    tau_joint : float
-        The joint's torque [N m].
-
-    Returns
-    -------
-    str or None
-        "pos" for tau > 0, "neg" for tau < 0, None at 0 (neither side pulls).
-    """
-    if tau_joint > 0:
-        return "pos"
-    if tau_joint < 0:
-        return "neg"
-    return None
-
-
-def force_after_slack(force_per_motor_N: ArrayLike, slack_force_N: float) -> np.ndarray:
-    """Stage 4: the paper's force left for the stiff spring once the slack is taken up.
-
-    Parameters
-    ----------
-    force_per_motor_N : array_like
-        Stage 3's force [N].
-    slack_force_N : float
-        F_s [N].
-
-    Returns
-    -------
-    numpy.ndarray
-        ``F_m - F_s`` [N]; negative inside the slack zone.
-    """
-    return (np.asarray(force_per_motor_N, dtype=float) - slack_force_N)[()]
+# --- stages 7 and 8 on their own -----------------------------------------------------------
 
 
 def servo_angle(horn_angle_deg: ArrayLike, gear_ratio: float = GEAR_RATIO) -> np.ndarray:

@@ -19,7 +19,6 @@ from biobalance.hardware.boards import protocol_address, protocol_value
 from biobalance.hardware.config import HardwareConfig, slack_force
 from biobalance.hardware.pipeline.pulses import STAGES, torque_pulses, torque_stages
 from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
-from biobalance.hardware.pipeline.stages import force_after_slack
 
 __all__ = [
     "PipelineResult",
@@ -146,7 +145,7 @@ def _chain(cfg: HardwareConfig, tau: np.ndarray) -> dict:
     torque_stages(a.pipeline_table, spring_row(cfg), tau, np.zeros(3), False, st)
     c = dict(zip(STAGES, st.T, strict=True))
     c["agonist"] = np.sign(tau[a.joint_index]) == a.side_sign  # False for 0: nobody pulls
-    c["force_after_slack_N"] = force_after_slack(c["force_per_motor_N"], slack_force(cfg))
+    c["force_after_slack_N"] = c["force_per_motor_N"] - slack_force(cfg)  # stage 4
     c["clamped"] = c["pulse_us"] != c["pulse_unclamped_us"]
     return c
 
