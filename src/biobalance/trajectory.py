@@ -171,7 +171,7 @@ class Trajectory:
         return self.log[:, 0]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, inline="always")
 def log_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signals) -> None:
     """Fill one row's :data:`COLUMNS` from a sample.
 
@@ -193,17 +193,20 @@ def log_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signa
     sig : Signals
         The sample's signals (:func:`~biobalance.control.controller.controller_step`).
     """
+    # Element by element: no temporary views in the compiled loops, which inline this.
     row[0] = t
-    row[1:4] = q
-    row[4:7] = qd
-    row[7:10] = sig.gain
-    row[10:13] = sig.u
-    row[13:19] = sig.stretch_cmd
-    row[19:25] = sig.stretch_filt
-    row[25:31] = sig.force_passive
-    row[31:37] = sig.force_active
-    row[37:40] = sig.tau
-    row[40:43] = sig.tau
+    for j in range(3):
+        row[1 + j] = q[j]
+        row[4 + j] = qd[j]
+        row[7 + j] = sig.gain[j]
+        row[10 + j] = sig.u[j]
+        row[37 + j] = sig.tau[j]
+        row[40 + j] = sig.tau[j]
+    for i in range(6):
+        row[13 + i] = sig.stretch_cmd[i]
+        row[19 + i] = sig.stretch_filt[i]
+        row[25 + i] = sig.force_passive[i]
+        row[31 + i] = sig.force_active[i]
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ from biobalance.control.controller import (
     controller_step,
 )
 from biobalance.sim.disturbances import COLUMNS as DISTURBANCE_COLUMNS
-from biobalance.trajectory import COMPLETED, DIVERGED, FELL, SLICES, stop_code
+from biobalance.trajectory import COMPLETED, DIVERGED, FELL, SLICES, log_row, stop_code
 
 __all__ = [
     "SCRATCH_SIZE",
@@ -197,23 +197,6 @@ def plant_step(
 
 
 @njit(nogil=True, inline="always")
-def _write_row(row: np.ndarray, t: float, q: np.ndarray, qd: np.ndarray, sig: Signals) -> None:
-    """:func:`biobalance.trajectory.log_row`, element by element (no temporary views)."""
-    row[0] = t
-    for j in range(3):
-        row[1 + j] = q[j]
-        row[4 + j] = qd[j]
-        row[7 + j] = sig.gain[j]
-        row[10 + j] = sig.u[j]
-        row[37 + j] = sig.tau[j]
-    for i in range(6):
-        row[13 + i] = sig.stretch_cmd[i]
-        row[19 + i] = sig.stretch_filt[i]
-        row[25 + i] = sig.force_passive[i]
-        row[31 + i] = sig.force_active[i]
-
-
-@njit(nogil=True, inline="always")
 def _write_true(row: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
     """The disturbance columns of a row: no push, no floor motion, the true state."""
     for j in range(3):
@@ -272,7 +255,7 @@ def _trial(
             for j in range(3):
                 qm[j] = q[j]
         controller_step(cfg, state, qm, v, sig)
-        _write_row(log[k], k * cfg.period, qm, v, sig)
+        log_row(log[k], k * cfg.period, qm, v, sig)
         if noisy:
             _write_true(log[k], q, v)
         for i in range(sf.shape[0]):
