@@ -47,16 +47,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from biobalance.config.errors import InputError
 from biobalance.config.extras import require
 from biobalance.config.params import Params, load_params
 from biobalance.config.robot import Robot, load_robot
 from biobalance.control.controller import (
-    ControllerConfig,
-    ControllerState,
-    Signals,
     configure,
     controller_step,
     initial_state,
@@ -91,7 +87,6 @@ __all__ = [
     "U_MAX_RAD",
     "PaperController",
     "StandEnv",
-    "body_step",
 ]
 
 PLANTS = ("fixed", "contact", "twin")  # Stand-v0, StandContact-v0, StandTwin-v0
@@ -114,42 +109,6 @@ U_MAX_RAD = 1024.0
 # joint seen under a random policy (about 150 rad/s as the robot falls, within 20 ms).
 Q_MAX_RAD = math.pi
 QD_MAX_RAD_S = 1000.0
-
-
-@njit(cache=True)
-def body_step(
-    cfg: ControllerConfig,
-    state: ControllerState,
-    q: np.ndarray,
-    qd: np.ndarray,
-    u: np.ndarray,
-    sig: Signals,
-) -> None:
-    """The body's half of Fig. 4: neural input in, filtered stretch, forces and torques out.
-
-    s = R u -> s_f (Eq. 5) -> F (Eqs. 1-3, with dl = -R q) -> tau = R^T F; the same blocks,
-    in the same order, as :func:`~biobalance.control.controller.controller_step` after its
-    neural input, so the numbers are the same to the bit.
-
-    Parameters
-    ----------
-    cfg : ControllerConfig
-        From :func:`~biobalance.control.controller.configure` (moment arms, muscles, Eq. 5).
-    state : ControllerState
-        Its filter states advance in place.
-    q : numpy.ndarray, shape (3,)
-        Measured joint angles [rad].
-    qd : numpy.ndarray, shape (3,)
-        Measured joint velocities [rad/s].
-    u : numpy.ndarray, shape (3,)
-        The neural input [rad] (the action).
-    sig : Signals
-        Receives u, the stretch commands [m], forces [N] and torques [N m]; its error and
-        gain are the policy's and are left as they are.
-    """
-    for j in range(3):
-        sig.u[j] = u[j]
-    muscle_step(cfg, state, q, qd, sig)
 
 
 def _params(plant: str, params: Params | None, updates: dict[str, Any] | None) -> Params:
@@ -431,7 +390,10 @@ class StandEnv(gym.Env):
         k, sig, log = self._k, self._sig, self._log
         t = k * self.period_s
         sig.gain[:] = np.nan  # the policy's own (the body never sees it)
-        body_step(self.cfg, self._state, self._q, self._qd, u, sig)
+        # The body's half of Fig. 4: s = R u -> s_f (Eq. 5) -> F (Eqs. 1-3) -> tau = R^T F,
+        # controller_step's own blocks after its neural input (the same numbers to the bit).
+        sig.u[:] = u
+        muscle_step(self.cfg, self._state, self._q, self._qd, sig)
         log_row(log[k], t, self._q, self._qd, sig)
         # the plant acts for the period as in simulate's loop (FELL: the feet tipped over)
         code = actuate(
