@@ -13,11 +13,12 @@ Per joint j, at the rest posture (q = 0) with the controller's output at zero:
   over both sides and both legs. The rest stretch x_i0 is what the realisation winds at a
   zero command: ``travel + pretension`` for ``"equilibrium"`` (every wire wound that far past
   just taut: into the stiff spring for pretension > 0), 0 for ``"torque"`` (every servo at its
-  taut angle). Where x_i0 sits on a corner of F (just taut, or the soft spring just bottomed
-  out) F' is the mean of its two one-sided slopes: the limit of the central difference
-  (tau(-h) - tau(+h)) / 2h, and, as both sides of a joint are wound alike, the stiffness the
-  joint has on either side of q = 0. A wire whose rest tension reaches its servo's stall force
-  adds nothing (the servo is back-driven; ``stall_force_N``).
+  taut angle); ``safety.start_stretch_m``, where a run's bumpless start winds. Where x_i0 sits
+  on a corner of F (just taut, or the soft spring just bottomed out) F' is the mean of its two
+  one-sided slopes: the limit of the central difference (tau(-h) - tau(+h)) / 2h, and, as
+  both sides of a joint are wound alike, the stiffness the joint has on either side of q = 0.
+  A wire whose rest tension reaches its servo's stall force adds nothing (the servo is
+  back-driven; ``stall_force_N``).
 - **toppling stiffness** g_j = m_j g h_j [N m/rad]: gravity's negative stiffness about joint
   j at upright, m_j the mass the joint carries (every body above it) and h_j the height of
   their centre of mass above the joint's axis; the ankle's is the whole moving body's. It is
@@ -38,6 +39,7 @@ import numpy as np
 
 from biobalance.hardware import spring
 from biobalance.hardware.config import JOINTS, HardwareConfig, moment_arm
+from biobalance.hardware.safety import start_stretch_m
 
 if TYPE_CHECKING:
     from biobalance.config.robot import Robot
@@ -46,32 +48,10 @@ __all__ = [
     "StiffnessBudget",
     "budget_lines",
     "passive_stiffness",
-    "rest_stretch",
     "stiffness_budget",
     "toppling_stiffness",
     "verdict",
 ]
-
-
-def rest_stretch(cfg: HardwareConfig, realisation: str | None = None) -> float:
-    """Every wire's stretch x_0 [m] at a zero command (module docstring).
-
-    Parameters
-    ----------
-    cfg : HardwareConfig
-        The hardware description (its springs and ``[control]``).
-    realisation : {"torque", "equilibrium"}, optional
-        The realisation (None: the file's ``[control] realisation``).
-
-    Returns
-    -------
-    float
-        ``soft_travel + pretension`` for the equilibrium realisation, 0 for the torque one.
-    """
-    name = realisation or cfg.control.realisation
-    if name == "equilibrium":
-        return max(cfg.spring.soft_travel_m + cfg.control.pretension_m, 0.0)
-    return 0.0
 
 
 def _slope(x: float, soft: float, stiff: float, travel: float) -> float:
@@ -104,7 +84,7 @@ def passive_stiffness(
         ``{joint: k_j}``, sum over the joint's wires of a_j^2 F'(x_0) (module docstring).
     """
     sp = cfg.spring
-    x0 = rest_stretch(cfg, realisation)
+    x0 = start_stretch_m(cfg, realisation or cfg.control.realisation)
     slope = _slope(x0, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m)
     tension = float(spring.force(x0, sp.soft_N_per_m, sp.stiff_N_per_m, sp.soft_travel_m))
     if stall_force_N is not None and tension >= stall_force_N:
@@ -155,7 +135,8 @@ class StiffnessBudget:
     realisation : str
         The realisation the rest stretch is the one of.
     rest_stretch_m : float
-        Every wire's stretch at rest [m] (:func:`rest_stretch`).
+        Every wire's stretch at rest [m]: at a zero command, where a run starts
+        (:func:`biobalance.hardware.safety.start_stretch_m`).
     passive_N_m_per_rad, toppling_N_m_per_rad : dict
         ``{joint: value}`` [N m/rad].
     """
@@ -230,7 +211,7 @@ def stiffness_budget(
     name = realisation or cfg.control.realisation
     return StiffnessBudget(
         realisation=name,
-        rest_stretch_m=rest_stretch(cfg, name),
+        rest_stretch_m=start_stretch_m(cfg, name),
         passive_N_m_per_rad=passive_stiffness(cfg, name, stall_force_N),
         toppling_N_m_per_rad=toppling_stiffness(robot),
     )
