@@ -99,7 +99,7 @@ def test_compiled_muscle_plant_gives_the_python_engines_bytes(robot, case: str) 
     from biobalance.sim.factory import build_plant, resolve_engine
 
     p = load_params().with_updates({"simulation.duration_s": 1.0, **MUSCLE_CASES[case]})
-    assert resolve_engine(build_plant(p, robot), p) == "compiled"
+    assert resolve_engine(build_plant(p, robot)) == "compiled"
     compiled = simulate(p, robot, "compiled")
     python = simulate(p, robot, "python")
     assert compiled.stop == python.stop

@@ -99,14 +99,14 @@ def test_a_plant_says_whether_the_compiled_engine_runs_it(name):
     # The package's plants have a compiled stage; the study's own plant (a Plant of its own,
     # as a user's would be) has the protocol's default: the Python loop runs it, on auto too,
     # and asking for the compiled engine is refused before anything runs.
-    p, plant = _plants()[name]  # not run yet: a twin run once has its servos powered
+    _, plant = _plants()[name]  # not run yet: a twin run once has its servos powered
     assert plant.compiled is (name != "discrete-damping twin")
     if plant.compiled:
-        assert resolve_engine(plant, p, "auto") == "compiled"
+        assert resolve_engine(plant, "auto") == "compiled"
         return
-    assert resolve_engine(plant, p, "auto") == "python"
+    assert resolve_engine(plant, "auto") == "python"
     with pytest.raises(InputError, match="compiled engine"):
-        resolve_engine(plant, p, "compiled")
+        resolve_engine(plant, "compiled")
     with pytest.raises(TypeError, match="DiscreteDampingTwin has no compiled stage"):
         plant.compiled_stage()
 
@@ -118,7 +118,7 @@ def test_a_twin_driven_by_a_pulse_schedule_runs_on_the_python_loop():
     pulses = np.full(len(hw.servos), 1500.0)
     excited = ServoTwinPlant.build(ROBOT, p, hw, reference=lambda t: pulses)
     assert plant.compiled and not excited.compiled
-    assert resolve_engine(excited, p, "auto") == "python"
+    assert resolve_engine(excited, "auto") == "python"
 
 
 @pytest.mark.parametrize("name", list(PLANTS))

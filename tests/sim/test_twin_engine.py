@@ -16,7 +16,7 @@ import pytest
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
 from biobalance.hardware.config import load_hardware
-from biobalance.sim.factory import build_plant, can_compile
+from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import simulate
 from biobalance.sim.servo_robot import JOINT_LIMITS_DEG, STALL_TORQUE_N_M, EmulatedRobot
 from biobalance.sim.twin import ServoOptions
@@ -176,12 +176,12 @@ def test_auto_picks_the_compiled_twin_with_sensing():
 
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.01})
     for hw in (MAESTRO, SSC):
-        assert can_compile(ServoTwinPlant.build(ROBOT, p, hw, sensing=True), p)
+        assert ServoTwinPlant.build(ROBOT, p, hw, sensing=True).compiled
 
 
 def test_auto_picks_the_compiled_twin():
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.01})
-    assert can_compile(build_plant(p, ROBOT, MAESTRO), p)
+    assert build_plant(p, ROBOT, MAESTRO).compiled
 
 
 @pytest.mark.parametrize("first", ["compiled", "python"])
@@ -267,8 +267,8 @@ def test_simulate_command_runs_the_twin_on_the_compiled_engine(tmp_path):
     from biobalance.sim.factory import resolve_engine
 
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.05})
-    assert resolve_engine(build_plant(p, ROBOT, MAESTRO), p) == "compiled"
-    assert resolve_engine(build_plant(p, ROBOT), p) == "compiled"  # the muscles, contact too
+    assert resolve_engine(build_plant(p, ROBOT, MAESTRO)) == "compiled"
+    assert resolve_engine(build_plant(p, ROBOT)) == "compiled"  # the muscles, contact too
     r = subprocess.run(
         [sys.executable, "-m", "biobalance.cli", "simulate", "--out", str(tmp_path / "t"),
          "--duration", "0.05", "--feet", "contact", "--actuators", "servo",

@@ -37,7 +37,6 @@ __getattr__, __dir__, __all__ = attach(
         "ServoOptions": "twin",
         "ServoTwinPlant": "twin",
         "build_plant": "factory",
-        "can_compile": "factory",
         "run_batch": "batch",
         "simulate_fixed": "batch",
     },

@@ -1,4 +1,4 @@
-"""One place that turns parameters into a plant, and says which engine can run it."""
+"""One place that turns parameters into a plant, and says which engine runs it."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from biobalance.hardware.config import HardwareConfig
     from biobalance.sim.twin import ServoOptions
 
-__all__ = ["build_plant", "can_compile", "resolve_engine"]
+__all__ = ["build_plant", "resolve_engine"]
 
 
 def build_plant(
@@ -49,43 +49,23 @@ def build_plant(
     return MujocoPlant.build(robot, p)
 
 
-def can_compile(plant: Plant, p: Params) -> bool:
-    """Whether the compiled engine can run this case; the one capability check for it.
-
-    Parameters
-    ----------
-    plant : Plant
-        The plant to run.
-    p : Params
-        The parameters.
-
-    Returns
-    -------
-    bool
-        The plant's :attr:`~biobalance.sim.plant.Plant.compiled`: the muscle plant with any
-        feet and disturbances, and the actuator twin ready to run from the controller's
-        pulses (every disturbance is modelled, so ``p`` does not change it).
-    """
-    return plant.compiled
-
-
-def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:
+def resolve_engine(plant: Plant, engine: str = "auto") -> str:
     """The engine that runs this case: ``auto`` resolved, the one rule for every caller.
 
     Parameters
     ----------
     plant : Plant
         The plant to run.
-    p : Params
-        The parameters.
     engine : {"auto", "compiled", "python"}
         What was asked for.
 
     Returns
     -------
     str
-        ``"compiled"`` where :func:`can_compile` allows it and
-        ``engine`` is ``auto`` or ``compiled``; else ``"python"``.
+        ``"compiled"`` where the plant's :attr:`~biobalance.sim.plant.Plant.compiled` allows
+        it (the muscle plant with any feet and disturbances, and the actuator twin ready to
+        run from the controller's pulses) and ``engine`` is ``auto`` or ``compiled``; else
+        ``"python"``.
 
     Raises
     ------
@@ -98,7 +78,7 @@ def resolve_engine(plant: Plant, p: Params, engine: str = "auto") -> str:
         raise ValueError(f"unknown engine {engine!r}")
     if engine == "python":
         return engine
-    able = can_compile(plant, p)
+    able = plant.compiled
     if engine == "compiled" and not able:
         from biobalance.config.errors import InputError
 

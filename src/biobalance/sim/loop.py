@@ -101,7 +101,7 @@ def simulate(p: Params, plant: Plant | Robot, engine: str = "auto") -> Trajector
         :class:`~biobalance.config.robot.Robot` is shorthand for ``build_plant(p, robot)``.
     engine : {"auto", "compiled", "python"}
         ``compiled`` runs the muscle plant and the actuator twin with any feet and
-        disturbances (:func:`~biobalance.sim.factory.can_compile`), ``python`` anything,
+        disturbances (:attr:`~biobalance.sim.plant.Plant.compiled`), ``python`` anything,
         ``auto`` picks ``compiled`` where it can. Both give the same bytes.
 
     Returns
@@ -231,7 +231,7 @@ def choose_engine(plant: Plant, p: Params, engine: str = "auto") -> tuple[str, s
     InputError
         ``compiled`` asked for a case it cannot run, or where it failed its start-up check.
     """
-    ran = resolve_engine(plant, p, engine)
+    ran = resolve_engine(plant, engine)
     if ran != "compiled":
         return ran, None
     problem = compiled_engine_problem()
