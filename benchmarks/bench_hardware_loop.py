@@ -105,7 +105,7 @@ def _params(hw):
 def controller_step_time(hw, n: int = 20000) -> dict:
     """One command sample, n times, both forms of the runner's step on random postures.
 
-    ``python``: controller_step + ``link.pulses_for`` (pipeline.command_pulses) +
+    ``python``: controller_step + ``ServoLink.realisation_pulses`` (pipeline.command_pulses) +
     CommandShaper + the driver's frame (ServoLink.send to a NullPort): the reference path.
     ``compiled``: hardware/fast_step.py's one call (the same plus the log row), what the
     runner uses; tests/hardware/test_fast_step.py checks the two agree to the bit.
@@ -128,7 +128,7 @@ def controller_step_time(hw, n: int = 20000) -> dict:
             t = time.perf_counter()
             if form == "python":
                 controller_step(cfg, state, qs[k], qs[k] * 0.1, sig)
-                bus.send(shaper(hwlink.pulses_for(hw, sig, arms)))
+                bus.send(shaper(bus.realisation_pulses(sig, arms)))
             else:
                 nb = fast.step(state, qs[k], qs[k] * 0.1, sig, limit, True, 0.0)
                 bus.write_frame(fast.frame[:nb])

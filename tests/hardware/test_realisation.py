@@ -12,6 +12,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import load_params, moment_arms
 from biobalance.control.controller import new_signals
 from biobalance.hardware import link, pipeline
+from biobalance.hardware.bus import NullPort
 from biobalance.hardware.config import (
     example_path,
     load_hardware,
@@ -105,8 +106,11 @@ def test_command_pulses_dispatch_and_runner_path():
     )
     # The hardware runner's function is the same one.
     expected = pipeline.command_pulses(eq, "equilibrium", sig, R, None, eq.control.pretension_m)
-    np.testing.assert_array_equal(link.pulses_for(eq, sig, R), expected)
-    assert not np.array_equal(link.pulses_for(eq, sig, R), link.pulses_for(torque, sig, R))
+    eq_link, torque_link = link.ServoLink(eq, NullPort()), link.ServoLink(torque, NullPort())
+    np.testing.assert_array_equal(eq_link.realisation_pulses(sig, R), expected)
+    assert not np.array_equal(
+        eq_link.realisation_pulses(sig, R), torque_link.realisation_pulses(sig, R)
+    )
 
 
 def test_twin_sensing_quantises_like_the_pots():

@@ -4,7 +4,6 @@
 - :class:`DryRunLine`       a stand-in port that prints every byte it is given (``--dry-run``)
 - :class:`ServoLink`        one pulse per configured servo -> the boards' bus; slack-and-off
   of the servos that were commanded (and only those)
-- :func:`pulses_for`        joint torques -> one pulse per servo (Fig. 5)
 - :class:`MaestroPots`      the potentiometers on a Maestro's analog inputs
 - :class:`AdcPots`          potentiometers on other A/D hardware, over the A/D line
 - :func:`angle_source`      the AngleSource a hardware file's potentiometers need
@@ -46,7 +45,6 @@ __all__ = [
     "angle_reader",
     "angle_source",
     "open_serial",
-    "pulses_for",
     "raw_counts_reader",
     "readable_angle_deg",
 ]
@@ -190,22 +188,26 @@ class ServoLink(ServoOutput):
 
     def realisation_pulses(self, sig, moment_arms: np.ndarray) -> np.ndarray:
         """One controller sample -> one pulse per servo, by this hardware file's realisation
-        (:func:`pulses_for`): what a :class:`~biobalance.hardware.runner.Runner` given no
-        ``to_pulses`` sends, and what :meth:`compiled_step` computes.
+        (``[control]``; :func:`biobalance.hardware.pipeline.command_pulses`): what a
+        :class:`~biobalance.hardware.runner.Runner` given no ``to_pulses`` sends, and what
+        :meth:`compiled_step` computes.
 
         Parameters
         ----------
         sig : Signals
-            The controller's sample.
+            The controller's sample (``tau`` [N m], ``stretch_filt`` [m]).
         moment_arms : numpy.ndarray, shape (6, 3)
-            The muscle model's R [m].
+            The muscle model's R [m] (the equilibrium realisation's units).
 
         Returns
         -------
         numpy.ndarray
             Pulses [us] in ``hw.servos`` order.
         """
-        return pulses_for(self.hw, sig, moment_arms)
+        c = self.hw.control
+        return pipeline.command_pulses(
+            self.hw, c.realisation, sig, moment_arms, None, c.pretension_m
+        )
 
     def compiled_step(
         self,
@@ -328,29 +330,6 @@ class ServoLink(ServoOutput):
                 f"command): left powered at their slack pulse"
             )
         return None
-
-
-def pulses_for(hw: HardwareConfig, sig, moment_arms: np.ndarray) -> np.ndarray:
-    """One controller sample -> one pulse per servo, by the hardware file's realisation.
-
-    Parameters
-    ----------
-    hw : HardwareConfig
-        The hardware description; ``hw.control`` says the realisation (torque: Fig. 5;
-        equilibrium: the filtered command s_f sets each spring's rest length).
-    sig : Signals
-        The controller's sample (``tau`` [N m], ``stretch_filt`` [m]).
-    moment_arms : numpy.ndarray, shape (6, 3)
-        The muscle model's R [m] (the equilibrium realisation's units).
-
-    Returns
-    -------
-    numpy.ndarray
-        Pulses [us] in ``hw.servos`` order (:func:`biobalance.hardware.pipeline.command_pulses`).
-    """
-    return pipeline.command_pulses(
-        hw, hw.control.realisation, sig, moment_arms, None, hw.control.pretension_m
-    )
 
 
 def _pots(hw: HardwareConfig, source: str | None = "maestro") -> list[PotentiometerConfig]:
