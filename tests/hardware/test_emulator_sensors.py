@@ -167,7 +167,7 @@ def test_velocity_filter_tracks_a_ramp():
     rate = np.array([0.2, -0.1, 0.05])
     out = None
     for k in range(200):
-        out = f.update(rate * k * 1e-3)
+        _, out = f.estimate(rate * k * 1e-3)
     np.testing.assert_allclose(out, rate, rtol=1e-9)
 
 

@@ -294,21 +294,6 @@ class VelocityFilter:
             return cls(period_s, control.velocity_filter_s, alpha, beta, ahead)
         return cls(period_s, control.velocity_filter_s, ahead_s=ahead)
 
-    def update(self, q: np.ndarray) -> np.ndarray:
-        """Take the next sample.
-
-        Parameters
-        ----------
-        q : numpy.ndarray
-            Joint angles [rad], shape (3,).
-
-        Returns
-        -------
-        numpy.ndarray
-            The filtered velocity [rad/s] (zeros at the first sample).
-        """
-        return self.estimate(q)[1]
-
     def estimate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Take the next sample: the angle and velocity the controller uses.
 
