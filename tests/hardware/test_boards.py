@@ -25,9 +25,9 @@ from biobalance.hardware.link import ServoLink
 from biobalance.hardware.pololu import (
     SscDecoder,
     maestro_target_units,
+    minissc_pulse,
+    minissc_value,
     ssc_absolute_units,
-    ssc_minissc_pulse,
-    ssc_minissc_value,
 )
 
 
@@ -80,7 +80,7 @@ def test_the_pulse_grid_is_what_the_wire_carries(maestro, mixed):
                 want.append(ssc_absolute_units(x) / 2)
             else:
                 r = 1000.0 if b.minissc_range == 180 else 500.0
-                want.append(ssc_minissc_pulse(ssc_minissc_value(x, range_us=r), range_us=r))
+                want.append(minissc_pulse(minissc_value(x, range_us=r), range_us=r))
         np.testing.assert_allclose(on_grid(mixed, p), want, rtol=0, atol=1e-9)
 
 

@@ -111,21 +111,21 @@ def test_maestro_encoders_refuse_what_the_wire_cannot_carry():
 
 def test_ssc_minissc_command():
     # [SSC "Mini SSC II mode"]: 0xFF, servo number, position 0-254 (0xFF is the sync only)
-    assert p.ssc_minissc_position(0, 254) == H("ff 00 fe")
-    assert p.ssc_minissc_position(9, 127) == H("ff 09 7f")
+    assert p.minissc_position(0, 254) == H("ff 00 fe")
+    assert p.minissc_position(9, 127) == H("ff 09 7f")
     with pytest.raises(ValueError):
-        p.ssc_minissc_position(0, 255)
+        p.minissc_position(0, 255)
 
 
 def test_ssc_minissc_convention():
     # 127 is neutral, 0 / 254 are neutral -/+ range (stated convention, see pololu/minissc.py)
-    assert p.ssc_minissc_value(1500) == 127
-    assert p.ssc_minissc_value(1000) == 0
-    assert p.ssc_minissc_value(2000) == 254
-    assert p.ssc_minissc_value(500, range_us=p.SSC_MINISSC_RANGE_180_US) == 0
-    assert p.ssc_minissc_pulse(254, range_us=1000) == 2500
+    assert p.minissc_value(1500) == 127
+    assert p.minissc_value(1000) == 0
+    assert p.minissc_value(2000) == 254
+    assert p.minissc_value(500, range_us=p.SSC_MINISSC_RANGE_180_US) == 0
+    assert p.minissc_pulse(254, range_us=1000) == 2500
     with pytest.raises(ValueError):
-        p.ssc_minissc_value(2100)
+        p.minissc_value(2100)
 
 
 def test_ssc_pololu_mode_commands():
@@ -262,7 +262,7 @@ def _encode_ssc(op):
     _, a, v = op
     wide = a % 16 >= 8
     pulse = 1500 + (v - 127) * (1000 if wide else 500) / 127
-    return p.ssc_minissc_position(a, v), [("set_target", a - 8 if wide else a, v, pulse, None)]
+    return p.minissc_position(a, v), [("set_target", a - 8 if wide else a, v, pulse, None)]
 
 
 def _ssc_seen(c):

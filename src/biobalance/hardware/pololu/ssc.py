@@ -51,12 +51,10 @@ from biobalance.hardware.pololu.wire import (
     UnsupportedCommandError,
     encoded,
     hi_lo7,
-    minissc_position,
     minissc_pulse,
     minissc_put,
     minissc_rounded,
     minissc_step_us,
-    minissc_value,
     plan_pulse,
     plan_value,
     round_half_even,
@@ -93,9 +91,6 @@ __all__ = [
     "ssc_absolute_units",
     "ssc_encode",
     "ssc_first_servo",
-    "ssc_minissc_position",
-    "ssc_minissc_pulse",
-    "ssc_minissc_value",
     "ssc_pololu_set_absolute",
     "ssc_pololu_set_parameters",
     "ssc_pololu_set_position_8bit",
@@ -158,15 +153,6 @@ def ssc_first_servo(pololu_first_servo: int, protocol: str) -> int:
 
 
 # --- encoders -------------------------------------------------------------------------------
-
-#: The Mini SSC command [SSC "Mini SSC II mode"]; see :func:`.wire.minissc_position`.
-ssc_minissc_position = minissc_position
-
-
-#: The Mini SSC position for a pulse, and back, by the 8-servo controller's convention (the
-#: nominal one; pass ``range_us=SSC_MINISSC_RANGE_180_US`` for the 180-degree servo numbers).
-ssc_minissc_value = minissc_value
-ssc_minissc_pulse = minissc_pulse
 
 #: A frame plan's command column (:data:`~biobalance.hardware.pololu.wire.PLAN_COMMAND`) for
 #: the 8-servo controller: Pololu mode's Set Position, Absolute, the same after Set Parameters
