@@ -47,7 +47,8 @@ def gain_multiplier(
 def gain_multiplier_deg(
     x_deg: np.ndarray | float, slope_per_deg: float = 2 * math.pi, half_width_deg: float = 0.5
 ) -> np.ndarray:
-    """The gain multiplier of Eq. 4 on errors in degrees (for plots and checks).
+    """The gain multiplier of Eq. 4 on errors in degrees (for plots and checks):
+    :func:`gain_multiplier`, the controller's own, on ``radians(x_deg)``.
 
     Parameters
     ----------
@@ -64,7 +65,6 @@ def gain_multiplier_deg(
         G(x), dimensionless, the shape of ``x_deg``.
     """
     x = np.asarray(x_deg, dtype=float)
-    return 0.5 * np.abs(
-        np.tanh(slope_per_deg * (x + half_width_deg))
-        + np.tanh(slope_per_deg * (x - half_width_deg))
-    )
+    out = np.empty(x.size)
+    gain_multiplier(np.radians(x).ravel(), slope_per_deg, half_width_deg, out)
+    return out.reshape(x.shape)[()]
