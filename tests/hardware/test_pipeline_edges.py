@@ -13,11 +13,11 @@ from biobalance.hardware.pipeline import (
     PRETENSION_M,
     equilibrium_contraction,
     equilibrium_pulses,
-    joint_angle_correction,
     joint_torques,
     servo_angle,
     servo_pulses,
 )
+from biobalance.hardware.pipeline.pulses import STAGES, torque_stages
 
 JOINTS = ("ankle", "knee", "hip")
 MESSAGE = r"^equilibrium: need s_f \(6,\) finite and R \(6, 3\)$"
@@ -107,14 +107,25 @@ def test_joint_torques_sums_each_joints_wires(hw):
         np.testing.assert_allclose(joint_torques(hw, t), want, rtol=1e-12, atol=1e-15)
 
 
+def _correction(hw, q):
+    """s a q_j per servo [m], by hand: what the corrected chain winds beyond Fig. 5's."""
+    return np.array(
+        [
+            (1.0 if s.side == "pos" else -1.0) * moment_arm(hw, s.joint) * q[JOINTS.index(s.joint)]
+            for s in hw.servos
+        ]
+    )
+
+
 def test_the_joint_angle_correction_is_side_times_arm_times_angle(hw):
-    q = np.array([0.02, -0.03, 0.05])
-    corr = joint_angle_correction(hw, q)
-    for i, s in enumerate(hw.servos):
-        sign = 1.0 if s.side == "pos" else -1.0
-        j = JOINTS.index(s.joint)
-        assert corr[i] == pytest.approx(sign * moment_arm(hw, s.joint) * q[j], rel=1e-12)
-    np.testing.assert_array_equal(joint_angle_correction(hw, np.zeros(3)), 0.0)
+    """The pulse stages' winding with the correction less the element's own contraction."""
+    tau = np.array([0.02, -0.01, 0.0])
+    table, spring = ServoArrays.of(hw).pipeline_table, spring_row(hw)
+    for q in (np.array([0.02, -0.03, 0.05]), np.zeros(3)):
+        out = np.empty((len(hw.servos), len(STAGES)))
+        torque_stages(table, spring, tau, q, True, out)
+        corr = out[:, STAGES.index("wound_m")] - out[:, STAGES.index("contraction_m")]
+        np.testing.assert_allclose(corr, _correction(hw, q), rtol=1e-12, atol=1e-18)
 
 
 def test_the_corrected_torque_pulses_wind_the_correction_more(hw):
@@ -123,7 +134,7 @@ def test_the_corrected_torque_pulses_wind_the_correction_more(hw):
     q = np.array([0.01, 0.0, -0.01])
     p0 = servo_pulses(hw, tau)
     p1 = servo_pulses(hw, tau, q)
-    corr = joint_angle_correction(hw, q)
+    corr = _correction(hw, q)
     moved = 0
     for i, s in enumerate(hw.servos):
         step = np.degrees(corr[i] / s.horn_radius_m) * s.us_per_deg * s.direction

@@ -98,7 +98,6 @@ from biobalance.hardware.pipeline.stages import (
 )
 from biobalance.hardware.pipeline.torque import (
     PipelineResult,
-    joint_angle_correction,
     servo_pulses,
     torque_to_servos,
 )
@@ -113,7 +112,6 @@ __all__ = [
     "command_pulses",
     "equilibrium_contraction",
     "equilibrium_pulses",
-    "joint_angle_correction",
     "joint_torques",
     "protocol_address",
     "protocol_value",

@@ -118,7 +118,7 @@ def torque_servo(
     motors of that side (stage 3), which wind the contraction that carries it (stages 4-5,
     :func:`~biobalance.hardware.spring.contraction`); the antagonist is commanded F = 0 (just
     taut). With ``correct``, the joint's rotation is added to the winding
-    (``pipeline.joint_angle_correction``: s a q_j).
+    (s a q_j; ``pipeline.servo_pulses`` with q).
 
     Parameters
     ----------

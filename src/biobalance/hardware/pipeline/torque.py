@@ -3,8 +3,11 @@
 :func:`servo_pulses` gives just the clamped pulses for a torque (the loop's path);
 :func:`torque_to_servos` keeps every stage for every servo, with the protocol's address and
 value (:class:`PipelineResult`, what ``biobalance pipeline`` prints).
-:func:`joint_angle_correction` is the optional correction for the joints' rotation, which the
-paper's Fig. 5 leaves out.
+With joint angles given, :func:`servo_pulses` corrects for the joints' rotation, which the
+paper's Fig. 5 leaves out: a wire's element is also stretched by its joint's rotation,
+x = r theta - s a q (``spring_tension``), so at q != 0 the springs pull with more or less than
+commanded by stiffness x a x q; winding s a q more into every servo (agonists and
+antagonists) removes that error, and the actuator twin can switch it on to show what it costs.
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ from biobalance.hardware.pipeline.servo_arrays import ServoArrays, spring_row
 
 __all__ = [
     "PipelineResult",
-    "joint_angle_correction",
     "servo_pulses",
     "torque_to_servos",
 ]
@@ -96,8 +98,8 @@ def servo_pulses(cfg: HardwareConfig, tau: ArrayLike, q: ArrayLike | None = None
     tau : array_like
         Joint torques (ankle, knee, hip) [N m], both legs summed.
     q : array_like, optional
-        Joint angles [rad]; when given, corrects for the joints' rotation (see
-        :func:`joint_angle_correction`). Without it, the paper's Fig. 5 exactly.
+        Joint angles [rad]; when given, every servo winds s a q_j more, the correction for
+        the joints' rotation (module docstring). Without it, the paper's Fig. 5 exactly.
 
     Returns
     -------
@@ -111,31 +113,6 @@ def servo_pulses(cfg: HardwareConfig, tau: ArrayLike, q: ArrayLike | None = None
     qq = np.asarray(q, dtype=float) if correct else np.zeros(3)
     torque_pulses(a.pipeline_table, spring_row(cfg), t, qq, correct, out)
     return out
-
-
-def joint_angle_correction(cfg: HardwareConfig, q: ArrayLike) -> np.ndarray:
-    """Extra contraction [m] each servo must wind so its spring sees the commanded stretch.
-
-    Not in the paper's Fig. 5, which maps torque to servo angle as if the joints stayed at
-    zero. A wire's element is also stretched by its joint's rotation, x = r theta - s a q
-    (``spring_tension``), so at q != 0 the springs pull with more or less than commanded by
-    stiffness x a x q. Adding s a q to every servo's contraction (agonists and antagonists)
-    removes that error; the actuator twin can switch it on to show what it costs.
-
-    Parameters
-    ----------
-    cfg : HardwareConfig
-        The description.
-    q : array_like
-        Joint angles (ankle, knee, hip) [rad].
-
-    Returns
-    -------
-    numpy.ndarray
-        ``s * a * q`` per servo [m], ``cfg.servos`` order.
-    """
-    a = ServoArrays.of(cfg)
-    return a.side_sign * a.moment_arm_m * np.asarray(q, dtype=float)[a.joint_index]
 
 
 def _chain(cfg: HardwareConfig, tau: np.ndarray) -> dict:
