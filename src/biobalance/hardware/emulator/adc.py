@@ -102,8 +102,7 @@ class AdcHandler:
         if channel not in self.pots:
             return 0
         joint, cal, top = self.pots[channel]
-        counts = cal.counts(self.pot_noise.angle_deg(joint, self.robot.q[joint]))
-        return int(min(top, max(0, round(float(counts)))))
+        return self.pot_noise.counts(joint, self.robot.q[joint], cal, top)
 
     def feed_replies(self, data: bytes) -> list[bytes]:
         """Answer every complete request line.

@@ -208,8 +208,7 @@ class LineHandler:
             self._sync_robot()
 
     def _read_input(self, joint: int, cal: Calibration) -> int:
-        counts = cal.counts(self.pot_noise.angle_deg(joint, self.robot.q[joint]))
-        return int(min(ADC_MAX, max(0, round(float(counts)))))
+        return self.pot_noise.counts(joint, self.robot.q[joint], cal, ADC_MAX)
 
     def _sync_robot(self) -> None:
         """Send the robot each servo's pulse where it changed (None: off)."""

@@ -17,6 +17,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from biobalance.hardware.sensors import Calibration
+
 __all__ = [
     "PotNoise",
 ]
@@ -58,8 +60,8 @@ class PotNoise:
         """Whether it changes any reading."""
         return bool(np.any(self.noise_deg > 0) or np.any(self.bias_deg != 0))
 
-    def angle_deg(self, joint: int, q_rad: float) -> float:
-        """What one reading of a joint's potentiometer says, before the converter rounds it.
+    def counts(self, joint: int, q_rad: float, cal: Calibration, top: int) -> int:
+        """What one reading of a joint's potentiometer gives: its converter's counts.
 
         Parameters
         ----------
@@ -67,12 +69,18 @@ class PotNoise:
             0 ankle, 1 knee, 2 hip.
         q_rad : float
             The joint's true angle [rad].
+        cal : Calibration
+            The potentiometer's calibration (degrees -> counts).
+        top : int
+            The converter's largest count.
 
         Returns
         -------
-        float
-            ``degrees(q) + bias + noise * N(0, 1)`` [deg], a fresh draw per call.
+        int
+            ``cal.counts(degrees(q) + bias + noise * N(0, 1))``, a fresh draw per call,
+            rounded and clamped to 0..top.
         """
         sigma = self.noise_deg[joint]
         noise = sigma * self._rng.standard_normal() if sigma > 0 else 0.0
-        return math.degrees(q_rad) + float(self.bias_deg[joint]) + float(noise)
+        counts = cal.counts(math.degrees(q_rad) + float(self.bias_deg[joint]) + float(noise))
+        return int(min(top, max(0, round(float(counts)))))
