@@ -11,15 +11,22 @@ import numpy as np
 import pytest
 
 from biobalance.hardware.bus import nearest_units
-from biobalance.hardware.pololu.wire import round_half_even
+from biobalance.hardware.pololu.wire import minissc_rounded
 from biobalance.io.atomic import atomic_write
 
 TIES = [0.5, 1.5, 2.5, 3.5, 6000.5, 6001.5, -0.5, -1.5, -2.5, 254.5, 127.5]
 
 
+def _rounded(kernel):
+    """The encoders' rounding to the wire's grid, as Mini SSC positions: 127 + 127 (p - 0) /
+    127 is 127 + p, so the position of pulse x - 127 is x itself, rounded."""
+    f = minissc_rounded if kernel == "compiled" else minissc_rounded.py_func
+    return lambda x: float(f(x - 127.0, 0.0, 127.0))
+
+
 @pytest.mark.parametrize("kernel", ["compiled", "python"])
 def test_ties_round_to_the_even_unit(kernel):
-    f = round_half_even if kernel == "compiled" else round_half_even.py_func
+    f = _rounded(kernel)
     got = [f(x) for x in TIES]
     assert got == [0.0, 2.0, 2.0, 4.0, 6000.0, 6002.0, -0.0, -2.0, -2.0, 254.0, 128.0]
     assert got == [float(round(x)) for x in TIES] == np.rint(TIES).tolist()
@@ -27,10 +34,11 @@ def test_ties_round_to_the_even_unit(kernel):
 
 @pytest.mark.parametrize("kernel", ["compiled", "python"])
 def test_rounding_matches_pythons_round_off_the_ties(kernel):
-    f = round_half_even if kernel == "compiled" else round_half_even.py_func
+    f = minissc_rounded if kernel == "compiled" else minissc_rounded.py_func
     x = np.random.default_rng(3).uniform(-3000.0, 9000.0, 2000)
     x = np.concatenate([x, np.nextafter(np.array(TIES), np.inf), np.nextafter(TIES, -np.inf)])
-    assert [f(v) for v in x] == [float(round(v)) for v in x]
+    position = [127 + 127 * (v - 1500.0) / 500.0 for v in x]  # the encoder's own expression
+    assert [float(f(v, 1500.0, 500.0)) for v in x] == [float(round(v)) for v in position]
 
 
 def test_the_drivers_round_a_half_quarter_microsecond_to_even():

@@ -56,7 +56,6 @@ from biobalance.hardware.pololu.wire import (
     plan_pulse,
     plan_value,
     request_reply,
-    round_half_even,
 )
 
 __all__ = [
@@ -244,7 +243,7 @@ def maestro_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tup
                 nb += 1
             out[nb] = int(plan[r, PLAN_ADDRESS])
             nb += 1
-        lo, hi = lo7_hi7(plan_value(plan, r, round_half_even(x * TARGET_UNITS_PER_US)))
+        lo, hi = lo7_hi7(plan_value(plan, r, np.rint(x * TARGET_UNITS_PER_US)))
         out[nb] = lo
         out[nb + 1] = hi
         nb += 2

@@ -57,7 +57,6 @@ from biobalance.hardware.pololu.wire import (
     minissc_step_us,
     plan_pulse,
     plan_value,
-    round_half_even,
 )
 
 __all__ = [
@@ -219,7 +218,7 @@ def ssc_encode(pulses: np.ndarray, plan: np.ndarray, out: np.ndarray) -> tuple[i
             out[nb] = _ON
             nb += 1
         nb = _head(out, nb, dev, SSC_CMD_SET_POSITION_ABSOLUTE, servo)
-        hi, lo = hi_lo7(plan_value(plan, r, round_half_even(x * ABSOLUTE_UNITS_PER_US)))
+        hi, lo = hi_lo7(plan_value(plan, r, np.rint(x * ABSOLUTE_UNITS_PER_US)))
         out[nb] = hi
         out[nb + 1] = lo
         nb += 2

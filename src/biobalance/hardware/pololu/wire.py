@@ -32,8 +32,8 @@ encoders and the runner's compiled step all call. It follows the driver's *frame
 (``frame_plan``), one row per servo in frame order, columns :data:`PLAN_INDEX` ...
 :data:`PLAN_COMMAND`; ``out`` holds :data:`FRAME_ROW_BYTES` per row. Each pulse (none NaN:
 :func:`~biobalance.hardware.bus.target_pulses`) is clamped into its limits (:func:`plan_pulse`),
-rounded to the wire's grid (:func:`round_half_even`) and clamped into its wire values
-(:func:`plan_value`), so the value *sent* lies inside the limits.
+rounded to the wire's grid (``np.rint``: ties to even, as Python's ``round``) and clamped
+into its wire values (:func:`plan_value`), so the value *sent* lies inside the limits.
 """
 
 from __future__ import annotations
@@ -90,7 +90,6 @@ __all__ = [
     "plan_pulse",
     "plan_value",
     "request_reply",
-    "round_half_even",
 ]
 
 #: The (newer) Pololu-protocol start byte: the Maestro's, which the 8-servo controller's decoder
@@ -142,27 +141,6 @@ def hi_lo7(value: int) -> tuple[int, int]:
         (bits 7 and up, bits 0-6).
     """
     return (value >> 7) & 0x7F, value & 0x7F
-
-
-@njit(cache=True, nogil=True)
-def round_half_even(x: float) -> float:
-    """The nearest integer, ties to even: Python's ``round`` and numpy's ``rint``, compiled.
-
-    Parameters
-    ----------
-    x : float
-        A finite number.
-
-    Returns
-    -------
-    float
-        The integer, as a float.
-    """
-    r = math.floor(x)
-    d = x - r
-    if d > 0.5 or (d == 0.5 and r % 2.0 == 1.0):
-        r += 1.0
-    return r
 
 
 # --- the frame plan (the drivers' frame_plan, their encoders' input) ------------------------
@@ -317,7 +295,7 @@ def minissc_rounded(pulse_us: float, neutral_us: float, range_us: float) -> floa
     float
         The nearest position; may lie outside 0..254.
     """
-    return round_half_even(127 + 127 * (pulse_us - neutral_us) / range_us)
+    return np.rint(127 + 127 * (pulse_us - neutral_us) / range_us)  # ties to even
 
 
 def minissc_value(
