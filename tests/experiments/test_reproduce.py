@@ -161,6 +161,6 @@ def test_report_numbers_come_from_the_robot_used(tmp_path):
 
 def test_a_gain_set_reads_as_the_paper_writes_one():
     # what reproduce prints after "searched gains" and report.md's heading say
-    from biobalance.experiments.gain_search import GainPoint
+    from biobalance.experiments.tune.gains import Gains
 
-    assert str(GainPoint(12.5, 185.0, 0.2)) == "Kp = diag(12.5, 185, 0), Kd = 0.2 Kp"
+    assert str(Gains(12.5, 185.0, 0.2)) == "Kp = diag(12.5, 185, 0), Kd = 0.2 Kp"

@@ -19,15 +19,15 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD, PAPER_SWAY_DEG, ic_updates
 from biobalance.experiments.trials import run_trials
+from biobalance.experiments.tune.gains import Gains, ic_trial
 
-__all__ = ["GRID", "GainPoint", "evaluate", "grid_points", "search"]
+__all__ = ["GRID", "evaluate", "grid_points", "search"]
 
 # The axes. The first grid (ankle 12.5-185, knee 20-185, Kd/Kp 0.2-0.75) put its optimum on
 # two edges (the lowest ankle gain and the lowest ratio); the axes now reach below it (ankle
@@ -41,44 +41,10 @@ GRID = {
 }
 
 
-@dataclass(frozen=True)
-class GainPoint:
-    """One gain set of the search: Kp = diag(kp_ankle, kp_knee, 0), Kd = kd_over_kp x Kp.
-
-    Attributes
-    ----------
-    kp_ankle, kp_knee : float
-        Proportional gains of the ankle and the knee (the controller's units, SPEC 2).
-    kd_over_kp : float
-        The derivative ratio Kd/Kp [s].
-    """
-
-    kp_ankle: float
-    kp_knee: float
-    kd_over_kp: float
-
-    def updates(self) -> dict[str, Any]:
-        """The gain set as parameter updates (:meth:`Params.with_updates`).
-
-        Returns
-        -------
-        dict
-            ``controller.kp`` and ``controller.kd_over_kp``.
-        """
-        return {
-            "controller.kp": [self.kp_ankle, self.kp_knee, 0.0],
-            "controller.kd_over_kp": self.kd_over_kp,
-        }
-
-    def __str__(self) -> str:
-        """``Kp = diag(12.5, 185, 0), Kd = 0.2 Kp``: the gain set as the paper writes one."""
-        return f"Kp = diag({self.kp_ankle:g}, {self.kp_knee:g}, 0), Kd = {self.kd_over_kp:g} Kp"
-
-
 def evaluate(
     p: Params,
     robot: Robot,
-    point: GainPoint,
+    point: Gains,
     ics: Sequence[float] = PAPER_ICS_RAD,
     engine: str = "batch",
 ) -> dict[str, Any]:
@@ -90,7 +56,7 @@ def evaluate(
         The parameters the gains replace.
     robot : Robot
         The robot file.
-    point : GainPoint
+    point : Gains
         The gain set.
     ics : sequence of float
         Initial ankle angles [rad] (default: the paper's four).
@@ -110,7 +76,7 @@ def evaluate(
 
 
 def _row(
-    p: Params, point: GainPoint, ics: Sequence[float], summaries: Sequence[dict[str, Any]]
+    p: Params, point: Gains, ics: Sequence[float], summaries: Sequence[dict[str, Any]]
 ) -> dict[str, Any]:
     """A point's row of the search table from its runs' summaries (:func:`evaluate`)."""
     qualifies = all(s["outcome"] == "sway" for s in summaries)
@@ -146,7 +112,7 @@ def _row(
     return row
 
 
-def grid_points(grid: dict[str, Sequence[float]] = GRID) -> list[GainPoint]:
+def grid_points(grid: dict[str, Sequence[float]] = GRID) -> list[Gains]:
     """Every point of ``grid``.
 
     Parameters
@@ -156,11 +122,11 @@ def grid_points(grid: dict[str, Sequence[float]] = GRID) -> list[GainPoint]:
 
     Returns
     -------
-    list of GainPoint
+    list of Gains
         Their product, the ankle gain varying slowest, the derivative ratio fastest.
     """
     return [
-        GainPoint(a, k, d)
+        Gains(a, k, d)
         for a, k, d in itertools.product(grid["kp_ankle"], grid["kp_knee"], grid["kd_over_kp"])
     ]
 
@@ -171,7 +137,7 @@ def search(
     grid: dict[str, Sequence[float]] = GRID,
     progress: Callable[[], None] | None = None,
     engine: str = "batch",
-) -> tuple[GainPoint | None, list[dict]]:
+) -> tuple[Gains | None, list[dict]]:
     """Evaluate every point of the grid and pick the best qualifying one.
 
     Parameters
@@ -188,7 +154,7 @@ def search(
 
     Returns
     -------
-    best : GainPoint or None
+    best : Gains or None
         The qualifying point of least cost (ties to 1e-9 to the one closest to the paper's
         gains), None if no point qualifies.
     rows : list of dict
@@ -196,7 +162,7 @@ def search(
     """
     points = grid_points(grid)
     ics = PAPER_ICS_RAD
-    trials = [{**point.updates(), **ic_updates(ic)} for point in points for ic in ics]
+    trials = [ic_trial(point, ic) for point in points for ic in ics]
     done = [0]  # points reported so far
 
     def tick(n_trials: int) -> None:
@@ -216,4 +182,4 @@ def search(
     )
     if best is None:
         return None, rows
-    return GainPoint(best["kp_ankle"], best["kp_knee"], best["kd_over_kp"]), rows
+    return Gains(best["kp_ankle"], best["kp_knee"], best["kd_over_kp"]), rows

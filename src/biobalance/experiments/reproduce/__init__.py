@@ -144,7 +144,7 @@ def reproduce(
     -------
     dict
         ``paper``: the four summaries with the paper's gains; ``best``: the searched
-        ``GainPoint`` or None; ``found``: the four summaries with it or None; ``variants``:
+        ``Gains`` or None; ``found``: the four summaries with it or None; ``variants``:
         one dict per variant run (``ic`` [rad], ``variant``, the summary); ``like_for_like``:
         the same at the like-for-like gains, or None; ``matched``: the matched-lean
         comparison (list of ``MatchedRun``); ``inverse``: the inverse reproduction's result

@@ -10,7 +10,6 @@ from typing import Any
 
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot, default_robot_path
-from biobalance.experiments.gain_search import GainPoint
 from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD
 from biobalance.experiments.reproduce.claims import (
     energy_claims,
@@ -30,6 +29,7 @@ from biobalance.experiments.reproduce.runs import (
     VariantRun,
     by_ic,
 )
+from biobalance.experiments.tune.gains import Gains
 from biobalance.report.format import fmt, sig
 
 __all__ = ["report"]
@@ -162,7 +162,7 @@ def _is_default(robot: Robot) -> bool:
         return False
 
 
-def _edge_sentence(best: GainPoint, rows: list[dict[str, Any]], grid: dict | None) -> str:
+def _edge_sentence(best: Gains, rows: list[dict[str, Any]], grid: dict | None) -> str:
     """Whether the searched set sits on its grid's edge, and how the cost moves towards it."""
     axes = grid or {k: sorted({r[k] for r in rows}) for k in ("kp_ankle", "kp_knee", "kd_over_kp")}
     cost = {(r["kp_ankle"], r["kp_knee"], r["kd_over_kp"]): r["cost"] for r in rows}
@@ -371,7 +371,7 @@ def _pid_table(runs: list[VariantRun]) -> list[str]:
     return lines
 
 
-def _variants(p: Params, best: GainPoint | None, runs: list[VariantRun]) -> list[str]:
+def _variants(p: Params, best: Gains | None, runs: list[VariantRun]) -> list[str]:
     c = p.controller
     which = "the searched gain set" if best is not None else "the paper's gains (no searched set)"
     return [

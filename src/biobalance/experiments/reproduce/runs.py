@@ -27,9 +27,9 @@ import numpy as np
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
-from biobalance.experiments.gain_search import GainPoint
 from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD, ic_label, ic_updates
 from biobalance.experiments.trials import run_trials
+from biobalance.experiments.tune.gains import Gains
 from biobalance.io.run_folder import write_run
 from biobalance.report.figures import plot_ankle_torque, plot_trajectory
 from biobalance.trajectory import Trajectory
@@ -398,7 +398,7 @@ class ExperimentRuns:
     ----------
     paper : list of (float, Trajectory, dict)
         The four initial conditions with the paper's gains (:func:`run_set`).
-    best : GainPoint or None
+    best : Gains or None
         The searched gain set (:func:`~biobalance.experiments.gain_search.search`), if any.
     search_rows : list of dict
         Every grid point's row of the search.
@@ -428,7 +428,7 @@ class ExperimentRuns:
     """
 
     paper: list[PaperRun]
-    best: GainPoint | None
+    best: Gains | None
     search_rows: list[dict[str, Any]]
     found: list[PaperRun] | None
     sampled: dict[str, Any]

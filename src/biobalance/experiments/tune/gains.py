@@ -30,8 +30,17 @@ GAIN_NAMES = ("kp_ankle", "kp_knee", "kd_over_kp")
 
 @dataclass(frozen=True)
 class Gains:
-    """One point of the search: the ankle and knee Kp [rad of command per rad] and Kd/Kp [s];
-    the hip gain is 0."""
+    """One gain set: Kp = diag(kp_ankle, kp_knee, 0), Kd = kd_over_kp x Kp (a point of the
+    CMA-ES search and of the grid search, :mod:`biobalance.experiments.gain_search`).
+
+    Attributes
+    ----------
+    kp_ankle, kp_knee : float
+        Proportional gains of the ankle and the knee [rad of command per rad] (SPEC 2); the
+        hip gain is 0.
+    kd_over_kp : float
+        The derivative ratio Kd/Kp [s].
+    """
 
     kp_ankle: float
     kp_knee: float
@@ -107,6 +116,10 @@ class Gains:
             "controller.kp": [self.kp_ankle, self.kp_knee, 0.0],
             "controller.kd_over_kp": self.kd_over_kp,
         }
+
+    def __str__(self) -> str:
+        """``Kp = diag(12.5, 185, 0), Kd = 0.2 Kp``: the gain set as the paper writes one."""
+        return f"Kp = diag({self.kp_ankle:g}, {self.kp_knee:g}, 0), Kd = {self.kd_over_kp:g} Kp"
 
 
 def ic_trial(gains: Gains, ic: float) -> dict[str, Any]:
