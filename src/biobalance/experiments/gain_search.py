@@ -23,11 +23,11 @@ from typing import Any
 
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
-from biobalance.experiments.paper import PAPER_ICS_RAD, PAPER_SWAY_DEG, ic_updates
+from biobalance.experiments.paper import PAPER_ICS_RAD, PAPER_SWAY_DEG
 from biobalance.experiments.trials import run_trials
 from biobalance.experiments.tune.gains import Gains, ic_trial
 
-__all__ = ["GRID", "evaluate", "grid_points", "search"]
+__all__ = ["GRID", "grid_points", "search"]
 
 # The axes. The first grid (ankle 12.5-185, knee 20-185, Kd/Kp 0.2-0.75) put its optimum on
 # two edges (the lowest ankle gain and the lowest ratio); the axes now reach below it (ankle
@@ -41,44 +41,10 @@ GRID = {
 }
 
 
-def evaluate(
-    p: Params,
-    robot: Robot,
-    point: Gains,
-    ics: Sequence[float] = PAPER_ICS_RAD,
-    engine: str = "batch",
-) -> dict[str, Any]:
-    """Run the initial conditions at one gain point.
-
-    Parameters
-    ----------
-    p : Params
-        The parameters the gains replace.
-    robot : Robot
-        The robot file.
-    point : Gains
-        The gain set.
-    ics : sequence of float
-        Initial ankle angles [rad] (default: the paper's four).
-    engine : {"batch", "mujoco"}
-        :func:`~biobalance.experiments.trials.run_trials`' engine.
-
-    Returns
-    -------
-    dict
-        Its row of the search table: the gains, ``all_sway`` (every run ends in ``sway``),
-        ``cost`` [deg] (inf unless all sway), ``log_distance_to_paper``, and
-        ``outcome_<+0.01>`` per initial condition.
-    """
-    base = p.with_updates(point.updates())
-    summaries = run_trials(base, robot, [ic_updates(ic) for ic in ics], engine=engine)
-    return _row(p, point, ics, summaries)
-
-
 def _row(
     p: Params, point: Gains, ics: Sequence[float], summaries: Sequence[dict[str, Any]]
 ) -> dict[str, Any]:
-    """A point's row of the search table from its runs' summaries (:func:`evaluate`)."""
+    """A point's row of the search table from its runs' summaries (:func:`search`)."""
     qualifies = all(s["outcome"] == "sway" for s in summaries)
     cost = (
         (
@@ -142,8 +108,10 @@ def search(
 
     Parameters
     ----------
-    p, robot
-        As :func:`evaluate`.
+    p : Params
+        The parameters the gains replace.
+    robot : Robot
+        The robot file.
     grid : dict
         The axes (:func:`grid_points`).
     progress : callable, optional
@@ -158,7 +126,9 @@ def search(
         The qualifying point of least cost (ties to 1e-9 to the one closest to the paper's
         gains), None if no point qualifies.
     rows : list of dict
-        :func:`evaluate`'s row of every point, in grid order.
+        Every point's row of the search table, in grid order: the gains, ``all_sway`` (every
+        run ends in ``sway``), ``cost`` [deg] (inf unless all sway), ``log_distance_to_paper``,
+        and ``outcome_<+0.01>`` per initial condition.
     """
     points = grid_points(grid)
     ics = PAPER_ICS_RAD
