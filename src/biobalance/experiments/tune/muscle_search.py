@@ -10,11 +10,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from typing import Any
 
-import biobalance.experiments.tune.checkpoint as checkpoint
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD
-from biobalance.experiments.tune.cma_options import require_cma, strategy
+from biobalance.experiments.tune.cma_options import generations, require_cma, strategy
 from biobalance.experiments.tune.cost import (
     PENALTY,
     SWAY_TERM_CAP,
@@ -145,14 +144,10 @@ def tune(
     ics = [*PAPER_ICS_RAD, *extra_ics]
     duration = base.simulation.duration_s
 
-    def tick(n: int) -> None:
-        if progress is not None:
-            progress(n)
-
     paper = Gains.paper()
     paper_runs = evaluate(base, robot, [paper], ics, threads)[0]
-    done = 1
-    tick(1)
+    if progress is not None:
+        progress(1)
     f_ref = reference_tension(paper_runs)
     paper_cost, paper_n = cost(paper_runs, f_ref, duration)
 
@@ -169,37 +164,27 @@ def tune(
     def counted(n: int) -> None:
         nonlocal done
         done += n
-        tick(n)
+        if progress is not None:
+            progress(n)
+
+    def row(g: Gains, summaries: list[dict]) -> dict:
+        return _row(g, summaries, ics, *cost(summaries, f_ref, duration))
 
     es = strategy(cma, paper.x(), seed, pop, BOUNDS, STDS, budget)
-    history: list[dict] = []
     # The starting point is a candidate: a search that finds nothing better reports the
     # paper's gains (evaluation 0), never gains worse than where it started.
-    best: dict = {
-        "evaluation": 0,
-        "generation": 0,
-        **_row(paper, paper_runs, ics, *[paper_cost, paper_n]),
-    }
-    best_runs: list[dict] = paper_runs
-    if (cp := checkpoint.active()) is not None:
-        cp.best = {**best, "evaluations": 0}
-    while len(history) + pop <= budget and not es.stop():
-        xs = es.ask()
-        points = [Gains.from_x(x) for x in xs]
-        runs = evaluate(base, robot, points, ics, threads)
-        costs = []
-        for g, summaries in zip(points, runs, strict=True):
-            c, n = cost(summaries, f_ref, duration)
-            row = {"evaluation": len(history) + 1, "generation": es.countiter + 1}
-            row.update(_row(g, summaries, ics, c, n))
-            history.append(row)
-            costs.append(c)
-            if c < best["cost"]:
-                best, best_runs = row, summaries
-        if (cp := checkpoint.active()) is not None:
-            cp.best = {**best, "evaluations": len(history)}  # what an interrupt reports
-        es.tell(xs, costs)
-        counted(len(points))
+    start = {"evaluation": 0, "generation": 0, **_row(paper, paper_runs, ics, paper_cost, paper_n)}
+    history, best, best_runs = generations(
+        es,
+        pop,
+        budget,
+        Gains.from_x,
+        lambda points: evaluate(base, robot, points, ics, threads),
+        row,
+        start,
+        paper_runs,
+        counted,
+    )
     # cma may stop before the budget; what is left of it is never evaluated
     retotal(done + n_margin_evaluations(margin_steps))
     best_gains = Gains(best["kp_ankle"], best["kp_knee"], best["kd_over_kp"])

@@ -20,7 +20,7 @@ from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD, ic_updates
 from biobalance.experiments.trials import run_trials
-from biobalance.experiments.tune.cma_options import require_cma, strategy
+from biobalance.experiments.tune.cma_options import generations, require_cma, strategy
 
 __all__ = [
     "FALL_MISS",
@@ -312,49 +312,38 @@ def tune_robot(
     ics = [*PAPER_ICS_RAD, *extra_ics]
     duration = base.simulation.duration_s
 
-    def tick(n: int) -> None:
-        if progress is not None:
-            progress(n)
-
     start_runs = evaluate_robot(base, robot, twin, [start], ics, workers)[0]
-    tick(1)
+    if progress is not None:
+        progress(1)
     start_cost, start_met = robot_cost(start_runs, duration, limit_deg)
     pop = max(2, min(popsize or 6, budget))
     es = strategy(cma, start.x(), seed, pop, ROBOT_BOUNDS, ROBOT_STDS, budget)
-    history: list[dict] = []
-    best = {**asdict(start), "cost": start_cost, "n_met": start_met, "evaluation": 0}
-    best_runs = start_runs
-    if (cp := checkpoint.active()) is not None:
-        cp.best = {**best, "evaluations": 0}  # what an interrupt reports
-    while len(history) + pop <= budget and not es.stop():
-        xs = es.ask()
-        points = [RobotGains.from_x(x) for x in xs]
-        runs = evaluate_robot(base, robot, twin, points, ics, workers)
-        costs = []
-        for g, summaries in zip(points, runs, strict=True):
-            cst, met = robot_cost(summaries, duration, limit_deg)
-            row = {
-                "evaluation": len(history) + 1,
-                "generation": es.countiter + 1,
-                **asdict(g),
-                "cost": cst,
-                "n_met": met,
-                "outcomes": {
-                    f"{ic:+.3f}": s.get("outcome") for ic, s in zip(ics, summaries, strict=True)
-                },
-                "failures": {
-                    f"{ic:+.3f}": s.get("failure") for ic, s in zip(ics, summaries, strict=True)
-                },
-            }
-            history.append(row)
-            costs.append(cst)
-            if cst < best["cost"]:
-                best = {**asdict(g), "cost": cst, "n_met": met, "evaluation": row["evaluation"]}
-                best_runs = summaries
-        if (cp := checkpoint.active()) is not None:
-            cp.best = {**best, "evaluations": len(history)}
-        es.tell(xs, costs)
-        tick(len(points))
+
+    def row(g: RobotGains, summaries: list[dict]) -> dict:
+        cst, met = robot_cost(summaries, duration, limit_deg)
+        return {
+            **asdict(g),
+            "cost": cst,
+            "n_met": met,
+            "outcomes": {
+                f"{ic:+.3f}": s.get("outcome") for ic, s in zip(ics, summaries, strict=True)
+            },
+            "failures": {
+                f"{ic:+.3f}": s.get("failure") for ic, s in zip(ics, summaries, strict=True)
+            },
+        }
+
+    history, best, best_runs = generations(
+        es,
+        pop,
+        budget,
+        RobotGains.from_x,
+        lambda points: evaluate_robot(base, robot, twin, points, ics, workers),
+        row,
+        {**asdict(start), "cost": start_cost, "n_met": start_met, "evaluation": 0},
+        start_runs,
+        progress,
+    )
     # SPEC 7: the same runs with the controller off say whether a stand is the controller's
     off_runs = evaluate_robot(
         base.with_updates({"controller.variant": "off"}), robot, twin, [start], ics, workers
