@@ -137,7 +137,7 @@ def in_process_baselines(repeats: int) -> dict[str, dict[str, float]]:
 
     from biobalance import load_params, load_robot, simulate
     from biobalance.analysis import ground
-    from biobalance.io.trajectory_csv import table_bytes
+    from biobalance.io.trajectory_csv import format_table
 
     p = load_params().with_updates({"simulation.duration_s": 20.0})
     robot = load_robot()
@@ -159,7 +159,7 @@ def in_process_baselines(repeats: int) -> dict[str, dict[str, float]]:
 
     csv = {
         "savetxt_s": timed(savetxt),
-        "writer_s": timed(lambda: table_bytes(traj.log, traj.columns)),
+        "writer_s": timed(lambda: format_table(traj.log, traj.columns)),
     }
     csv["speedup_x"] = csv["savetxt_s"] / csv["writer_s"]
     grf = {

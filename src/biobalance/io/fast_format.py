@@ -30,7 +30,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numba import njit, uint64
 
-__all__ = ["PRECISION", "format_rows", "format_rows_bytes", "format_rows_chunks"]
+__all__ = ["PRECISION", "format_rows", "format_rows_chunks"]
 
 PRECISION = 10  # significant digits of trajectory.csv (module docstring of io.trajectory_csv)
 _MAX_CHARS = 24  # per value: sign, 10 digits, point, "e-XX" (17) with room to spare
@@ -243,7 +243,8 @@ def _cores() -> int:
 
 
 def format_rows_chunks(data: np.ndarray, prefix: bytes = b"") -> Iterator[bytes | memoryview]:
-    """The bytes of :func:`format_rows_bytes` in order, block by block, as they are ready.
+    """The rows of a table as ``np.savetxt(fmt="%.10g", delimiter=",")`` writes them, as ASCII
+    bytes in order, block by block, as they are ready.
 
     A table of more than :data:`_BLOCK_VALUES` values is cut into blocks of rows formatted
     by a pool of threads (one per core; the kernel releases the GIL) while the caller takes
@@ -261,7 +262,9 @@ def format_rows_chunks(data: np.ndarray, prefix: bytes = b"") -> Iterator[bytes 
     Yields
     ------
     bytes or memoryview
-        ``prefix``, then the rows' ASCII bytes, block after block.
+        ``prefix``, then the rows' ASCII bytes, block after block: one line per row, values
+        joined by ``,``, each ``'%.10g' % value``, every line ending in a newline (nothing
+        for no rows).
     """
     data = np.ascontiguousarray(data, dtype=np.float64)
     if data.ndim != 2:
@@ -282,26 +285,6 @@ def format_rows_chunks(data: np.ndarray, prefix: bytes = b"") -> Iterator[bytes 
                 f.cancel()
 
 
-def format_rows_bytes(data: np.ndarray, prefix: bytes = b"") -> bytes:
-    """The rows of a table as ``np.savetxt(fmt="%.10g", delimiter=",")`` writes them, as bytes.
-
-    Parameters
-    ----------
-    data : numpy.ndarray, shape (n_rows, n_columns)
-        The values.
-    prefix : bytes, optional
-        Bytes to put first (a header line), joined in the same copy.
-
-    Returns
-    -------
-    bytes
-        ``prefix``, then ASCII, one line per row, values joined by ``,``, each
-        ``'%.10g' % value``, every line ending in a newline (nothing for no rows):
-        :func:`format_rows_chunks`, joined.
-    """
-    return b"".join(format_rows_chunks(data, prefix))
-
-
 def format_rows(data: np.ndarray) -> str:
     """The rows of a table as ``np.savetxt(fmt="%.10g", delimiter=",")`` writes them.
 
@@ -314,6 +297,6 @@ def format_rows(data: np.ndarray) -> str:
     -------
     str
         One line per row, values joined by ``,``, each ``'%.10g' % value``, every line ending
-        in a newline (empty for no rows): :func:`format_rows_bytes`, decoded.
+        in a newline (empty for no rows): :func:`format_rows_chunks`, joined and decoded.
     """
-    return format_rows_bytes(data).decode("ascii")
+    return b"".join(format_rows_chunks(data)).decode("ascii")

@@ -15,14 +15,11 @@ import numpy as np
 
 from biobalance.config.errors import InputError
 from biobalance.io.table import Table
-from biobalance.trajectory import Trajectory
 
 __all__ = [
     "format_table",
     "read_trajectory_csv",
-    "table_bytes",
     "table_chunks",
-    "trajectory_csv",
 ]
 
 
@@ -39,27 +36,9 @@ def format_table(data: np.ndarray, columns: tuple[str, ...] | list[str]) -> str:
     Returns
     -------
     str
-        Comma-separated text, one line per row: :func:`table_bytes`, decoded.
+        Comma-separated text, one line per row: :func:`table_chunks`, joined and decoded.
     """
-    return table_bytes(data, columns).decode("ascii")
-
-
-def table_bytes(data: np.ndarray, columns: tuple[str, ...] | list[str]) -> bytes:
-    """A table as CSV bytes, what :func:`format_table` returns before decoding.
-
-    Parameters
-    ----------
-    data : numpy.ndarray, shape (n_rows, n_columns)
-        The values (SI units).
-    columns : sequence of str
-        The header's names (ASCII).
-
-    Returns
-    -------
-    bytes
-        Comma-separated ASCII, one line per row: :func:`table_chunks`, joined.
-    """
-    return b"".join(table_chunks(data, columns))
+    return b"".join(table_chunks(data, columns)).decode("ascii")
 
 
 def table_chunks(
@@ -86,22 +65,6 @@ def table_chunks(
     # took longer than the simulation it wrote (io.fast_format).
     rows = np.atleast_2d(data).reshape(-1, len(columns))
     return format_rows_chunks(rows, prefix=(",".join(columns) + "\n").encode("ascii"))
-
-
-def trajectory_csv(traj: Trajectory) -> str:
-    """A run's log as ``trajectory.csv`` text.
-
-    Parameters
-    ----------
-    traj : Trajectory
-        The run.
-
-    Returns
-    -------
-    str
-        :func:`format_table` of its log and columns.
-    """
-    return format_table(traj.log, traj.columns)
 
 
 def read_trajectory_csv(path: str | Path) -> Table:
