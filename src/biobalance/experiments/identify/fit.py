@@ -234,8 +234,6 @@ class Identification:
         Per log, the sample times [s].
     evaluations : int
         Replays run.
-    correlation : numpy.ndarray
-        The estimates' correlation matrix.
     hac_lag : int
         The HAC bandwidth L [samples].
     effective_samples : float
@@ -255,7 +253,6 @@ class Identification:
     nominal_deg: list[np.ndarray]
     t_s: list[np.ndarray]
     evaluations: int
-    correlation: np.ndarray
     hac_lag: int = 0
     effective_samples: float = math.nan
     residuals: int = 0
@@ -554,8 +551,6 @@ def _identify(logs, hw, p, robot, names, feet, joints, cols, phase_step_s, max_n
     fitted = [sim(fitted_dev, k, phases[k]) for k in range(len(logs))]
     cov = cov + rounding_covariance(J, [np.nan_to_num(f[:, cols]) for f in fitted], steps)
     sd_x = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd_x, sd_x)
     say(f"intervals: HAC bandwidth {lag} samples, {n_eff:.0f} effective of {m} residuals")
     estimates = []
     for i, name in enumerate(names):
@@ -581,7 +576,6 @@ def _identify(logs, hw, p, robot, names, feet, joints, cols, phase_step_s, max_n
         nominal_deg=nominal_q,
         t_s=[log.t_s for log in logs],
         evaluations=count["n"],
-        correlation=corr,
         hac_lag=lag,
         effective_samples=n_eff,
         residuals=m,

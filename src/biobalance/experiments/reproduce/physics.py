@@ -38,8 +38,6 @@ class RobotNumbers:
         m g h: gravity's toppling stiffness about the ankle, the whole robot rigid [N m/rad].
     hip_effective_inertia_kg_m2 : float
         1 / (M^-1)_hip: the inertia the hip torque sees in the coupled chain [kg m^2].
-    trunk_inertia_about_hip_kg_m2 : float
-        (M)_hip,hip: the trunk's inertia about the hip axis, the rest held [kg m^2].
     gravity_m_s2 : float
         |gravity| [m/s^2].
     """
@@ -49,7 +47,6 @@ class RobotNumbers:
     com_height_ankle_m: float
     gravity_stiffness_ankle_Nm_per_rad: float  # noqa: N815 (unit in the name)
     hip_effective_inertia_kg_m2: float
-    trunk_inertia_about_hip_kg_m2: float
     gravity_m_s2: float
 
 
@@ -83,7 +80,6 @@ def robot_numbers(robot: Robot) -> RobotNumbers:
         com_height_ankle_m=com_z - ankle_z,
         gravity_stiffness_ankle_Nm_per_rad=mass * g * (com_z - ankle_z),
         hip_effective_inertia_kg_m2=float(1.0 / np.linalg.inv(full)[hip, hip]),
-        trunk_inertia_about_hip_kg_m2=float(full[hip, hip]),
         gravity_m_s2=g,
     )
 
