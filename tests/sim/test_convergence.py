@@ -12,7 +12,7 @@ import pytest
 from biobalance.analysis.outcome import summarize
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
-from biobalance.experiments.paper import with_ic
+from biobalance.experiments.paper import ic_updates
 from biobalance.sim.loop import simulate
 
 SWAY_METRICS = (
@@ -35,7 +35,7 @@ SWAYING = {"controller.kp": [25.0, 185.0, 0.0], "controller.kd_over_kp": 0.3}
 @pytest.mark.parametrize("ic", [0.01, -0.01])
 def test_halving_the_step_changes_metrics_below_one_percent(gains, ic):
     robot = load_robot()
-    base = with_ic(load_params().with_updates(gains), ic)
+    base = load_params().with_updates({**gains, **ic_updates(ic)})
     dt = base.simulation.plant_timestep_s
     coarse = summarize(simulate(base, robot), base)
     fine_p = base.with_updates({"simulation.plant_timestep_s": dt / 2})

@@ -5,8 +5,6 @@ Every constant cites where the paper (``shared/paper``) or ``shared/SPEC.md`` gi
 
 from __future__ import annotations
 
-from biobalance.config.params import Params
-
 __all__ = [
     "PAPER_FIGURE",
     "PAPER_GAINS",
@@ -14,7 +12,6 @@ __all__ = [
     "PAPER_SWAY_DEG",
     "ic_label",
     "ic_updates",
-    "with_ic",
 ]
 
 PAPER_ICS_RAD = (0.01, -0.01, 0.02, -0.02)  # initial ankle angles [rad] [paper 3.3, SPEC 5]
@@ -44,27 +41,10 @@ def ic_updates(ankle_rad: float) -> dict[str, list[float]]:
     Returns
     -------
     dict
-        ``initial.q_rad`` and ``initial.qd_rad_s`` for :meth:`Params.with_updates`.
+        ``initial.q_rad`` and ``initial.qd_rad_s`` for
+        :meth:`~biobalance.config.params.Params.with_updates`.
     """
     return {"initial.q_rad": [ankle_rad, 0.0, 0.0], "initial.qd_rad_s": [0.0, 0.0, 0.0]}
-
-
-def with_ic(p: Params, ankle_rad: float) -> Params:
-    """``p`` started from the paper's initial condition.
-
-    Parameters
-    ----------
-    p : Params
-        The parameters.
-    ankle_rad : float
-        Initial ankle angle [rad] (:func:`ic_updates`).
-
-    Returns
-    -------
-    Params
-        A validated copy with the initial state replaced.
-    """
-    return p.with_updates(ic_updates(ankle_rad))
 
 
 def ic_label(ic: float) -> str:
