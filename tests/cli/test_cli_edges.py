@@ -311,15 +311,29 @@ def test_summary_records_the_engine_that_ran_and_gains_by_name(tmp_path):
     one_error_line(run("simulate", "--out", str(tmp_path / "c"), "--gains", "mine"), "paper")
 
 
-def test_gain_sets_agree_with_the_paper_constants():
-    from biobalance.config.gains import GAIN_SETS
+def test_the_paper_gains_are_those_of_its_appendix_a():
+    """Paper App. A: Kp = diag(185, 185, 0), Kd = 0.75 Kp, wherever the package names them."""
+    from biobalance.config.gains import gain_updates
     from biobalance.config.params import load_params
+    from biobalance.experiments.inverse import paper_gain_updates
     from biobalance.experiments.paper import PAPER_GAINS
+    from biobalance.experiments.tune import Gains
 
-    paper = GAIN_SETS["paper"]
-    assert paper["controller.kp"] == [PAPER_GAINS[f"controller.kp[{i}]"] for i in range(3)]
-    assert paper["controller.kd_over_kp"] == PAPER_GAINS["controller.kd_over_kp"]
-    assert load_params().controller.kp == paper["controller.kp"]  # the defaults are the paper's
+    app_a = {"controller.kp": [185.0, 185.0, 0.0], "controller.kd_over_kp": 0.75}
+    assert gain_updates("paper") == app_a
+    assert paper_gain_updates() == app_a
+    assert Gains.paper().updates() == app_a
+    assert PAPER_GAINS == {
+        "kp_ankle": 185.0,
+        "kp_knee": 185.0,
+        "kp_hip": 0.0,
+        "controller.kp[0]": 185.0,
+        "controller.kp[1]": 185.0,
+        "controller.kp[2]": 0.0,
+        "controller.kd_over_kp": 0.75,
+    }
+    c = load_params().controller  # the defaults are the paper's
+    assert (list(c.kp), c.kd_over_kp) == (app_a["controller.kp"], 0.75)
 
 
 def test_parquet_log_has_the_csv_columns(tmp_path):

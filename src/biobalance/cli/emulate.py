@@ -123,12 +123,15 @@ def emulate(
         raise InputError(f"emulate: --ic-ankle {ic_ankle:g} rad is not in [-pi/2, pi/2]")
     if lose_adc_replies_after is not None and lose_adc_replies_after < 0:
         raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
-    _new_file(truth, "--truth", overwrite)
-    _new_file(rerun_save, "--rerun-save", overwrite)
+    from biobalance.io.out_path import check_out_dir, check_out_file
+
+    # Refused before the emulator starts: a file that exists, without --overwrite (as
+    # identify --out does), and one that cannot be written.
+    for path, option in ((truth, "--truth"), (rerun_save, "--rerun-save")):
+        if path is not None:
+            check_out_file(path, option=option, overwrite=overwrite)
     viewer = options.rerun_viewer("emulate", rerun, rerun_save, rerun_connect, rerun_serve_web)
     if record_truth is not None:
-        from biobalance.io.out_path import check_out_dir
-
         check_out_dir(record_truth, option="--record-truth")
     pot_noise = _pot_noise(p, sensor_noise, noise_seed)
     if perturb is not None or physical is not None:
@@ -345,15 +348,6 @@ def _write_truth(recorder, out: Path, rob) -> None:
         f"{s['outcome']}; wrote {out}",
         highlight=False,
     )
-
-
-def _new_file(path: Path | None, option: str, overwrite: bool) -> None:
-    """Refuse, before the emulator starts, a file that exists, without ``--overwrite`` (as
-    ``identify --out`` does), and one that cannot be written."""
-    from biobalance.io.out_path import check_out_file
-
-    if path is not None:
-        check_out_file(path, option=option, overwrite=overwrite)
 
 
 def _physical_robot(hw, seed, only, path, truth):

@@ -4,7 +4,8 @@ Each is a set of parameter updates (dotted keys of :class:`~biobalance.config.pa
 
 - ``paper``: Kp = diag(185, 185, 0), Kd = 0.75 Kp [paper App. A; SPEC 3] (the defaults of
   ``data/params.toml``). On the shipped robot estimate they hold the posture still ("settled"),
-  not the sway the paper reports.
+  not the sway the paper reports. The package writes them here only:
+  :data:`biobalance.experiments.paper.PAPER_GAINS` reads them.
 - ``searched``: Kp = diag(12.5, 185, 0), Kd = 0.2 Kp, the optimum of the first gain grid of
   ``biobalance reproduce`` (:mod:`biobalance.experiments.gain_search`, ``GRID``: ankle
   12.5-185, knee 20-185, Kd/Kp 0.2-0.75; report.md's "searched gains"): with them the default

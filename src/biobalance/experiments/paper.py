@@ -5,6 +5,8 @@ Every constant cites where the paper (``shared/paper``) or ``shared/SPEC.md`` gi
 
 from __future__ import annotations
 
+from biobalance.config.gains import GAIN_SETS
+
 __all__ = [
     "PAPER_FIGURE",
     "PAPER_GAINS",
@@ -17,16 +19,16 @@ __all__ = [
 PAPER_ICS_RAD = (0.01, -0.01, 0.02, -0.02)  # initial ankle angles [rad] [paper 3.3, SPEC 5]
 PAPER_SWAY_DEG = (0.25, 1.0)  # "from about 0.25 degrees to 1 degree and back" [paper 5]
 PAPER_FIGURE = {0.01: 10, -0.01: 11, 0.02: 12, -0.02: 13}  # figure per initial angle [paper 4]
-# The paper's gain set [paper App. A]: Kp = diag(185, 185, 0), Kd = 0.75 Kp, named both as a
-# sweep's gain axes and as the parameter keys they set.
+# The paper's gain set [paper App. A]: Kp = diag(185, 185, 0), Kd = 0.75 Kp, as
+# config.gains.GAIN_SETS["paper"] writes it, named both as a sweep's gain axes and as the
+# parameter keys they set.
+_KP = GAIN_SETS["paper"]["controller.kp"]
 PAPER_GAINS: dict[str, float] = {
-    "kp_ankle": 185.0,
-    "kp_knee": 185.0,
-    "kp_hip": 0.0,
-    "controller.kp[0]": 185.0,
-    "controller.kp[1]": 185.0,
-    "controller.kp[2]": 0.0,
-    "controller.kd_over_kp": 0.75,
+    "kp_ankle": _KP[0],
+    "kp_knee": _KP[1],
+    "kp_hip": _KP[2],
+    **{f"controller.kp[{j}]": kp for j, kp in enumerate(_KP)},
+    "controller.kd_over_kp": GAIN_SETS["paper"]["controller.kd_over_kp"],
 }
 
 

@@ -522,11 +522,11 @@ def _identify(logs, hw, p, robot, names, feet, joints, cols, phase_step_s, max_n
         best = refine(best[0].x)
     res = best[0]
     phases[:] = best[1]
+    rms = rms_of(res)
     say(
-        f"fit: rms {rms_of(res):.3f} deg, servo frame phase "
+        f"fit: rms {rms:.3f} deg, servo frame phase "
         f"{', '.join(f'{1e3 * ph:.0f}' for ph in phases)} ms"
     )
-    rms = float(np.sqrt(np.mean(res.fun**2)))
     if not math.isfinite(rms) or rms > DIVERGED_RMS_DEG or np.any(res.fun == PENALTY_DEG):
         raise InputError(
             f"identify: the fit diverged (rms {rms:.2f} deg after {count['n']} replays; the "

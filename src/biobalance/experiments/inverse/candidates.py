@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from biobalance.config.errors import InputError
+from biobalance.config.gains import gain_updates
 from biobalance.config.robot import Robot, load_robot
-from biobalance.experiments.paper import PAPER_GAINS
 from biobalance.sim.mujoco_plant import link_bodies
 
 __all__ = [
@@ -57,12 +57,10 @@ def paper_gain_updates() -> dict[str, Any]:
     Returns
     -------
     dict
-        ``controller.kp``, ``controller.kd_over_kp`` (from ``experiments.paper``).
+        ``controller.kp``, ``controller.kd_over_kp``: the ``--gains paper`` set
+        (:func:`biobalance.config.gains.gain_updates`).
     """
-    return {
-        "controller.kp": [PAPER_GAINS[f"controller.kp[{j}]"] for j in range(3)],
-        "controller.kd_over_kp": PAPER_GAINS["controller.kd_over_kp"],
-    }
+    return gain_updates("paper")
 
 
 def robot_variant(robot: Robot, com_height_scale: float, com_x_m: float, folder: Path) -> Robot:
