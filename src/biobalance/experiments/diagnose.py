@@ -329,7 +329,8 @@ def _damping_note(p: Params, robot: Robot, kicked: dict, toppled: dict, lo: floa
 
     rn, ln = robot_numbers(robot), loop_numbers(p)
     b, i_eff, t_s = ln.damping_Nm_s_per_rad[2], rn.hip_effective_inertia_kg_m2, ln.sample_period_s
-    unstable = b > 0 and t_s > 2.0 * i_eff / b
+    hold_s = ln.hold_limit_s(i_eff, 2)
+    unstable = t_s > hold_s
     n_ic = len(PAPER_ICS_RAD)
     failed_low = kicked[("contact+sampled", lo)] + toppled[("contact+sampled", lo)]
     return (
@@ -337,7 +338,7 @@ def _damping_note(p: Params, robot: Robot, kicked: dict, toppled: dict, lo: floa
         f"hip B = R^2 (B_pass + B_act) = {b:.1f} N m s/rad against this robot's effective hip "
         f"inertia {i_eff:.2e} kg m^2, so T = {t_s * 1e3:g} ms is "
         + ("above" if unstable else "below")
-        + f" 2 I / B = {2e3 * i_eff / b if b else float('inf'):.3f} ms: a torque computed once "
+        + f" 2 I / B = {1e3 * hold_s:.3f} ms: a torque computed once "
         "per sample and held is predicted "
         + ("unstable whatever the gains (which do not scale B)" if unstable else "stable")
         + f". In the model, contact+sampled at gains x{lo:g} kicked or toppled in "

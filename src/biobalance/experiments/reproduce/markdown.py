@@ -251,7 +251,8 @@ def _sampled(p: Params, robot: Robot, runs: ExperimentRuns) -> list[str]:
     b_hip = ln.damping_Nm_s_per_rad[2]
     i_eff = rn.hip_effective_inertia_kg_m2
     t_s = ln.sample_period_s
-    unstable_pred = t_s > 2.0 * i_eff / b_hip if b_hip > 0 else False
+    hold_s = ln.hold_limit_s(i_eff, 2)
+    unstable_pred = t_s > hold_s
     lines = [
         "## The muscle model inside the 1 kHz loop",
         "",
@@ -271,7 +272,7 @@ def _sampled(p: Params, robot: Robot, runs: ExperimentRuns) -> list[str]:
         f"hip B = R^2 (B_pass + B_act) = {ln.arm_m[2]:g}^2 x {ln.muscle_b_N_s_per_m[2]:.1f} = "
         f"{b_hip:.1f} N m s/rad and the effective inertia of the hip in this robot's chain is "
         f"I = 1/(M^-1)_hip = {i_eff:.2e} kg m^2 (MuJoCo's mass matrix at upright): 2 I / B = "
-        f"{2e3 * i_eff / b_hip:.3f} ms, so the held damping is predicted "
+        f"{1e3 * hold_s:.3f} ms, so the held damping is predicted "
         + ("**unstable**" if unstable_pred else "**stable**")
         + f" (critical inertia B T / 2 = {ln.critical_inertia_kg_m2(2):.2e} kg m^2).",
         "",

@@ -584,7 +584,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
     # The sample-and-hold limit of the hip's muscle damping (docs/model.md): a damping torque
     # held for T over-corrects when T > 2 I / B.
     b_hip, i_hip = ln.damping_Nm_s_per_rad[2], rn.hip_effective_inertia_kg_m2
-    hold_limit = 2.0 * i_hip / b_hip if b_hip > 0 else math.inf
+    hold_limit = ln.hold_limit_s(i_hip, 2)
     # The hip stiffness the torque realisation computes from sampled angles: the muscles' own
     # plus the neural loop's at G = 1, on the same inertia.
     k_hip = float(

@@ -11,6 +11,7 @@ is R^2 K of one muscle, averaged over the pair's two sides.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -133,6 +134,26 @@ class LoopNumbers:
             B T / 2 [kg m^2]: with I below it, T > 2 I / B (docs/model.md).
         """
         return float(self.damping_Nm_s_per_rad[joint] * self.sample_period_s / 2.0)
+
+    def hold_limit_s(self, inertia_kg_m2: float, joint: int) -> float:
+        """The sample-and-hold limit: the longest a damping torque can be held unchanged.
+
+        Parameters
+        ----------
+        inertia_kg_m2 : float
+            The inertia the joint's torque moves [kg m^2] (for the hip,
+            :attr:`RobotNumbers.hip_effective_inertia_kg_m2`).
+        joint : int
+            Index in :data:`~biobalance.config.params.JOINTS`.
+
+        Returns
+        -------
+        float
+            2 I / B [s]: a damping torque held for T > 2 I / B over-corrects (docs/model.md);
+            inf where the joint has no damping (B = 0).
+        """
+        b = self.damping_Nm_s_per_rad[joint]
+        return float(2.0 * inertia_kg_m2 / b) if b > 0 else math.inf
 
 
 def _pair_mean(per_muscle: np.ndarray, arms: np.ndarray) -> np.ndarray:
