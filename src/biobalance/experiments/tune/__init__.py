@@ -36,8 +36,8 @@ scale in [1, ``MARGIN_MAX``]; ">= MARGIN_MAX" when the edge itself still sways.
 Modules: :mod:`~biobalance.experiments.tune.gains` (the muscle model's search space,
 :class:`Gains`, :func:`evaluate`), :mod:`~biobalance.experiments.tune.cost` (the cost above),
 :mod:`~biobalance.experiments.tune.margins` (the robustness margins),
-:mod:`~biobalance.experiments.tune.cma_options` (cma's options, shared by both searches),
-:mod:`~biobalance.experiments.tune.muscle_search` (:func:`tune`),
+:mod:`~biobalance.experiments.tune.cma_options` (cma's options and its generation loop,
+shared by both searches), :mod:`~biobalance.experiments.tune.muscle_search` (:func:`tune`),
 :mod:`~biobalance.experiments.tune.twin_search` (the search on the actuator twin,
 :func:`tune_robot`, its target and cost) and :mod:`~biobalance.experiments.tune.report`
 (``tune.json`` and ``report.md``, :func:`write_tune`). Every name in ``__all__`` is
