@@ -81,3 +81,16 @@ def test_the_slack_pulses_leave_every_wire_just_taut(name):
         angle = float(pulse_to_servo_angle(s, p))
         assert spring_tension(hw, s, angle, 0.0) == pytest.approx(0.0, abs=1e-9), s.name
         assert spring_tension(hw, s, angle + 0.25, 0.0) > 0.0, s.name
+
+
+def test_a_posture_is_three_joint_angles():
+    """The start posture is the ankle, knee and hip: any other number of angles is refused
+    before a pulse is made (the stages would read only the first three)."""
+    from biobalance.hardware.config import example_path, load_hardware
+    from biobalance.hardware.safety import posture_pulses
+
+    hw = load_hardware(example_path("maestro"))
+    assert posture_pulses(hw, np.zeros(3)).shape == (len(hw.servos),)
+    for q in (np.zeros(2), np.zeros(4), np.zeros((1, 3))):
+        with pytest.raises(ValueError, match="three joint angles"):
+            posture_pulses(hw, q)

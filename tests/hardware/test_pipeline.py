@@ -27,6 +27,7 @@ from biobalance.hardware.pipeline import (
     joint_torques,
     protocol_address,
     protocol_value,
+    pulse_from_servo_angle,
     pulse_to_servo_angle,
     servo_pulses,
     spring_tension,
@@ -315,8 +316,10 @@ def test_joint_torques_by_hand(cfg):
 
 
 def test_pulse_inverse_and_clamp(cfg):
-    s = cfg.servos[1]  # direction -1
+    s = cfg.servos[1]  # direction -1, 10 us/deg about 1500 us
     assert pulse_to_servo_angle(s, 1400.0) == pytest.approx(10.0)
+    assert pulse_from_servo_angle(s, 10.0) == pytest.approx(1400.0)
+    np.testing.assert_allclose(pulse_from_servo_angle(s, np.array([-5.0, 0.0])), [1550.0, 1500.0])
     # stage 8 clamps a winding's pulse into the servo's limits: 1000-2000 us
     table = ServoArrays.of(cfg).pipeline_table
     r, taut = cfg.servos[1].horn_radius_m, float(table[1, C_TAUT])

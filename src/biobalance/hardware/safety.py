@@ -155,10 +155,18 @@ def posture_pulses(hw: HardwareConfig, q_rad: np.ndarray, stretch_m: float = 0.0
     -------
     numpy.ndarray
         One pulse per servo, clamped to its limits [us], ``hw.servos`` order.
+
+    Raises
+    ------
+    ValueError
+        ``q_rad`` is not three angles.
     """
+    q = np.asarray(q_rad, dtype=float)
+    if q.shape != (3,):
+        raise ValueError(f"posture_pulses: q_rad must be the three joint angles, got {q_rad!r}")
     a = pipeline.ServoArrays.of(hw)
     out = np.empty(a.joint_index.size)
-    posture_pulses_into(a.pipeline_table, float(stretch_m), np.asarray(q_rad, dtype=float), out)
+    posture_pulses_into(a.pipeline_table, float(stretch_m), q, out)
     return out
 
 
