@@ -121,7 +121,7 @@ def test_maestro_is_held_by_its_springs(robot):
     b = stiffness_budget(hw, robot)
     assert b.realisation == "equilibrium"
     assert b.ratio["ankle"] > 1 and b.held_by_springs
-    text = "\n".join(budget_lines(b))
+    text = "\n".join(budget_lines(b.as_dict()))
     assert f"{b.ratio['ankle']:.2f} times" in text and "held by the springs" in text
     d = b.as_dict()
     assert d["joints"]["ankle"]["ratio"] == pytest.approx(b.ratio["ankle"])

@@ -32,6 +32,7 @@ Per joint j, at the rest posture (q = 0) with the controller's output at zero:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -217,29 +218,32 @@ def stiffness_budget(
     )
 
 
-def budget_lines(budget: StiffnessBudget) -> list[str]:
-    """The budget as a Markdown table and one sentence computed from it.
+def budget_lines(budget: Mapping[str, Any]) -> list[str]:
+    """A budget as a Markdown table and one sentence computed from it.
 
     Parameters
     ----------
-    budget : StiffnessBudget
-        The budget.
+    budget : mapping
+        :meth:`StiffnessBudget.as_dict`, as computed or as read back from a run's record
+        (``joints``: per joint ``passive_N_m_per_rad``, ``toppling_N_m_per_rad`` and
+        ``ratio``, None for an infinite one).
 
     Returns
     -------
     list of str
         Lines (no trailing blank).
     """
-    ratio = budget.ratio
+    joints = budget["joints"]
+    ratio = {j: math.inf if b["ratio"] is None else b["ratio"] for j, b in joints.items()}
     lines = [
         "| joint | springs' passive stiffness [N m/rad] | gravity's toppling stiffness m g h "
         "[N m/rad] | ratio |",
         "|---|---:|---:|---:|",
     ]
-    for j in JOINTS:
+    for j, b in joints.items():
         lines.append(
-            f"| {j} | {budget.passive_N_m_per_rad[j]:.3g} | "
-            f"{budget.toppling_N_m_per_rad[j]:.3g} | {ratio[j]:.3g} |"
+            f"| {j} | {b['passive_N_m_per_rad']:.3g} | "
+            f"{b['toppling_N_m_per_rad']:.3g} | {ratio[j]:.3g} |"
         )
     lines += ["", verdict(ratio["ankle"])]
     return lines

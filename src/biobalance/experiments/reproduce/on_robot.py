@@ -545,7 +545,7 @@ def _controller_off_lines(runs: OnRobot, robot: Robot, eq: list[dict[str, Any]])
         f"{meaning}. The stiffness budget of {runs.hardware_name} on this robot "
         "(`biobalance pipeline --hardware FILE`; SPEC 7):",
         "",
-        *budget_lines(budget),
+        *budget_lines(budget.as_dict()),
         "",
     ]
 

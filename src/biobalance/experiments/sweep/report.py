@@ -474,7 +474,7 @@ def robot_markdown(
             "",
             f"### Stiffness budget ({twin.hardware_path.name} on {robot.path.name}, nominal)",
             "",
-            *budget_lines(stiffness_budget(twin.hardware, robot, twin.realisation)),
+            *budget_lines(stiffness_budget(twin.hardware, robot, twin.realisation).as_dict()),
         ]
     amax = np.array([np.nan if v is None else v for v in t["ankle_abs_max_deg"].to_pylist()])
     rms = np.array([np.nan if v is None else v for v in t["ankle_rms_late_deg"].to_pylist()])

@@ -223,28 +223,12 @@ def _budget_lines(r: dict[str, Any]) -> list[str]:
     doc = r.get("stiffness_budget")
     if doc is None:
         return []
-    from biobalance.hardware.stiffness import verdict
+    from biobalance.hardware.stiffness import budget_lines
 
-    lines = [
-        "",
-        "## Stiffness budget (SPEC 7)",
-        "",
-        "| joint | springs' passive stiffness [N m/rad] | m g h [N m/rad] | ratio |",
-        "|---|---:|---:|---:|",
-    ]
-    for j, b in doc["joints"].items():
-        ratio = "inf" if b["ratio"] is None else f"{b['ratio']:.3g}"
-        lines.append(
-            f"| {j} | {b['passive_N_m_per_rad']:.3g} | {b['toppling_N_m_per_rad']:.3g} | {ratio} |"
-        )
-    ankle = doc["joints"]["ankle"]["ratio"]
     off = r.get("controller_off", [])
     n_up = sum(bool(o["stands"]) for o in off)
-    lines += [
-        "",
-        verdict(ankle if ankle is not None else float("inf"))
-        + f" With the controller off, {n_up} of {len(off)} initial angles stand.",
-    ]
+    lines = ["", "## Stiffness budget (SPEC 7)", "", *budget_lines(doc)]
+    lines[-1] += f" With the controller off, {n_up} of {len(off)} initial angles stand."
     return lines
 
 
