@@ -140,6 +140,7 @@ def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
         while not (csv.exists() and csv.stat().st_size > 20_000):  # running for a while
             assert run.poll() is None and time.monotonic() < t_end, run.stderr
             time.sleep(0.05)
+        rows_seen = csv.read_bytes().count(b"\n") - 1  # complete rows, less the header
     finally:
         stop_emulator(emu)  # the emulator exits and its end of the line closes
     t_gone = time.monotonic()
@@ -151,7 +152,8 @@ def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     assert timing["extra"]["stop_latency_ms"] < 100.0
     data = read_log(tmp_path / "log" / "trajectory.csv")
-    assert data.shape[0] == timing["samples"] > 100  # every sample run is on disk
+    # every sample run is on disk: those written before the line went, and the rest
+    assert data.shape[0] == timing["samples"] >= rows_seen > 0
     assert data[-1, 0] < 25.0
 
 
