@@ -45,7 +45,7 @@ import numpy as np
 from biobalance.config.errors import InputError
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.pipeline import ServoArrays
-from biobalance.hardware.pipeline.pulses import pulse_of_contraction
+from biobalance.hardware.pipeline.pulses import winding_pulses
 
 __all__ = ["KINDS", "Excitation"]
 
@@ -177,8 +177,9 @@ class Excitation:
         a = ServoArrays.of(hw)
         c = hw.spring.soft_travel_m + self.pretension_m
         c = c + a.side_sign * self.contraction_offset(t_s)[a.joint_index]
-        table = a.pipeline_table
-        return np.array([pulse_of_contraction(table, i, c[i]) for i in range(c.size)])
+        out = np.empty(c.size)
+        winding_pulses(a.pipeline_table, c, out)
+        return out
 
     def describe(self) -> str:
         """One line for the user.

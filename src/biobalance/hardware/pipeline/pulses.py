@@ -12,6 +12,7 @@ equal.
 - :func:`equilibrium_pulses`: s_f (Eq. 5) sets each spring's rest length;
 - :func:`posture_pulses`: every wire wound a given stretch around a measured posture (where
   a bumpless start ramps from);
+- :func:`winding_pulses`: stages 6-8 of given windings (the identification's excitation);
 - :func:`grid_pulses`: the pulses the protocol can carry (``boards.pulse_resolution``).
 
 Each writes one pulse per servo [us] into ``out``, in the hardware file's servo order; the
@@ -60,6 +61,7 @@ __all__ = [
     "torque_pulses",
     "torque_servo",
     "torque_stages",
+    "winding_pulses",
 ]
 
 _DEG_PER_RAD = 180.0 / np.pi  # numpy's degrees(): x * (180 / pi)
@@ -220,7 +222,7 @@ def equilibrium_pulses(
     """The equilibrium realisation: filtered stretch commands s_f [m] -> pulses [us].
 
     Each servo's winding (:func:`equilibrium_windings`), then stages 6-8
-    (:func:`pulse_of_contraction`).
+    (:func:`winding_pulses`).
 
     Parameters
     ----------
@@ -236,8 +238,7 @@ def equilibrium_pulses(
         Receives the clamped pulses [us].
     """
     equilibrium_windings(c, spring, s_f, arms, out)
-    for i in range(c.shape[0]):
-        out[i] = pulse_of_contraction(c, i, out[i])
+    winding_pulses(c, out, out)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -264,6 +265,24 @@ def equilibrium_windings(
         arm = abs(arms[m, j])
         u_f = s_f[m] / arm if arm > 0 else 0.0
         out[i] = max(spring[2] + spring[3] + c[i, C_ARM] * u_f, 0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def winding_pulses(c: np.ndarray, windings_m: np.ndarray, out: np.ndarray) -> None:
+    """Stages 6-8 for every servo: each servo's winding -> its clamped pulse.
+
+    Parameters
+    ----------
+    c : numpy.ndarray, shape (n_servos, 15)
+        The servo table.
+    windings_m : numpy.ndarray, shape (n_servos,)
+        The contraction each servo winds into its element [m].
+    out : numpy.ndarray, shape (n_servos,)
+        Receives the clamped pulses [us] (:func:`pulse_of_contraction`); may be
+        ``windings_m`` itself.
+    """
+    for i in range(c.shape[0]):
+        out[i] = pulse_of_contraction(c, i, windings_m[i])
 
 
 @njit(cache=True, nogil=True, inline="always")
