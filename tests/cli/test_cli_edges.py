@@ -315,13 +315,11 @@ def test_the_paper_gains_are_those_of_its_appendix_a():
     """Paper App. A: Kp = diag(185, 185, 0), Kd = 0.75 Kp, wherever the package names them."""
     from biobalance.config.gains import gain_updates
     from biobalance.config.params import load_params
-    from biobalance.experiments.inverse import paper_gain_updates
     from biobalance.experiments.paper import PAPER_GAINS
     from biobalance.experiments.tune import Gains
 
     app_a = {"controller.kp": [185.0, 185.0, 0.0], "controller.kd_over_kp": 0.75}
     assert gain_updates("paper") == app_a
-    assert paper_gain_updates() == app_a
     assert Gains.paper().updates() == app_a
     assert PAPER_GAINS == {
         "kp_ankle": 185.0,

@@ -486,13 +486,3 @@ def test_a_trajectory_csv_with_only_its_header_is_one_line_from_animate(tmp_path
     r = subprocess.run([*CLI, *argv], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr == f"error: {csv}: no samples after the header\n"
     assert not (tmp_path / "out.gif").exists()
-
-
-@pytest.mark.parametrize("text", ["[1, 2]", "3", "[" * 5000, "{", "\udcff"])
-def test_a_damaged_inverse_cache_is_computed_again(tmp_path, text):
-    """reproduce's inverse.json is a cache: one it cannot use is ignored, not a traceback."""
-    from biobalance.experiments.inverse.search import cached_inverse
-
-    (tmp_path / "inverse").mkdir()
-    (tmp_path / "inverse" / "inverse.json").write_bytes(text.encode("utf-8", "surrogateescape"))
-    assert cached_inverse(load_params(), load_robot(), tmp_path) is None

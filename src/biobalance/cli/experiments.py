@@ -45,14 +45,6 @@ ReportDirOpt = Annotated[
 def reproduce(
     out_dir: ReportDirOpt = Path("results/paper"),
     duration: DurationOpt = None,
-    inverse: Annotated[
-        bool,
-        typer.Option(
-            "--inverse",
-            help="Also search plausible robots for one on which the paper's own gains "
-            "reproduce Figs. 10-13 (about 90 s more; otherwise a cached result is reported).",
-        ),
-    ] = False,
     hardware: TwinHardwareOpt = None,
     robot_section: RobotSectionOpt = True,
     overwrite: OverwriteOpt = False,
@@ -69,9 +61,7 @@ def reproduce(
         load_hardware(hardware)  # a bad file's one line before anything runs
     total = n_tasks(robot_section)
     with _writing(out_dir, overwrite, p, "paper experiment + gain search", total) as (f, step):
-        result = run(
-            p, rob, f, progress=step, inverse=inverse, hardware=hardware, on_robot=robot_section
-        )
+        result = run(p, rob, f, progress=step, hardware=hardware, on_robot=robot_section)
     outcomes = ", ".join(s["outcome"] for s in result["paper"])
     out.print(f"paper's gains: {outcomes}")
     if result["best"] is not None:

@@ -27,10 +27,6 @@
                                                 one in the actuator twin with contact
                                                 (:mod:`.on_robot`; skipped with
                                                 ``on_robot=False``)
-- ``inverse/``                                  with ``inverse=True`` (``biobalance reproduce
-                                                --inverse``): the inverse reproduction
-                                                (:mod:`biobalance.experiments.inverse`); a
-                                                result already there is reused in the report
 - ``report.md``                                 the runs' metrics beside the paper's claims,
                                                 every number computed from the robot, the
                                                 parameters and the runs
@@ -113,7 +109,6 @@ def reproduce(
     out: Path,
     progress: Callable[[], None] | None = None,
     grid: dict | None = None,
-    inverse: bool = False,
     hardware: Path | None = None,
     on_robot: bool = True,
 ) -> dict[str, Any]:
@@ -131,9 +126,6 @@ def reproduce(
         Called once per unit of :func:`n_tasks` (a run, or a grid point of the search).
     grid : dict, optional
         The search grid (default: :data:`~biobalance.experiments.gain_search.GRID`).
-    inverse : bool
-        Also run the inverse reproduction into ``out/inverse`` (minutes; without it a result
-        already in ``out/inverse`` for the same robot and parameters is reported).
     hardware : Path, optional
         The hardware file of the section "On the robot" (default: the paper's, three Pololu
         8-servo controllers, ``pololu-ssc``).
@@ -147,11 +139,8 @@ def reproduce(
         ``Gains`` or None; ``found``: the four summaries with it or None; ``variants``:
         one dict per variant run (``ic`` [rad], ``variant``, the summary); ``like_for_like``:
         the same at the like-for-like gains, or None; ``matched``: the matched-lean
-        comparison (list of ``MatchedRun``); ``inverse``: the inverse reproduction's result
-        or None; ``on_robot``: the section's ``OnRobot`` or None.
+        comparison (list of ``MatchedRun``); ``on_robot``: the section's ``OnRobot`` or None.
     """
-    from biobalance.experiments.inverse import cached_inverse
-    from biobalance.experiments.inverse import inverse as run_inverse
     from biobalance.hardware.config import example_path, load_hardware
 
     hw_path = hardware or example_path("pololu-ssc")
@@ -185,9 +174,6 @@ def reproduce(
     knee = (fair_p or variant_p).controller.kp[1]
     matched = matched_lean(variant_p, robot, variants, knee)
     atomic_write(out / "variants_matched.csv", matched_csv(matched))
-    inverse_result = (
-        run_inverse(p, robot, out / "inverse") if inverse else cached_inverse(p, robot, out)
-    )
     robot_runs = None
     if hw is not None:
         robot_runs = run_on_robot(
@@ -207,7 +193,6 @@ def reproduce(
         sampled_off,
         matched,
         dict(grid),
-        inverse_result,
         robot_runs,
     )
     atomic_write(out / "report.md", report(p, robot, runs))
@@ -220,6 +205,5 @@ def reproduce(
             [{"ic": r.ic, "variant": r.variant, **r.summary} for r in fair] if fair else None
         ),
         "matched": matched,
-        "inverse": inverse_result,
         "on_robot": robot_runs,
     }

@@ -438,15 +438,12 @@ def report(p: Params, robot: Robot, runs: ExperimentRuns) -> str:
     str
         The Markdown text, ending in a newline.
     """
-    from biobalance.experiments.inverse import report_section
-
     text = "\n".join(_experiment(p, robot, runs))
     text += "\n".join(_variants(runs.variant_params, runs.best, runs.variants))
     if runs.fair is not None and runs.fair_params is not None:
         text += "\n" + "\n".join(_like_for_like(runs.fair_params, runs.fair))
     if runs.matched is not None:
         text += "\n" + "\n".join(_matched(runs.matched))
-    text += "\n" + "\n".join(report_section(runs.inverse, cached=False))
     if runs.on_robot is not None:
         from biobalance.experiments.reproduce.on_robot import on_robot_section
 

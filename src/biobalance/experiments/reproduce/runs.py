@@ -420,9 +420,6 @@ class ExperimentRuns:
         :func:`matched_lean`: the energy claim at matched mean lean.
     grid : dict or None
         The search's axes.
-    inverse : dict or None
-        The inverse reproduction's result (:func:`biobalance.experiments.inverse.inverse`),
-        run or cached.
     on_robot : OnRobot or None
         The section "On the robot" (:func:`~.on_robot.run_on_robot`), None when skipped.
     """
@@ -439,5 +436,4 @@ class ExperimentRuns:
     sampled_off: dict[str, Any] | None = None
     matched: list[MatchedRun] | None = None
     grid: dict[str, Any] | None = None
-    inverse: dict[str, Any] | None = None
     on_robot: Any = None  # on_robot.OnRobot (imported there: on_robot imports this module)

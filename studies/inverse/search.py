@@ -1,16 +1,13 @@
 """The inverse search itself: :func:`inverse` runs every candidate and writes its files.
 
 For each trunk-COM variant a Latin hypercube of link-mass and trunk-inertia scales
-(:mod:`~biobalance.experiments.inverse.candidates`) runs from the paper's four initial angles
-on the batch engine, each candidate judged by
-:mod:`~biobalance.experiments.inverse.criteria`; the best one is rerun with the adaptive
-solver (:mod:`~biobalance.experiments.inverse.solver`). The result, its figures and
-:func:`cached_inverse` (a result already on disk for this robot and these parameters) are here.
+(:mod:`~studies.inverse.candidates`) runs from the paper's four initial angles on the batch
+engine, each candidate judged by :mod:`~studies.inverse.criteria`; the best one is rerun with
+the adaptive solver (:mod:`~studies.inverse.solver`).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import tempfile
@@ -20,40 +17,31 @@ from typing import Any
 
 import numpy as np
 
+from biobalance.config.gains import gain_updates
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
-from biobalance.experiments.inverse.candidates import (
-    PLAUSIBLE_MASS_KG,
-    SCALE_RANGES,
-    TRUNK_COM_HEIGHT_SCALES,
-    TRUNK_COM_X_M,
-    _moving_mass,
-    paper_gain_updates,
-    robot_variant,
-)
-from biobalance.experiments.inverse.criteria import CRITERIA, judge
-from biobalance.experiments.inverse.solver import SOLVER_DURATION_S, _summaries_of, continuous_run
 from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD, ic_updates
 from biobalance.experiments.trials import run_trials
 from biobalance.io.atomic import atomic_write
 from biobalance.report.figures import pyplot, save_png
 from biobalance.report.format import csv_text
+from studies.inverse.candidates import (
+    PLAUSIBLE_MASS_KG,
+    SCALE_RANGES,
+    TRUNK_COM_HEIGHT_SCALES,
+    TRUNK_COM_X_M,
+    _moving_mass,
+    robot_variant,
+)
+from studies.inverse.criteria import CRITERIA, judge
+from studies.inverse.solver import SOLVER_DURATION_S, _summaries_of, continuous_run
 
-__all__ = [
-    "cached_inverse",
-    "inverse",
-]
+__all__ = ["inverse"]
 
 
 # [estimate] Candidates per trunk-COM variant: 9 variants x 24 = 216 robots x 4 runs, about a
 # minute on two cores with the batch engine.
 SAMPLES_PER_VARIANT = 24
-
-
-def _key(p: Params, robot: Robot) -> str:
-    """What a cached result depends on: the robot file and the parameters."""
-    text = robot.sha256 + json.dumps(p.model_dump(), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 # --- the search ---------------------------------------------------------------------------------
@@ -73,7 +61,7 @@ def inverse(
     Parameters
     ----------
     p : Params
-        Everything but the gains, which become the paper's (:func:`paper_gain_updates`).
+        Everything but the gains, which become the paper's [paper App. A].
     robot : Robot
         The robot whose unknowns are varied (an MJCF file).
     out : Path
@@ -90,7 +78,7 @@ def inverse(
     Returns
     -------
     dict
-        ``key`` (robot and parameters), ``n_candidates``, ``n_plausible``, ``counts`` (per
+        ``n_candidates``, ``n_plausible``, ``counts`` (per
         criterion, how many candidates meet it), ``best`` (up to five rows, most criteria
         met, then least band cost), ``verdict`` (``"found"`` or ``"not found"``), ``solver``
         (per initial angle: the fixed-step and the RK45 summary of the best candidate), and
@@ -99,7 +87,7 @@ def inverse(
     from scipy.stats import qmc
 
     out.mkdir(parents=True, exist_ok=True)
-    base = p.with_updates(paper_gain_updates())
+    base = p.with_updates(gain_updates("paper"))
     sampler = qmc.LatinHypercube(d=len(SCALE_RANGES), seed=seed)
     lo = np.array([r[0] for r in SCALE_RANGES.values()])
     hi = np.array([r[1] for r in SCALE_RANGES.values()])
@@ -172,7 +160,6 @@ def inverse(
                 if progress is not None:
                     progress()
     result = {
-        "key": _key(p, robot),
         "robot": str(robot.path),
         "n_candidates": len(rows),
         "n_plausible_range_kg": list(PLAUSIBLE_MASS_KG),
@@ -202,32 +189,6 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, np.generic):
         return x.item()
     return x
-
-
-def cached_inverse(p: Params, robot: Robot, out: Path) -> dict[str, Any] | None:
-    """A result of :func:`inverse` already in ``out/inverse`` for this robot and parameters.
-
-    Parameters
-    ----------
-    p : Params
-        The parameters.
-    robot : Robot
-        The robot.
-    out : Path
-        ``reproduce``'s output folder.
-
-    Returns
-    -------
-    dict or None
-        The result (as in ``inverse.json``), or None when there is none or it is for another
-        robot or other parameters.
-    """
-    path = out / "inverse" / "inverse.json"
-    try:
-        result = json.loads(path.read_bytes().decode("utf-8"))
-    except (OSError, ValueError, RecursionError):  # none, or damaged: computed again
-        return None
-    return result if isinstance(result, dict) and result.get("key") == _key(p, robot) else None
 
 
 # --- figures --------------------------------------------------------------------------------

@@ -22,37 +22,38 @@ And the solver: the paper ran Simulink, whose default solver is the variable-ste
 
 ``inverse(p, robot, out)`` writes ``out/inverse.csv`` (one row per candidate),
 ``out/inverse.json`` (the verdict, the best candidates, the solver comparison),
-``out/inverse_candidates.png``, ``out/inverse_best.png`` and ``out/inverse_solver.png``.
+``out/inverse_candidates.png`` and ``out/inverse_solver.png``; the command also writes
+``out/inverse.md`` (:func:`report`). From the repository's root (docs/reproduce.md):
 
-Modules: :mod:`~biobalance.experiments.inverse.candidates` (the unknowns, the variants),
-:mod:`~biobalance.experiments.inverse.criteria` (the paper's descriptions, :func:`judge`),
-:mod:`~biobalance.experiments.inverse.solver` (the continuous loop, RK45),
-:mod:`~biobalance.experiments.inverse.search` (:func:`inverse`, :func:`cached_inverse`) and
-:mod:`~biobalance.experiments.inverse.report` (the report's section). Every name in
-``__all__`` is importable from ``biobalance.experiments.inverse`` itself.
+    python -m studies.inverse --out results/inverse
+
+Modules: :mod:`~studies.inverse.candidates` (the unknowns, the variants),
+:mod:`~studies.inverse.criteria` (the paper's descriptions, :func:`judge`),
+:mod:`~studies.inverse.solver` (the continuous loop, RK45),
+:mod:`~studies.inverse.search` (:func:`inverse`) and :mod:`~studies.inverse.report`
+(``inverse.md``).
 """
 
 from __future__ import annotations
 
-from biobalance.experiments.inverse.candidates import (
+from studies.inverse.candidates import (
     LINKS,
     PLAUSIBLE_MASS_KG,
     SCALE_RANGES,
     TRUNK_COM_HEIGHT_SCALES,
     TRUNK_COM_X_M,
-    paper_gain_updates,
     robot_variant,
 )
-from biobalance.experiments.inverse.criteria import (
+from studies.inverse.criteria import (
     BAND_TOLERANCE_DEG,
     CRITERIA,
     DISTINCT_EQUILIBRIA_DEG,
     TALLER_RATIO,
     judge,
 )
-from biobalance.experiments.inverse.report import report_section
-from biobalance.experiments.inverse.search import cached_inverse, inverse
-from biobalance.experiments.inverse.solver import continuous_run
+from studies.inverse.report import report
+from studies.inverse.search import inverse
+from studies.inverse.solver import continuous_run
 
 __all__ = [
     "BAND_TOLERANCE_DEG",
@@ -64,11 +65,9 @@ __all__ = [
     "TALLER_RATIO",
     "TRUNK_COM_HEIGHT_SCALES",
     "TRUNK_COM_X_M",
-    "cached_inverse",
     "continuous_run",
     "inverse",
     "judge",
-    "paper_gain_updates",
-    "report_section",
+    "report",
     "robot_variant",
 ]

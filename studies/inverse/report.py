@@ -1,8 +1,8 @@
-"""The inverse reproduction's section of ``biobalance reproduce``'s report (Markdown).
+"""The inverse reproduction's report, ``inverse.md`` (Markdown).
 
-:func:`report_section` states the search, how many candidates meet each criterion, the best
+:func:`report` states the search, how many candidates meet each criterion, the best
 candidates, the verdict, and the adaptive solver against the fixed step, from
-:func:`~biobalance.experiments.inverse.inverse`'s result (or ``inverse.json``'s).
+:func:`~studies.inverse.inverse`'s result (or ``inverse.json``'s).
 """
 
 from __future__ import annotations
@@ -10,24 +10,22 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from biobalance.experiments.inverse.candidates import (
+from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD
+from studies.inverse.candidates import (
     PLAUSIBLE_MASS_KG,
     SCALE_RANGES,
     TRUNK_COM_HEIGHT_SCALES,
     TRUNK_COM_X_M,
 )
-from biobalance.experiments.inverse.criteria import (
+from studies.inverse.criteria import (
     BAND_TOLERANCE_DEG,
     CRITERIA,
     DISTINCT_EQUILIBRIA_DEG,
     TALLER_RATIO,
 )
-from biobalance.experiments.inverse.solver import SOLVER_DURATION_S
-from biobalance.experiments.paper import PAPER_FIGURE, PAPER_ICS_RAD
+from studies.inverse.solver import SOLVER_DURATION_S
 
-__all__ = [
-    "report_section",
-]
+__all__ = ["report"]
 
 
 # --- report ---------------------------------------------------------------------------------
@@ -43,36 +41,25 @@ def _cell(x: Any, digits: int = 2) -> str:
     return str(x)
 
 
-def report_section(result: dict[str, Any] | None, cached: bool) -> list[str]:
-    """The report's section on the inverse reproduction, from its result.
+def report(result: dict[str, Any]) -> str:
+    """The report of the inverse reproduction, from its result.
 
     Parameters
     ----------
-    result : dict or None
-        :func:`inverse`'s result (or ``inverse.json``'s), None when it was not run.
-    cached : bool
-        The result was found in the output folder rather than run now.
+    result : dict
+        :func:`~studies.inverse.inverse`'s result (or ``inverse.json``'s).
 
     Returns
     -------
-    list of str
-        Markdown lines.
+    str
+        The Markdown text, ending in a newline.
     """
-    head = ["## Inverse reproduction: a robot for the paper's own gains", ""]
-    if result is None:
-        return [
-            *head,
-            "Not run (it takes minutes): `biobalance reproduce --inverse` searches plausible "
-            "robots for one on which Kp = diag(185, 185, 0), Kd = 0.75 Kp reproduces Figs. "
-            "10-13 (`biobalance.experiments.inverse`), and this section then reports it.",
-            "",
-        ]
+    head = ["# Inverse reproduction: a robot for the paper's own gains", ""]
     counts = result["counts"]
     n = result["n_candidates"]
     lines = [
         *head,
-        ("Reused from `inverse/inverse.json` (same robot and parameters). " if cached else "")
-        + f"{n} candidate robots (trunk COM height x "
+        f"{n} candidate robots (trunk COM height x "
         + ", ".join(f"{v:g}" for v in TRUNK_COM_HEIGHT_SCALES)
         + "; forward offset "
         + ", ".join(f"{v:g}" for v in TRUNK_COM_X_M)
@@ -80,7 +67,7 @@ def report_section(result: dict[str, Any] | None, cached: bool) -> list[str]:
         + ", ".join(f"{k} {a:g}-{b:g}" for k, (a, b) in SCALE_RANGES.items())
         + f"; moving mass kept within {PLAUSIBLE_MASS_KG[0]:g}-{PLAUSIBLE_MASS_KG[1]:g} kg, "
         "what 20 hobby servos and a light frame weigh), each run from the paper's four "
-        "initial angles with the paper's gains on the batch engine. Files: `inverse/`.",
+        "initial angles with the paper's gains on the batch engine.",
         "",
         "| criterion (paper's description) | candidates meeting it |",
         "|---|---|",
@@ -128,19 +115,19 @@ def report_section(result: dict[str, Any] | None, cached: bool) -> list[str]:
             f"{len(CRITERIA)} criteria); within this search the paper's figures are not "
             "explained by the unknown masses alone"
         )
-        + ". Figure: `inverse/inverse_candidates.png`.",
+        + ". Figure: `inverse_candidates.png`.",
         "",
     ]
     if result.get("solver"):
         lines += [
-            "### The solver: Simulink's variable-step ode45 against the fixed step",
+            "## The solver: Simulink's variable-step ode45 against the fixed step",
             "",
             f"The best candidate again, over the first {SOLVER_DURATION_S:g} s, with the whole "
             "loop continuous (no 1 kHz sampling) and "
             "integrated by scipy's `solve_ivp(method='RK45')`, the Dormand-Prince pair of "
             "ode45, at Simulink's default relative tolerance 1e-3 "
-            "(`inverse.continuous_run`), against the project's fixed-step sampled loop. "
-            "Figure: `inverse/inverse_solver.png`.",
+            "(`studies.inverse.continuous_run`), against the project's fixed-step sampled loop. "
+            "Figure: `inverse_solver.png`.",
             "",
             "| initial ankle [rad] | paper fig. | fixed step: outcome | ankle min / max / mean "
             "[deg] | RK45: outcome | ankle min / max / mean [deg] |",
@@ -173,4 +160,4 @@ def report_section(result: dict[str, Any] | None, cached: bool) -> list[str]:
             ),
             "",
         ]
-    return lines
+    return "\n".join(lines)

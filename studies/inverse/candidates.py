@@ -5,17 +5,15 @@ The paper gives no masses, centres of mass or inertias (they came from its CAD m
 (:data:`SCALE_RANGES`, as the batch engine's ``mass_scale.<link>`` / ``inertia_scale.<link>``),
 and the trunk's centre of mass (:data:`TRUNK_COM_HEIGHT_SCALES` x :data:`TRUNK_COM_X_M`, a
 copy of the robot file each: :func:`robot_variant`), kept within :data:`PLAUSIBLE_MASS_KG`;
-every candidate runs with the paper's own gains (:func:`paper_gain_updates`, [paper App. A]).
+every candidate runs with the paper's own gains [paper App. A].
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
 
 from biobalance.config.errors import InputError
-from biobalance.config.gains import gain_updates
 from biobalance.config.robot import Robot, load_robot
 from biobalance.sim.mujoco_plant import link_bodies
 
@@ -25,7 +23,6 @@ __all__ = [
     "SCALE_RANGES",
     "TRUNK_COM_HEIGHT_SCALES",
     "TRUNK_COM_X_M",
-    "paper_gain_updates",
     "robot_variant",
 ]
 
@@ -49,18 +46,6 @@ SCALE_RANGES = {
 # [m] (the default's 0.010 m, none, twice): the asymmetry the paper names [paper 5].
 TRUNK_COM_HEIGHT_SCALES = (0.5, 1.0, 2.0)
 TRUNK_COM_X_M = (0.0, 0.01, 0.02)
-
-
-def paper_gain_updates() -> dict[str, Any]:
-    """The paper's gains as parameter updates [paper App. A].
-
-    Returns
-    -------
-    dict
-        ``controller.kp``, ``controller.kd_over_kp``: the ``--gains paper`` set
-        (:func:`biobalance.config.gains.gain_updates`).
-    """
-    return gain_updates("paper")
 
 
 def robot_variant(robot: Robot, com_height_scale: float, com_x_m: float, folder: Path) -> Robot:
