@@ -11,7 +11,9 @@ again when the environment became locked (requirements.lock, MuJoCo 4.2.0): the 
 trajectories moved with MuJoCo's contact solver (4.0.1 -> 4.2.0; the feet's columns, now read
 from contact sensors, kept their bytes on 4.0.1), and three fixed-feet summaries by round-off
 of numpy's sums on another processor. The cases now run on numpy's and OpenBLAS's AVX2 code
-(cases.PINNED_CPU_ENV). Re-record only for an intended change, and say which cases and why in
+(cases.PINNED_CPU_ENV). reproduce's report.md was re-recorded when the inverse reproduction
+became a study (studies/inverse): the report lost its four lines that said it was not run,
+and nothing else changed. Re-record only for an intended change, and say which cases and why in
 the commit.
 
 What varies with the environment is kept out of the hashes: paths and wall-clock times are
