@@ -1,6 +1,6 @@
 """Search plausible robots for one on which the paper's own gains give its Figs. 10-13.
 
-``python -m studies.inverse --out results/inverse`` (about 90 s on two cores) writes the files
+``python -m studies.inverse --out results/inverse`` (under a minute on two cores) writes the files
 of :func:`~studies.inverse.inverse` and ``inverse.md``, and prints the verdict.
 """
 

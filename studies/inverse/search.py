@@ -39,8 +39,9 @@ from studies.inverse.solver import SOLVER_DURATION_S, _summaries_of, continuous_
 __all__ = ["inverse"]
 
 
-# [estimate] Candidates per trunk-COM variant: 9 variants x 24 = 216 robots x 4 runs, about a
-# minute on two cores with the batch engine.
+# [estimate] Candidates per trunk-COM variant: 9 variants x 24 = 216 robots x 4 runs, enough to
+# cover the four scale axes coarsely; with the batch engine the whole study takes under a
+# minute on two cores.
 SAMPLES_PER_VARIANT = 24
 
 
