@@ -82,10 +82,11 @@ def _study(*argv: str) -> subprocess.CompletedProcess:
     )
 
 
-def test_the_command_writes_the_search_its_figures_and_a_report_that_quotes_them(tmp_path):
-    """``python -m studies.inverse`` with one candidate per variant and 2 s runs: the report's
-    counts and verdict are those of the candidates it wrote, row by row."""
-    r = _study("--out", str(tmp_path), "--samples", "1", "--duration", "2")
+def test_the_command_writes_the_search_and_the_page_quotes_its_table_and_verdict(tmp_path):
+    """``python -m studies.inverse`` as docs/reproduce.md gives it: the report's counts and
+    verdict are those of the candidates it wrote, row by row, and the page quotes the
+    criteria table and the verdict line for line."""
+    r = _study("--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     for name in ("inverse.csv", "inverse.json", "inverse_candidates.png", "inverse.md"):
         assert (tmp_path / name).stat().st_size > 0, name
@@ -95,13 +96,20 @@ def test_the_command_writes_the_search_its_figures_and_a_report_that_quotes_them
     for criterion in CRITERIA:
         met = sum(row[criterion] == "True" for row in rows)
         assert result["counts"][criterion] == met, criterion
-    text = (tmp_path / "inverse.md").read_text()
-    assert (
-        f"| all four sway, sustained [3.3, 5] | {result['counts']['all_sway']}/{len(rows)} |"
-        in text
-    )
+    text = (tmp_path / "inverse.md").read_text().splitlines()
     assert f"verdict: {result['verdict']}" in r.stdout
-    assert ("**Verdict: a plausible robot" in text) == (result["verdict"] == "found")
+    head = text.index("| criterion (paper's description) | candidates meeting it |")
+    table = text[head : head + 2 + len(CRITERIA)]
+    assert (
+        table[2]
+        == f"| all four sway, sustained [3.3, 5] | {result['counts']['all_sway']}/{len(rows)} |"
+    )
+    (verdict,) = [line for line in text if line.startswith("**Verdict: ")]
+    assert verdict.startswith("**Verdict: a plausible robot") == (result["verdict"] == "found")
+    page = (ROOT / "docs" / "reproduce.md").read_text().splitlines()
+    missing = [line for line in table if line not in page]
+    assert not missing, "docs/reproduce.md does not quote:\n" + "\n".join(missing)
+    assert verdict.removesuffix(" Figure: `inverse_candidates.png`.") in page
 
 
 def test_a_bad_parameter_file_is_one_line_and_exit_2(tmp_path):
