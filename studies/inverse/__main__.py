@@ -36,13 +36,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the Latin hypercube's seed (0)")
     args = ap.parse_args(argv)
     try:
+        if args.samples < 1:
+            raise InputError(f"--samples {args.samples}: at least one candidate per variant")
         p = load_params(args.params)
+        if args.duration is not None:
+            p = p.with_updates({"simulation.duration_s": args.duration})
         robot = load_robot(args.robot)
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if args.duration is not None:
-        p = p.with_updates({"simulation.duration_s": args.duration})
     # one step per trunk-COM variant searched, then one per solver run of the best candidate
     total = len(TRUNK_COM_HEIGHT_SCALES) * len(TRUNK_COM_X_M) + len(PAPER_ICS_RAD)
     done = 0

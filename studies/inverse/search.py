@@ -79,11 +79,11 @@ def inverse(
     Returns
     -------
     dict
-        ``n_candidates``, ``n_plausible``, ``counts`` (per
-        criterion, how many candidates meet it), ``best`` (up to five rows, most criteria
-        met, then least band cost), ``verdict`` (``"found"`` or ``"not found"``), ``solver``
-        (per initial angle: the fixed-step and the RK45 summary of the best candidate), and
-        ``robot`` (its path).
+        ``n_candidates`` (within the mass range), ``n_plausible_range_kg``, ``counts`` (per
+        criterion, how many candidates meet it), ``outcome_counts`` (over every run),
+        ``best`` (up to five rows, most criteria met, then least band cost), ``verdict``
+        (``"found"`` or ``"not found"``), ``solver`` (per initial angle: the fixed-step and
+        the RK45 summary of the best candidate), and ``robot`` (its path).
     """
     from scipy.stats import qmc
 

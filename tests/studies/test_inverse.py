@@ -112,11 +112,19 @@ def test_the_command_writes_the_search_and_the_page_quotes_its_table_and_verdict
     assert verdict.removesuffix(" Figure: `inverse_candidates.png`.") in page
 
 
-def test_a_bad_parameter_file_is_one_line_and_exit_2(tmp_path):
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (("--params", "{bad}"), "bad.toml"),
+        (("--samples", "0"), "--samples 0"),
+        (("--duration", "-1"), "duration_s"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2_with_nothing_written(tmp_path, args, named):
     bad = tmp_path / "bad.toml"
     bad.write_text("[controller\n")
-    r = _study("--out", str(tmp_path / "out"), "--params", str(bad))
+    r = _study("--out", str(tmp_path / "out"), *(a.format(bad=bad) for a in args))
     assert r.returncode == 2
     assert r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, r.stderr
-    assert "bad.toml" in r.stderr
+    assert named in r.stderr
     assert not (tmp_path / "out").exists()
