@@ -97,6 +97,7 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     assert np.all((pulses >= 1000) & (pulses <= 2000))  # the example file's pulse limits
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     assert timing["reason"] == "completed" and timing["samples"] == data.shape[0]
+    assert timing["extra"]["device_errors"] == []  # the Maestro's register after the stop
     assert "0 malformed or unknown" in emu_err
     assert "0 servos powered at the end" in emu_err  # the runner's stop switched all off
     verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]

@@ -339,3 +339,96 @@ def test_timing_json_is_strict_json_when_no_sample_ran(tmp_path):
     assert "NaN" not in text
     timing = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} in timing.json"))
     assert timing["period_p50_ms"] is None and timing["samples"] == 0
+
+
+class EmulatedMaestroLine(SerialPort):
+    """The emulated Maestro (``emulator.handler.LineHandler``) in process: what is written is
+    obeyed at once, its replies wait to be read."""
+
+    timeout = 0.0
+
+    def __init__(self, hw) -> None:
+        from test_emulator_maestro import FakeRobot
+
+        from biobalance.hardware.emulator.handler import LineHandler
+
+        self.handler = LineHandler(hw, FakeRobot(len(hw.servos)))
+        self.replies = bytearray()
+
+    def write(self, data) -> int:
+        self.replies += self.handler.feed(bytes(data))
+        return len(data)
+
+    def read(self, n: int = 1) -> bytes:
+        out = bytes(self.replies[:n])
+        del self.replies[:n]
+        return out
+
+
+@pytest.mark.parametrize("noise_at_read", [None, 40])
+def test_the_controllers_errors_during_the_run_are_in_the_reason(tmp_path, noise_at_read):
+    """The Maestro's error register [MAESTRO 4.e] is read before the run and after the stop.
+    An idle Maestro's serial timeout is read, and cleared, before the first command; a byte
+    of line noise mid-run (a stray data byte, a protocol error) is named in the reason, and
+    the run is not "completed"; with no noise the run completes with an empty register."""
+    from biobalance.hardware import link
+    from biobalance.hardware.config import example_path, load_hardware
+
+    hw = load_hardware(example_path("maestro"))
+    port = EmulatedMaestroLine(hw)
+    port.handler.maestro.tick(2 * hw.boards[0].serial_timeout_s)  # idle past its timeout
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == noise_at_read:
+            port.handler.feed(b"\x55")  # noise on the line: a data byte with no command
+        return np.zeros(3), np.zeros(3)
+
+    out = link.ServoLink(hw, port, settle_s=0.0)
+    runner = Runner(
+        load_params(),
+        [s.name for s in hw.servos],
+        AngleReader(read),
+        None,
+        out,
+        tmp_path,
+        RunOptions(duration_s=0.2, command_rate_hz=250.0, watchdog_s=0.5),
+    )
+    report = runner.run()
+    assert report.extra["device_errors_at_start"] == ["serial_timeout"]
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["extra"]["device_errors_at_start"] == ["serial_timeout"]
+    if noise_at_read is None:
+        assert report.ok, report.reason
+        assert report.extra["device_errors"] == []
+    else:
+        assert report.extra["device_errors"] == ["serial_protocol"]
+        assert report.reason == "completed; the servo controller reported serial_protocol"
+        assert timing["reason"] == report.reason and not report.ok
+    assert port.handler.error_bits == 0  # the read after the stop cleared it
+    assert not port.handler.robot.powered.any()  # the stop switched every servo off
+
+
+def test_a_controller_that_does_not_answer_its_error_read_is_not_a_fault(tmp_path):
+    """A line that carries no replies (the pots on another line): the register is said as
+    not read, and the run completes."""
+    from biobalance.hardware import link
+    from biobalance.hardware.config import example_path, load_hardware
+
+    hw = load_hardware(example_path("maestro"))
+    out = link.ServoLink(hw, BytePort(), settle_s=0.0)
+    runner = Runner(
+        load_params(),
+        [s.name for s in hw.servos],
+        AngleReader(lambda: (np.zeros(3), np.zeros(3))),
+        None,
+        out,
+        tmp_path,
+        RunOptions(duration_s=0.1, command_rate_hz=250.0, watchdog_s=0.5),
+    )
+    report = runner.run()
+    assert report.ok, report.reason
+    for key in ("device_errors_at_start", "device_errors"):
+        said = report.extra[key]
+        assert said.startswith("not read (serial error: Get Errors: expected a 2-byte reply")

@@ -421,7 +421,8 @@ class ServoBus(abc.ABC):
     Subclasses set :attr:`port`, :attr:`clamped` and ``_limits_us`` (``{key: (min_us,
     max_us)}``), and implement :meth:`frame`, :meth:`can_switch_off`, :meth:`off` and
     :meth:`bytes_per_update`; a bus that can read positions overrides
-    :attr:`can_read_position` and :meth:`read_position`.
+    :attr:`can_read_position` and :meth:`read_position`, one with an error register
+    :meth:`device_errors`.
 
     Attributes
     ----------
@@ -542,6 +543,18 @@ class ServoBus(abc.ABC):
             The raw reading (units per vendor). UnsupportedCommandError by default.
         """
         raise UnsupportedCommandError(f"{type(self).__name__} cannot read positions")
+
+    def device_errors(self) -> list[str] | None:
+        """The controller's own error register, read (and so cleared, where the vendor's
+        controller clears it on a read).
+
+        Returns
+        -------
+        list of str or None
+            The names of the errors it holds (empty: none); None, the default, where the
+            controller keeps no register to read.
+        """
+        return None
 
     @abc.abstractmethod
     def bytes_per_update(self, n_servos: int | None = None) -> int:

@@ -301,6 +301,19 @@ class ServoLink(ServoOutput):
         on_the_line = 10.0 * self.driver.bytes_per_update(n) / self.hw.serial.baud
         return safety.slack_settle_s(self.hw, self.last_us, which) + on_the_line
 
+    def device_errors(self) -> list[str] | None:
+        """The boards' error register (:meth:`~biobalance.hardware.bus.ServoBus.device_errors`);
+        None on a dry run, where nothing answers.
+
+        Returns
+        -------
+        list of str or None
+            The names of the errors it held, or None.
+        """
+        if isinstance(self.driver.port, DryRunLine):
+            return None
+        return self.driver.device_errors()
+
     def slack_and_off(self) -> str | None:
         """The commanded servos to their slack pulse, :meth:`settle_time_s` to get there, then
         off where the protocol can.

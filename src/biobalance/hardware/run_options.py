@@ -120,6 +120,19 @@ class ServoOutput(Protocol):
         """
         ...
 
+    def device_errors(self) -> list[str] | None:
+        """The servo controller's error register, read and cleared: the runner reads it
+        before the run (what an idle controller gathered) and after the safe stop (what
+        happened during the run: a Maestro that flags an error also sends its servos home
+        [MAESTRO 4.e]).
+
+        Returns
+        -------
+        list of str or None
+            The names of the errors it held (empty: none). None by default: no register.
+        """
+        return None
+
     def realisation_pulses(self, sig: Signals, moment_arms: np.ndarray) -> np.ndarray:
         """One controller sample -> one pulse per servo by the output's own hardware file
         (the runner's pulses when it is given no ``to_pulses``).

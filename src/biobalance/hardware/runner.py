@@ -19,7 +19,8 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
     unconfigured --configure()--> inactive --activate()--> active --deactivate()--> stopped
 
 - :meth:`Runner.configure` opens the log, loads the compiled controller, proves the sensors
-  answer and reads the posture the first commands ramp from (bumpless start);
+  answer, reads the posture the first commands ramp from (bumpless start) and reads (clears)
+  the servo controller's error register (``ServoOutput.device_errors``);
 - :meth:`Runner.activate` runs the fixed-rate loop until the duration is over or a fault;
 - :meth:`Runner.deactivate` (= :meth:`Runner.safe_stop`) is the one way out, for every fault
   and for a completed run: the servos that were commanded go to their slack position (from
@@ -28,7 +29,8 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
   protocol can (``ServoOutput.slack_and_off``); then the log is flushed and closed. It runs
   once (a second call returns the first's reason) and with the run's signal handlers still
   installed, so a second Ctrl-C or SIGTERM during the hold only records a request: it cannot
-  interrupt the stop or print a traceback.
+  interrupt the stop or print a traceback. The error register is read again after the stop,
+  and an error it holds is named in the reason: the run did not complete as logged.
 
 ``--duration`` is wall time: a stalled loop runs fewer samples, never a longer run. The sensor
 watchdog judges each reading on the wall clock after its read, so a read that fails or comes
@@ -73,6 +75,7 @@ from biobalance.control.controller import (
     initial_state,
     new_signals,
 )
+from biobalance.hardware.bus import BusError
 from biobalance.hardware.run_log import CsvLog, LogWriteError
 from biobalance.hardware.run_options import RunOptions, RunReport, ServoOutput
 from biobalance.hardware.safety import CommandShaper
@@ -320,6 +323,10 @@ class Runner:
         # the clock starts: the watchdog counts a stall of the loop as a blind one.
         CommandShaper(start, opts.max_step_us, ramp)(first)
         self.fast = self._compiled_step(start, ramp)
+        # What an idle controller gathered (a Maestro's serial timeout recurs while nothing
+        # is sent [MAESTRO 4.e], a cold compile above included) is read, and so cleared,
+        # last: the read after the stop then names what happened during the run.
+        self._stats["device_errors_at_start"] = self._device_errors()
         self.state = "inactive"
 
     def _compiled_step(self, start: np.ndarray, ramp: int) -> CompiledStep | None:
@@ -570,11 +577,25 @@ class Runner:
         report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
         if "t_origin" in st:  # when the loop saw it, from its first sample [s]
             report.extra["stopped_at_s"] = t_noticed - st["t_origin"]
+        if st.get("device_errors_at_start") is not None:  # after the stop: it delays no servo
+            errors = self._device_errors()
+            report.extra["device_errors_at_start"] = st["device_errors_at_start"]
+            report.extra["device_errors"] = errors
+            if isinstance(errors, list) and errors:
+                report.reason += f"; the servo controller reported {', '.join(errors)}"
         try:
             atomic_write(self.log_dir / "timing.json", _json(report))
         except (OSError, InputError) as exc:  # atomic_write says an OSError as InputError
             report.reason += f"; timing.json not written ({exc})"
         return report
+
+    def _device_errors(self) -> list[str] | str | None:
+        """The output's error register (:meth:`ServoOutput.device_errors`), or why it could
+        not be read (a line that carries no replies): never a fault of its own."""
+        try:
+            return self.output.device_errors()
+        except (BusError, *_LINE_ERRORS) as exc:
+            return f"not read ({fault_reason(exc)})"
 
     def safe_stop(self, reason: str) -> str:
         """The one way out: commanded servos to slack, then off; flush and close the log.

@@ -814,6 +814,10 @@ class Maestro(ServoBus):
         reply = request_reply(self.port, maestro_get_errors(self.device_number), "Get Errors")
         return maestro_decode_errors(reply)
 
+    def device_errors(self) -> list[str]:
+        # Get Errors, named by bit [MAESTRO 4.e]; the read clears the register.
+        return maestro_error_names(self.errors())
+
     def bytes_per_update(self, n_servos: int | None = None) -> int:
         single = 4 if self.device_number is None else 6  # [MAESTRO 5.e "Set Target"]
         total = 0
