@@ -3,7 +3,8 @@ emulated) robot, and the Maestro's own safety settings; ``emulate`` is in
 :mod:`biobalance.cli.emulate`.
 
 Exit codes: 0 completed; 1 the run stopped early (joint limit, watchdog, Ctrl-C, SIGTERM,
-serial error, lost port, disk full: the one-line reason is printed); 2 bad input (file,
+serial error, lost port, disk full, an error the Maestro flagged during the run: the one-line
+reason is printed); 2 bad input (file,
 option, an unreachable port, an infeasible command rate, no device-side watchdog), before
 anything is sent or written.
 """
