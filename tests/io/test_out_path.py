@@ -7,10 +7,8 @@ import pytest
 
 from biobalance.config.errors import InputError
 from biobalance.io.out_path import (
-    MARKER,
     check_out_dir,
     claim_out_dir,
-    clear_run_folder,
     holds_run,
     write_marker,
 )
@@ -22,18 +20,7 @@ def test_common_file_names_do_not_make_a_run(tmp_path):
     assert not holds_run(tmp_path)
     with pytest.raises(InputError, match="holds no biobalance run"):
         check_out_dir(tmp_path, overwrite=True)
-    clear_run_folder(tmp_path)  # never empties what it did not write
     assert (tmp_path / "report.md").exists() and (tmp_path / "summary.json").exists()
-
-
-def test_clear_run_folder_marks_what_it_prepares(tmp_path):
-    out = tmp_path / "tune"
-    clear_run_folder(out, "tune")
-    assert holds_run(out)
-    (out / "tune.json").write_text("{}")
-    check_out_dir(out, overwrite=True)  # a run now: --overwrite may replace it
-    clear_run_folder(out, "tune")
-    assert sorted(p.name for p in out.iterdir()) == [MARKER]
 
 
 def _old_run(out):

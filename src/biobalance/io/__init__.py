@@ -26,7 +26,6 @@ __getattr__, __dir__, __all__ = attach(
         "atomic_write": "atomic",
         "check_out_dir": "out_path",
         "check_out_file": "out_path",
-        "clear_run_folder": "out_path",
         "format_rows": "fast_format",
         "format_table": "trajectory_csv",
         "load_run": "run_data",

@@ -15,8 +15,6 @@ gives a new folder beside it to write into; :meth:`OutDir.commit` swaps the new 
 the new one, never neither. The new folder gets the old one's permissions, and a symlinked
 folder is replaced where the link points, the link kept (it is the user's choice of where
 runs go, a larger disk say, as a first run through it already writes there).
-:func:`clear_run_folder` empties a marked folder in place, for writers that write where they
-were pointed.
 """
 
 from __future__ import annotations
@@ -44,7 +42,6 @@ __all__ = [
     "check_out_dir",
     "check_out_file",
     "claim_out_dir",
-    "clear_run_folder",
     "holds_run",
     "lock_out_dir",
     "lock_path",
@@ -168,7 +165,7 @@ def check_out_dir(
         The option the user gave it with, for the message (``--out``).
     overwrite : bool
         Allow a folder that holds another run (``--overwrite``); the command then replaces
-        it whole (:func:`clear_run_folder`).
+        it whole (:func:`claim_out_dir`).
     need_bytes : int
         The size of what will be written [bytes] (0: not checked).
     reuse : bool
@@ -249,40 +246,6 @@ def check_out_file(
         raise InputError(f"{option} {path}: {base} is a file, not a folder")
     _probe_writable(base, option, path)
     _check_space(base, need_bytes, option, path)
-
-
-def clear_run_folder(out: Path, command: str = "biobalance") -> None:
-    """Empty a folder that holds an old run (its :data:`MARKER`; after :func:`check_out_dir`
-    with ``overwrite``), so that the new run's files are the only ones in it, and mark it
-    (made if needed) as the writer's.
-
-    Parameters
-    ----------
-    out : pathlib.Path
-        The folder; a folder that holds no run is never emptied.
-    command : str
-        The writing command, recorded in the marker.
-
-    Raises
-    ------
-    InputError
-        When a file of the old run cannot be removed, or the folder cannot be made.
-    """
-    if out.is_dir() and holds_run(out):
-        for child in out.iterdir():
-            try:
-                if child.is_dir() and not child.is_symlink():
-                    shutil.rmtree(child)
-                else:
-                    child.unlink()
-            except OSError as exc:
-                why = exc.strerror or exc
-                raise InputError(f"{child}: cannot remove the old run's file ({why})") from None
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot make the folder ({exc.strerror or exc})") from None
-    write_marker(out, command)
 
 
 class OutDir:
