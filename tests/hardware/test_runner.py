@@ -10,6 +10,7 @@ import pytest
 
 from biobalance.config.params import load_params
 from biobalance.hardware.bus import SerialPort
+from biobalance.hardware.pololu.maestro import maestro_get_errors
 from biobalance.hardware.run_options import ServoOutput
 from biobalance.hardware.runner import AngleReader, Runner, RunOptions
 
@@ -145,6 +146,13 @@ def test_the_compiled_step_sends_and_logs_what_the_python_path_does(tmp_path, re
     hi = np.array([s.max_us for s in hw.servos])
     got = _compiled_and_python_runs(tmp_path, hw, p, arms, lo, hi)
     (w1, rows1, r1), (w0, rows0, r0) = got[True], got[False]
+    # The error register's reads, before the first command and after the stop, set aside:
+    # the commands and the stop are compared below.
+    board = hw.boards[0]
+    get_errors = maestro_get_errors(None if board.protocol == "compact" else board.device_number)
+    for w in (w1, w0):
+        assert [i for i, b in enumerate(w) if b == get_errors] == [0, len(w) - 1]
+        del w[0], w[-1]
     assert r1.extra["step_path"] == "compiled" and r0.extra["step_path"].startswith("python")
     # --duration is wall time: a stall of this shared machine skips samples in one run and
     # not the other, so the runs are compared over the samples both ran (a command every
