@@ -67,51 +67,6 @@ def _push(text: str) -> dict[str, Any]:
     return {"body": body, "force_N": [fx, fz], "start_s": start, "duration_s": dur}
 
 
-def _updates(
-    ic: tuple[float | None, float | None, float | None],
-    duration: float | None,
-    controller: Variant | None,
-    no_passive: bool,
-    muscles: Muscles | None,
-    feet: Feet | None,
-    suspend: bool,
-    push: list[str] | None,
-    floor_accel: list[str] | None,
-    sensor_noise: str | None,
-    sensor_bias: str | None,
-    delay_ms: float | None,
-) -> dict[str, Any]:
-    """The parameter updates (dotted keys, SI units) the simulate options ask for."""
-    updates: dict[str, Any] = {}
-    if any(v is not None for v in ic):
-        updates["initial.q_rad"] = [v or 0.0 for v in ic]
-        updates["initial.qd_rad_s"] = [0.0, 0.0, 0.0]
-    updates |= duration_update(duration)
-    if controller is not None:
-        updates["controller.variant"] = controller.value
-    if no_passive:
-        updates["muscles.passive"] = False
-    if muscles is not None:
-        updates["simulation.muscles"] = muscles.value
-    if feet is not None:
-        updates["plant.feet"] = feet.value
-    if suspend:
-        updates["suspension.enabled"] = True
-    if push:
-        updates["disturbances.pushes"] = [_push(x) for x in push]
-    if floor_accel:
-        updates["disturbances.floor_accel"] = [
-            numbers(x, "--floor-accel START,DURATION,ACCEL", 3) for x in floor_accel
-        ]
-    if sensor_noise is not None:
-        updates["disturbances.sensor_noise_deg"] = numbers(sensor_noise, "--sensor-noise-deg", 3)
-    if sensor_bias is not None:
-        updates["disturbances.sensor_bias_deg"] = numbers(sensor_bias, "--sensor-bias-deg", 3)
-    if delay_ms is not None:
-        updates["disturbances.feedback_delay_s"] = delay_ms / 1e3
-    return updates
-
-
 def _servo_twin(
     actuators: Actuators,
     hardware: Path | None,
@@ -339,24 +294,36 @@ def simulate(
     from biobalance.io.out_path import claim_out_dir
     from biobalance.io.run_folder import write_run
 
+    ic = (ic_ankle, ic_knee, ic_hip)
+    # The parameter updates (dotted keys, SI units) the options ask for.
     updates = gain_updates(gains) if gains is not None else {}
-    updates |= _updates(
-        (ic_ankle, ic_knee, ic_hip),
-        duration,
-        controller,
-        no_passive,
-        muscles,
-        feet,
-        suspend,
-        push,
-        floor_accel,
-        sensor_noise,
-        sensor_bias,
-        delay_ms,
-    )
-    excitation = _excitation(
-        excite, actuators, engine, (ic_ankle, ic_knee, ic_hip), duration, feet, updates
-    )
+    if any(v is not None for v in ic):
+        updates["initial.q_rad"] = [v or 0.0 for v in ic]
+        updates["initial.qd_rad_s"] = [0.0, 0.0, 0.0]
+    updates |= duration_update(duration)
+    if controller is not None:
+        updates["controller.variant"] = controller.value
+    if no_passive:
+        updates["muscles.passive"] = False
+    if muscles is not None:
+        updates["simulation.muscles"] = muscles.value
+    if feet is not None:
+        updates["plant.feet"] = feet.value
+    if suspend:
+        updates["suspension.enabled"] = True
+    if push:
+        updates["disturbances.pushes"] = [_push(x) for x in push]
+    if floor_accel:
+        updates["disturbances.floor_accel"] = [
+            numbers(x, "--floor-accel START,DURATION,ACCEL", 3) for x in floor_accel
+        ]
+    if sensor_noise is not None:
+        updates["disturbances.sensor_noise_deg"] = numbers(sensor_noise, "--sensor-noise-deg", 3)
+    if sensor_bias is not None:
+        updates["disturbances.sensor_bias_deg"] = numbers(sensor_bias, "--sensor-bias-deg", 3)
+    if delay_ms is not None:
+        updates["disturbances.feedback_delay_s"] = delay_ms / 1e3
+    excitation = _excitation(excite, actuators, engine, ic, duration, feet, updates)
     hw, servo_options = _servo_twin(
         actuators, hardware, ideal_servos, servo_imperfection or [], updates, gains is not None
     )
@@ -366,7 +333,7 @@ def simulate(
         from biobalance.experiments.identify.deviation import with_sensor_offsets
 
         p = with_sensor_offsets(p, dev)
-    _check_initial(p, (ic_ankle, ic_knee, ic_hip))
+    _check_initial(p, ic)
     # Everything that can refuse the run does so before it runs (tests/cli/test_cli_edges.py).
     check_memory(p)
     # One writer per folder (a second one is refused now); an old run is replaced whole, by
