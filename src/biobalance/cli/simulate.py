@@ -416,16 +416,15 @@ def _run(
     tests/sim/test_batch.py), else :func:`~biobalance.sim.loop.choose_engine`'s
     choice (the compiled MuJoCo loop or the twin, else the Python loop; the Python loop, with
     the reason in the label, where the compiled engine failed its start-up check)."""
-    if engine == Engine.auto and hw is None and _batch_can_run(p, rob):
-        from biobalance.sim.batch import simulate_fixed
-
-        return simulate_fixed(p, rob), "batch"
     if engine == Engine.batch:
-        from biobalance.sim.batch import simulate_fixed, unsupported
+        from biobalance.sim.batch import unsupported
 
         why = unsupported(p) + (["--actuators servo"] if hw is not None else [])
         if why:
             raise InputError(f"--engine batch cannot run this: {'; '.join(why)}")
+    if engine == Engine.batch or (engine == Engine.auto and hw is None and _batch_can_run(p, rob)):
+        from biobalance.sim.batch import simulate_fixed
+
         return simulate_fixed(p, rob), "batch"
     from biobalance.sim.factory import build_plant
     from biobalance.sim.loop import choose_engine
