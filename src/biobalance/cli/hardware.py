@@ -49,11 +49,6 @@ PortOpt = Annotated[
 ]
 
 
-def _gain_updates(params, gain_scale: float) -> dict:
-    c = params.controller
-    return {"controller.kp": [g * gain_scale for g in c.kp]}
-
-
 def _rate_updates(p: Params, rate: float) -> dict[str, float]:
     """``controller.rate_hz = rate``. The robot runs at any rate; the simulation's plant step
     (unused on the robot, but validated with the rate) must divide the period, so where the
@@ -68,7 +63,7 @@ def _rate_updates(p: Params, rate: float) -> dict[str, float]:
     }
 
 
-def _record_log(log: Path, save: Path | None, spawn: bool) -> None:
+def _record_log(log: Path, save: Path) -> None:
     """The run's log (``log/trajectory.csv``) as a Rerun recording, the robot drawn from the
     default robot file (the hardware loop has no robot file of its own)."""
     from biobalance.config.robot import load_robot
@@ -79,7 +74,7 @@ def _record_log(log: Path, save: Path | None, spawn: bool) -> None:
     if not path.is_file():
         return  # the run stopped before it logged a sample
     columns, rows = read_trajectory_csv(path)
-    recording = open_recording(columns, robot=load_robot(), save=save, spawn=spawn)
+    recording = open_recording(columns, robot=load_robot(), save=save)
     recording.send(rows)
     written = recording.close()
     if written is not None:
@@ -250,6 +245,7 @@ def run(
     from biobalance.hardware.budget import budget as line_budget
     from biobalance.hardware.config import load_hardware
     from biobalance.hardware.runner import Runner, RunOptions
+    from biobalance.io.out_path import claim_out_dir
 
     hw = load_hardware(hardware)
     _check_run_options(
@@ -263,7 +259,7 @@ def run(
     if hw_gains:
         p = p.with_updates(hw_gains)
     if gain_scale != 1.0:
-        p = p.with_updates(_gain_updates(p, gain_scale))
+        p = p.with_updates({"controller.kp": [g * gain_scale for g in p.controller.kp]})
     # refused before the robot runs, not after (the recording is made after the run)
     viewer = rerun_viewer("run", rerun, rerun_save, rerun_connect, rerun_serve_web)
     p = p.with_updates(_rate_updates(p, rate))
@@ -293,8 +289,6 @@ def run(
         realtime=realtime,
         max_overrun_fraction=max_overruns_pct / 100,
     )
-    from biobalance.io.out_path import claim_out_dir
-
     # One writer per log folder, refused now; an old run only with --overwrite, replaced by
     # a swap once the new log is complete (the new one is written beside it meanwhile).
     claim = claim_out_dir(log, command="run", option="--log", overwrite=overwrite)
@@ -378,7 +372,7 @@ def run(
         table.add_row(key, f"{v:.3f}" if isinstance(v, float) else str(v))
     err.print(table)
     if rerun_save is not None:
-        _record_log(log, rerun_save, False)
+        _record_log(log, rerun_save)
     if not report.ok:
         err.print(f"stopped: {report.reason}", markup=False, highlight=False, soft_wrap=True)
         raise typer.Exit(1)
