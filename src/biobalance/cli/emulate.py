@@ -108,7 +108,8 @@ def emulate(
     from biobalance.config.params import load_params
     from biobalance.config.robot import load_robot
     from biobalance.hardware.config import load_hardware
-    from biobalance.hardware.emulator import serve
+    from biobalance.hardware.emulator import adc_link_path, serve
+    from biobalance.io.out_path import check_out_dir, check_out_file
     from biobalance.sim.servo_robot import EmulatedRobot
 
     hw = load_hardware(hardware)
@@ -123,8 +124,6 @@ def emulate(
         raise InputError(f"emulate: --ic-ankle {ic_ankle:g} rad is not in [-pi/2, pi/2]")
     if lose_adc_replies_after is not None and lose_adc_replies_after < 0:
         raise InputError("emulate: --lose-adc-replies-after must be 0 or more")
-    from biobalance.io.out_path import check_out_dir, check_out_file
-
     # Refused before the emulator starts: a file that exists, without --overwrite (as
     # identify --out does), and one that cannot be written.
     for path, option in ((truth, "--truth"), (rerun_save, "--rerun-save")):
@@ -147,8 +146,6 @@ def emulate(
         from biobalance.sim.emulator_truth import EmulatorTruth
 
         recorder = EmulatorTruth(emu, p.with_updates({"plant.feet": feet}))
-    from biobalance.hardware.emulator import adc_link_path
-
     where = str(link)
     if any(pot.source == "adc" for pot in hw.potentiometers):
         where += f", the A/D line on {adc_link_path(link)}"
@@ -236,8 +233,6 @@ class _Jig:
     thread and applied at the next tick (the real-time loop never waits on the terminal)."""
 
     def __init__(self, emu) -> None:
-        import threading
-
         from biobalance.sim.servo_robot import apply_joint_limits
 
         # The ranges in force (the robot file's, else JOINT_LIMITS_DEG); already applied by
@@ -313,6 +308,7 @@ def _write_truth(recorder, out: Path, rob) -> None:
     """``--record-truth``: the robot's true run as a run folder, judged as the twin's trials
     are (``experiments.trials.robot_summary``), and its verdict in one line."""
     from biobalance.experiments.trials import STAND_ANKLE_DEG, robot_summary
+    from biobalance.io.out_path import write_marker
     from biobalance.io.run_folder import write_run
 
     traj = recorder.trajectory()
@@ -333,8 +329,6 @@ def _write_truth(recorder, out: Path, rob) -> None:
         "truncated": recorder.truncated,
         "stand_ankle_deg": STAND_ANKLE_DEG,
     }
-    from biobalance.io.out_path import write_marker
-
     write_marker(out, "emulate")  # biobalance's run folder: --overwrite may replace it later
     write_run(out, traj, recorder.p, rob, engine="emulator truth", extra={"verdict": verdict})
     how = (
