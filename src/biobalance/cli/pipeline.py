@@ -94,15 +94,8 @@ def choose_realisation(
     """
     from biobalance.hardware.pipeline import check_realisation
 
-    given = [
-        name
-        for name, v in (
-            ("--torque", torque),
-            ("--command", command),
-            ("--muscle-command", muscle_command),
-        )
-        if v is not None
-    ]
+    inputs = {"--torque": torque, "--command": command, "--muscle-command": muscle_command}
+    given = [name for name, v in inputs.items() if v is not None]
     if len(given) > 1:
         raise InputError(f"{' and '.join(given)}: give one input (the chain takes one command)")
     of_input = {"--torque": "torque", "--command": "equilibrium", "--muscle-command": "equilibrium"}
@@ -119,6 +112,11 @@ def choose_realisation(
     return file_realisation
 
 
+def _by_joint(values: Any) -> dict[str, float]:
+    """Three numbers (ankle, knee, hip) keyed by joint, as JSON floats."""
+    return dict(zip(JOINT_ORDER, (float(v) for v in values), strict=True))
+
+
 def pipeline_report(hardware: Path, torque: list[float]) -> dict[str, Any]:
     """The JSON document ``--json`` prints."""
     from biobalance.hardware.config import load_hardware
@@ -129,7 +127,7 @@ def pipeline_report(hardware: Path, torque: list[float]) -> dict[str, Any]:
     return {
         "hardware": str(hardware),
         "realisation": "torque",
-        "torque_N_m": dict(zip(JOINT_ORDER, (float(t) for t in result.tau_N_m), strict=True)),
+        "torque_N_m": _by_joint(result.tau_N_m),
         "slack_force_N": result.slack_force_N,
         "spring": cfg.spring.model_dump(),
         "servos": result.rows(),
@@ -199,30 +197,29 @@ def equilibrium_report(
     )
     tau = pl.joint_torques(cfg, tension)
     boards = [cfg.board(s.board) for s in cfg.servos]
-    rows = []
-    for i, s in enumerate(cfg.servos):
-        rows.append(
-            {
-                "name": s.name,
-                "joint": s.joint,
-                "side": s.side,
-                "leg": s.leg,
-                "board": s.board,
-                "channel": s.channel,
-                "moment_arm_m": float(a.moment_arm_m[i]),
-                "command_rad": float(u_i[i]),
-                "contraction_m": float(c[i]),
-                "taut_angle_deg": float(a.taut_angle_deg[i]),
-                "horn_angle_deg": float(horn[i]),
-                "servo_angle_deg": float(shaft[i]),
-                "pulse_unclamped_us": float(raw[i]),
-                "pulse_us": float(pulse[i]),
-                "clamped": bool(pulse[i] != raw[i]),
-                "protocol_address": int(pl.protocol_address(boards[i], s.channel)),
-                "protocol_value": int(pl.protocol_value(boards[i], float(pulse[i]))),
-                "tension_N": float(tension[i]),
-            }
-        )
+    rows = [
+        {
+            "name": s.name,
+            "joint": s.joint,
+            "side": s.side,
+            "leg": s.leg,
+            "board": s.board,
+            "channel": s.channel,
+            "moment_arm_m": float(a.moment_arm_m[i]),
+            "command_rad": float(u_i[i]),
+            "contraction_m": float(c[i]),
+            "taut_angle_deg": float(a.taut_angle_deg[i]),
+            "horn_angle_deg": float(horn[i]),
+            "servo_angle_deg": float(shaft[i]),
+            "pulse_unclamped_us": float(raw[i]),
+            "pulse_us": float(pulse[i]),
+            "clamped": bool(pulse[i] != raw[i]),
+            "protocol_address": int(pl.protocol_address(boards[i], s.channel)),
+            "protocol_value": int(pl.protocol_value(boards[i], float(pulse[i]))),
+            "tension_N": float(tension[i]),
+        }
+        for i, s in enumerate(cfg.servos)
+    ]
     stiffness = {
         j: (len(servos_on(cfg, j, "pos")) + len(servos_on(cfg, j, "neg")))
         * moment_arm(cfg, j) ** 2
@@ -232,16 +229,12 @@ def equilibrium_report(
     return {
         "hardware": str(hardware),
         "realisation": "equilibrium",
-        "command_rad": (
-            dict(zip(JOINT_ORDER, (float(u) for u in command_rad), strict=True))
-            if command_rad is not None
-            else None
-        ),
+        "command_rad": _by_joint(command_rad) if command_rad is not None else None,
         "stretch_filt_m": dict(zip(MUSCLES, (float(x) for x in s_f), strict=True)),
         "pretension_m": pre,
         "spring": cfg.spring.model_dump(),
         "joint_stiffness_N_m_per_rad": stiffness,
-        "torque_at_upright_N_m": dict(zip(JOINT_ORDER, (float(t) for t in tau), strict=True)),
+        "torque_at_upright_N_m": _by_joint(tau),
         "servos": rows,
     }
 
@@ -372,16 +365,11 @@ def pipeline(
         tau = parse_torque(torque) if torque is not None else [0.0, 0.0, 0.0]  # rest: zeros
         report = pipeline_report(hardware, tau)
     else:
-        u = (
-            _parse_numbers(command, "--command", 3, "ANKLE,KNEE,HIP [rad]")
-            if command is not None
-            else None
-        )
-        s_f = (
-            _parse_numbers(muscle_command, "--muscle-command", 6, "S1,...,S6 [m]")
-            if muscle_command is not None
-            else None
-        )
+        u = s_f = None
+        if command is not None:
+            u = _parse_numbers(command, "--command", 3, "ANKLE,KNEE,HIP [rad]")
+        if muscle_command is not None:
+            s_f = _parse_numbers(muscle_command, "--muscle-command", 6, "S1,...,S6 [m]")
         if u is None and s_f is None:
             u = [0.0, 0.0, 0.0]  # the rest command
         report = equilibrium_report(hardware, moment_arms(load_params(params)), u, s_f)
