@@ -147,11 +147,10 @@ def _check_run_options(
     from biobalance.hardware.link import readable_angle_deg
     from biobalance.hardware.run_options import option_problems
 
-    problems = option_problems(duration, rate, command_rate, watchdog_ms / 1e3)
-    names = ("--duration", "--rate", "--command-rate", "--watchdog-ms")
-    for problem in problems:
-        what = problem.split(" ", 1)[0]
-        option = {"duration": names[0], "rate": names[1], "command": names[2]}.get(what, names[3])
+    # a problem's first word names its option; the others are the watchdog's
+    option_of = {"duration": "--duration", "rate": "--rate", "command": "--command-rate"}
+    for problem in option_problems(duration, rate, command_rate, watchdog_ms / 1e3):
+        option = option_of.get(problem.split(" ", 1)[0], "--watchdog-ms")
         raise InputError(f"run: {option}: {problem}")
     top = min(90.0, readable_angle_deg(hw))
     if not (math.isfinite(limit) and 0 < limit <= top):
