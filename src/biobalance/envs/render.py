@@ -21,6 +21,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +40,7 @@ __all__ = [
     "backend_order",
     "gl_env",
     "has_display",
-    "offscreen",
-    "write_frame",
+    "write_frames",
 ]
 
 BACKENDS = ("egl", "osmesa")
@@ -98,50 +98,61 @@ def gl_env(backend: str) -> dict[str, str]:
     return env
 
 
-def offscreen(model: Any, width: int, height: int) -> Any:
-    """MuJoCo's offscreen renderer for a model, lit as every biobalance image is.
+def write_frames(
+    model: Any,
+    width: int,
+    height: int,
+    look: tuple[float, float, float, float],
+    states: Iterable[Any],
+    ready: bytes = b"",
+) -> None:
+    """Draw each state from the robot's side and write its RGB bytes (height x width x 3,
+    uint8) to stdout, each frame flushed.
 
     Parameters
     ----------
     model : mujoco.MjModel
-        The model (its offscreen buffer is enlarged to the image and its headlight set:
-        ambient 0.35, diffuse 0.6).
+        The model (its offscreen buffer is enlarged to the image and its headlight set, as
+        every biobalance image is lit: ambient 0.35, diffuse 0.6).
     width, height : int
         The image's size [px].
-
-    Returns
-    -------
-    mujoco.Renderer
-        The renderer (close it when done).
+    look : tuple of float
+        The free camera, looking along +y at the point (x, 0, z): x, z and its distance from
+        there [m], its elevation [deg] (negative: from above).
+    states : iterable of mujoco.MjData
+        The states to draw, in order (their kinematics are computed here).
+    ready : bytes
+        Written first, once the model at rest is drawn (a backend that cannot draw fails
+        there, before the reader is told); empty: nothing.
     """
     import mujoco
 
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    x, z, cam.distance, cam.elevation = look
+    cam.lookat[:] = (x, 0.0, z)
+    cam.azimuth = 90.0
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
     model.vis.headlight.ambient[:] = 0.35
     model.vis.headlight.diffuse[:] = 0.6
-    return mujoco.Renderer(model, height, width)
-
-
-def write_frame(out: Any, renderer: Any, model: Any, data: Any, camera: Any) -> None:
-    """Draw the data's state and write its RGB bytes (height x width x 3, uint8) to ``out``.
-
-    Parameters
-    ----------
-    out : binary file
-        Where the bytes go (a child's stdout).
-    renderer : mujoco.Renderer
-        :func:`offscreen`'s renderer.
-    model, data : mujoco.MjModel, mujoco.MjData
-        The state to draw (its kinematics are computed here).
-    camera : mujoco.MjvCamera
-        The camera.
-    """
-    import mujoco
-
-    mujoco.mj_forward(model, data)
-    renderer.update_scene(data, camera)
-    out.write(np.ascontiguousarray(renderer.render(), dtype=np.uint8).tobytes())
+    renderer = mujoco.Renderer(model, height, width)
+    out = sys.stdout.buffer
+    if ready:
+        rest = mujoco.MjData(model)
+        mujoco.mj_forward(model, rest)
+        renderer.update_scene(rest, cam)
+        renderer.render()
+        out.write(ready)
+        out.flush()
+    try:
+        for data in states:
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, cam)
+            out.write(np.ascontiguousarray(renderer.render(), dtype=np.uint8).tobytes())
+            out.flush()
+    finally:
+        renderer.close()
 
 
 class RenderChild:
@@ -355,30 +366,19 @@ def _serve(model_path: str, width: int, height: int) -> None:
     m = mujoco.MjModel.from_binary_path(model_path)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     # The robot's standing centre of mass, seen from its side at a distance that shows it
     # whole (its height is about twice its COM's, and MuJoCo's default view is 45 deg high).
     com = d.subtree_com[0].copy()
-    cam.lookat[:] = (com[0], 0.0, com[2])
-    cam.distance, cam.azimuth, cam.elevation = 3.5 * max(com[2], 0.05), 90.0, -5.0
-    renderer = offscreen(m, width, height)
-    renderer.update_scene(d, cam)
-    renderer.render()  # a backend that cannot draw fails here, before the parent is told ready
-    out, inp = sys.stdout.buffer, sys.stdin.buffer
+    look = (com[0], com[2], 3.5 * max(com[2], 0.05), -5.0)
+    write_frames(m, width, height, look, _read_states(m, d), ready=_READY)
+
+
+def _read_states(m: Any, d: Any) -> Iterator[Any]:
+    """``d`` at each ``qpos`` read from stdin (nq float64), until stdin ends."""
     size = 8 * m.nq
-    out.write(_READY)
-    out.flush()
-    try:
-        while True:
-            raw = inp.read(size)
-            if len(raw) != size:
-                return
-            d.qpos[:] = struct.unpack(f"{m.nq}d", raw)
-            write_frame(out, renderer, m, d, cam)
-            out.flush()
-    finally:
-        renderer.close()
+    while len(raw := sys.stdin.buffer.read(size)) == size:
+        d.qpos[:] = struct.unpack(f"{m.nq}d", raw)
+        yield d
 
 
 if __name__ == "__main__":

@@ -11,11 +11,10 @@ import math
 import sys
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from biobalance.config.robot import load_robot
-from biobalance.envs.render import offscreen, write_frame
+from biobalance.envs.render import write_frames
 from biobalance.report.animation.kinematics import Kinematics
 
 __all__ = ["render"]
@@ -44,20 +43,10 @@ def render(job: Path) -> None:
     dist = 20.0 * max(vh, 0.1)
     m.vis.global_.fovy = math.degrees(2 * math.atan(vh / (2 * dist)))
     m.vis.map.zfar = max(m.vis.map.zfar, 4 * dist / max(m.stat.extent, 1e-6))
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (cx, 0.0, cz)
-    cam.distance, cam.azimuth, cam.elevation = dist, 90.0, 0.0
     q = z["q"]
     foot = z["foot"] if z["foot"].size else None
-    renderer = offscreen(m, width, height)
-    try:
-        out = sys.stdout.buffer
-        for i in range(len(q)):
-            write_frame(out, renderer, m, kin.set(q[i], None if foot is None else foot[i]), cam)
-        out.flush()
-    finally:
-        renderer.close()
+    states = (kin.set(q[i], None if foot is None else foot[i]) for i in range(len(q)))
+    write_frames(m, width, height, (cx, cz, dist, 0.0), states)
 
 
 if __name__ == "__main__":
