@@ -55,17 +55,13 @@ def connect_url(address: str, option: str = "--connect") -> str:
         For anything else.
     """
     a = address.strip()
-    if "://" in a:
-        if not _URL.match(a):
-            raise InputError(
-                f"{option}: '{address}' is not a Rerun URL (rerun+http://HOST:PORT/proxy, "
-                "HOST:PORT or PORT)"
-            )
+    if "://" in a and _URL.match(a):
         return a
     host, _, port = a.rpartition(":") if ":" in a else ("", "", a)
     if not port.isdigit() and not host:
         host, port = a, str(GRPC_PORT)
-    if not port.isdigit() or not 0 < int(port) < 65536 or any(c in host for c in "/ "):
+    bad_port = not port.isdigit() or not 0 < int(port) < 65536
+    if "://" in a or bad_port or any(c in host for c in "/ "):
         raise InputError(
             f"{option}: '{address}' is not a Rerun URL (rerun+http://HOST:PORT/proxy, "
             "HOST:PORT or PORT)"
