@@ -546,9 +546,7 @@ class MaestroDecoder(Decoder):
         minissc_range_us: float = MAESTRO_MINISSC_RANGE_US,
         foreign_start_bytes: Container[int] = (),
     ) -> None:
-        self.device_number = (
-            None if device_number is None else checked_int("device number", device_number, 0, 127)
-        )
+        self.device_number = None if device_number is None else _device(device_number)
         self.channels = None if channels is None else checked_int("channels", channels, 1, 128)
         self.minissc_offset = checked_int("Mini SSC offset", minissc_offset, 0, MINISSC_MAX_VALUE)
         self.minissc_neutral_us = float(minissc_neutral_us)
@@ -607,11 +605,10 @@ class MaestroDecoder(Decoder):
         def mk(kind: str, **kw: object) -> Command:
             return Command(kind, proto, dev, **kw)  # type: ignore[arg-type]
 
+        if cmd in _CHANNEL_COMMANDS and not self._channel_ok(d[0]):
+            return self._drop()
         if cmd == MAESTRO_SET_TARGET:
-            ch, target = d[0], d[1] | (d[2] << 7)
-            if not self._channel_ok(ch):
-                return self._drop()
-            self._done(out, [_target(proto, dev, ch, target)])
+            self._done(out, [_target(proto, dev, d[0], d[1] | (d[2] << 7))])
         elif cmd == MAESTRO_SET_MULTIPLE_TARGETS:
             n, first = d[0], d[1]
             if first + n > (self.channels if self.channels is not None else 128):
@@ -624,16 +621,11 @@ class MaestroDecoder(Decoder):
                 ],
             )
         elif cmd in (MAESTRO_SET_SPEED, MAESTRO_SET_ACCELERATION):
-            ch = d[0]
-            if not self._channel_ok(ch):
-                return self._drop()
             kind = "set_speed" if cmd == MAESTRO_SET_SPEED else "set_acceleration"
-            self._done(out, [mk(kind, channel=ch, raw=d[1] | (d[2] << 7))])
+            self._done(out, [mk(kind, channel=d[0], raw=d[1] | (d[2] << 7))])
         elif cmd == MAESTRO_SET_PWM:
             self._done(out, [mk("set_pwm", values=(d[0] | (d[1] << 7), d[2] | (d[3] << 7)))])
         elif cmd == MAESTRO_GET_POSITION:
-            if not self._channel_ok(d[0]):
-                return self._drop()
             self._done(out, [mk("get_position", channel=d[0])])
         elif cmd == MAESTRO_RESTART_SCRIPT:
             self._done(out, [mk("restart_script", values=(d[0],))])
@@ -656,6 +648,15 @@ class MaestroDecoder(Decoder):
             self._ignore_complete()
             return
         self._done_minissc(out, ch, self.minissc_neutral_us, self.minissc_range_us)
+
+
+#: The commands whose first data byte is a channel, malformed past :attr:`MaestroDecoder.channels`.
+_CHANNEL_COMMANDS = (
+    MAESTRO_SET_TARGET,
+    MAESTRO_SET_SPEED,
+    MAESTRO_SET_ACCELERATION,
+    MAESTRO_GET_POSITION,
+)
 
 
 def _target(proto: str, dev: int | None, ch: int, target: int) -> Command:
@@ -728,9 +729,7 @@ class Maestro(ServoBus):
         multiple_targets: bool | None = None,
     ) -> None:
         self.port = port
-        self.device_number = (
-            None if device_number is None else checked_int("device number", device_number, 0, 127)
-        )
+        self.device_number = None if device_number is None else _device(device_number)
         self.channels = checked_int("channels", channels, 1, 24)
         self.multiple_targets = channels > 6 if multiple_targets is None else multiple_targets
         for ch in limits:
