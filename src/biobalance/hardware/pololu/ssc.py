@@ -623,22 +623,13 @@ class SscChain(ServoBus):
             lo, hi = check_limits(servo, lo, hi)
             b, _ = self._board_of[servo]
             if b.protocol == "pololu":
-                g = GridLimits(
-                    {servo: (lo, hi)},
-                    ABSOLUTE_UNITS_PER_US,
-                    SSC_ABSOLUTE_MIN,
-                    SSC_ABSOLUTE_MAX,
-                    "Pololu mode",
-                )
-                self._half_us[servo] = g.units[servo]
+                grid = (ABSOLUTE_UNITS_PER_US, SSC_ABSOLUTE_MIN, SSC_ABSOLUTE_MAX, "Pololu mode")
+                self._half_us[servo] = GridLimits({servo: (lo, hi)}, *grid).units[servo]
             else:
                 self._minissc[servo] = self._minissc_window(servo, b, lo, hi)
             self._limits_us[servo] = (lo, hi)
-        self._needs_on: set[int] = {
-            s
-            for s in self._limits_us
-            if self._board_of[s][0].protocol == "pololu" and power_on_first
-        }
+        pololu = {s for s in self._limits_us if self._board_of[s][0].protocol == "pololu"}
+        self._needs_on: set[int] = pololu if power_on_first else set()
         self.power_on_first = power_on_first
         self._plans: dict[tuple, np.ndarray] = {}
         self.clamped = 0
