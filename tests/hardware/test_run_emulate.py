@@ -430,6 +430,33 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
     assert " 0 servos powered at the end" in stderr, stderr
 
 
+@pytest.mark.realtime
+def test_a_serial_timeout_shorter_than_the_stops_wait_is_kept_alive_through_it(tmp_path):
+    """maestro.toml with a 0.1 s serial timeout, shorter than the safe stop's wait (0.16 s
+    from the standing robot's pulses): the stop sends its slack command again at least every
+    0.05 s, so the emulated Maestro
+    never times out during the wait (a Maestro that does sends its servos home, not to
+    slack [MAESTRO 4.e]), and the run completes with its error register empty after the
+    stop."""
+    hardware = tmp_path / "maestro-short-timeout.toml"
+    text = MAESTRO.read_text()
+    assert text.count("serial_timeout_s = 0.5") == 1
+    hardware.write_text(text.replace("serial_timeout_s = 0.5", "serial_timeout_s = 0.1"))
+    link = tmp_path / "robot.tty"
+    emu = start_emulator(link, hardware=hardware)
+    try:
+        args = run_args(link, tmp_path / "log", "--duration", "1")
+        args[args.index(str(MAESTRO))] = str(hardware)
+        r = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    finally:
+        emu_err = stop_emulator(emu)
+    assert r.returncode == 0, r.stderr
+    timing = json.loads((tmp_path / "log" / "timing.json").read_text())
+    assert timing["reason"] == "completed" and timing["extra"]["device_errors"] == []
+    assert timing["extra"]["slack_wait_s"] > 0.1  # the wait is longer than the timeout
+    assert "0 servos powered at the end" in " ".join(emu_err.split())
+
+
 FAULT_TIMES = re.compile(
     r"first A/D reply lost at (\d+\.\d{3}) s, the slack command in at (\d+\.\d{3}) s "
     r"\((\d+) ms after\), the last servo off at (\d+\.\d{3}) s \((\d+) ms after\) "

@@ -18,7 +18,7 @@ import pytest
 from biobalance.hardware import link as link_mod
 from biobalance.hardware import safety
 from biobalance.hardware.bus import NullPort
-from biobalance.hardware.config import example_path, load_hardware
+from biobalance.hardware.config import example_path, load_hardware, validate_hardware
 
 FRAME_S = 1 / 50.0
 SPEED = 316.0
@@ -185,3 +185,41 @@ def test_the_ssc_line_time_is_its_pololu_commands_at_38400_baud(sleeps):
     out.send(safety.slack_pulses(ssc))
     out.slack_and_off()
     assert sleeps.slept == [pytest.approx(FRAME_S + 120 * 10 / 38400, rel=1e-9)]
+
+
+class WritesPort(NullPort):
+    def __init__(self) -> None:
+        self.writes: list[bytes] = []
+
+    def write(self, data) -> int:
+        self.writes.append(bytes(data))
+        return len(data)
+
+
+def with_timeout(hw, timeout_s):
+    data = hw.model_dump()
+    data["boards"][0]["serial_timeout_s"] = timeout_s
+    return validate_hardware(data)
+
+
+def test_a_wait_longer_than_half_the_serial_timeout_sends_the_slack_command_again(hw, sleeps):
+    """A Maestro timeout of 0.1 s, shorter than the worst-case wait (0.2416 s): a Maestro
+    that times out sends its servos home, not to slack [MAESTRO 4.e], so the wait is cut
+    into ceil(0.2416 / 0.05) = 5 equal parts of at most half the timeout, the slack command
+    sent before each; then the off commands."""
+    short = with_timeout(hw, 0.1)
+    port = WritesPort()
+    out = link_mod.ServoLink(short, port)
+    assert out.keepalive_s == pytest.approx(0.05)
+    out.write_frame(b"\x01")  # pulses unknown: the worst case
+    port.writes.clear()
+    out.slack_and_off()
+    worst = wait_for((2000 - (1500 - 10 * (32.8 - SOFT_DEG))) / 10) + 43 * 10 / 115200
+    assert sleeps.slept == [pytest.approx(worst / 5, rel=1e-9)] * 5
+    assert out.waited_s == pytest.approx(worst, rel=1e-9)
+    slack = out.driver.frame(dict(zip(out.keys, out.slack, strict=True)))
+    assert port.writes[:5] == [slack] * 5 and len(port.writes) == 5 + len(short.servos)
+    # the file's own 0.5 s: one wait, one slack command (0.25 s is more than the wait)
+    assert link_mod.ServoLink(hw, NullPort()).keepalive_s == pytest.approx(0.25)
+    # a timeout the Maestro holds as 0 (off, 10 ms units) keeps nothing alive
+    assert link_mod.ServoLink(with_timeout(hw, 0.004), NullPort()).keepalive_s is None

@@ -17,6 +17,7 @@ Loop side: the simulated twin must not import this (it uses :mod:`.boards` and :
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import TextIO
@@ -159,6 +160,10 @@ class ServoLink(ServoOutput):
         The pulse last sent to each servo [us] (NaN: not known), ``hw.servos`` order.
     waited_s : float or None
         How long the last safe stop waited between the slack pulses and the off [s].
+    keepalive_s : float or None
+        The longest the safe stop's wait goes without a command [s]: half the shortest
+        serial timeout of the boards (in the Maestro's 10 ms units); None where no board
+        has one.
     """
 
     def __init__(self, hw: HardwareConfig, port: SerialPort, settle_s: float | None = None):
@@ -170,6 +175,10 @@ class ServoLink(ServoOutput):
         self.last_us = np.full(len(self.keys), np.nan)
         self.settle_s = settle_s
         self.waited_s: float | None = None
+        # The boards' serial timeouts as a Maestro holds them (10 ms units, 0: off).
+        held = [round(b.serial_timeout_s * 100) / 100 for b in hw.boards if b.serial_timeout_s]
+        held = [t for t in held if t > 0]
+        self.keepalive_s = min(held) / 2 if held else None
         self._compiled = None
         # The vendor's frame encoder (numba) compiles, or loads from its cache, here and not at
         # the loop's first send, where a cold cache stalls the run for seconds: one frame of
@@ -327,9 +336,17 @@ class ServoLink(ServoOutput):
         which = [i for i in range(len(self.keys)) if self.commanded[i]]
         if not which:
             return None  # nothing was ever powered: touch nothing
-        self.driver.set_pulses({self.keys[i]: float(self.slack[i]) for i in which})
+        slack = {self.keys[i]: float(self.slack[i]) for i in which}
+        self.driver.set_pulses(slack)
         self.waited_s = self.settle_time_s(self.commanded)
-        time.sleep(self.waited_s)
+        # A Maestro whose serial timeout ran out during the wait would send its servos home,
+        # not to slack [MAESTRO 4.e]: the slack command is sent again every keepalive_s.
+        every = self.keepalive_s
+        chunks = max(1, math.ceil(self.waited_s / every)) if every else 1
+        for i in range(chunks):
+            if i:
+                self.driver.set_pulses(slack)
+            time.sleep(self.waited_s / chunks)
         stay = []
         for i in which:
             if self.driver.can_switch_off(self.keys[i]):
