@@ -478,6 +478,11 @@ def _expand(rnd: RandomSpec, servos: tuple[str, ...]) -> dict[str, Range | Choic
     return out
 
 
+def _checked(r: Range | Choice) -> list[float]:
+    """The values of a ``[random]`` axis that are checked: its choices, or a range's ends."""
+    return r.choices if isinstance(r, Choice) else [r.low, r.high]
+
+
 def _random(
     spec: SweepSpec,
     p: Params,
@@ -486,7 +491,6 @@ def _random(
     ranges: dict[str, Range | Choice],
     servos: tuple[str, ...],
 ) -> TrialSet:
-    rnd = spec.random
     data_p = p.model_dump()
     for key, range_ in ranges.items():
         axis = axes[key]
@@ -503,21 +507,19 @@ def _random(
                     f"{where}: 'random.{key}': a range needs a real-valued parameter "
                     f"(this one is {now!r})"
                 )
-        values = range_.choices if isinstance(range_, Choice) else (range_.low, range_.high)
-        _check_values(p, axes, key, values, f"{where}: 'random.{key}'")
-    return _sample(rnd, axes, ranges, servos)
+        _check_values(p, axes, key, _checked(range_), f"{where}: 'random.{key}'")
+    return _sample(spec.random, axes, ranges, servos)
 
 
 def _sample(
     rnd: RandomSpec,
     axes: dict[str, Axis],
-    ranges: dict[str, Range | Choice] | None = None,
-    servos: tuple[str, ...] = (),
+    ranges: dict[str, Range | Choice],
+    servos: tuple[str, ...],
 ) -> TrialSet:
     """n trials, uniform or log-uniform per axis (or one of its choices), from numpy's PCG64
     seeded with ``seed``; axes drawn in the spec's order, then the per-trial noise seeds."""
     rng = np.random.default_rng(rnd.seed)
-    ranges = dict(rnd.axes) if ranges is None else ranges
     samples: dict[str, np.ndarray] = {}
     logs = set()
     choices: dict[str, list[float]] = {}
@@ -677,11 +679,7 @@ def load_spec(
         if spec.grid is not None:
             section, checked = "grid", dict(spec.grid)
         else:
-            section = "random"
-            checked = {
-                k: (r.choices if isinstance(r, Choice) else [r.low, r.high])
-                for k, r in ranges.items()
-            }
+            section, checked = "random", {k: _checked(r) for k, r in ranges.items()}
         _check_on_hardware(p, axes, checked, twin, f"{where}: '{section}", servos)
     if spec.map is not None:
         _check_map(spec.map, spec, where, trials.columns, twin)
