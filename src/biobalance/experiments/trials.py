@@ -434,18 +434,20 @@ def run_trials(
         One result per trial, in the trials' order.
     """
     items = [t if isinstance(t, Trial) else Trial(updates=t) for t in trials]
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
+    if engine == "batch" and (
+        output is not None or any(t.hardware is not None or t.sensing for t in items)
+    ):
+        raise ValueError("the batch engine returns summaries only, without the twin")
     client = client if client is not None else _CLIENT.get()
     if client is not None and items:
         return _on_dask(base, robot, items, output, progress, engine, client)
     if engine == "batch":
-        if output is not None or any(t.hardware is not None or t.sensing for t in items):
-            raise ValueError("the batch engine returns summaries only, without the twin")
         from biobalance.sim.batch import run_batch
 
         updates = [t.updates for t in items]
         return run_batch(base, robot, updates, summarize, progress, threads)
-    if engine != "mujoco":
-        raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
     if threads and processes:
         raise ValueError("run_trials: threads or processes, not both")
     output = output or _summary
@@ -491,6 +493,12 @@ def on_cluster(client: Any) -> Iterator[Any]:
         _CLIENT.reset(token)
 
 
+def _indexed_chunks(items: list[Trial], size: int) -> list[list[tuple[int, Trial]]]:
+    """``(index, trial)`` of every trial, in chunks of ``size`` in the trials' order."""
+    indexed = list(enumerate(items))
+    return [indexed[i : i + size] for i in range(0, len(indexed), size)]
+
+
 def _batch_chunk(base: Params, robot: Robot, updates: list) -> list:
     """A chunk of the batch engine's trials on one thread (a Dask task)."""
     from biobalance.sim.batch import run_batch
@@ -503,16 +511,8 @@ def _on_dask(base, robot, items, output, progress, engine: str, client: Any) -> 
     results in the trials' order."""
     from distributed import as_completed
 
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; expected one of {ENGINES}")
-    if engine == "batch" and (
-        output is not None or any(t.hardware is not None or t.sensing for t in items)
-    ):
-        raise ValueError("the batch engine returns summaries only, without the twin")
     workers = max(1, len(client.scheduler_info().get("workers", {})))
-    size = max(1, min(32, math.ceil(len(items) / (4 * workers))))
-    indexed = list(enumerate(items))
-    work = [indexed[i : i + size] for i in range(0, len(indexed), size)]
+    work = _indexed_chunks(items, max(1, min(32, math.ceil(len(items) / (4 * workers)))))
     # unique keys: a later call scattering equal objects must not share (and lose) these
     base_f, robot_f = client.scatter([base, robot], broadcast=True, hash=False)
     futures = {}
@@ -552,8 +552,7 @@ def _pooled(base, robot, items, output, progress, n_workers: int, processes: boo
     else:
         pool = ThreadPoolExecutor(n_workers)
         size = 1
-    indexed = list(enumerate(items))
-    work = [indexed[i : i + size] for i in range(0, len(indexed), size)]
+    work = _indexed_chunks(items, size)
     results: list[Any] = [None] * len(items)
     done = 0
     lock = Lock()
