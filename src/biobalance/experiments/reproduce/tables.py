@@ -50,6 +50,7 @@ def variants_csv(runs: list[VariantRun]) -> str:
     )
 
 
+_MATCHED_METRICS = ("ankle_mean_deg", "active_tension_time_Ns", "active_positive_work_J")
 MATCHED_COLUMNS = (
     "ic",
     "matched",
@@ -80,27 +81,18 @@ def matched_csv(runs: list[MatchedRun]) -> str:
         CSV text; gains in the controller's units, angles [deg], tension-time [N s], work [J];
         a run without a standing constant-gain match has its constant columns empty.
     """
-    rows = []
-    for r in runs:
-        c = r.constant or {}
-        rows.append(
-            {
-                "ic": f"{r.ic:+.2f}",
-                "matched": r.matched,
-                "constant_kp_ankle": r.constant_kp[0] if r.constant_kp else None,
-                "constant_kp_knee": r.constant_kp[1] if r.constant_kp else None,
-                "scheduled_outcome": r.scheduled["outcome"],
-                "constant_outcome": c.get("outcome"),
-                **{
-                    f"{who}_{k}": src.get(k)
-                    for who, src in (("scheduled", r.scheduled), ("constant", c))
-                    for k in ("ankle_mean_deg",)
-                },
-                **{
-                    f"{who}_{k}": src.get(k)
-                    for k in ("active_tension_time_Ns", "active_positive_work_J")
-                    for who, src in (("scheduled", r.scheduled), ("constant", c))
-                },
-            }
-        )
+    rows = [
+        {
+            "ic": f"{r.ic:+.2f}",
+            "matched": r.matched,
+            "constant_kp_ankle": r.constant_kp[0] if r.constant_kp else None,
+            "constant_kp_knee": r.constant_kp[1] if r.constant_kp else None,
+            **{
+                f"{who}_{k}": src.get(k)
+                for who, src in (("scheduled", r.scheduled), ("constant", r.constant or {}))
+                for k in ("outcome", *_MATCHED_METRICS)
+            },
+        }
+        for r in runs
+    ]
     return csv_text(rows, MATCHED_COLUMNS)
