@@ -375,6 +375,11 @@ def _feet_down(r: dict) -> bool:
     return not r["feet_lifted"] and not r["feet_slipped"]
 
 
+def _up(r: dict) -> bool:
+    """Stood with the feet down."""
+    return _stood(r) and _feet_down(r)
+
+
 def _kick_at(r: dict) -> float | None:
     """When the feet first lifted or slipped [s], None if never."""
     times = [t for t in (r["feet_lifted_at_s"], r["feet_slipped_at_s"]) if t is not None]
@@ -443,7 +448,6 @@ def write_on_robot(runs: OnRobot, out: Path) -> None:
     fig, axes = pyplot().subplots(2, 1, figsize=(9, 6.5), sharex=True)
     rate = runs.rows[0]["command_rate_hz"]
     for ax, real in zip(axes, REALISATIONS, strict=True):
-        kp, kdr = runs.gains[real]
         for r in runs.of(real):
             t, a = np.asarray(r["t_s"]), np.asarray(r["ankle_deg"])
             (line,) = ax.plot(t, a, lw=0.8, label=f"{r['q0']:+.2f} rad: {r['outcome']}")
@@ -457,9 +461,8 @@ def write_on_robot(runs: OnRobot, out: Path) -> None:
         ax.axhline(0.0, color="k", lw=0.5)
         ax.legend(fontsize=7, ncols=2, loc="best")
         ax.set_title(
-            f"{real} realisation: Kp = diag({', '.join(f'{k:g}' for k in kp)}), "
-            f"Kd = {kdr:g} Kp; feet down in {sum(_feet_down(r) for r in runs.of(real))}/"
-            f"{len(runs.of(real))}",
+            f"{real} realisation: {_gains_text(runs.gains[real])}; feet down in "
+            f"{sum(_feet_down(r) for r in runs.of(real))}/{len(runs.of(real))}",
             fontsize=9,
         )
     axes[-1].set_xlabel("time [s]")
@@ -506,18 +509,11 @@ def _controller_off_lines(runs: OnRobot, robot: Robot, eq: list[dict[str, Any]])
     if not runs.off_rows:
         return []
     n = len(runs.off_rows)
-    up_off = [r for r in runs.off_rows if _stood(r) and _feet_down(r)]
+    up_off = [r for r in runs.off_rows if _up(r)]
     fell_off = [r for r in runs.off_rows if not _stood(r)]
-    both = sum(
-        1
-        for a, b in zip(eq, runs.off_rows, strict=True)
-        if _stood(a) and _feet_down(a) and _stood(b) and _feet_down(b)
-    )
-    balanced = sum(
-        1
-        for a, b in zip(eq, runs.off_rows, strict=True)
-        if _stood(a) and _feet_down(a) and not (_stood(b) and _feet_down(b))
-    )
+    pairs = list(zip(eq, runs.off_rows, strict=True))
+    both = sum(_up(a) and _up(b) for a, b in pairs)
+    balanced = sum(_up(a) and not _up(b) for a, b in pairs)
     off_text = f"stood with the feet down in {len(up_off)}/{n}" + (
         f" and fell in {len(fell_off)}/{n}, at t = "
         f"{_range([r['t_end_s'] for r in fell_off], 3, 's')}"
@@ -694,7 +690,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         "",
     ]
     lines += _controller_off_lines(runs, robot, eq)
-    tq_ok = [r for r in tq if _stood(r) and _feet_down(r)]
+    tq_ok = [r for r in tq if _up(r)]
     if not tq_ok and len(eq_down) == n:
         verdict = (
             f"**Verdict: the paper's torque realisation is what kicked (feet down and standing "
@@ -718,7 +714,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
             f"torque realisation and {len(eq_down)}/{n} with the equilibrium one."
         )
     if runs.off_rows:
-        held = sum(1 for r in runs.off_rows if _stood(r) and _feet_down(r))
+        held = sum(_up(r) for r in runs.off_rows)
         if held == n:
             verdict += (
                 f" With the controller off all {n} runs stand as well: on this hardware the "
