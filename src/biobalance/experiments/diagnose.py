@@ -43,6 +43,7 @@ from biobalance.experiments.reproduce.on_robot import (
     run_on_robot,
     write_on_robot,
 )
+from biobalance.experiments.reproduce.runs import per_run
 from biobalance.experiments.trials import Trial, run_trials
 from biobalance.hardware.config import HardwareConfig, with_realisation
 from biobalance.io.atomic import atomic_write
@@ -212,8 +213,7 @@ def diagnose(
         s = write_run(out / folder, traj, pp, robot, "auto")
         return _row(s, *cases[k], str(folder))
 
-    tick = (lambda _n: progress()) if progress is not None else None
-    rows = run_trials(p, robot, trials, row, progress=tick)
+    rows = run_trials(p, robot, trials, row, progress=per_run(progress))
     atomic_write(out / "diagnose.csv", csv_text(rows))
     _plot_matrix(rows, out / "outcomes.png")
     _plot_traces(p, robot, out, out / "ground_x1.png")
