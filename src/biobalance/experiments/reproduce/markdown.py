@@ -164,10 +164,10 @@ def _is_default(robot: Robot) -> bool:
 
 def _edge_sentence(best: Gains, rows: list[dict[str, Any]], grid: dict | None) -> str:
     """Whether the searched set sits on its grid's edge, and how the cost moves towards it."""
-    axes = grid or {k: sorted({r[k] for r in rows}) for k in ("kp_ankle", "kp_knee", "kd_over_kp")}
-    cost = {(r["kp_ankle"], r["kp_knee"], r["kd_over_kp"]): r["cost"] for r in rows}
-    here = (best.kp_ankle, best.kp_knee, best.kd_over_kp)
     names = ("kp_ankle", "kp_knee", "kd_over_kp")
+    axes = grid or {k: sorted({r[k] for r in rows}) for k in names}
+    cost = {tuple(r[k] for k in names): r["cost"] for r in rows}
+    here = tuple(getattr(best, k) for k in names)
     notes = []
     for k, name in enumerate(names):
         values = sorted(axes[name])
