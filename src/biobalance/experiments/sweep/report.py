@@ -45,6 +45,11 @@ HEATMAP_DPI = 110
 HEATMAP_NAMED_AXES = 4  # [estimate] more names than this make the title wider than the map
 
 
+def _floats(column: Any) -> np.ndarray:
+    """An Arrow column as floats, a null as NaN."""
+    return np.array([np.nan if v is None else v for v in column.to_pylist()], dtype=float)
+
+
 def _cells(sweep: Sweep, values: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray, bool]:
     """(cell index per trial, cell edges or values, categorical?) for one map axis."""
     if sweep.trials.grid is not None:
@@ -90,7 +95,7 @@ def map_grid(sweep: Sweep, results: Path) -> dict[str, Any]:
     elif m.metric is None:
         z = np.array([o == m.outcome for o in t[col].to_pylist()], dtype=float)
     else:
-        z = np.array([np.nan if v is None else v for v in t[col].to_pylist()], dtype=float)
+        z = _floats(t[col])
     ix, xe, categorical = _cells(sweep, xv, m.x)
     iy, ye, _ = _cells(sweep, yv, m.y)
     nx = len(xe) if categorical else len(xe) - 1
@@ -377,10 +382,11 @@ def _paired_lines(results: Path, stands: np.ndarray) -> list[str]:
         ]
     t = read_table(results, ["stands_off", "balanced", "held"])
     n = len(stands)
+    count = {c: sum(bool(v) for v in t[c].to_pylist()) for c in t.column_names}
     rows = [
-        ("balanced by the controller (stands; falls with it off)", t["balanced"]),
-        ("held by the springs (stands either way)", t["held"]),
-        ("stands with the controller off", t["stands_off"]),
+        ("balanced by the controller (stands; falls with it off)", count["balanced"]),
+        ("held by the springs (stands either way)", count["held"]),
+        ("stands with the controller off", count["stands_off"]),
     ]
     lines = [
         "",
@@ -389,18 +395,15 @@ def _paired_lines(results: Path, stands: np.ndarray) -> list[str]:
         "| the same trials | trials | fraction | 95 % Wilson interval |",
         "|---|---:|---:|---|",
     ]
-    for label, col in rows:
-        k = sum(bool(v) for v in col.to_pylist())
+    for label, k in rows:
         a, b = wilson_interval(k, n) if n else (0.0, 1.0)
         lines.append(f"| {label} | {k} | {k / n if n else float('nan'):.3f} | [{a:.3f}, {b:.3f}] |")
-    k_bal = sum(bool(v) for v in t["balanced"].to_pylist())
-    k_held = sum(bool(v) for v in t["held"].to_pylist())
-    if k_held > k_bal:
+    if count["held"] > count["balanced"]:
         what = (
             "Most of the trials that stand also stand with the controller off: the springs, "
             "not the controller, hold this robot up."
         )
-    elif k_bal:
+    elif count["balanced"]:
         what = (
             "Most of the trials that stand fall with the controller off: the controller "
             "balances this robot."
@@ -476,8 +479,7 @@ def robot_markdown(
             "",
             *budget_lines(stiffness_budget(twin.hardware, robot, twin.realisation).as_dict()),
         ]
-    amax = np.array([np.nan if v is None else v for v in t["ankle_abs_max_deg"].to_pylist()])
-    rms = np.array([np.nan if v is None else v for v in t["ankle_rms_late_deg"].to_pylist()])
+    amax, rms = _floats(t["ankle_abs_max_deg"]), _floats(t["ankle_rms_late_deg"])
     up = stands
     if up.any():
         lines += [
@@ -488,14 +490,9 @@ def robot_markdown(
         ]
     failed = ~stands
     values = {c: np.asarray(t[c].to_pylist(), dtype=float) for c in cols}
-    rates = {}
-    for c in cols:
-        levels = (
-            sweep.trials.grid[c]
-            if sweep.trials.grid is not None
-            else sweep.trials.choice_axes.get(c)
-        )
-        rates[c] = binned_rates(values[c], failed, levels)
+    grid, choices = sweep.trials.grid, sweep.trials.choice_axes
+    levels = {c: grid[c] if grid is not None else choices.get(c) for c in cols}
+    rates = {c: binned_rates(values[c], failed, levels[c]) for c in cols}
     fit = logistic_fit(np.column_stack([values[c] for c in cols]), failed) if cols else None
     order = telling_axes(cols, fit, values, failed)
     lines += [
