@@ -44,12 +44,11 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import dataclass, field
-from threading import Lock
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -493,10 +492,26 @@ def on_cluster(client: Any) -> Iterator[Any]:
         _CLIENT.reset(token)
 
 
-def _indexed_chunks(items: list[Trial], size: int) -> list[list[tuple[int, Trial]]]:
-    """``(index, trial)`` of every trial, in chunks of ``size`` in the trials' order."""
+def _chunks(items: list[Trial], workers: int, most: int) -> list[list[tuple[int, Trial]]]:
+    """``(index, trial)`` of every trial, in the trials' order, in chunks of about a quarter
+    of a worker's share and at most ``most`` trials."""
+    size = max(1, min(most, math.ceil(len(items) / (4 * workers))))
     indexed = list(enumerate(items))
     return [indexed[i : i + size] for i in range(0, len(indexed), size)]
+
+
+def _gather(n: int, finished: Iterable[tuple[list[tuple[int, Trial]], list]], progress) -> list:
+    """The results of ``n`` trials in their order, from ``(chunk, its results)`` as chunks
+    finish; ``progress(done)`` after each."""
+    results: list[Any] = [None] * n
+    done = 0
+    for chunk, out in finished:
+        for (k, _), r in zip(chunk, out, strict=True):
+            results[k] = r
+        done += len(chunk)
+        if progress is not None:
+            progress(done)
+    return results
 
 
 def _batch_chunk(base: Params, robot: Robot, updates: list) -> list:
@@ -512,7 +527,7 @@ def _on_dask(base, robot, items, output, progress, engine: str, client: Any) -> 
     from distributed import as_completed
 
     workers = max(1, len(client.scheduler_info().get("workers", {})))
-    work = _indexed_chunks(items, max(1, min(32, math.ceil(len(items) / (4 * workers)))))
+    work = _chunks(items, workers, 32)
     # unique keys: a later call scattering equal objects must not share (and lose) these
     base_f, robot_f = client.scatter([base, robot], broadcast=True, hash=False)
     futures = {}
@@ -524,20 +539,12 @@ def _on_dask(base, robot, items, output, progress, engine: str, client: Any) -> 
         else:
             fut = client.submit(_chunk, base_f, robot_f, chunk, output or _summary, pure=False)
         futures[fut] = chunk
-    results: list[Any] = [None] * len(items)
-    done = 0
     try:
-        for fut in as_completed(list(futures), loop=client.loop):
-            chunk = futures[fut]
-            for (k, _), r in zip(chunk, fut.result(), strict=True):
-                results[k] = r
-            done += len(chunk)
-            if progress is not None:
-                progress(done)
+        finished = as_completed(list(futures), loop=client.loop)
+        return _gather(len(items), ((futures[f], f.result()) for f in finished), progress)
     except BaseException:
         client.cancel(list(futures))
         raise
-    return results
 
 
 def _pooled(base, robot, items, output, progress, n_workers: int, processes: bool) -> list:
@@ -548,26 +555,14 @@ def _pooled(base, robot, items, output, progress, n_workers: int, processes: boo
 
         # spawn: a fresh interpreter, no threads inherited (rich's refresh thread, numba's)
         pool = ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn"))
-        size = max(1, min(8, math.ceil(len(items) / (4 * n_workers))))
     else:
         pool = ThreadPoolExecutor(n_workers)
-        size = 1
-    work = _indexed_chunks(items, size)
-    results: list[Any] = [None] * len(items)
-    done = 0
-    lock = Lock()
     with pool:
+        work = _chunks(items, n_workers, 8 if processes else 1)
         futures = [(c, pool.submit(_chunk, base, robot, c, output)) for c in work]
         try:
-            for c, fut in futures:
-                for (k, _), r in zip(c, fut.result(), strict=True):
-                    results[k] = r
-                with lock:
-                    done += len(c)
-                    if progress is not None:
-                        progress(done)
+            return _gather(len(items), ((c, fut.result()) for c, fut in futures), progress)
         except BaseException:
             for _, fut in futures:
                 fut.cancel()
             raise
-    return results
