@@ -46,26 +46,17 @@ def _row(
 ) -> dict[str, Any]:
     """A point's row of the search table from its runs' summaries (:func:`search`)."""
     qualifies = all(s["outcome"] == "sway" for s in summaries)
+    lo, hi = PAPER_SWAY_DEG
     cost = (
-        (
-            sum(
-                abs(s["ankle_min_deg"] - PAPER_SWAY_DEG[0])
-                + abs(s["ankle_max_deg"] - PAPER_SWAY_DEG[1])
-                for s in summaries
-            )
-            / len(summaries)
-        )
+        sum(abs(s["ankle_min_deg"] - lo) + abs(s["ankle_max_deg"] - hi) for s in summaries)
+        / len(summaries)
         if qualifies
         else math.inf
     )
     paper = p.controller
     distance = math.dist(
-        (math.log(point.kp_ankle), math.log(point.kp_knee), math.log(point.kd_over_kp)),
-        (
-            math.log(max(paper.kp[0], 1e-9)),
-            math.log(max(paper.kp[1], 1e-9)),
-            math.log(max(paper.kd_over_kp, 1e-9)),
-        ),
+        [math.log(g) for g in (point.kp_ankle, point.kp_knee, point.kd_over_kp)],
+        [math.log(max(g, 1e-9)) for g in (paper.kp[0], paper.kp[1], paper.kd_over_kp)],
     )
     row: dict[str, Any] = {
         **point.__dict__,
