@@ -9,16 +9,13 @@ from biobalance.config.params import JOINTS
 from biobalance.experiments.identify.deviation import PRIORS, deviation_toml
 from biobalance.experiments.identify.fit import FLOOR_RATIO, Identification
 from biobalance.io.atomic import atomic_write
+from biobalance.report.figures import pyplot
 
 __all__ = ["write_outputs"]
 
 
 def _overlay_png(res: Identification) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     n = len(res.t_s)
     fig, axes = plt.subplots(3, n, figsize=(9 * n, 7), sharex="col", squeeze=False)
     for k in range(n):
