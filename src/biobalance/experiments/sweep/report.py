@@ -50,8 +50,9 @@ def _floats(column: Any) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in column.to_pylist()], dtype=float)
 
 
-def _cells(sweep: Sweep, values: np.ndarray, key: str) -> tuple[np.ndarray, np.ndarray, bool]:
-    """(cell index per trial, cell edges or values, categorical?) for one map axis."""
+def _cells(sweep: Sweep, t: Any, key: str) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(cell index per trial, cell edges or values, categorical?) for one map axis of ``t``."""
+    values = np.asarray(t[key].to_numpy(zero_copy_only=False), dtype=float)
     if sweep.trials.grid is not None:
         levels = np.array(sorted(sweep.trials.grid[key]), dtype=float)
         return np.searchsorted(levels, values), levels, True
@@ -88,20 +89,17 @@ def map_grid(sweep: Sweep, results: Path) -> dict[str, Any]:
     m = sweep.map
     col = m.metric or ("stands" if m.outcome == "stands" else "outcome")
     t = read_table(results, dict.fromkeys([m.x, m.y, col]))
-    xv = np.asarray(t[m.x].to_numpy(zero_copy_only=False), dtype=float)
-    yv = np.asarray(t[m.y].to_numpy(zero_copy_only=False), dtype=float)
     if m.metric is None and col == "stands":
         z = np.array([bool(v) for v in t[col].to_pylist()], dtype=float)
     elif m.metric is None:
         z = np.array([o == m.outcome for o in t[col].to_pylist()], dtype=float)
     else:
         z = _floats(t[col])
-    ix, xe, categorical = _cells(sweep, xv, m.x)
-    iy, ye, _ = _cells(sweep, yv, m.y)
-    nx = len(xe) if categorical else len(xe) - 1
-    ny = len(ye) if categorical else len(ye) - 1
-    total = np.zeros((ny, nx))
-    count = np.zeros((ny, nx))
+    ix, xe, categorical = _cells(sweep, t, m.x)
+    iy, ye, _ = _cells(sweep, t, m.y)
+    shape = (len(ye), len(xe)) if categorical else (len(ye) - 1, len(xe) - 1)
+    total = np.zeros(shape)
+    count = np.zeros(shape)
     ok = np.isfinite(z)
     np.add.at(total, (iy[ok], ix[ok]), z[ok])
     np.add.at(count, (iy[ok], ix[ok]), 1)
