@@ -345,9 +345,7 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
         (out / "parts").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{out / 'parts'}: cannot make the folder ({_reason(exc)})") from None
-    for stale in (out / "parts").glob(".*.tmp"):
-        stale.unlink(missing_ok=True)
-    for stale in out.glob(".*.tmp"):
+    for stale in [*(out / "parts").glob(".*.tmp"), *out.glob(".*.tmp")]:
         stale.unlink(missing_ok=True)
     if not meta.exists():
         record = {
