@@ -66,20 +66,21 @@ def margins(
     failed_at: dict[tuple, str | None] = {k: None for k in searches}
     edge_ok: dict[tuple, bool] = {}
 
-    def points(which: Sequence[tuple], where: dict) -> list[Gains]:
-        return [gains.scaled(name, math.exp(sign * where[(name, sign)])) for name, sign in which]
-
     def all_sway(summaries: Sequence[dict]) -> tuple[bool, str | None]:
         for ic, s in zip(ics, summaries, strict=True):
             if s.get("outcome") != "sway":
                 return False, f"{ic:+.3f} ({s.get('outcome')})"
         return True, None
 
-    results = evaluate(base, robot, points(searches, hi), ics, threads)
-    if progress is not None:
-        progress(len(searches))
-    for k, res in zip(searches, results, strict=True):
-        ok, why = all_sway(res)
+    def tried(which: Sequence[tuple], where: dict) -> list[tuple[tuple, bool, str | None]]:
+        """(search, all sway?, the IC that failed) of each search at its ln factor ``where``."""
+        scaled = [gains.scaled(name, math.exp(sign * where[(name, sign)])) for name, sign in which]
+        results = evaluate(base, robot, scaled, ics, threads)
+        if progress is not None:
+            progress(len(which))
+        return [(k, *all_sway(res)) for k, res in zip(which, results, strict=True)]
+
+    for k, ok, why in tried(searches, hi):
         edge_ok[k] = ok
         if ok:
             lo[k] = hi[k]
@@ -90,11 +91,7 @@ def margins(
         if not open_:
             break
         mid = {k: 0.5 * (lo[k] + hi[k]) for k in open_}
-        results = evaluate(base, robot, points(open_, mid), ics, threads)
-        if progress is not None:
-            progress(len(open_))
-        for k, res in zip(open_, results, strict=True):
-            ok, why = all_sway(res)
+        for k, ok, why in tried(open_, mid):
             if ok:
                 lo[k] = mid[k]
             else:
