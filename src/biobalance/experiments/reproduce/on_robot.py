@@ -156,11 +156,6 @@ def equilibrium_gains(hw: HardwareConfig) -> tuple[list[float], float, str]:
     return [float(k) for k in shipped.kp], float(shipped.kd_over_kp), source
 
 
-def _has_sensing(hw: HardwareConfig) -> bool:
-    """A potentiometer on every joint: the twin can read the angles as the robot does."""
-    return {pot.joint for pot in hw.potentiometers} >= set(JOINTS)
-
-
 @dataclass(frozen=True)
 class OnRobot:
     """The runs of the section and what they ran with.
@@ -301,7 +296,8 @@ def run_on_robot(
         "torque": ([float(k) for k in p.controller.kp], float(p.controller.kd_over_kp)),
         "equilibrium": (eq_kp, eq_kdr),
     }
-    sensing = _has_sensing(hw)
+    # a potentiometer on every joint: the twin can read the angles as the robot does
+    sensing = {pot.joint for pot in hw.potentiometers} >= set(JOINTS)
     runs = [(real, ic) for real in REALISATIONS for ic in PAPER_ICS_RAD]
     trials = [
         Trial(

@@ -271,11 +271,6 @@ def by_ic(runs: list[VariantRun]) -> dict[float, dict[str, dict[str, Any]]]:
     return out
 
 
-def _stays_up(base: Params, robot: Robot, updates: dict[str, Any]) -> bool:
-    (summary,) = run_trials(base, robot, [updates])
-    return summary["outcome"] not in FAILED
-
-
 def like_for_like_gains(p: Params, robot: Robot) -> Params | None:
     """The compared gains with the knee gain lowered until both variants stand.
 
@@ -303,7 +298,7 @@ def like_for_like_gains(p: Params, robot: Robot) -> Params | None:
             for ic in PAPER_ICS_RAD
             for variant in ("scheduled", "constant")
         )
-        if all(_stays_up(trial, robot, updates) for updates in cases):
+        if all(run_trials(trial, robot, [u])[0]["outcome"] not in FAILED for u in cases):
             return trial
     return None
 

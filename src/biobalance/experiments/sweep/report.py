@@ -363,11 +363,6 @@ def summary_markdown(
     return "\n".join(lines)
 
 
-def _unknowns(sweep: Sweep) -> list[str]:
-    """The axes a failure analysis looks at (the noise seed is not an unknown)."""
-    return [k for k in sweep.trials.columns if k != "disturbances.noise_seed"]
-
-
 def _paired_lines(results: Path, stands: np.ndarray) -> list[str]:
     """The controller-off pairing's counts with their Wilson intervals (SPEC 7), or, for a
     sweep run without it, a line saying that its stands are not labelled."""
@@ -437,7 +432,7 @@ def robot_markdown(
         the figure.
     """
     twin = sweep.twin
-    cols = _unknowns(sweep)
+    cols = [k for k in sweep.trials.columns if k != "disturbances.noise_seed"]  # not an unknown
     t = read_table(results, [*cols, "stands", "failure", "ankle_abs_max_deg", "ankle_rms_late_deg"])
     stands = np.array([bool(v) for v in t["stands"].to_pylist()])
     failure = [f or "" for f in t["failure"].to_pylist()]
