@@ -497,12 +497,7 @@ def _random(
         if axis.kind == "param":
             section_name, _, name = axis.param.partition(".")
             now = data_p[section_name][name]
-            real = (
-                all(isinstance(x, float) for x in now)
-                if isinstance(now, list)
-                else isinstance(now, float)
-            )
-            if not real:
+            if not all(isinstance(x, float) for x in (now if isinstance(now, list) else [now])):
                 raise InputError(
                     f"{where}: 'random.{key}': a range needs a real-valued parameter "
                     f"(this one is {now!r})"
