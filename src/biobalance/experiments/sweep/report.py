@@ -155,15 +155,8 @@ def _label_cells(ax: Any, value: np.ndarray, dark_text: bool) -> None:
     """Each grid cell's value written on it (white on dark cells)."""
     for (r, c), v in np.ndenumerate(value):
         if np.isfinite(v):
-            ax.text(
-                c,
-                r,
-                f"{v:.2f}",
-                ha="center",
-                va="center",
-                fontsize=7,
-                color="white" if (dark_text or v < 0.6) else "black",
-            )
+            colour = "white" if (dark_text or v < 0.6) else "black"
+            ax.text(c, r, f"{v:.2f}", ha="center", va="center", fontsize=7, color=colour)
 
 
 def _hardware_gains(sweep: Sweep) -> dict[str, float] | None:
@@ -276,12 +269,8 @@ def _groups(sweep: Sweep, key: str, values: list[Any]) -> list[tuple[str, list[i
     groups = []
     for q in range(4):
         sel = (arr >= edges[q]) & ((arr < edges[q + 1]) if q < 3 else (arr <= edges[4]))
-        groups.append(
-            (
-                f"[{edges[q]:.4g}, {edges[q + 1]:.4g}{')' if q < 3 else ']'}",
-                list(np.flatnonzero(sel)),
-            )
-        )
+        label = f"[{edges[q]:.4g}, {edges[q + 1]:.4g}{')' if q < 3 else ']'}"
+        groups.append((label, list(np.flatnonzero(sel))))
     return groups
 
 
