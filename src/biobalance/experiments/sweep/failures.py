@@ -72,20 +72,12 @@ def binned_rates(
             )
             for q in range(4)
         ]
-    out = []
-    for label, sel in groups:
-        n, k = int(sel.sum()), int(f[sel].sum())
-        if n:
-            out.append(
-                {
-                    "label": label,
-                    "n": n,
-                    "failures": k,
-                    "rate": k / n,
-                    "interval": wilson_interval(k, n),
-                }
-            )
-    return out
+    counts = [(label, int(sel.sum()), int(f[sel].sum())) for label, sel in groups]
+    return [
+        {"label": label, "n": n, "failures": k, "rate": k / n, "interval": wilson_interval(k, n)}
+        for label, n, k in counts
+        if n
+    ]
 
 
 def logistic_fit(x: np.ndarray, failed: np.ndarray) -> dict[str, Any] | None:
