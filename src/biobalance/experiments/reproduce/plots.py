@@ -41,25 +41,14 @@ def plot_variants_effort(runs: list[VariantRun], path: Path) -> None:
             ys = [table[ic][variant].get(key) for ic in ics]
             ys = [np.nan if y is None else y for y in ys]
             values += [y for y in ys if np.isfinite(y) and y > 0]
-            bars = ax.bar(
-                x + (k - (len(COMPARED_VARIANTS) - 1) / 2) * width,
-                ys,
-                width,
-                color=VARIANT_COLOURS[variant],
-                label=variant,
-            )
+            offset = (k - (len(COMPARED_VARIANTS) - 1) / 2) * width
+            bars = ax.bar(x + offset, ys, width, color=VARIANT_COLOURS[variant], label=variant)
             for bar, ic in zip(bars, ics, strict=True):
                 outcome = table[ic][variant]["outcome"]
                 if outcome != "sway":
                     bar.set_hatch("//")
-                    ax.annotate(
-                        outcome,
-                        (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-                        ha="center",
-                        va="bottom",
-                        fontsize=7,
-                        rotation=90,
-                    )
+                    top = (bar.get_x() + bar.get_width() / 2, bar.get_height())
+                    ax.annotate(outcome, top, ha="center", va="bottom", fontsize=7, rotation=90)
         if values and max(values) > 50 * min(values):
             ax.set_yscale("log")
         ax.set_xticks(x, [f"{ic:+.2f}" for ic in ics])
