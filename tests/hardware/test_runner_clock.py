@@ -761,8 +761,8 @@ def ramp(joint: int, sign: float, deg_per_sample: float = 0.1):
     return read
 
 
-def servo_link_runner(tmp_path, hw, read, compiled=True, **opts):
-    port = BytePort()
+def servo_link_runner(tmp_path, hw, read, compiled=True, port=None, **opts):
+    port = BytePort() if port is None else port
     r = Runner(
         PARAMS,
         [s.name for s in hw.servos],
@@ -1328,3 +1328,119 @@ def test_the_safe_stops_wait_is_in_the_report_and_timing_json(tmp_path, clock):
     assert report.extra["slack_wait_s"] == 0.375
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert timing["extra"]["slack_wait_s"] == 0.375
+
+
+class EmulatedMaestroLine(SerialPort):
+    """The emulated Maestro (``emulator.handler.LineHandler``) in process: what is written is
+    obeyed at once, its replies wait to be read."""
+
+    timeout = 0.0
+
+    def __init__(self, hw) -> None:
+        from test_emulator_maestro import FakeRobot
+
+        from biobalance.hardware.emulator.handler import LineHandler
+
+        self.handler = LineHandler(hw, FakeRobot(len(hw.servos)))
+        self.replies = bytearray()
+
+    def write(self, data) -> int:
+        self.replies += self.handler.feed(bytes(data))
+        return len(data)
+
+    def read(self, n: int = 1) -> bytes:
+        out = bytes(self.replies[:n])
+        del self.replies[:n]
+        return out
+
+
+@pytest.mark.parametrize("noise_at_read", [None, 40])
+def test_the_controllers_errors_during_the_run_are_in_the_reason(tmp_path, clock, noise_at_read):
+    """The Maestro's error register [MAESTRO 4.e] is read before the run and after the stop.
+    An idle Maestro's serial timeout is read, and cleared, before the first command; a byte
+    of line noise mid-run (a stray data byte, a protocol error) is named in the reason, and
+    the run is not "completed"; with no noise the run completes with an empty register."""
+    hw = load_hardware(example_path("maestro"))
+    port = EmulatedMaestroLine(hw)
+    port.handler.maestro.tick(2 * hw.boards[0].serial_timeout_s)  # idle past its timeout
+    calls = {"n": 0}
+
+    def read():
+        calls["n"] += 1
+        if calls["n"] == noise_at_read:
+            port.handler.feed(b"\x55")  # noise on the line: a data byte with no command
+        return np.zeros(3), np.zeros(3)
+
+    r, _ = servo_link_runner(tmp_path, hw, read, port=port, command_rate_hz=250.0)
+    report = r.run()
+    assert report.extra["device_errors_at_start"] == ["serial_timeout"]
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["extra"]["device_errors_at_start"] == ["serial_timeout"]
+    if noise_at_read is None:
+        assert report.ok, report.reason
+        assert report.extra["device_errors"] == timing["extra"]["device_errors"] == []
+    else:
+        assert report.extra["device_errors"] == timing["extra"]["device_errors"]
+        assert report.extra["device_errors"] == ["serial_protocol"]
+        assert report.reason == "completed; the servo controller reported serial_protocol"
+        assert timing["reason"] == report.reason and not report.ok
+    assert port.handler.error_bits == 0  # the read after the stop cleared it
+    assert not port.handler.robot.powered.any()  # the stop switched every servo off
+
+
+class ErrorsRecorder(Recorder):
+    """An output whose error register holds ``reads`` in turn (an exception is raised)."""
+
+    def __init__(self, reads) -> None:
+        super().__init__()
+        self.reads = list(reads)
+
+    def device_errors(self):
+        got = self.reads.pop(0)
+        if isinstance(got, BaseException):
+            raise got
+        self.events.append("device_errors")
+        return got
+
+
+def test_every_error_the_register_names_is_in_the_reason_and_the_read_comes_last(tmp_path, clock):
+    out = ErrorsRecorder([["serial_timeout"], ["serial_protocol", "serial_crc"]])
+    report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), out).run()
+    assert report.reason == ("completed; the servo controller reported serial_protocol, serial_crc")
+    assert out.events[0] == "device_errors" and out.events[-2:] == [
+        "slack_and_off",
+        "device_errors",
+    ]  # cleared before the first command; read again once the servos are off
+    assert report.extra["device_errors_at_start"] == ["serial_timeout"]
+    assert report.extra["device_errors"] == ["serial_protocol", "serial_crc"]
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["reason"] == report.reason
+    assert timing["extra"]["device_errors"] == ["serial_protocol", "serial_crc"]
+
+
+def test_a_register_that_cannot_be_read_is_said_and_is_no_fault(tmp_path, clock):
+    """A line that carries no replies (the pots on another line): not read, and the run
+    completes."""
+    out = ErrorsRecorder([OSError(5, "Input/output error"), TimeoutError("no reply")])
+    report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), out).run()
+    assert report.ok, report.reason
+    assert report.extra["device_errors_at_start"] == (
+        "not read (serial error: [Errno 5] Input/output error)"
+    )
+    assert report.extra["device_errors"] == "not read (serial error: no reply)"
+
+
+def test_a_maestro_on_a_line_with_no_replies_is_not_read_and_completes(tmp_path, clock):
+    hw = load_hardware(example_path("maestro"))
+    r, _ = servo_link_runner(tmp_path, hw, lambda: (np.zeros(3), np.zeros(3)))
+    report = r.run()
+    assert report.ok, report.reason
+    for key in ("device_errors_at_start", "device_errors"):
+        said = report.extra[key]
+        assert said.startswith("not read (serial error: Get Errors: expected a 2-byte reply")
+
+
+def test_an_output_with_no_register_records_none(tmp_path, clock):
+    report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), Recorder()).run()
+    assert report.ok and "device_errors" not in report.extra
+    assert "device_errors_at_start" not in report.extra
