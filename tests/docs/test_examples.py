@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -81,32 +82,22 @@ def test_robust_sweep_runs_and_draws_within_its_ranges(tmp_path):
 
 def _run_spec_cut(spec_path: Path, tmp_path: Path, edits: dict[str, str]) -> dict:
     """A spec run through the CLI with ``edits`` (exact text -> replacement) applied, from
-    a copy beside its hardware file's folder so that its relative paths still resolve."""
+    a copy of the examples folder (the spec's relative paths resolve in it as in the
+    original, and the original folder is never written to)."""
     text = spec_path.read_text()
     for old, new in edits.items():
         assert text.count(old) == 1, old
         text = text.replace(old, new)
-    spec = spec_path.parent / f".test-{tmp_path.name}-{spec_path.name}"
+    shutil.copytree(EXAMPLES, tmp_path / "examples")
+    spec = tmp_path / "examples" / spec_path.relative_to(EXAMPLES)
     spec.write_text(text)
     out = tmp_path / "out"
-    try:
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "biobalance.cli",
-                "sweep",
-                "--spec",
-                str(spec),
-                "--out",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-    finally:
-        spec.unlink()
+    r = subprocess.run(
+        [sys.executable, "-m", "biobalance.cli", "sweep", "--spec", str(spec), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("results.parquet", "heatmap.png", "summary.md"):
         assert (out / name).stat().st_size > 0, name
