@@ -1444,3 +1444,21 @@ def test_an_output_with_no_register_records_none(tmp_path, clock):
     report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), Recorder()).run()
     assert report.ok and "device_errors" not in report.extra
     assert "device_errors_at_start" not in report.extra
+
+
+def test_a_ctrl_c_during_the_read_after_the_stop_is_only_recorded(tmp_path, clock):
+    """The read after the stop runs with the run's signal handlers still installed: a Ctrl-C
+    that comes during it is recorded, never raised, and timing.json is written."""
+
+    class CtrlCDuringTheLastRead(ErrorsRecorder):
+        def device_errors(self):
+            got = super().device_errors()
+            if not self.reads:  # the read after the stop
+                signal.raise_signal(signal.SIGINT)
+            return got
+
+    out = CtrlCDuringTheLastRead([[], ["serial_protocol"]])
+    report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), out).run()
+    assert report.reason == "completed; the servo controller reported serial_protocol"
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["reason"] == report.reason

@@ -223,3 +223,23 @@ def test_a_wait_longer_than_half_the_serial_timeout_sends_the_slack_command_agai
     assert link_mod.ServoLink(hw, NullPort()).keepalive_s == pytest.approx(0.25)
     # a timeout the Maestro holds as 0 (off, 10 ms units) keeps nothing alive
     assert link_mod.ServoLink(with_timeout(hw, 0.004), NullPort()).keepalive_s is None
+
+
+def test_a_keepalive_that_cannot_be_written_still_lets_the_off_commands_go(hw, sleeps):
+    """The slack command's repeats are a keepalive only: a write of one that fails does not
+    stop the wait or the off commands."""
+
+    class FlakyPort(WritesPort):
+        def write(self, data) -> int:
+            self.writes.append(bytes(data))
+            if len(self.writes) in (2, 3):  # the first two repeats
+                raise OSError(5, "Input/output error")
+            return len(data)
+
+    port = FlakyPort()
+    out = link_mod.ServoLink(with_timeout(hw, 0.1), port)
+    out.write_frame(b"\x01")
+    port.writes.clear()
+    assert out.slack_and_off() is None
+    assert len(sleeps.slept) == 5  # the whole wait
+    assert len(port.writes) == 5 + len(hw.servos)  # every off command written

@@ -28,7 +28,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.extras import require
 from biobalance.config.params import JOINTS
 from biobalance.hardware import boards, pipeline, safety
-from biobalance.hardware.bus import SerialPort, checked_int, write_all
+from biobalance.hardware.bus import BusError, SerialPort, checked_int, write_all
 from biobalance.hardware.config import HardwareConfig, PotentiometerConfig
 from biobalance.hardware.link_lock import stale_link
 from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
@@ -345,7 +345,10 @@ class ServoLink(ServoOutput):
         chunks = max(1, math.ceil(self.waited_s / every)) if every else 1
         for i in range(chunks):
             if i:
-                self.driver.set_pulses(slack)
+                try:
+                    self.driver.set_pulses(slack)
+                except (BusError, OSError):  # only a keepalive: the wait and the off go on
+                    pass
             time.sleep(self.waited_s / chunks)
         stay = []
         for i in which:

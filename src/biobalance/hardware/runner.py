@@ -19,9 +19,10 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
     unconfigured --configure()--> inactive --activate()--> active --deactivate()--> stopped
 
 - :meth:`Runner.configure` opens the log, loads the compiled controller, proves the sensors
-  answer, reads the posture the first commands ramp from (bumpless start) and reads (clears)
-  the servo controller's error register (``ServoOutput.device_errors``);
-- :meth:`Runner.activate` runs the fixed-rate loop until the duration is over or a fault;
+  answer and reads the posture the first commands ramp from (bumpless start);
+- :meth:`Runner.activate` reads (clears) the servo controller's error register
+  (``ServoOutput.device_errors``), then runs the fixed-rate loop until the duration is over
+  or a fault;
 - :meth:`Runner.deactivate` (= :meth:`Runner.safe_stop`) is the one way out, for every fault
   and for a completed run: the servos that were commanded go to their slack position (from
   their ``slack_angle_deg``, ``safety.slack_pulses``), get the time the slowest needs to get
@@ -29,8 +30,9 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
   protocol can (``ServoOutput.slack_and_off``); then the log is flushed and closed. It runs
   once (a second call returns the first's reason) and with the run's signal handlers still
   installed, so a second Ctrl-C or SIGTERM during the hold only records a request: it cannot
-  interrupt the stop or print a traceback. The error register is read again after the stop,
-  and an error it holds is named in the reason: the run did not complete as logged.
+  interrupt the stop or print a traceback. The error register is read again once the servos
+  are off and the log closed, and an error it holds is named in the reason: the run did not
+  complete as logged.
 
 ``--duration`` is wall time: a stalled loop runs fewer samples, never a longer run. The sensor
 watchdog judges each reading on the wall clock after its read, so a read that fails or comes
@@ -323,10 +325,6 @@ class Runner:
         # the clock starts: the watchdog counts a stall of the loop as a blind one.
         CommandShaper(start, opts.max_step_us, ramp)(first)
         self.fast = self._compiled_step(start, ramp)
-        # What an idle controller gathered (a Maestro's serial timeout recurs while nothing
-        # is sent [MAESTRO 4.e], a cold compile above included) is read, and so cleared,
-        # last: the read after the stop then names what happened during the run.
-        self._stats["device_errors_at_start"] = self._device_errors()
         self.state = "inactive"
 
     def _compiled_step(self, start: np.ndarray, ramp: int) -> CompiledStep | None:
@@ -367,6 +365,10 @@ class Runner:
         if self.state != "inactive":
             raise RuntimeError(f"activate: the runner is {self.state}, not inactive")
         self.state = "active"
+        # What an idle controller gathered (a Maestro's serial timeout recurs while nothing
+        # is sent [MAESTRO 4.e], configure's compiles included) is read, and so cleared, just
+        # before the first sample: the read after the stop then names what happened in the run.
+        self._stats["device_errors_at_start"] = self._device_errors()
         opts = self.opts
         log = self.log
         shaper = self.shaper
@@ -574,15 +576,14 @@ class Runner:
         if self.output.waited_s is not None:  # the safe stop's wait, slack to off [s]
             report.extra["slack_wait_s"] = self.output.waited_s
         # From the moment the loop saw the problem to servos stopped and log closed.
-        report.extra["stop_latency_ms"] = 1e3 * (time.perf_counter() - t_noticed)
+        report.extra["stop_latency_ms"] = 1e3 * (
+            st.get("t_stopped", time.perf_counter()) - t_noticed
+        )
         if "t_origin" in st:  # when the loop saw it, from its first sample [s]
             report.extra["stopped_at_s"] = t_noticed - st["t_origin"]
-        if st.get("device_errors_at_start") is not None:  # after the stop: it delays no servo
-            errors = self._device_errors()
+        if "device_errors" in st:
             report.extra["device_errors_at_start"] = st["device_errors_at_start"]
-            report.extra["device_errors"] = errors
-            if isinstance(errors, list) and errors:
-                report.reason += f"; the servo controller reported {', '.join(errors)}"
+            report.extra["device_errors"] = st["device_errors"]
         try:
             atomic_write(self.log_dir / "timing.json", _json(report))
         except (OSError, InputError) as exc:  # atomic_write says an OSError as InputError
@@ -627,6 +628,11 @@ class Runner:
             note = self.log.close()
             if note and note not in reason:
                 notes.append(note)
+        self._stats["t_stopped"] = time.perf_counter()
+        if self._stats.get("device_errors_at_start") is not None:  # servos off: it delays none
+            errors = self._stats["device_errors"] = self._device_errors()
+            if isinstance(errors, list) and errors:
+                notes.append(f"the servo controller reported {', '.join(errors)}")
         self.state = "stopped"
         self._stop_reason = "; ".join([reason, *notes])
         return self._stop_reason
