@@ -8,6 +8,7 @@ import pytest
 from biobalance.cli import hardware as cli
 from biobalance.config.errors import InputError
 from biobalance.hardware import link, safety
+from biobalance.hardware.bus import NullPort
 from biobalance.hardware.config import example_path, load_hardware, validate_hardware
 from biobalance.hardware.emulator.maestro_board import MaestroState
 from biobalance.hardware.pololu.maestro_usb import MaestroUsb
@@ -186,3 +187,41 @@ def test_run_with_usb_says_what_the_device_holds(monkeypatch, tmp_path):
         "device watchdog: 'maestro' switches its servos off 0.5 s after the last command "
         "(read from the device over USB)"
     )
+
+
+def test_the_safe_stop_keeps_alive_the_timeout_the_device_holds(monkeypatch, tmp_path):
+    """A hardware file that does not say its Maestro's serial timeout, a device set to 0.1 s
+    (10 units, read over USB): the run is accepted, and its safe stop repeats the slack
+    command every 0.05 s, half of what the device holds, not of what the file says."""
+    text = MAESTRO.read_text()
+    assert text.count("serial_timeout_s = 0.5\n") == 1
+    hardware = tmp_path / "maestro-no-timeout.toml"
+    hardware.write_text(text.replace("serial_timeout_s = 0.5\n", ""))
+    assert load_hardware(hardware).boards[0].serial_timeout_s is None
+    dev = _UsbMaestro(10)
+    monkeypatch.setattr(MaestroUsb, "find", classmethod(lambda cls, sn=None: cls(dev, 24)))
+
+    class Line(NullPort):
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(link, "open_serial", lambda *_a: Line())
+    built = {}
+    file_only = link.ServoLink(load_hardware(hardware), NullPort())
+    assert file_only.keepalive_s is None  # the file alone: no timeout to keep alive
+
+    class Link(link.ServoLink):
+        def __init__(self, *a, **kw) -> None:
+            super().__init__(*a, **kw)
+            built["keepalive_s"] = self.keepalive_s
+            raise InputError("built")
+
+    monkeypatch.setattr(link, "ServoLink", Link)
+    with pytest.raises(InputError, match=r"^built$"):
+        cli.run(
+            hardware, duration=0.1, log=tmp_path / "log", port="/dev/null", command_rate=50.0,
+            joint_limit=30.0, watchdog_ms=50.0, max_overruns_pct=10.0, gain_scale=1.0,
+            dry_run=False, rerun=False, rerun_save=None, adc_port=None,
+            no_device_watchdog=False, realtime=False, params=None, excite=None,
+        )  # fmt: skip
+    assert built["keepalive_s"] == pytest.approx(0.05)

@@ -266,7 +266,15 @@ def run(
     cmd_rate, chosen = _command_rate(budget, rate, command_rate)
     # The device-side watchdog: refuse a Maestro whose serial timeout is off or unknown
     # (docs/servo-pipeline.md, "Device-side watchdog"); a dry run powers nothing, so it only warns.
-    dog = safety.device_watchdog(hw, None if dry_run else _usb_timeout)
+    held_s: list[float] = []  # what the devices hold, where read over USB
+
+    def read_timeout(board) -> float | None:
+        t = _usb_timeout(board)
+        if t is not None:
+            held_s.append(t)
+        return t
+
+    dog = safety.device_watchdog(hw, None if dry_run else read_timeout)
     if not dog.ok and dog.can_have and not (dry_run or no_device_watchdog):
         raise InputError(
             f"run: {dog.line}; set it (biobalance maestro-settings --set --hardware FILE, and "
@@ -299,7 +307,8 @@ def run(
     try:  # the ports are closed on every way out, bad input found after opening them included
         if not dry_run and adc_port is not None:
             adc_line = hwlink.open_serial(adc_port, hw)
-        bus = hwlink.ServoLink(hw, line)
+        # The safe stop keeps alive the timeout the devices hold (the file may not say it).
+        bus = hwlink.ServoLink(hw, line, held_timeout_s=min(held_s) if held_s else None)
         source = hwlink.angle_source(hw, None if dry_run else line, adc_line)
         angles = hwlink.angle_reader(hw, source, 1.0 / rate)
         runner = Runner(

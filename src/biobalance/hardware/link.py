@@ -32,6 +32,7 @@ from biobalance.hardware.bus import BusError, SerialPort, checked_int, write_all
 from biobalance.hardware.config import HardwareConfig, PotentiometerConfig
 from biobalance.hardware.link_lock import stale_link
 from biobalance.hardware.pololu.maestro import REPLY_BYTES, Maestro, maestro_get_position
+from biobalance.hardware.pololu.maestro_usb import TIMEOUT_UNIT_S
 from biobalance.hardware.pololu.wire import request_reply
 from biobalance.hardware.run_options import ServoOutput
 from biobalance.hardware.runner import AngleReader
@@ -145,6 +146,9 @@ class ServoLink(ServoOutput):
     settle_s : float, optional
         Time given to the servos to reach their slack pulse before they are switched off [s];
         None (the default): :meth:`settle_time_s`, from the pulses last sent.
+    held_timeout_s : float, optional
+        The shortest serial timeout the boards hold, read from them (over USB) [s] (0: off);
+        None (the default): the file's ``boards.*.serial_timeout_s``.
 
     Attributes
     ----------
@@ -166,7 +170,13 @@ class ServoLink(ServoOutput):
         has one.
     """
 
-    def __init__(self, hw: HardwareConfig, port: SerialPort, settle_s: float | None = None):
+    def __init__(
+        self,
+        hw: HardwareConfig,
+        port: SerialPort,
+        settle_s: float | None = None,
+        held_timeout_s: float | None = None,
+    ):
         self.hw = hw
         self.driver = boards.make_bus(hw, port)
         self.keys = [boards.line_key(hw.board(s.board), s.channel) for s in hw.servos]
@@ -176,7 +186,9 @@ class ServoLink(ServoOutput):
         self.settle_s = settle_s
         self.waited_s: float | None = None
         # The boards' serial timeouts as a Maestro holds them (10 ms units, 0: off).
-        held = [round(b.serial_timeout_s * 100) / 100 for b in hw.boards if b.serial_timeout_s]
+        asked = [b.serial_timeout_s for b in hw.boards if b.serial_timeout_s is not None]
+        unit = TIMEOUT_UNIT_S
+        held = [round(t / unit) * unit for t in ([held_timeout_s] if held_timeout_s else asked)]
         held = [t for t in held if t > 0]
         self.keepalive_s = min(held) / 2 if held else None
         self._compiled = None
