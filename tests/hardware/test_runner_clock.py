@@ -1462,3 +1462,19 @@ def test_a_ctrl_c_during_the_read_after_the_stop_is_only_recorded(tmp_path, cloc
     assert report.reason == "completed; the servo controller reported serial_protocol"
     timing = json.loads((tmp_path / "timing.json").read_text())
     assert timing["reason"] == report.reason
+
+
+def test_the_stop_latency_ends_at_the_closed_log_not_after_the_last_read(tmp_path, clock):
+    """The read after the stop may wait for a line's timeout: it is not counted in the
+    stop's latency (from the loop noticing to servos off and log closed)."""
+
+    class SlowLastRead(ErrorsRecorder):
+        def device_errors(self):
+            got = super().device_errors()
+            if not self.reads:
+                clock.sleep(0.5)  # a reply that comes at the line's timeout
+            return got
+
+    report = make(tmp_path, lambda: (np.zeros(3), np.zeros(3)), SlowLastRead([[], []])).run()
+    assert report.ok, report.reason
+    assert 0 < report.extra["stop_latency_ms"] < 1.0  # virtual time: a few readings' ticks

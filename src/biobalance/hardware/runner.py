@@ -576,9 +576,7 @@ class Runner:
         if self.output.waited_s is not None:  # the safe stop's wait, slack to off [s]
             report.extra["slack_wait_s"] = self.output.waited_s
         # From the moment the loop saw the problem to servos stopped and log closed.
-        report.extra["stop_latency_ms"] = 1e3 * (
-            st.get("t_stopped", time.perf_counter()) - t_noticed
-        )
+        report.extra["stop_latency_ms"] = 1e3 * (st["t_stopped"] - t_noticed)
         if "t_origin" in st:  # when the loop saw it, from its first sample [s]
             report.extra["stopped_at_s"] = t_noticed - st["t_origin"]
         if "device_errors" in st:
@@ -628,7 +626,7 @@ class Runner:
             note = self.log.close()
             if note and note not in reason:
                 notes.append(note)
-        self._stats["t_stopped"] = time.perf_counter()
+        self._stats["t_stopped"] = time.perf_counter()  # the stop's latency ends here
         if self._stats.get("device_errors_at_start") is not None:  # servos off: it delays none
             errors = self._stats["device_errors"] = self._device_errors()
             if isinstance(errors, list) and errors:
