@@ -70,24 +70,29 @@ class _UsbMaestro:
         return bytes(self.mem[w_index : w_index + data])
 
 
+def _run_on_a_usb_maestro(monkeypatch, hardware, tmp_path, units: int) -> None:
+    """``run`` (in process) with a Maestro on USB whose serial timeout is ``units`` x 10 ms."""
+    dev = _UsbMaestro(units)
+    monkeypatch.setattr(MaestroUsb, "find", classmethod(lambda cls, sn=None: cls(dev, 24)))
+    cli.run(
+        hardware, duration=0.1, log=tmp_path / "log", port="/dev/null", command_rate=50.0,
+        joint_limit=30.0, watchdog_ms=50.0, max_overruns_pct=10.0, gain_scale=1.0,
+        dry_run=False, rerun=False, rerun_save=None, adc_port=None,
+        no_device_watchdog=False, realtime=False, params=None, excite=None,
+    )  # fmt: skip
+
+
 @pytest.mark.parametrize(("units", "refused"), [(0, True), (50, False)])
 def test_run_reads_the_devices_timeout_over_usb(monkeypatch, tmp_path, units, refused):
     """maestro.toml says 0.5 s; the device says off (refused, one line, before any port is
     opened) or 0.5 s (the run goes on to open its port)."""
-    dev = _UsbMaestro(units)
-    monkeypatch.setattr(MaestroUsb, "find", classmethod(lambda cls, sn=None: cls(dev, 24)))
 
     def no_port(*_a):
         raise InputError("opened")
 
     monkeypatch.setattr(link, "open_serial", no_port)
     with pytest.raises(InputError) as info:
-        cli.run(
-            MAESTRO, duration=0.1, log=tmp_path / "log", port="/dev/null", command_rate=50.0,
-            joint_limit=30.0, watchdog_ms=50.0, max_overruns_pct=10.0, gain_scale=1.0,
-            dry_run=False, rerun=False, rerun_save=None, adc_port=None,
-            no_device_watchdog=False, realtime=False, params=None, excite=None,
-        )  # fmt: skip
+        _run_on_a_usb_maestro(monkeypatch, MAESTRO, tmp_path, units)
     if refused:
         assert "the device is set to off (read over USB)" in str(info.value)
     else:
@@ -198,8 +203,6 @@ def test_the_safe_stop_keeps_alive_the_timeout_the_device_holds(monkeypatch, tmp
     hardware = tmp_path / "maestro-no-timeout.toml"
     hardware.write_text(text.replace("serial_timeout_s = 0.5\n", ""))
     assert load_hardware(hardware).boards[0].serial_timeout_s is None
-    dev = _UsbMaestro(10)
-    monkeypatch.setattr(MaestroUsb, "find", classmethod(lambda cls, sn=None: cls(dev, 24)))
 
     class Line(NullPort):
         def close(self) -> None:
@@ -218,10 +221,5 @@ def test_the_safe_stop_keeps_alive_the_timeout_the_device_holds(monkeypatch, tmp
 
     monkeypatch.setattr(link, "ServoLink", Link)
     with pytest.raises(InputError, match=r"^built$"):
-        cli.run(
-            hardware, duration=0.1, log=tmp_path / "log", port="/dev/null", command_rate=50.0,
-            joint_limit=30.0, watchdog_ms=50.0, max_overruns_pct=10.0, gain_scale=1.0,
-            dry_run=False, rerun=False, rerun_save=None, adc_port=None,
-            no_device_watchdog=False, realtime=False, params=None, excite=None,
-        )  # fmt: skip
+        _run_on_a_usb_maestro(monkeypatch, hardware, tmp_path, 10)
     assert built["keepalive_s"] == pytest.approx(0.05)
