@@ -51,19 +51,19 @@ def robot():
 LONGEST_FILES = (
     "tests/experiments/test_identify.py",
     "tests/docs/test_readme.py",
-    "tests/io/test_reader_fuzz.py",
     "tests/golden/test_golden.py",
     "tests/experiments/test_reproduce.py",
-    "tests/cli/test_cli_edges.py",
-    "tests/experiments/test_sweep.py",
-    "tests/docs/test_examples.py",
-    "tests/report/test_rerun.py",
-    "tests/hardware/test_runner_clock.py",
-    "tests/experiments/test_sweep_twin.py",
     "tests/experiments/test_dask_cluster.py",
     "tests/docs/test_notebook.py",
+    "tests/cli/test_cli_edges.py",
+    "tests/studies/test_inverse.py",
+    "tests/docs/test_examples.py",
+    "tests/test_cli_process.py",
+    "tests/hardware/test_runner_limits.py",
     "tests/docs/test_studies.py",
+    "tests/experiments/test_sweep.py",
     "tests/sim/test_energy_claim.py",
+    "tests/hardware/test_emulator_fuzz.py",
 )
 
 

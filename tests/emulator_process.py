@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import cli_process
+
 ROOT = Path(__file__).resolve().parents[1]
 MAESTRO = ROOT / "examples" / "hardware" / "maestro.toml"
 SSC = ROOT / "examples" / "hardware" / "pololu-ssc.toml"
@@ -16,7 +18,7 @@ CLI = [sys.executable, "-m", "biobalance.cli"]
 
 
 def start_emulator(link: Path, *args: str, hardware: Path = MAESTRO) -> subprocess.Popen:
-    proc = subprocess.Popen(
+    proc = cli_process.Popen(
         [*CLI, "emulate", "--hardware", str(hardware), "--link", str(link), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

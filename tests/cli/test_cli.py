@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -16,7 +17,7 @@ CLI = [sys.executable, "-m", "biobalance.cli"]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+    return cli_process.run([*CLI, *args], capture_output=True, text=True, timeout=300)
 
 
 def test_params_show_prints_the_default_file():

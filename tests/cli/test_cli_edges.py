@@ -16,6 +16,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -26,7 +27,7 @@ SHORT = ["--duration", "0.05"]
 
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
+    return cli_process.run([*CLI, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
 def one_error_line(r: subprocess.CompletedProcess, needle: str) -> str:
@@ -279,7 +280,7 @@ def test_the_notes_on_stderr_are_one_line_each_at_any_terminal_width(tmp_path):
     as run's are: a narrow terminal wraps them, the program does not."""
     from biobalance.hardware.config import example_path
 
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "simulate", "--out", str(tmp_path / "o"), *SHORT, "--actuators", "servo",
          "--hardware", str(example_path("maestro"))],
         capture_output=True, text=True, timeout=300, env={**os.environ, "COLUMNS": "60"},

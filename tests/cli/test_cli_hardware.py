@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cli_process
 import pytest
 
 from biobalance.cli import hardware as cli
@@ -64,11 +65,10 @@ def test_calibrate_closes_the_port_on_ctrl_c(line, monkeypatch):
 def test_dry_run_at_a_rate_the_plant_step_does_not_divide(tmp_path):
     """The robot runs at any rate: 300 Hz (not a divisor of the simulation's 2 kHz plant
     step) must not be refused by the simulation's step check."""
-    import subprocess
     import sys
 
     out = tmp_path / "dry"
-    r = subprocess.run(
+    r = cli_process.run(
         [
             sys.executable,
             "-m",
@@ -110,11 +110,10 @@ def test_dry_run_at_a_rate_the_plant_step_does_not_divide(tmp_path):
     ],
 )
 def test_run_refuses_safety_options_outside_their_range(tmp_path, option, value, says):
-    import subprocess
     import sys
 
     args = {"--duration": "0.1", option: value}
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
          str(example_path("maestro")), "--dry-run", "--log", str(tmp_path / "log"),
          *[x for kv in args.items() for x in kv]],
@@ -127,10 +126,9 @@ def test_run_refuses_safety_options_outside_their_range(tmp_path, option, value,
 
 
 def test_run_says_the_effective_watchdog(tmp_path):
-    import subprocess
     import sys
 
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
          str(example_path("maestro")), "--dry-run", "--log", str(tmp_path / "log"),
          "--duration", "0.02", "--watchdog-ms", "20", "--joint-limit-deg", "25"],
@@ -141,10 +139,9 @@ def test_run_says_the_effective_watchdog(tmp_path):
 
 
 def _dry_run(log, *extra):
-    import subprocess
     import sys
 
-    return subprocess.run(
+    return cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "run", "--hardware",
          str(example_path("maestro")), "--dry-run", "--log", str(log), "--duration", "0.02",
          *extra],

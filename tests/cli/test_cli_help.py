@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 
+import cli_process
 import pytest
 import typer
 from click.testing import CliRunner
@@ -53,10 +54,9 @@ def test_options_that_defer_to_the_parameters_say_their_default():
 
 def test_the_console_script_shows_the_same_names():
     """`biobalance` itself (main()) applies them, not only this test's command."""
-    import subprocess
     import sys
 
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "simulate", "--help"],
         capture_output=True,
         text=True,

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 import re
 import shutil
-import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
+import cli_process
 import pyarrow.parquet as pq
 
 from biobalance.analysis.outcome import OUTCOMES
@@ -59,7 +59,7 @@ def test_robust_sweep_runs_and_draws_within_its_ranges(tmp_path):
     spec = tmp_path / "robust.toml"
     spec.write_text(text.replace("\nn = 1000\n", "\nn = 4\n"))
     out = tmp_path / "out"
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "sweep", "--spec", str(spec), "--out", str(out)],
         capture_output=True,
         text=True,
@@ -92,7 +92,7 @@ def _run_spec_cut(spec_path: Path, tmp_path: Path, edits: dict[str, str]) -> dic
     spec = tmp_path / "examples" / spec_path.relative_to(EXAMPLES)
     spec.write_text(text)
     out = tmp_path / "out"
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "sweep", "--spec", str(spec), "--out", str(out)],
         capture_output=True,
         text=True,

@@ -2,8 +2,9 @@
 
 Python blocks run from the repository root. Shell commands (the ```sh blocks, and commands
 quoted inline in the prose) run block by block, in order, each block in a fresh folder under
-tmp_path holding a copy of examples/ (nothing is written into the repository), through the
-``biobalance`` console script of the environment running the tests. Every command has an
+tmp_path holding a copy of examples/ (nothing is written into the repository), as the
+``biobalance`` console script of the environment running the tests runs them (each in its own
+process, forked from a warm one: tests/cli_process.py). Every command has an
 entry in PLANS; a command the README gains without one fails
 test_every_readme_command_has_a_plan. A command runs as typed unless its plan swaps some of
 its text (each swap exact, with its reason, and stale swaps fail), and each run must exit 0
@@ -27,6 +28,7 @@ import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
+import cli_process
 import pytest
 from stand_ins import URDF, FakeMaestro
 
@@ -120,14 +122,14 @@ class Plan:
 def run_cli(argv: list[str], cwd: Path, stdin: str | None = None, timeout: float = 300):
     if argv[0] == "biobalance":
         argv = [str(BIN / "biobalance"), *argv[1:]]
-    return subprocess.run(
+    return cli_process.run(
         argv, cwd=cwd, env=ENV, capture_output=True, text=True, input=stdin, timeout=timeout
     )
 
 
 def start_emulator(argv: list[str], cwd: Path) -> tuple[subprocess.Popen, Path]:
     link = Path(argv[argv.index("--link") + 1])
-    proc = subprocess.Popen(
+    proc = cli_process.Popen(
         [str(BIN / "biobalance"), *argv[1:]],
         cwd=cwd,
         env=ENV,

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -60,7 +61,7 @@ def base():
 
 
 def run(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
+    return cli_process.run(
         [*CLI, *args],
         capture_output=True,
         text=True,

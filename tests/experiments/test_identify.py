@@ -13,6 +13,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 from emulator_process import CLI, MAESTRO, start_emulator, stop_emulator
@@ -62,7 +63,7 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
     )
     try:
         ex = Excitation("both")
-        r = subprocess.run(
+        r = cli_process.run(
             [*CLI, "run", "--hardware", str(MAESTRO), "--port", str(link), "--log",
              str(tmp_path / "log"), "--command-rate", "50", "--watchdog-ms", "500",
              "--max-overruns-pct", "100",
@@ -74,7 +75,7 @@ def _identify_over_the_pty(tmp_path: Path) -> tuple[list[tuple], str]:
     assert r.returncode == 0, r.stderr
     assert "excitation both" in r.stderr
     out = tmp_path / "identified.toml"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "identify", "--log", str(tmp_path / "log"), "--hardware", str(MAESTRO),
          "--out", str(out), "--fit", ",".join(FIT)],
         capture_output=True, text=True, timeout=300,
@@ -224,7 +225,7 @@ def test_bad_logs_are_refused(tmp_path):
     (tmp_path / "trajectory.csv").write_text("t,q_ankle,q_knee,q_hip\n0,0,0,0\n")
     with pytest.raises(InputError, match="missing column"):
         load_log(tmp_path, hw)
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "identify", "--log", str(tmp_path), "--hardware", str(MAESTRO), "--out",
          str(tmp_path / "id.toml")],
         capture_output=True, text=True, timeout=120,
@@ -250,7 +251,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
     truth_file.write_text(deviation_toml(draw(7, len(hw.servos), FIT).values))
     truth = read_deviation(truth_file)  # what the twin has (the file's 6 digits)
     run_dir = tmp_path / "sim"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--excite",
          "both", "--physical", str(truth_file), "--sensor-noise-deg", "0.1,0.1,0.1",
          "--out", str(run_dir)],
@@ -278,7 +279,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
     np.testing.assert_allclose(replay(exact, hw, p, rob, physics), q_true, atol=1e-6)
 
     out = tmp_path / "id" / "identified.toml"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "identify", "--log", str(run_dir), "--hardware", str(MAESTRO), "--out",
          str(out), "--fit", ",".join(FIT)],
         capture_output=True, text=True, timeout=300,
@@ -309,7 +310,7 @@ def test_identify_recovers_a_deviated_twin_from_simulate_excite(tmp_path):
 )  # fmt: skip
 def test_simulate_excite_bad_input_is_one_line_exit_2(tmp_path, args, needle):
     out = tmp_path / "out"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "simulate", "--out", str(out), *args], capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 2
@@ -329,7 +330,7 @@ def test_simulate_physical_deviates_the_twin_the_same_on_both_engines(tmp_path):
     for name, extra in (("python", ["--physical", str(dev), "--engine", "python"]),
                         ("compiled", ["--physical", str(dev), "--engine", "compiled"]),
                         ("nominal", ["--engine", "compiled"])):  # fmt: skip
-        r = subprocess.run(
+        r = cli_process.run(
             [*base, *extra, "--out", str(tmp_path / name)],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
@@ -345,7 +346,7 @@ def _simulate_excite(tmp_path: Path, values: dict[str, float], *extra: str) -> P
     truth_file = tmp_path / "truth.toml"
     truth_file.write_text(deviation_toml(values))
     run_dir = tmp_path / "sim"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "simulate", "--actuators", "servo", "--hardware", str(MAESTRO), "--excite",
          "both", "--physical", str(truth_file), "--sensor-noise-deg", "0.1,0.1,0.1", *extra,
          "--out", str(run_dir)],
@@ -356,7 +357,7 @@ def _simulate_excite(tmp_path: Path, values: dict[str, float], *extra: str) -> P
 
 
 def _identify_cli(run_dir: Path, out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
+    return cli_process.run(
         [*CLI, "identify", "--log", str(run_dir), "--hardware", str(MAESTRO), "--out",
          str(out), "--fit", ",".join(FIT)],
         capture_output=True, text=True, timeout=300,

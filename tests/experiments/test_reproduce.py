@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import sys
+
+import cli_process
 
 from biobalance.config.params import load_params
 from biobalance.config.robot import load_robot
@@ -44,7 +45,7 @@ def test_reproduce_small_grid(tmp_path):
 
 def test_reproduce_cli_short(tmp_path):
     out = tmp_path / "paper"
-    r = subprocess.run(
+    r = cli_process.run(
         [
             sys.executable,
             "-m",

@@ -15,6 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import pytest
 
 from biobalance.analysis.outcome import summarize
@@ -504,7 +505,7 @@ CLI = [sys.executable, "-m", "biobalance.cli"]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+    return cli_process.run([*CLI, *args], capture_output=True, text=True, timeout=300)
 
 
 def test_cli_bad_spec_exits_2_with_one_line(tmp_path):

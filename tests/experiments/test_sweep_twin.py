@@ -7,10 +7,10 @@ Runs are 0.2-0.4 s of simulated time on a handful of trials, so each test takes 
 from __future__ import annotations
 
 import math
-import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -337,7 +337,7 @@ def test_cli_missing_hardware_exits_2_with_one_line(tmp_path):
     spec = write(
         tmp_path, 'actuators = "servo"\nhardware = "gone.toml"\n[grid]\nkp_ankle = [0.05]\n'
     )
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "sweep", "--spec", str(spec), "--out", str(tmp_path / "o")],
         capture_output=True,
         text=True,
@@ -540,7 +540,7 @@ def test_physical_needs_the_twin(tmp_path, base):
 def test_cli_sweep_physical_bad_file_exits_2_with_one_line(spec_dir):
     spec = write(spec_dir, TWIN_TOP.format(duration=0.2) + "[grid]\nkp_ankle = [0.05]\n")
     bad = write(spec_dir, "[deviation]\nmass_scale_arm = 1.0\n", "bad.toml")
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "sweep", "--spec", str(spec), "--out", str(spec_dir / "o"), "--physical", str(bad)],
         capture_output=True,
         text=True,

@@ -6,10 +6,10 @@ Runs are 0.3 s of simulated time with a budget of 2 gain sets, so each test take
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import pytest
 
 from biobalance.config.errors import InputError
@@ -108,7 +108,7 @@ def test_tune_spec_reads_the_twin_and_base(tmp_path):
 
 
 def test_cli_tune_missing_hardware_exits_2_with_one_line(tmp_path):
-    r = subprocess.run(
+    r = cli_process.run(
         [
             *CLI,
             "tune",
@@ -146,7 +146,7 @@ def test_cli_tune_physical_runs_on_the_deviated_twin_and_names_the_file(tmp_path
     (tmp_path / "in_spec.toml").write_text("[deviation]\nspring_scale.stiff = 0.9\n")
     dev = tmp_path / "identified.toml"
     dev.write_text("[deviation]\nspring_scale.stiff = 1.15\nmass_scale.trunk = 0.85\n")
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "tune", "--spec", str(spec), "--physical", str(dev), "--budget", "2",
          "--popsize", "2", "--workers", "2", "--out", str(tmp_path / "o")],
         capture_output=True, text=True, timeout=300,
@@ -192,7 +192,7 @@ def test_cli_tune_physical_without_the_twin_or_with_a_bad_file_exits_2(tmp_path)
         ([], "needs actuators"),
         (["--actuators", "servo", "--hardware", str(MAESTRO)], str(dev)),
     ):
-        r = subprocess.run(
+        r = cli_process.run(
             [*CLI, "tune", "--physical", str(dev), *extra, "--out", str(tmp_path / "o")],
             capture_output=True,
             text=True,

@@ -16,9 +16,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
+
+import cli_process
 
 ROOT = Path(__file__).resolve().parents[2]
 MAESTRO = str(ROOT / "examples" / "hardware" / "maestro.toml")
@@ -262,7 +263,7 @@ def byte_mismatches(name: str) -> list[str]:
 def run_case(name: str, out: Path) -> dict[str, str]:
     exe = Path(sys.executable).parent / "biobalance"
     args = [a.replace("{out}", str(out)) for a in CASES[name]]
-    r = subprocess.run(
+    r = cli_process.run(
         [str(exe), *args],
         capture_output=True,
         text=True,

@@ -11,6 +11,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import cli_process
 import pytest
 from emulator_process import CLI, MAESTRO
 
@@ -52,7 +53,7 @@ def test_calibrate_over_the_pty_recovers_the_deviated_robots_pots(tmp_path):
 
 
 def test_the_jig_ignores_a_line_that_is_not_a_posture(tmp_path):
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "emulate", "--hardware", str(MAESTRO), "--link", str(tmp_path / "robot.tty"),
          "--jig", "--duration", "1.5"],
         input="not a posture\n1,2\n0,200,0\n2,-3,4\n", capture_output=True, text=True,

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import cli_process
 import pytest
 
 from biobalance.cli import hardware as cli
@@ -101,14 +102,13 @@ def test_run_reads_the_devices_timeout_over_usb(monkeypatch, tmp_path, units, re
 
 
 def test_run_refuses_a_file_timeout_that_rounds_to_zero(tmp_path):
-    import subprocess
     import sys
 
     text = MAESTRO.read_text()
     assert "serial_timeout_s = 0.5" in text
     hw = tmp_path / "hw.toml"
     hw.write_text(text.replace("serial_timeout_s = 0.5", "serial_timeout_s = 0.004"))
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "run", "--hardware", str(hw), "--port",
          "/dev/null", "--duration", "1", "--log", str(tmp_path / "log")],
         capture_output=True, text=True, timeout=300,

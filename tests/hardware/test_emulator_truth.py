@@ -5,10 +5,10 @@ twin's own summary gives on it."""
 from __future__ import annotations
 
 import math
-import subprocess
 import sys
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -195,7 +195,7 @@ def test_emulate_refuses_bad_noise_and_a_busy_truth_folder_in_one_line(tmp_path,
     (busy / "notes.txt").write_text("mine")
     link = tmp_path / "robot.tty"
     args = [a.replace("{busy}", str(busy)) for a in args]
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "emulate", "--hardware", str(EXAMPLES / "maestro.toml"), "--link", str(link),
          "--duration", "0.1", *args],
         capture_output=True, text=True, timeout=120,
@@ -208,7 +208,7 @@ def test_emulate_refuses_bad_noise_and_a_busy_truth_folder_in_one_line(tmp_path,
 
 def test_emulate_with_no_commands_records_nothing_and_says_so(tmp_path):
     out = tmp_path / "truth"
-    r = subprocess.run(
+    r = cli_process.run(
         [*CLI, "emulate", "--hardware", str(EXAMPLES / "maestro.toml"), "--link",
          str(tmp_path / "robot.tty"), "--duration", "0.2", "--record-truth", str(out)],
         capture_output=True, text=True, timeout=120,

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import sys
 import time
 
+import cli_process
 import pytest
 
 from biobalance.config.errors import InputError
@@ -28,7 +28,7 @@ def test_a_second_run_on_a_port_in_use_is_refused(tmp_path):
     name = os.ttyname(slave)
     first = hwlink.open_serial(name, load_hardware(MAESTRO))  # the first run
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             [sys.executable, "-m", "biobalance.cli", "run", "--hardware", str(MAESTRO),
              "--port", name, "--duration", "1", "--log", str(tmp_path / "log")],
             capture_output=True, text=True, timeout=300,
@@ -89,7 +89,7 @@ def test_a_second_emulator_on_one_link_is_refused(tmp_path):
     link = tmp_path / "robot.tty"
     master, slave = server.open_link(link)  # the first emulator
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             [sys.executable, "-m", "biobalance.cli", "emulate", "--hardware", str(MAESTRO),
              "--link", str(link), "--duration", "0.1"],
             capture_output=True, text=True, timeout=300,

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import cli_process
 import numpy as np
 import pytest
 from stand_ins import URDF
@@ -468,7 +468,7 @@ def test_the_command_that_reads_it_exits_2_with_one_line(tmp_path, runs, what):
         k, case = refused[i]
         before = _files(case)
         argv = [a.replace("{c}", str(case)) for a in reader.cli]
-        r = subprocess.run([*CLI, *argv], capture_output=True, text=True, timeout=120, cwd=case)
+        r = cli_process.run([*CLI, *argv], capture_output=True, text=True, timeout=120, cwd=case)
         err = r.stderr.strip()
         assert r.returncode == 2, (what, k, r.returncode, err)
         assert "\n" not in err and err.startswith("error: "), (what, k, err)
@@ -483,6 +483,6 @@ def test_a_trajectory_csv_with_only_its_header_is_one_line_from_animate(tmp_path
     csv = tmp_path / "run" / "trajectory.csv"
     csv.write_text(csv.read_text().splitlines()[0] + "\n")
     argv = ["animate", str(tmp_path / "run"), "--out", str(tmp_path / "out.gif")]
-    r = subprocess.run([*CLI, *argv], capture_output=True, text=True, timeout=120)
+    r = cli_process.run([*CLI, *argv], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr == f"error: {csv}: no samples after the header\n"
     assert not (tmp_path / "out.gif").exists()

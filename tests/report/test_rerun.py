@@ -9,6 +9,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -23,7 +24,7 @@ MAESTRO = Path(__file__).parents[2] / "src" / "biobalance" / "data" / "hardware"
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+    return cli_process.run([*CLI, *args], capture_output=True, text=True, timeout=300)
 
 
 def read_rrd(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, list[str]]]:
@@ -263,7 +264,7 @@ def test_emulate_rerun_save_streams_the_emulated_robot(tmp_path):
     pulses = {servos[0]["name"]: 1600.0, servos[1]["name"]: 1450.0}  # [us]
     link, rrd = tmp_path / "pty", tmp_path / "emulate.rrd"
     args = ["emulate", "--hardware", str(MAESTRO), "--link", str(link), "--duration", "1.0"]
-    proc = subprocess.Popen(
+    proc = cli_process.Popen(
         [*CLI, *args, "--ic-ankle", "0.01", "--rerun-save", str(rrd)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -15,6 +15,7 @@ import urllib.request
 import warnings
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -32,7 +33,7 @@ HEADLESS["RERUN_ANALYTICS"] = "false"
 
 
 def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
+    return cli_process.run(
         [*CLI, *args], capture_output=True, text=True, timeout=timeout, env=HEADLESS
     )
 

@@ -20,6 +20,7 @@ import math
 import subprocess
 import sys
 
+import cli_process
 import mujoco
 import numpy as np
 import pytest
@@ -366,7 +367,7 @@ def test_ground_reaction_of_a_delayed_run_is_that_of_its_true_motion(base, robot
 
 
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120)
+    return cli_process.run([*CLI, *args], capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.parametrize(

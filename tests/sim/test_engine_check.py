@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import warnings
 
+import cli_process
 import mujoco
 import numpy as np
 import pytest
@@ -139,7 +139,7 @@ def test_auto_runs_the_reference_engine_when_the_compiled_one_differs(monkeypatc
 
 def _cli(tmp_path, *args):
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}  # the kernels cannot run: no machine code
-    return subprocess.run(
+    return cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "simulate", *args],
         capture_output=True,
         text=True,

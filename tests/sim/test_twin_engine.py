@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import cli_process
 import numpy as np
 import pytest
 
@@ -261,7 +262,6 @@ def test_simulate_command_runs_the_twin_on_the_compiled_engine(tmp_path):
     """``biobalance simulate --actuators servo`` resolves ``auto`` by the same rule as
     :func:`simulate` (sim.factory.resolve_engine): the compiled twin, said in summary.json."""
     import json
-    import subprocess
     import sys
 
     from biobalance.sim.factory import resolve_engine
@@ -269,7 +269,7 @@ def test_simulate_command_runs_the_twin_on_the_compiled_engine(tmp_path):
     p = load_params().with_updates({"plant.feet": "contact", "simulation.duration_s": 0.05})
     assert resolve_engine(build_plant(p, ROBOT, MAESTRO)) == "compiled"
     assert resolve_engine(build_plant(p, ROBOT)) == "compiled"  # the muscles, contact too
-    r = subprocess.run(
+    r = cli_process.run(
         [sys.executable, "-m", "biobalance.cli", "simulate", "--out", str(tmp_path / "t"),
          "--duration", "0.05", "--feet", "contact", "--actuators", "servo",
          "--hardware", "examples/hardware/maestro.toml"],
