@@ -169,3 +169,6 @@ def test_budget_counts_the_get_position_request_of_the_boards_protocol():
     assert budget(compact).sample_bytes_out == 2 * n_pots
     assert budget(pololu).sample_bytes_out == 4 * n_pots
     assert budget(pololu).sample_bytes_in == 2 * n_pots  # the reply: 2 bytes either way
+    # Get Errors, every 0.1 s of a run: 0xA1, or 0xAA, device, 0x21; a 2-byte reply [5.e]
+    assert (budget(compact).check_bytes_out, budget(compact).check_bytes_in) == (1, 2)
+    assert (budget(pololu).check_bytes_out, budget(pololu).check_bytes_in) == (3, 2)

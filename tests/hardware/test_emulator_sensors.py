@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -182,6 +183,15 @@ def test_budget_arithmetic(hw):
     )
     assert b.load(1000, 50) == pytest.approx(10 * (43 * 50 + 6 * 1000) / 115200)
     assert b.max_command_hz(1000) == pytest.approx((11520 - 6000) / 43)
+    # With a Get Errors (3 B out, 2 B in) every 0.1 s: 30 B/s out, 20 B/s in besides.
+    checked = dataclasses.replace(b, check_bytes_out=3, check_bytes_in=2)
+    assert checked.load(1000, 50) == pytest.approx(10 * (43 * 50 + 6000 + 30) / 115200)
+    assert checked.max_command_hz(1000) == pytest.approx((11520 - 6000 - 30) / 43)
+    said = checked.describe(1000, 50)
+    assert "3 B out + 2 B in per read of the error register every 0.1 s" in said
+    assert "error register" not in b.describe(1000, 50)
     measured = budget(hw)
-    # Set Multiple Targets for 20 contiguous channels: 3 + 2 x 20 bytes; 3 Get Positions.
+    # Set Multiple Targets for 20 contiguous channels: 3 + 2 x 20 bytes; 3 Get Positions;
+    # a compact Get Errors (0xA1) and its 2-byte reply.
     assert (measured.bytes_out, measured.sample_bytes_out, measured.sample_bytes_in) == (43, 6, 6)
+    assert (measured.check_bytes_out, measured.check_bytes_in) == (1, 2)

@@ -16,6 +16,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import cli_process
 import numpy as np
 import pytest
 from emulator_process import CLI, MAESTRO, SSC, start_emulator, stop_emulator
@@ -73,7 +74,7 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
         str(tmp_path / "truth"),
     )  # fmt: skip
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             run_args(link, tmp_path / "log", "--duration", "5"),
             capture_output=True,
             text=True,
@@ -98,6 +99,10 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
     timing = json.loads((tmp_path / "log" / "timing.json").read_text())
     assert timing["reason"] == "completed" and timing["samples"] == data.shape[0]
     assert timing["extra"]["device_errors"] == []  # the Maestro's register after the stop
+    # ... and read every 0.1 s of the run (every 100th sample, counting the samples whose
+    # reading was late and not logged), beside the sensors' requests
+    assert abs(timing["extra"]["device_checks"] - data.shape[0] / 100) <= 5
+    assert timing["extra"]["device_errors_in_run"] == []
     assert "0 malformed or unknown" in emu_err
     assert "0 servos powered at the end" in emu_err  # the runner's stop switched all off
     verdict = json.loads((tmp_path / "truth" / "summary.json").read_text())["verdict"]
@@ -128,7 +133,7 @@ def test_run_against_emulator_keeps_the_robot_up(tmp_path):
 def test_emulator_closing_mid_run_stops_the_runner_with_an_intact_log(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link)
-    run = subprocess.Popen(
+    run = cli_process.Popen(
         # a wide joint limit: the runner must still be running when the line goes
         run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
         stdout=subprocess.PIPE,
@@ -167,7 +172,7 @@ def test_signals_stop_safely(tmp_path, sig, reason):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link)
     try:
-        run = subprocess.Popen(
+        run = cli_process.Popen(
             run_args(link, tmp_path / "log", "--duration", "60"),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -194,7 +199,7 @@ def test_joint_limit_stops_at_once(tmp_path):
     link = tmp_path / "robot.tty"
     emu = start_emulator(link, "--ic-ankle", "0.6")  # 34 deg, beyond the 30 deg limit
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             run_args(link, tmp_path / "log", "--duration", "5"),
             capture_output=True,
             text=True,
@@ -209,7 +214,7 @@ def test_joint_limit_stops_at_once(tmp_path):
 def test_watchdog_stops_when_no_sensor_answers(tmp_path):
     master, slave = os.openpty()  # a port where nobody answers
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             [
                 *CLI,
                 "run",
@@ -238,7 +243,7 @@ def test_watchdog_stops_when_no_sensor_answers(tmp_path):
 
 @pytest.mark.realtime
 def test_dry_run_prints_bytes_and_opens_nothing(tmp_path):
-    r = subprocess.run(
+    r = cli_process.run(
         [
             *CLI,
             "run",
@@ -269,7 +274,7 @@ def test_dry_run_prints_bytes_and_opens_nothing(tmp_path):
 
 
 def test_infeasible_command_rate_is_refused_with_the_highest_feasible(tmp_path):
-    r = subprocess.run(
+    r = cli_process.run(
         [
             *CLI,
             "run",
@@ -298,7 +303,7 @@ def test_infeasible_command_rate_is_refused_with_the_highest_feasible(tmp_path):
 
 
 def test_unreachable_port_exits_2(tmp_path):
-    r = subprocess.run(
+    r = cli_process.run(
         [
             *CLI,
             "run",
@@ -329,7 +334,7 @@ def LOG(tmp_path: Path) -> list[str]:  # noqa: N802
 @pytest.mark.realtime
 @pytest.mark.parametrize("hardware", [MAESTRO, SSC], ids=["maestro", "pololu-ssc"])
 def test_every_shipped_profile_dry_runs_at_the_highest_rate_that_fits(tmp_path, hardware):
-    r = subprocess.run(
+    r = cli_process.run(
         [
             *CLI,
             "run",
@@ -376,7 +381,7 @@ def test_ssc_profile_runs_against_the_emulator_with_its_a_d_line(tmp_path):
     emu = start_emulator(link, "--ic-ankle", "0.01", hardware=SSC)
     try:
         adc = adc_link_of(link)
-        r = subprocess.run(
+        r = cli_process.run(
             [
                 *CLI,
                 *("run", "--hardware", str(SSC), "--port", str(link)),
@@ -409,7 +414,7 @@ def test_kill_9_of_the_runner_leaves_the_servos_off_by_the_maestros_own_timeout(
     every servo off by itself."""
     link = tmp_path / "robot.tty"
     emu = start_emulator(link)
-    runner = subprocess.Popen(
+    runner = cli_process.Popen(
         # a wide joint limit: the runner must still be running when it is killed
         run_args(link, tmp_path / "log", "--duration", "30", "--joint-limit-deg", "80"),
         stdout=subprocess.DEVNULL,
@@ -485,7 +490,7 @@ def test_a_flaky_a_d_line_stops_the_run_with_the_servos_off(tmp_path):
     )
     try:
         adc = adc_link_of(link)
-        r = subprocess.run(
+        r = cli_process.run(
             [
                 *CLI,
                 *("run", "--hardware", str(SSC), "--port", str(link)),
@@ -569,7 +574,7 @@ def test_the_compliant_profile_stands_over_a_pty_balanced_by_the_controller(tmp_
         "--record-truth", str(tmp_path / "truth"), *extra, hardware=COMPLIANT,
     )  # fmt: skip
     try:
-        r = subprocess.run(
+        r = cli_process.run(
             [*CLI, "run", "--hardware", str(COMPLIANT), "--port", str(link), "--log",
              str(tmp_path / "log"), "--duration", f"{COMPLIANT_RUN_S:g}", "--rate", "500",
              "--watchdog-ms", "500", "--max-overruns-pct", "100"],

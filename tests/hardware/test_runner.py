@@ -330,11 +330,15 @@ def test_a_slow_loop_ends_on_the_wall_clock(tmp_path):
         ("joint_limit_deg", -5.0),
         ("joint_limit_deg", 1e9),
         ("rate_hz", math.inf),
+        ("device_check_s", -0.1),
+        ("device_check_s", math.nan),
+        ("device_check_s", math.inf),
     ],
 )
 def test_run_options_refuse_values_outside_their_range(field, value):
-    with pytest.raises(ValueError, match="RunOptions: "):
+    with pytest.raises(ValueError, match=f"RunOptions: .*{field.split('_')[0]}"):
         RunOptions(**{"duration_s": 1.0, field: value})
+    RunOptions(duration_s=1.0, device_check_s=0.0)  # 0: no reads during the run
 
 
 def test_timing_json_is_strict_json_when_no_sample_ran(tmp_path):

@@ -1354,12 +1354,10 @@ class EmulatedMaestroLine(SerialPort):
         return out
 
 
-@pytest.mark.parametrize("noise_at_read", [None, 40])
-def test_the_controllers_errors_during_the_run_are_in_the_reason(tmp_path, clock, noise_at_read):
-    """The Maestro's error register [MAESTRO 4.e] is read before the run and after the stop.
-    An idle Maestro's serial timeout is read, and cleared, before the first command; a byte
-    of line noise mid-run (a stray data byte, a protocol error) is named in the reason, and
-    the run is not "completed"; with no noise the run completes with an empty register."""
+def emulated_maestro_run(tmp_path, noise_at_read=None, **opts):
+    """A 1 s run at 1000 Hz on the in-process emulated Maestro, idle past its serial timeout
+    before the run; ``noise_at_read``: a byte of line noise (a stray data byte, a protocol
+    error [MAESTRO 4.e]) on the line at that reading (configure's is the first)."""
     hw = load_hardware(example_path("maestro"))
     port = EmulatedMaestroLine(hw)
     port.handler.maestro.tick(2 * hw.boards[0].serial_timeout_s)  # idle past its timeout
@@ -1371,35 +1369,85 @@ def test_the_controllers_errors_during_the_run_are_in_the_reason(tmp_path, clock
             port.handler.feed(b"\x55")  # noise on the line: a data byte with no command
         return np.zeros(3), np.zeros(3)
 
-    r, _ = servo_link_runner(tmp_path, hw, read, port=port, command_rate_hz=250.0)
+    r, _ = servo_link_runner(tmp_path, hw, read, port=port, command_rate_hz=250.0, **opts)
     report = r.run()
-    assert report.extra["device_errors_at_start"] == ["serial_timeout"]
+    assert report.extra["device_errors_at_start"] == ["serial_timeout"]  # read and cleared
     timing = json.loads((tmp_path / "timing.json").read_text())
-    assert timing["extra"]["device_errors_at_start"] == ["serial_timeout"]
-    if noise_at_read is None:
-        assert report.ok, report.reason
-        assert report.extra["device_errors"] == timing["extra"]["device_errors"] == []
-    else:
-        assert report.extra["device_errors"] == timing["extra"]["device_errors"]
-        assert report.extra["device_errors"] == ["serial_protocol"]
-        assert report.reason == "completed; the servo controller reported serial_protocol"
-        assert timing["reason"] == report.reason and not report.ok
+    assert timing["reason"] == report.reason
+    for key in ("device_errors_at_start", "device_errors", "device_checks", "device_errors_in_run"):
+        assert timing["extra"][key] == report.extra[key]
     assert port.handler.error_bits == 0  # the read after the stop cleared it
     assert not port.handler.robot.powered.any()  # the stop switched every servo off
+    return report
+
+
+def test_a_clean_run_reads_the_register_every_tenth_of_a_second(tmp_path, clock):
+    """The Maestro's error register [MAESTRO 5.e "Get Errors"] is read before the run, every
+    ``device_check_s`` (0.1 s: samples 99, 199, ..., 999 of 1000) and after the stop; an idle
+    Maestro's serial timeout is read, and cleared, before the first command."""
+    report = emulated_maestro_run(tmp_path)
+    assert report.ok, report.reason
+    assert report.samples == 1000
+    assert report.extra["device_errors"] == [] and report.extra["device_checks"] == 10
+    assert report.extra["device_errors_in_run"] == []
+
+
+def test_line_noise_mid_run_stops_the_run_at_the_next_read_of_the_register(tmp_path, clock):
+    """Noise at sample 38's reading: the Maestro flags a protocol error (and sends its servos
+    home [MAESTRO 4.e]); the read at sample 99, 0.099 s into the run, finds it and stops the
+    run there, with the servos off."""
+    report = emulated_maestro_run(tmp_path, noise_at_read=40)
+    assert report.reason == "the servo controller reported serial_protocol at 0.099 s"
+    assert not report.ok and report.samples == 100
+    assert report.extra["device_checks"] == 1 and report.extra["device_errors"] == []
+    assert report.extra["device_errors_in_run"] == ["serial_protocol"]  # cleared by that read
+
+
+def test_without_reads_during_the_run_the_same_noise_is_only_named_after_the_stop(tmp_path, clock):
+    """The counterfactual: ``device_check_s = 0`` reads the register before the run and after
+    the stop only, so the same noise leaves the run going to its end and is named then."""
+    report = emulated_maestro_run(tmp_path, noise_at_read=40, device_check_s=0.0)
+    assert report.reason == "completed; the servo controller reported serial_protocol"
+    assert not report.ok and report.samples == 1000
+    assert report.extra["device_checks"] == 0 and report.extra["device_errors_in_run"] == []
+    assert report.extra["device_errors"] == ["serial_protocol"]
+
+
+@pytest.mark.parametrize(("check_s", "timeout_s"), [(0.1, 0.05), (0.0, 0.1)])
+def test_the_servo_lines_wait_is_the_watchdog_where_the_register_is_read_in_the_run(
+    tmp_path, clock, check_s, timeout_s
+):
+    """The potentiometers may be on another line, whose wait the watchdog (50 ms) already
+    limits: the servo line's own 0.1 s timeout is lowered to it where the register is read
+    during the run, so a lost reply there is seen as soon as a lost sensor reply is; without
+    those reads it is left alone."""
+    hw = load_hardware(example_path("maestro"))
+    port = EmulatedMaestroLine(hw)
+    port.timeout = 0.1
+    r, _ = servo_link_runner(tmp_path, hw, still, port=port, device_check_s=check_s)
+    assert r.run().ok
+    assert port.timeout == timeout_s
 
 
 class ErrorsRecorder(Recorder):
-    """An output whose error register holds ``reads`` in turn (an exception is raised)."""
+    """An output whose error register holds ``reads`` in turn, the first before the run and
+    the last after the stop (an exception is raised); the reads in between hold ``during``
+    (empty by default) in turn."""
 
-    def __init__(self, reads) -> None:
+    def __init__(self, reads, during=()) -> None:
         super().__init__()
-        self.reads = list(reads)
+        self.reads, self.during = list(reads), list(during)
 
     def device_errors(self):
-        got = self.reads.pop(0)
+        mid_run = bool(self.events) and "slack_and_off" not in self.events
+        if mid_run:
+            self.events.append("device_check")
+            got = self.during.pop(0) if self.during else []
+        else:
+            got = self.reads.pop(0)
+            self.events.append("device_errors")
         if isinstance(got, BaseException):
             raise got
-        self.events.append("device_errors")
         return got
 
 
@@ -1428,6 +1476,42 @@ def test_a_register_that_cannot_be_read_is_said_and_is_no_fault(tmp_path, clock)
         "not read (serial error: [Errno 5] Input/output error)"
     )
     assert report.extra["device_errors"] == "not read (serial error: no reply)"
+    assert "device_check" not in out.events and report.extra["device_checks"] == 0
+
+
+def test_errors_read_during_the_run_stop_it_where_they_are_read(tmp_path, clock):
+    """The second read during the run (sample 199) names two errors: the run stops there,
+    each named, and the read after the stop (empty) adds nothing."""
+    out = ErrorsRecorder([[], []], during=[[], ["serial_crc", "serial_protocol"]])
+    report = make(tmp_path, still, out, duration_s=0.5).run()
+    assert report.reason == "the servo controller reported serial_crc, serial_protocol at 0.199 s"
+    assert report.samples == 200 and report.extra["device_checks"] == 2
+    assert report.extra["device_errors_in_run"] == ["serial_crc", "serial_protocol"]
+    assert out.events.count("device_check") == 2
+    assert out.events[-2:] == ["slack_and_off", "device_errors"]
+
+
+@pytest.mark.parametrize(("check_s", "checks"), [(1e-3, 50), (2e-3, 25), (0.0251, 2)])
+def test_the_register_is_read_every_whole_number_of_samples_nearest_the_option(
+    tmp_path, clock, check_s, checks
+):
+    """50 samples at 1000 Hz: every sample (1 ms), every other (2 ms), every 25th (25.1 ms
+    rounds to 25 samples: samples 24 and 49)."""
+    out = ErrorsRecorder([[], []])
+    report = make(tmp_path, still, out, duration_s=0.05, device_check_s=check_s).run()
+    assert report.ok, report.reason
+    assert report.samples == 50 and report.extra["device_checks"] == checks
+    assert out.events.count("device_check") == checks
+
+
+def test_a_register_that_stops_answering_during_the_run_is_a_line_fault(tmp_path, clock):
+    """It answered before the run: a read during the run that gets no reply (within the
+    watchdog: the line's wait is lowered to it) is a fault of the line and stops the run,
+    stricter than a lost sensor reply, which the watchdog tolerates for its length."""
+    out = ErrorsRecorder([[], []], during=[TimeoutError("no reply")])
+    report = make(tmp_path, still, out, duration_s=0.5).run()
+    assert report.reason == "serial error: no reply"
+    assert report.samples == 100 and out.events[-2:] == ["slack_and_off", "device_errors"]
 
 
 def test_a_maestro_on_a_line_with_no_replies_is_not_read_and_completes(tmp_path, clock):
@@ -1438,6 +1522,7 @@ def test_a_maestro_on_a_line_with_no_replies_is_not_read_and_completes(tmp_path,
     for key in ("device_errors_at_start", "device_errors"):
         said = report.extra[key]
         assert said.startswith("not read (serial error: Get Errors: expected a 2-byte reply")
+    assert report.extra["device_checks"] == 0  # not read during the run either
 
 
 def test_an_output_with_no_register_records_none(tmp_path, clock):

@@ -25,7 +25,7 @@ from biobalance.config.params import load_params
 from biobalance.hardware import runner as runner_mod
 from biobalance.hardware import safety
 from biobalance.hardware.budget import budget
-from biobalance.hardware.bus import NullPort
+from biobalance.hardware.bus import DEVICE_CHECK_S, NullPort
 from biobalance.hardware.config import example_path, load_hardware
 from biobalance.hardware.link import ServoLink
 from biobalance.hardware.run_options import ServoOutput
@@ -373,6 +373,8 @@ def test_maestro_comment_numbers_are_what_the_driver_sends():
     assert per_update == b.bytes_out  # what the Maestro driver frames
     assert idle == math.floor(b.baud / 10 / b.bytes_out)
     assert beside == math.floor(b.max_command_hz(1000.0))
+    check = int(re.search(r"- 6000 - (\d+)\) /", text).group(1))
+    assert check == round(b.check_bytes_out / DEVICE_CHECK_S)  # the error register's reads
     text = SSC.read_text()
     b = budget(load_hardware(SSC))
     assert int(re.search(r"(\d+) B per update", text).group(1)) == b.bytes_out

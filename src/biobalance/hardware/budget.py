@@ -7,7 +7,8 @@ receives ``bytes_in``; the line is full duplex, so the busier direction sets the
     max_rate_hz = baud / (10 * max(bytes_out, bytes_in))
 
 Hobby servos also only take a new pulse every ~20 ms (their update rate), so commands faster
-than that are wasted; the budget reports both.
+than that are wasted; the budget reports both. A Maestro's error register is read every
+:data:`~biobalance.hardware.bus.DEVICE_CHECK_S` of a run, and that traffic counts too.
 
 :func:`budget` counts the bytes with the vendor's own driver (:func:`boards.make_bus` on a
 port that only counts), so the budget and the wire cannot disagree. Device side: nothing of
@@ -19,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from biobalance.hardware import boards
-from biobalance.hardware.bus import BITS_PER_BYTE, NullPort
+from biobalance.hardware.bus import BITS_PER_BYTE, DEVICE_CHECK_S, NullPort
 from biobalance.hardware.config import HardwareConfig
 from biobalance.hardware.pololu import maestro
 
@@ -40,6 +41,9 @@ class Budget:
         Bytes sent / received per sample (sensor requests at the sample rate) [B].
     servo_update_hz : float
         How often the servos take a new pulse [Hz].
+    check_bytes_out, check_bytes_in : int
+        Bytes sent / received per read of the controller's error register, one every
+        :data:`~biobalance.hardware.bus.DEVICE_CHECK_S` [B] (0: a controller without one).
     """
 
     baud: int
@@ -48,6 +52,16 @@ class Budget:
     sample_bytes_out: int  # per sample (sensor requests sent at the sample rate)
     sample_bytes_in: int
     servo_update_hz: float
+    check_bytes_out: int = 0  # per error-register read, one every DEVICE_CHECK_S
+    check_bytes_in: int = 0
+
+    def _steady(self, sample_hz: float) -> tuple[float, float]:
+        """Bytes a second out and in besides the commands: sensor requests and replies at
+        ``sample_hz``, the error register's reads."""
+        return (
+            self.sample_bytes_out * sample_hz + self.check_bytes_out / DEVICE_CHECK_S,
+            self.sample_bytes_in * sample_hz + self.check_bytes_in / DEVICE_CHECK_S,
+        )
 
     def load(self, sample_hz: float, command_hz: float) -> float:
         """Fraction of the line's capacity used, busier direction.
@@ -64,8 +78,9 @@ class Budget:
         float
             Above 1 the line cannot keep up.
         """
-        out = self.bytes_out * command_hz + self.sample_bytes_out * sample_hz
-        inn = self.bytes_in * command_hz + self.sample_bytes_in * sample_hz
+        steady_out, steady_in = self._steady(sample_hz)
+        out = self.bytes_out * command_hz + steady_out
+        inn = self.bytes_in * command_hz + steady_in
         return BITS_PER_BYTE * max(out, inn) / self.baud
 
     def max_command_hz(self, sample_hz: float) -> float:
@@ -81,8 +96,9 @@ class Budget:
         float
             [Hz]; 0 if the sensors alone fill the line, inf if commands cost nothing.
         """
-        spare_out = self.baud / BITS_PER_BYTE - self.sample_bytes_out * sample_hz
-        spare_in = self.baud / BITS_PER_BYTE - self.sample_bytes_in * sample_hz
+        steady_out, steady_in = self._steady(sample_hz)
+        spare_out = self.baud / BITS_PER_BYTE - steady_out
+        spare_in = self.baud / BITS_PER_BYTE - steady_in
         limits = [
             s / b for s, b in ((spare_out, self.bytes_out), (spare_in, self.bytes_in)) if b > 0
         ]
@@ -101,9 +117,15 @@ class Budget:
         str
             The description.
         """
+        check = ""
+        if self.check_bytes_out or self.check_bytes_in:
+            check = (
+                f", {self.check_bytes_out} B out + {self.check_bytes_in} B in per read of "
+                f"the error register every {DEVICE_CHECK_S:g} s"
+            )
         return (
             f"{self.bytes_out} B out per command update, {self.sample_bytes_out} B out + "
-            f"{self.sample_bytes_in} B in per sample, at {self.baud} baud: "
+            f"{self.sample_bytes_in} B in per sample{check}, at {self.baud} baud: "
             f"{100 * self.load(sample_hz, command_hz):.0f} % of the line at "
             f"{sample_hz:g} Hz sampling / {command_hz:g} Hz commands; highest feasible "
             f"command rate {self.max_command_hz(sample_hz):.0f} Hz; the servos themselves "
@@ -124,8 +146,10 @@ def budget(hw: HardwareConfig) -> Budget:
     Budget
         Bytes per command update as the vendor driver sends them (all servos); per sample,
         one Get Position request per Maestro potentiometer as the encoder frames it for its
-        board's protocol (compact 2 B, Pololu protocol 4 B) and its 2-byte reply. InputError
-        for boards a driver cannot serve.
+        board's protocol (compact 2 B, Pololu protocol 4 B) and its 2-byte reply; on a
+        Maestro, one Get Errors (compact 1 B, Pololu protocol 3 B) and its 2-byte reply every
+        :data:`~biobalance.hardware.bus.DEVICE_CHECK_S`. InputError for boards a driver
+        cannot serve.
     """
     bus_bytes = boards.make_bus(hw, NullPort()).bytes_per_update(len(hw.servos))
     n_pots = sum(p.source == "maestro" for p in hw.potentiometers)
@@ -141,4 +165,6 @@ def budget(hw: HardwareConfig) -> Budget:
         sample_bytes_out=request * n_pots,
         sample_bytes_in=maestro.REPLY_BYTES * n_pots,
         servo_update_hz=hw.servo_model.update_rate_hz,
+        check_bytes_out=len(maestro.maestro_get_errors(device)) if maestros else 0,
+        check_bytes_in=maestro.REPLY_BYTES if maestros else 0,
     )

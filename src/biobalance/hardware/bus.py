@@ -35,6 +35,7 @@ import numpy as np
 
 __all__ = [
     "BITS_PER_BYTE",
+    "DEVICE_CHECK_S",
     "BusError",
     "BusTimeoutError",
     "GridLimits",
@@ -53,6 +54,10 @@ __all__ = [
 ]
 
 BITS_PER_BYTE = 10  # a UART byte at 8N1: start bit, 8 data bits, stop bit
+#: [estimate] How often a run reads the servo controller's error register [s]
+#: (:meth:`ServoBus.device_errors`; "check errors continuously", Pololu's Maestro guide,
+#: 5.e "Get Errors"): a fifth of the ~0.5 s a fall of the robot takes, for a few bytes each.
+DEVICE_CHECK_S = 0.1
 
 
 class BusError(Exception):

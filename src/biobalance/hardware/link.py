@@ -335,6 +335,18 @@ class ServoLink(ServoOutput):
             return None
         return self.driver.device_errors()
 
+    def limit_wait_s(self, wait_s: float) -> None:
+        """Wait at most ``wait_s`` for a reply on the servo line from now on (its read
+        timeout, lowered, never raised): where the potentiometers are on another line, the
+        runner's watchdog limits only theirs.
+
+        Parameters
+        ----------
+        wait_s : float
+            The longest wait [s].
+        """
+        _limit_read_timeout(self.driver.port, wait_s)
+
     def slack_and_off(self) -> str | None:
         """The commanded servos to their slack pulse, :meth:`settle_time_s` to get there, then
         off where the protocol can.

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from biobalance.hardware.bus import DEVICE_CHECK_S
+
 if TYPE_CHECKING:
     from biobalance.control.controller import Signals
     from biobalance.hardware.fast_step import CompiledStep
@@ -122,8 +124,8 @@ class ServoOutput(Protocol):
 
     def device_errors(self) -> list[str] | None:
         """The servo controller's error register, read and cleared: the runner reads it
-        before the run (what an idle controller gathered) and after the safe stop (what
-        happened during the run: a Maestro that flags an error also sends its servos home
+        before the run (what an idle controller gathered), during it and after the safe stop
+        (what happened in the run: a Maestro that flags an error also sends its servos home
         [MAESTRO 4.e]).
 
         Returns
@@ -132,6 +134,16 @@ class ServoOutput(Protocol):
             The names of the errors it held (empty: none). None by default: no register.
         """
         return None
+
+    def limit_wait_s(self, wait_s: float) -> None:
+        """Wait at most ``wait_s`` [s] for a reply from now on: the runner's watchdog, before it
+        reads the error register during the run (by default: an output that waits for none).
+
+        Parameters
+        ----------
+        wait_s : float
+            The longest wait [s].
+        """
 
     def realisation_pulses(self, sig: Signals, moment_arms: np.ndarray) -> np.ndarray:
         """One controller sample -> one pulse per servo by the output's own hardware file
@@ -214,6 +226,10 @@ class RunOptions:
         schedule on by its lateness (the loop re-anchors rather than bursts), and the sum of
         those latenesses over the time since the first sample is judged against this, from the
         first second on. One stall of 50 ms costs as much as fifty samples a period late.
+    device_check_s : float
+        Read the servo controller's error register this often during the run [s]
+        (:data:`~biobalance.hardware.bus.DEVICE_CHECK_S`), where the read before the run was
+        answered; an error it names stops the run. 0: only before the run and after the stop.
 
     Raises
     ------
@@ -234,6 +250,7 @@ class RunOptions:
     compiled: bool = True
     # [estimate] a loop that loses a tenth of its time (100 ms a second) to stalls is broken
     max_overrun_fraction: float = 0.1
+    device_check_s: float = DEVICE_CHECK_S
 
     def __post_init__(self) -> None:
         problems = option_problems(
@@ -243,6 +260,8 @@ class RunOptions:
             problems.append(f"joint_limit_deg {self.joint_limit_deg:g} is not in (0, 90] deg")
         if not 0 <= self.max_overrun_fraction <= 1:
             problems.append(f"max_overrun_fraction {self.max_overrun_fraction:g} is not in [0, 1]")
+        if not (math.isfinite(self.device_check_s) and self.device_check_s >= 0):
+            problems.append(f"device_check_s {self.device_check_s:g} must be finite and >= 0")
         if problems:
             raise ValueError("RunOptions: " + "; ".join(problems))
 

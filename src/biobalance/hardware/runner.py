@@ -22,7 +22,8 @@ Lifecycle (the states and transitions of ros2_control's hardware components):
   answer and reads the posture the first commands ramp from (bumpless start);
 - :meth:`Runner.activate` reads (clears) the servo controller's error register
   (``ServoOutput.device_errors``), then runs the fixed-rate loop until the duration is over
-  or a fault;
+  or a fault, reading the register again every ``RunOptions.device_check_s`` where that first
+  read was answered (an error it names is a fault);
 - :meth:`Runner.deactivate` (= :meth:`Runner.safe_stop`) is the one way out, for every fault
   and for a completed run: the servos that were commanded go to their slack position (from
   their ``slack_angle_deg``, ``safety.slack_pulses``), get the time the slowest needs to get
@@ -270,6 +271,8 @@ class Runner:
             "steps": [],
             "overruns": 0,
             "lost_s": 0.0,  # the time the late samples moved the schedule on [s]
+            "device_checks": 0,  # reads of the error register during the run
+            "device_errors_in_run": [],  # what the one that stopped it named
         }
 
     def request_stop(self, reason: str) -> None:
@@ -367,9 +370,19 @@ class Runner:
         self.state = "active"
         # What an idle controller gathered (a Maestro's serial timeout recurs while nothing
         # is sent [MAESTRO 4.e], configure's compiles included) is read, and so cleared, just
-        # before the first sample: the read after the stop then names what happened in the run.
+        # before the first sample: the reads during the run and after the stop then name what
+        # happened in the run.
         self._stats["device_errors_at_start"] = self._device_errors()
         opts = self.opts
+        # During the run, where that read was answered: an error sends every servo home
+        # [MAESTRO 4.e] until the next frame commands it again, a jolt the log does not show,
+        # and the line noise behind it may have changed a target. So an error stops the run.
+        check_every = 0
+        if isinstance(self._stats["device_errors_at_start"], list) and opts.device_check_s:
+            check_every = max(1, round(opts.device_check_s * opts.rate_hz))
+            # A lost reply is then seen at the watchdog, as a sensor's is, not at the line's
+            # own timeout (the potentiometers may be on another line).
+            self.output.limit_wait_s(opts.watchdog_s)
         log = self.log
         shaper = self.shaper
         assert log is not None and shaper is not None
@@ -490,6 +503,15 @@ class Runner:
                 periods.append(t_now - t_prev)
             steps.append(step_s)
             t_prev = t_now
+            if check_every and k % check_every == check_every - 1:
+                errors = output.device_errors()
+                st["device_checks"] += 1
+                if errors:
+                    st["device_errors_in_run"] = errors
+                    raise FaultError(
+                        f"the servo controller reported {', '.join(errors)} at "
+                        f"{t_now - t_origin:.3f} s"
+                    )
             if log.queued >= opts.flush_every:
                 log.flush()
 
@@ -582,6 +604,8 @@ class Runner:
         if "device_errors" in st:
             report.extra["device_errors_at_start"] = st["device_errors_at_start"]
             report.extra["device_errors"] = st["device_errors"]
+            report.extra["device_checks"] = st["device_checks"]
+            report.extra["device_errors_in_run"] = st["device_errors_in_run"]
         try:
             atomic_write(self.log_dir / "timing.json", _json(report))
         except (OSError, InputError) as exc:  # atomic_write says an OSError as InputError
