@@ -118,7 +118,7 @@ def test_ssc_minissc_command():
 
 
 def test_ssc_minissc_convention():
-    # 127 is neutral, 0 / 254 are neutral -/+ range (stated convention, see pololu/minissc.py)
+    # 127 is neutral, 0 / 254 are neutral -/+ range (stated convention, see pololu/wire.py)
     assert p.minissc_value(1500) == 127
     assert p.minissc_value(1000) == 0
     assert p.minissc_value(2000) == 254

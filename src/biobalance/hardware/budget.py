@@ -154,9 +154,7 @@ def budget(hw: HardwareConfig) -> Budget:
     bus_bytes = boards.make_bus(hw, NullPort()).bytes_per_update(len(hw.servos))
     n_pots = sum(p.source == "maestro" for p in hw.potentiometers)
     maestros = [b for b in hw.boards if b.kind == "maestro"]
-    device = None
-    if maestros and maestros[0].protocol != "compact":
-        device = maestros[0].device_number
+    device = boards.maestro_device(maestros[0]) if maestros else None
     request = len(maestro.maestro_get_position(0, device)) if n_pots else 0
     return Budget(
         baud=hw.serial.baud,

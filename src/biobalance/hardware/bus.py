@@ -47,7 +47,6 @@ __all__ = [
     "checked_int",
     "nearest_units",
     "pulse_units",
-    "refuse_unknown",
     "serial_load",
     "target_pulses",
     "write_all",
@@ -399,27 +398,6 @@ class GridLimits:
             self.units[key] = (ulo, uhi)
 
 
-def refuse_unknown(keys: Iterable[int], known: Mapping[int, object], what: str) -> None:
-    """Refuse (ValueError naming it) the first key that is not an int or has no limits.
-
-    Parameters
-    ----------
-    keys : Iterable[int]
-        The keys asked for.
-    known : Mapping[int, object]
-        The keys with limits.
-    what : str
-        The vendor's word for a key ("channel", "servo").
-    """
-    for key in keys:
-        if isinstance(key, bool) or not isinstance(key, int):
-            raise ValueError(f"{what} {key!r}: not an integer {what} number")
-        if key not in known:
-            raise ValueError(
-                f"{what} {key}: no pulse limits are configured for it; refusing to command it"
-            )
-
-
 class ServoBus(abc.ABC):
     """One serial line of servo controllers, as every vendor driver presents it.
 
@@ -583,7 +561,15 @@ class ServoBus(abc.ABC):
         return keys[:n]
 
     def _refuse_unknown(self, keys: Iterable[int]) -> None:
-        refuse_unknown(keys, self._limits_us, self.key_name)
+        """Refuse (ValueError naming it) the first key that is not an int or has no limits."""
+        what = self.key_name
+        for key in keys:
+            if isinstance(key, bool) or not isinstance(key, int):
+                raise ValueError(f"{what} {key!r}: not an integer {what} number")
+            if key not in self._limits_us:
+                raise ValueError(
+                    f"{what} {key}: no pulse limits are configured for it; refusing to command it"
+                )
 
     def _write(self, data: bytes) -> bytes:
         """Write ``data`` to :attr:`port`; :attr:`error` on a short write."""

@@ -267,8 +267,8 @@ class ControlConfig(_Section):
     # ~25 N on a 12 mm horn; the horn turns 28.6 + 4.8 = 33.4 deg past taut at rest.
     pretension_m: Annotated[_Float, Field(ge=0, le=0.01)] = 0.001
     # Time constant of the filtered difference that estimates the joints' velocity from the
-    # potentiometers (sensors.VelocityFilter) [s], either realisation. 0.005 s is the value
-    # the runner always used [estimate: passes the ~1-2 Hz sway, cuts 10-bit steps].
+    # potentiometers (sensors.VelocityFilter) [s], either realisation. [estimate] 0.005 s
+    # passes the ~1-2 Hz sway and cuts the 10-bit steps.
     velocity_filter_s: Annotated[_Float, Field(gt=0, le=1)] = 0.005
     # How the controller's velocity (and angle) is estimated from the potentiometers
     # (hardware/sensors.py): "difference", the filtered difference above, the paper's form

@@ -125,9 +125,8 @@ class DryRunLine(SerialPort):
         """Flush the stream."""
         self.stream.flush()
 
-    def close(self) -> None:
-        """Flush the stream (it stays open: it is usually stdout)."""
-        self.stream.flush()
+    # Closing only flushes: the stream stays open, it is usually stdout.
+    close = flush
 
 
 class ServoLink(ServoOutput):
@@ -208,23 +207,9 @@ class ServoLink(ServoOutput):
         return self.driver.clamped + (0 if fast is None else int(fast.counts[-1]))
 
     def realisation_pulses(self, sig, moment_arms: np.ndarray) -> np.ndarray:
-        """One controller sample -> one pulse per servo, by this hardware file's realisation
-        (``[control]``; :func:`biobalance.hardware.pipeline.command_pulses`): what a
-        :class:`~biobalance.hardware.runner.Runner` given no ``to_pulses`` sends, and what
-        :meth:`compiled_step` computes.
-
-        Parameters
-        ----------
-        sig : Signals
-            The controller's sample (``tau`` [N m], ``stretch_filt`` [m]).
-        moment_arms : numpy.ndarray, shape (6, 3)
-            The muscle model's R [m] (the equilibrium realisation's units).
-
-        Returns
-        -------
-        numpy.ndarray
-            Pulses [us] in ``hw.servos`` order.
-        """
+        """:meth:`~biobalance.hardware.run_options.ServoOutput.realisation_pulses` in ``hw.servos``
+        order, by the file's ``[control]`` realisation (``sig.tau`` [N m], or ``sig.stretch_filt``
+        [m] and R; :func:`biobalance.hardware.pipeline.command_pulses`): :meth:`compiled_step`'s."""
         c = self.hw.control
         return pipeline.command_pulses(
             self.hw, c.realisation, sig, moment_arms, None, c.pretension_m
@@ -240,20 +225,9 @@ class ServoLink(ServoOutput):
         bounds_us: tuple[np.ndarray, np.ndarray] | None,
         n_columns: int,
     ):
-        """The runner's compiled step for these servos (:mod:`biobalance.hardware.fast_step`).
-
-        Parameters
-        ----------
-        cfg, moment_arms, start_us, max_step_us, ramp_commands, bounds_us, n_columns
-            As for :class:`~biobalance.hardware.fast_step.CompiledStep` (this link gives
-            its hardware file, bus and servo keys).
-
-        Returns
-        -------
-        biobalance.hardware.fast_step.CompiledStep
-            Its frames go out through :meth:`write_frame`. TypeError for a bus without a
-            compiled encoding.
-        """
+        """:meth:`~biobalance.hardware.run_options.ServoOutput.compiled_step`, with this link's
+        hardware file, bus and servo keys; its frames go out through :meth:`write_frame`. TypeError
+        for a bus without a compiled encoding."""
         from biobalance.hardware.fast_step import CompiledStep
 
         self._compiled = CompiledStep(
@@ -285,13 +259,8 @@ class ServoLink(ServoOutput):
         write_all(self.driver.port, bytes(frame), self.driver.error)
 
     def send(self, pulses_us: np.ndarray) -> None:
-        """Send one pulse per servo.
-
-        Parameters
-        ----------
-        pulses_us : numpy.ndarray
-            Pulses [us] in ``hw.servos`` order (clamped into each servo's limits).
-        """
+        """:meth:`~biobalance.hardware.run_options.ServoOutput.send`: ``hw.servos`` order, each
+        clamped into its servo's limits."""
         # Marked before the write: a write that fails half-way may have reached the servos.
         self.commanded[:] = True
         self.last_us[:] = pulses_us
@@ -323,28 +292,17 @@ class ServoLink(ServoOutput):
         return safety.slack_settle_s(self.hw, self.last_us, which) + on_the_line
 
     def device_errors(self) -> list[str] | None:
-        """The boards' error register (:meth:`~biobalance.hardware.bus.ServoBus.device_errors`);
-        None on a dry run, where nothing answers.
-
-        Returns
-        -------
-        list of str or None
-            The names of the errors it held, or None.
-        """
+        """:meth:`~biobalance.hardware.run_options.ServoOutput.device_errors`: the boards'
+        (:meth:`~biobalance.hardware.bus.ServoBus.device_errors`); None on a dry run (nothing
+        answers)."""
         if isinstance(self.driver.port, DryRunLine):
             return None
         return self.driver.device_errors()
 
     def limit_wait_s(self, wait_s: float) -> None:
-        """Wait at most ``wait_s`` for a reply on the servo line from now on (its read
-        timeout, lowered, never raised): where the potentiometers are on another line, the
-        runner's watchdog limits only theirs.
-
-        Parameters
-        ----------
-        wait_s : float
-            The longest wait [s].
-        """
+        """:meth:`~biobalance.hardware.run_options.ServoOutput.limit_wait_s`: the servo line's read
+        timeout, lowered, never raised (where the potentiometers are on another line, the runner's
+        watchdog limits only theirs)."""
         _limit_read_timeout(self.driver.port, wait_s)
 
     def slack_and_off(self) -> str | None:
@@ -411,14 +369,8 @@ class _LinePots(AngleSource):
     port: SerialPort
 
     def limit_wait_s(self, wait_s: float) -> None:
-        """Wait at most ``wait_s`` for a reply from now on (the line's read timeout, lowered).
-
-        Parameters
-        ----------
-        wait_s : float
-            The longest wait for a reply [s] (the runner's watchdog: a later reply is a fault
-            anyway).
-        """
+        """:meth:`~biobalance.hardware.sensors.AngleSource.limit_wait_s`: the line's read timeout,
+        lowered."""
         _limit_read_timeout(self.port, wait_s)
 
 
@@ -448,14 +400,8 @@ class AdcPots(_LinePots):
         self.request = ("r " + " ".join(str(p.channel) for p in self.pots) + "\n").encode()
 
     def read_counts(self) -> np.ndarray:
-        """One reading per potentiometer (one request, one reply line).
-
-        Returns
-        -------
-        numpy.ndarray
-            (3,) raw readings, ankle, knee, hip. TimeoutError on a missing, short or
-            malformed reply.
-        """
+        """:meth:`~biobalance.hardware.sensors.AngleSource.read_counts`: one request, one reply
+        line; TimeoutError on a missing, short or malformed reply."""
         self.port.write(self.request)
         reply = self.port.read_until(b"\n", self.MAX_REPLY_BYTES)  # or the read timeout
         parts = reply.split()
@@ -538,14 +484,9 @@ class MaestroPots(_LinePots):
         self.port = port
 
     def read_counts(self) -> np.ndarray:
-        """Get Position of each potentiometer's channel (one request, one reply).
-
-        Returns
-        -------
-        numpy.ndarray
-            (3,) raw readings, 0-1023, ankle, knee, hip. PololuTimeoutError (a TimeoutError)
-            on a missing or short reply.
-        """
+        """:meth:`~biobalance.hardware.sensors.AngleSource.read_counts`: Get Position of each
+        potentiometer's channel (one request, one reply), 0-1023; PololuTimeoutError (a
+        TimeoutError) on a missing or short reply."""
         n = REPLY_BYTES * len(self.pots)
         reply = request_reply(self.port, self.request, "Get Position of the potentiometers", n)
         return np.array([float(reply[i] | (reply[i + 1] << 8)) for i in range(0, n, REPLY_BYTES)])
@@ -565,13 +506,8 @@ class UprightPots(AngleSource):
         self.counts = np.array([p.counts_at_zero for p in _pots(hw, source=None)])
 
     def read_counts(self) -> np.ndarray:
-        """The zero readings.
-
-        Returns
-        -------
-        numpy.ndarray
-            (3,) counts, ankle, knee, hip.
-        """
+        """:meth:`~biobalance.hardware.sensors.AngleSource.read_counts`: the zero readings (each
+        ``counts_at_zero``)."""
         return self.counts.copy()
 
 
@@ -619,7 +555,7 @@ def angle_reader(hw: HardwareConfig, source: AngleSource, period_s: float) -> An
     """Joint angles and velocities from any ``AngleSource``, in the paper's convention.
 
     A reading at either end of its converter's range (0 or the potentiometer's full scale:
-    1023 for a Maestro input, ``full_scale_counts`` for other A/D hardware) means a broken
+    1023 for a Maestro input, its ``counts_max`` for other A/D hardware) means a broken
     wire or a pot past its travel: it raises TimeoutError like a missing reply, so the
     watchdog handles both.
 
@@ -629,8 +565,8 @@ def angle_reader(hw: HardwareConfig, source: AngleSource, period_s: float) -> An
         Gives each potentiometer's calibration.
     source : AngleSource
         Raw readings, ankle, knee, hip; the reader's ``limit_wait_s`` is the source's (this
-        module's readers on a line lower its read timeout; the default waits as it always
-        did).
+        module's readers on a line lower its read timeout; AngleSource's default leaves the
+        wait alone).
     period_s : float
         Sample period [s], for the velocity filter.
 

@@ -3,10 +3,8 @@
 :class:`RunOptions` (duration, the paper's 1000 Hz sample rate [paper 3.1], command rate,
 joint limit, watchdog, step limit, bumpless ramp), :class:`RunReport` (why it stopped, the
 loop's timing, written to ``timing.json``), and :class:`ServoOutput`, the protocol of where
-the pulses go (:class:`biobalance.hardware.link.ServoLink` or a test's recorder). How long
-a safe stop gives the servos to reach their slack position is computed from their travel
-(:func:`biobalance.hardware.safety.slack_settle_s`). The loop itself is
-:class:`biobalance.hardware.runner.Runner`.
+the pulses go (:class:`biobalance.hardware.link.ServoLink` or a test's recorder). The loop
+itself is :class:`biobalance.hardware.runner.Runner`.
 """
 
 from __future__ import annotations
@@ -85,12 +83,8 @@ class ServoOutput(Protocol):
     """Where servo pulses go: the robot's servos (:class:`biobalance.hardware.link.ServoLink`)
     or a recorder in a test.
 
-    ``send(pulses_us)`` takes one pulse [us] per configured servo; ``slack_and_off()`` sends
-    every commanded servo to its slack pulse, waits for the slowest to get there
-    (:func:`biobalance.hardware.safety.slack_settle_s`, from the pulses it was last sent), then
-    switches them off, and may return a note for the stop's reason (servos it could not
-    switch off). An output derives from this class; what it does not give has the default
-    below (a test's recorder: no realisation of its own, no compiled step, no wait).
+    An output derives from this class; what it does not give has the default below (a
+    test's recorder: no realisation of its own, no compiled step, no wait).
 
     Attributes
     ----------
@@ -113,12 +107,14 @@ class ServoOutput(Protocol):
         ...
 
     def slack_and_off(self) -> str | None:
-        """Every commanded servo to its slack pulse, then off where it can be.
+        """Every commanded servo to its slack pulse, a wait for the slowest to get there
+        (:func:`biobalance.hardware.safety.slack_settle_s`, from the pulses it was last sent),
+        then off where it can be.
 
         Returns
         -------
         str or None
-            A note for the stop's reason, or None.
+            A note for the stop's reason (servos it could not switch off), or None.
         """
         ...
 

@@ -530,21 +530,6 @@ class Runner:
             raise FaultError("compiled step: the pipeline's input is not finite")
         self._limit_fault(-1 - code, q)
 
-    def deactivate(self, reason: str) -> str:
-        """active/inactive -> stopped: the safe stop (:meth:`safe_stop`).
-
-        Parameters
-        ----------
-        reason : str
-            Why ("completed" or the fault).
-
-        Returns
-        -------
-        str
-            The reason with what the stop had to say.
-        """
-        return self.safe_stop(reason)
-
     def run(self) -> RunReport:
         """configure, activate, deactivate: the whole run, stopped safely whatever happens.
 
@@ -658,6 +643,10 @@ class Runner:
         self.state = "stopped"
         self._stop_reason = "; ".join([reason, *notes])
         return self._stop_reason
+
+    # The lifecycle's active/inactive -> stopped is the safe stop itself: one method under
+    # two names, so there is no second way out to keep equal.
+    deactivate = safe_stop
 
 
 def fault_reason(exc: BaseException) -> str:

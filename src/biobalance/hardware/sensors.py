@@ -33,12 +33,10 @@ ankle, knee, hip: the Maestro's analog inputs, the emulator, or any other A/D ha
 (write a class with that one method).
 
 The A/D line. The paper read its potentiometers through a UEI PD2-MF board (a PCI card, read
-through its vendor's driver). For A/D hardware reached over a serial line (a microcontroller
-bridge, or the second pty of ``biobalance emulate``, ``<link>.adc``, which serves a hardware
-file's ``adc`` potentiometers), the exchange is the one
-:class:`biobalance.hardware.emulator.AdcHandler` defines: ASCII lines, request
-``r 0 1 2\n`` (the channels), reply ``11878 11902 11870\n`` (their readings), ``?\n`` for a
-bad request. ``biobalance.hardware.link.AdcPots`` is the host's side.
+through its vendor's driver). A/D hardware reached over a serial line (a microcontroller
+bridge, or ``biobalance emulate``'s ``<link>.adc``) speaks the line protocol of
+:class:`biobalance.hardware.emulator.AdcHandler`; ``biobalance.hardware.link.AdcPots`` is the
+host's side.
 """
 
 from __future__ import annotations
@@ -124,11 +122,8 @@ class Calibration:
         float or numpy.ndarray
             ``sign * (counts - counts_at_zero) * deg_per_count`` [deg].
         """
-        return (
-            self.sign
-            * (np.asarray(counts, dtype=float) - self.counts_at_zero)
-            * (self.deg_per_count)
-        )
+        c = np.asarray(counts, dtype=float)
+        return self.sign * (c - self.counts_at_zero) * self.deg_per_count
 
     def counts(self, degrees: float | np.ndarray) -> float | np.ndarray:
         """The inverse of :meth:`degrees`: the reading a joint angle gives.
@@ -143,9 +138,8 @@ class Calibration:
         float or numpy.ndarray
             The reading [counts], unrounded.
         """
-        return self.counts_at_zero + self.sign * np.asarray(degrees, dtype=float) / (
-            self.deg_per_count
-        )
+        d = np.asarray(degrees, dtype=float)
+        return self.counts_at_zero + self.sign * d / self.deg_per_count
 
 
 def two_point(counts_a: float, deg_a: float, counts_b: float, deg_b: float) -> Calibration:

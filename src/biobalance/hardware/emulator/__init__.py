@@ -4,13 +4,9 @@ The emulator opens a pty pair and makes ``link`` a symlink to its slave end, so 
 ``link`` exactly as it would open /dev/ttyACM0. It then runs in real time, every millisecond:
 
 1. reads the bytes that arrived and decodes them with the configured protocol's decoder,
-2. obeys them as the board would. A Maestro (:class:`MaestroState`) is emulated as its User's
-   Guide defines it [MAESTRO = Pololu Maestro Servo Controller User's Guide, sections 4.b, 4.e,
-   5.c, 5.e, 5.f]: targets clamped to each channel's min/max, Set Speed / Set Acceleration
-   ramps, Get Position answering the pulse being sent (or a potentiometer's 10-bit reading),
-   Get Moving State, Get Errors with the serial error bits (cleared on read), Go Home, Get
-   Script Status, the serial timeout, and on every error all servos to their home setting
-   (off unless configured),
+2. obeys them as the board would: a Maestro is :class:`MaestroState`, as its User's Guide
+   [MAESTRO = Pololu Maestro Servo Controller User's Guide] defines it (the commands and
+   sections: :mod:`~biobalance.hardware.emulator.maestro_board`),
 3. queues the replies and writes them when the line can take them (:class:`OutputFifo`):
    a client that does not read its replies can never crash the emulator,
 4. advances the robot's physics by one tick: any object with the

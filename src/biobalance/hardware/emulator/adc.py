@@ -29,7 +29,7 @@ ADC_LINE_MAX_BYTES = 64
 class AdcHandler:
     """The "other A/D hardware" (``source = "adc"`` potentiometers) on a line of its own.
 
-    Protocol (ASCII lines; ours, the paper's UEI board sits on a PCI bus, not a serial line):
+    Protocol (ASCII lines, ours: see the module's docstring):
 
     * request ``r`` followed by channel numbers, each after one space, ending in ``\\n``
       (a ``\\r`` before it is ignored): ``r 0 1 2\\n``. A bare ``r\\n`` names every channel

@@ -4,9 +4,9 @@
 Servo Controller User's Guide, sections 4.b, 4.e, 5.c, 5.e, 5.f]: targets clamped to each
 channel's min/max, the Set Speed / Set Acceleration ramps advanced every 10 ms, Get Position
 (the pulse being sent, or an analog input's 10-bit reading), Get Moving State, Get Errors
-(cleared on read), Go Home, Get Script Status, the serial timeout, and on every error all
-servos to their home setting. The constants are the Maestro's own numbers, each with its
-source.
+(the serial error bits, cleared on read), Go Home, Get Script Status, the serial timeout, and
+on every error all servos to their home setting (off unless configured). The constants are
+the Maestro's own numbers, each with its source.
 """
 
 from __future__ import annotations

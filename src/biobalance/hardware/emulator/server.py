@@ -151,13 +151,11 @@ def open_link(link: Path) -> tuple[int, int]:
             os.set_blocking(master, False)
             link.parent.mkdir(parents=True, exist_ok=True)
             os.symlink(os.ttyname(slave), link)
-        except FileExistsError:
-            os.close(master)
-            os.close(slave)
-            raise InputError(_in_use(link)) from None
         except OSError as exc:
             os.close(master)
             os.close(slave)
+            if isinstance(exc, FileExistsError):
+                raise InputError(_in_use(link)) from None
             raise InputError(f"{link}: cannot make the link ({exc.strerror or exc})") from None
         lock.record(os.ttyname(slave))
     except BaseException:

@@ -57,7 +57,6 @@ __all__ = [
     "equilibrium_windings",
     "grid_pulses",
     "posture_pulses",
-    "pulse_of_contraction",
     "torque_pulses",
     "torque_servo",
     "torque_stages",
@@ -91,23 +90,6 @@ def contraction_stages(c: np.ndarray, i: int, wound_m: float) -> tuple[float, fl
     shaft = horn * GEAR_RATIO
     raw = c[i, C_NEUTRAL] + c[i, C_DIRECTION] * c[i, C_US_PER_DEG] * shaft
     return horn, shaft, raw, min(max(raw, c[i, C_MIN]), c[i, C_MAX])
-
-
-@njit(cache=True, nogil=True, inline="always")
-def pulse_of_contraction(c: np.ndarray, i: int, wound_m: float) -> float:
-    """Stages 6-8 for one servo: the clamped pulse [us] of :func:`contraction_stages`.
-
-    Parameters
-    ----------
-    c, i, wound_m
-        As for :func:`contraction_stages`.
-
-    Returns
-    -------
-    float
-        The pulse [us], clamped to [min_us, max_us].
-    """
-    return contraction_stages(c, i, wound_m)[3]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -163,7 +145,7 @@ def torque_pulses(
     out: np.ndarray,
 ) -> None:
     """Fig. 5 for every servo: joint torques [N m] -> pulses [us] (:func:`torque_servo`,
-    then stages 6-8, :func:`pulse_of_contraction`).
+    then stages 6-8, :func:`contraction_stages`).
 
     Parameters
     ----------
@@ -173,7 +155,7 @@ def torque_pulses(
         Receives the clamped pulses [us].
     """
     for i in range(c.shape[0]):
-        out[i] = pulse_of_contraction(c, i, torque_servo(c, spring, tau, q, correct, i)[3])
+        out[i] = contraction_stages(c, i, torque_servo(c, spring, tau, q, correct, i)[3])[3]
 
 
 #: The columns of :func:`torque_stages`: Fig. 5's stages per servo.
@@ -278,11 +260,11 @@ def winding_pulses(c: np.ndarray, windings_m: np.ndarray, out: np.ndarray) -> No
     windings_m : numpy.ndarray, shape (n_servos,)
         The contraction each servo winds into its element [m].
     out : numpy.ndarray, shape (n_servos,)
-        Receives the clamped pulses [us] (:func:`pulse_of_contraction`); may be
+        Receives the clamped pulses [us] (:func:`contraction_stages`); may be
         ``windings_m`` itself.
     """
     for i in range(c.shape[0]):
-        out[i] = pulse_of_contraction(c, i, windings_m[i])
+        out[i] = contraction_stages(c, i, windings_m[i])[3]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -304,7 +286,7 @@ def posture_pulses(c: np.ndarray, stretch_m: float, q: np.ndarray, out: np.ndarr
     """
     for i in range(c.shape[0]):
         j = int(c[i, C_JOINT])
-        out[i] = pulse_of_contraction(c, i, stretch_m + c[i, C_SIDE] * c[i, C_ARM] * q[j])
+        out[i] = contraction_stages(c, i, stretch_m + c[i, C_SIDE] * c[i, C_ARM] * q[j])[3]
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -90,19 +90,26 @@ def equilibrium_contraction(
         ``max(travel + pretension + a_j s_f / |R|, 0)`` per servo [m], ``cfg.servos`` order
         (``pulses.equilibrium_windings``, the loop's own kernel).
     """
+    return _equilibrium(equilibrium_windings, cfg, stretch_filt, moment_arms, pretension_m)
+
+
+def _equilibrium(
+    kernel,
+    cfg: HardwareConfig,
+    stretch_filt: ArrayLike,
+    moment_arms: ArrayLike,
+    pretension_m: float,
+) -> np.ndarray:
+    """``kernel`` (a :mod:`~biobalance.hardware.pipeline.pulses` function of the equilibrium
+    realisation) on the file's servos, its inputs checked: one value per servo."""
     a = ServoArrays.of(cfg)
-    s_f, r_m = _check_equilibrium(stretch_filt, moment_arms)
-    out = np.empty(a.joint_index.size)
-    equilibrium_windings(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
-    return out
-
-
-def _check_equilibrium(stretch_filt: ArrayLike, moment_arms: ArrayLike):
     s_f = np.asarray(stretch_filt, dtype=float)
     r_m = np.asarray(moment_arms, dtype=float)
     if s_f.shape != (6,) or r_m.shape != (6, 3) or not np.all(np.isfinite(s_f)):
         raise ValueError("equilibrium: need s_f (6,) finite and R (6, 3)")
-    return s_f, r_m
+    out = np.empty(a.joint_index.size)
+    kernel(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
+    return out
 
 
 def equilibrium_pulses(
@@ -126,11 +133,7 @@ def equilibrium_pulses(
     numpy.ndarray
         One pulse per servo [us], ``cfg.servos`` order.
     """
-    a = ServoArrays.of(cfg)
-    s_f, r_m = _check_equilibrium(stretch_filt, moment_arms)
-    out = np.empty(a.joint_index.size)
-    equilibrium_kernel(a.pipeline_table, spring_row(cfg, pretension_m), s_f, r_m, out)
-    return out
+    return _equilibrium(equilibrium_kernel, cfg, stretch_filt, moment_arms, pretension_m)
 
 
 def command_pulses(

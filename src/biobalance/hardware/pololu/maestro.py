@@ -4,7 +4,7 @@ Wire facts relied on [MAESTRO 5.c "Command Protocols", 5.e "Serial Servo Command
 
 * A command byte has its most significant bit set, data bytes have it clear (7 bits each);
   the only exception is the Mini SSC command (0xFF), whose two data bytes may be 0-254
-  (:mod:`biobalance.hardware.pololu.minissc`).
+  (:mod:`biobalance.hardware.pololu.wire`).
 * Compact protocol: ``cmd, data...``. Pololu protocol: ``0xAA, device number, cmd & 0x7F,
   data...``; only the Maestro whose device number matches obeys, the other Pololu devices
   ignore it. With "detect baud rate" a lone 0xAA is the baud-rate indication byte.

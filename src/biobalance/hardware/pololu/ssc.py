@@ -116,7 +116,7 @@ ABSOLUTE_UNITS_PER_US = 2
 ABSOLUTE_STEP_US = 1 / ABSOLUTE_UNITS_PER_US
 #: Default Set Parameters range (bits 0-4) [SSC "Command 0"; FORUM].
 SSC_DEFAULT_RANGE = 15
-#: Mini SSC convention used for the 8-servo controller (see :mod:`.minissc`).
+#: Mini SSC convention used for the 8-servo controller (see :mod:`.wire`).
 SSC_MINISSC_NEUTRAL_US = NOMINAL_NEUTRAL_US  # 1500 us
 SSC_MINISSC_RANGE_90_US = NOMINAL_RANGE_US  # 500 us: 1000-2000 us
 SSC_MINISSC_RANGE_180_US = 1000.0  # 500-2500 us [FORUM "... Controller - 180 degrees"]
@@ -337,7 +337,7 @@ class SscDecoder(Decoder):
     """Incremental decoder of what Pololu Serial 8-servo controllers receive: Mini SSC II
     (0xFF) and Pololu-mode (0x80) commands on one line, for any number of boards [SSC].
 
-    Mini SSC commands get ``pulse_us`` by the :mod:`.minissc` convention: servo numbers
+    Mini SSC commands get ``pulse_us`` by the convention of :mod:`.wire`: servo numbers
     16N+0..7 over ``minissc_range_90_us``, 16N+8..15 over ``minissc_range_180_us``, around
     ``minissc_neutral_us``. Pololu-mode absolute positions outside 500-5500, or an 8-bit
     position whose data 1 is not 0 or 1, are malformed.
@@ -512,7 +512,7 @@ class SscBoard:
     @property
     def pulse_step_us(self) -> float:
         """The board's pulse resolution [us]: 0.5 in Pololu mode; range / 127 in Mini SSC
-        (3.94 us over 90 degrees, 7.87 us over 180) [SSC; :mod:`.minissc`]."""
+        (3.94 us over 90 degrees, 7.87 us over 180) [SSC; :mod:`.wire`]."""
         if self.protocol == "pololu":
             return ABSOLUTE_STEP_US
         return minissc_step_us(self.minissc_range_us)
