@@ -27,8 +27,9 @@ stays cheap (no numba, no MuJoCo) until one is needed::
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from biobalance.config.extras import attach as _attach
 
 __version__ = "0.1.0"
 
@@ -68,34 +69,38 @@ def _numba_cache_dir() -> None:
 _numba_cache_dir()
 
 
-# public name -> the module that defines it
+# public name -> the module that defines it, relative to this package
 _API = {
-    "InputError": "biobalance.config.errors",
-    "Params": "biobalance.config.params",
-    "load_params": "biobalance.config.params",
-    "JOINTS": "biobalance.config.params",
-    "MUSCLES": "biobalance.config.params",
-    "Robot": "biobalance.config.robot",
-    "load_robot": "biobalance.config.robot",
-    "controller_step": "biobalance.control.controller",
-    "configure": "biobalance.control.controller",
-    "Trajectory": "biobalance.trajectory",
-    "COLUMNS": "biobalance.trajectory",
-    "Plant": "biobalance.sim.plant",
-    "MujocoPlant": "biobalance.sim.mujoco_plant",
-    "ServoTwinPlant": "biobalance.sim.twin",
-    "ServoOptions": "biobalance.sim.twin",
-    "build_plant": "biobalance.sim.factory",
-    "simulate": "biobalance.sim.loop",
-    "run_trials": "biobalance.experiments.trials",
-    "summarize": "biobalance.analysis.outcome",
-    "write_run": "biobalance.io.run_folder",
-    "read_trajectory_csv": "biobalance.io.trajectory_csv",
-    "load_run": "biobalance.io.run_data",
-    "load_sweep": "biobalance.io.run_data",
-    "load_hardware": "biobalance.hardware.config",
+    "InputError": "config.errors",
+    "Params": "config.params",
+    "load_params": "config.params",
+    "JOINTS": "config.params",
+    "MUSCLES": "config.params",
+    "Robot": "config.robot",
+    "load_robot": "config.robot",
+    "controller_step": "control.controller",
+    "configure": "control.controller",
+    "Trajectory": "trajectory",
+    "COLUMNS": "trajectory",
+    "Plant": "sim.plant",
+    "MujocoPlant": "sim.mujoco_plant",
+    "ServoTwinPlant": "sim.twin",
+    "ServoOptions": "sim.twin",
+    "build_plant": "sim.factory",
+    "simulate": "sim.loop",
+    "run_trials": "experiments.trials",
+    "summarize": "analysis.outcome",
+    "write_run": "io.run_folder",
+    "read_trajectory_csv": "io.trajectory_csv",
+    "load_run": "io.run_data",
+    "load_sweep": "io.run_data",
+    "load_hardware": "hardware.config",
 }
 
+# PEP 562: each name imported from its module on first use. __all__ is written out (the same
+# names, and __version__) because linters and type checkers read only a literal one: it is what
+# makes the imports below re-exports.
+__getattr__, __dir__ = _attach(__name__, _API)[:2]
 __all__ = [
     "COLUMNS",
     "JOINTS",
@@ -140,16 +145,3 @@ if TYPE_CHECKING:
     from biobalance.sim.plant import Plant
     from biobalance.sim.twin import ServoOptions, ServoTwinPlant
     from biobalance.trajectory import COLUMNS, Trajectory
-
-
-def __getattr__(name: str) -> Any:
-    """Import a public name on first use (PEP 562)."""
-    if name in _API:
-        value = getattr(importlib.import_module(_API[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'biobalance' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_API))

@@ -29,6 +29,14 @@ def test_the_readme_names_import_from_the_top() -> None:
     assert write_run.__module__ == "biobalance.io.run_folder"
 
 
+def test_the_top_level_all_names_every_lazy_name_and_the_version() -> None:
+    """``__all__`` is written out for linters; it must name what ``__getattr__`` serves."""
+    assert set(biobalance.__all__) == {*biobalance._API, "__version__"}
+    assert "simulate" in dir(biobalance)
+    with pytest.raises(AttributeError, match=r"^module 'biobalance' has no attribute 'nope'$"):
+        _ = biobalance.nope
+
+
 def test_subpackages_reexport_their_main_names() -> None:
     import biobalance.analysis
     import biobalance.config

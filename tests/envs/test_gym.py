@@ -137,6 +137,26 @@ def test_truncation_at_the_duration_and_reset_options():
         env.reset(options={"q0": [0, 0, 0]})
 
 
+def test_a_reused_twin_env_repeats_fresh_ones_byte_for_byte():
+    """Each reset starts the twin afresh (servos switched off, commands from the start): two
+    episodes on one StandTwin env log what the same episodes on two fresh envs log."""
+    updates = {"simulation.duration_s": 0.1}
+
+    def episode(env, seed):
+        obs, _ = env.reset(seed=seed)
+        policy = PaperController(env.unwrapped.params)
+        while True:
+            obs, _, terminated, truncated, _ = env.step(policy(obs))
+            if terminated or truncated:
+                return env.unwrapped.trajectory().log
+
+    env = gym.make("biobalance/StandTwin-v0", updates=updates)
+    reused = [episode(env, seed) for seed in (1, 2)]
+    fresh = [episode(gym.make("biobalance/StandTwin-v0", updates=updates), s) for s in (1, 2)]
+    for a, b in zip(reused, fresh, strict=True):
+        assert a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
 def test_the_example_runs_both_policies():
     r = subprocess.run(
         [sys.executable, str(EXAMPLE), "--duration", "0.3"],

@@ -36,7 +36,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.sim.disturbances import Disturbances
-from biobalance.sim.mujoco_plant import build_model, foot_and_trunk_bodies, link_bodies
+from biobalance.sim.mujoco_plant import MujocoPlant, foot_and_trunk_bodies, link_bodies, sole_x
 from biobalance.trajectory import Trajectory
 
 __all__ = [
@@ -64,20 +64,10 @@ def sole_extent(robot: Robot) -> tuple[float, float]:
     -------
     heel_x, toe_x : float
         Heel and toe x in the foot frame [m] (a box's half length, another geom's bounding
-        radius, about its centre); nan without colliding geoms.
+        radius, about its centre); nan without colliding geoms
+        (:func:`~biobalance.sim.mujoco_plant.sole_x`).
     """
-    m = robot.model
-    foot, _ = foot_and_trunk_bodies(m)
-    xs = []
-    for g in range(m.ngeom):
-        if m.geom_bodyid[g] == foot and (m.geom_contype[g] or m.geom_conaffinity[g]):
-            half = (
-                m.geom_size[g, 0]
-                if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-                else (m.geom_rbound[g])
-            )
-            xs += [m.geom_pos[g, 0] - half, m.geom_pos[g, 0] + half]
-    return (min(xs), max(xs)) if xs else (float("nan"), float("nan"))
+    return sole_x(robot.model)
 
 
 def fixed_feet_reaction(traj: Trajectory, robot: Robot, p: Params) -> np.ndarray:
@@ -211,11 +201,9 @@ def _by_mujoco(
     feet, ``cfrc_int`` (a moment about the robot's centre of mass c, then a force), and
     x_cop = c_x - (M_y + c_z F_x) / F_z. ~12 us a sample; for robots :func:`_closed_form`
     does not describe."""
-    model = build_model(robot, p.with_updates({"simulation.muscles": "sampled"}))
-    data = mujoco.MjData(model)
-    qidx = np.array([model.jnt_qposadr[model.joint(j).id] for j in ("ankle", "knee", "hip")])
-    didx = np.array([model.jnt_dofadr[model.joint(j).id] for j in ("ankle", "knee", "hip")])
-    foot, _ = foot_and_trunk_bodies(model)
+    plant = MujocoPlant.build(robot, p.with_updates({"simulation.muscles": "sampled"}))
+    model, data, qidx, didx = plant.model, plant.data, plant.qpos_index, plant.dof_index
+    foot = plant.meta["foot_body"]
     dist = Disturbances(model, p, traj.period) if p.disturbances.active() else None
     out = np.empty((len(q), 3))
     for k in range(len(q)):

@@ -497,6 +497,11 @@ def load_params(path: str | Path | None = None) -> Params:
 # --- arrays for the blocks, units converted once -------------------------------------------
 
 
+def _k_pass_n_per_m(p: Params) -> np.ndarray:
+    """K_pass [N/m] of each muscle, from the file's N/mm: the one N/mm -> N/m conversion."""
+    return np.array(p.muscles.passive_stiffness_N_per_mm) * 1000.0
+
+
 def moment_arms(p: Params) -> np.ndarray:
     """The moment-arm matrix R [paper App. A; SPEC 2].
 
@@ -528,8 +533,7 @@ def muscle_gains(p: Params) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
         K_act = ``active_to_passive_stiffness`` x K_pass [N/m] and B_act [N s/m], with
         B = ``damping_to_stiffness_s`` x K.
     """
-    n_per_mm_to_n_per_m = 1000.0
-    k_pass = np.array(p.muscles.passive_stiffness_N_per_mm) * n_per_mm_to_n_per_m
+    k_pass = _k_pass_n_per_m(p)
     k_act = p.muscles.active_to_passive_stiffness * k_pass
     c = p.muscles.damping_to_stiffness_s
     if not p.muscles.passive:
@@ -553,5 +557,4 @@ def cross_section_cm2(p: Params) -> np.ndarray:
     numpy.ndarray, shape (6,)
         Area [cm^2] of each muscle.
     """
-    k_n_per_m = np.array(p.muscles.passive_stiffness_N_per_mm) * 1000.0
-    return k_n_per_m / p.muscles.stiffness_per_area_N_per_m_per_cm2
+    return _k_pass_n_per_m(p) / p.muscles.stiffness_per_area_N_per_m_per_cm2

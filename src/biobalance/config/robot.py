@@ -61,16 +61,15 @@ def route_mujoco_warnings() -> None:
     warning as a :class:`MujocoWarning`, attributed to the Python line that called MuJoCo,
     unless another handler is installed already (the user's wins). It also switches off the
     default log handler's file output while that file is the relative ``MUJOCO_LOG.TXT``
-    (``mujoco.MjLogConfig``, MuJoCo >= 3.10), so that nothing MuJoCo logs lands in the working
-    directory. Called once when this module is imported; calling it again does nothing new.
+    (``mujoco.MjLogConfig``), so that nothing MuJoCo logs lands in the working directory.
+    Called once when this module is imported; calling it again does nothing new.
     """
     if mujoco.get_mju_user_warning() is None:
         mujoco.set_mju_user_warning(_warn)
-    if hasattr(mujoco, "MjLogConfig"):
-        config = mujoco.MjLogConfig.get()
-        if config.logto_file and config.logfile == "MUJOCO_LOG.TXT":
-            config.logto_file = False
-            config.set()
+    config = mujoco.MjLogConfig.get()
+    if config.logto_file and config.logfile == "MUJOCO_LOG.TXT":
+        config.logto_file = False
+        config.set()
 
 
 route_mujoco_warnings()

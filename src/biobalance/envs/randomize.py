@@ -167,18 +167,16 @@ class Randomization:
         Draw
             The values, sorted into parameters, body scales and hardware.
         """
+
+        def one(kind: str, v: Any) -> Any:
+            return float(rng.uniform(*v)) if kind == "uniform" else v[int(rng.integers(len(v)))]
+
         values: dict[str, Any] = {}
         for key, (kind, v) in self.ranges.items():
-            if kind == "uniform":
-                lo, hi = v
-                values[key] = float(rng.uniform(lo, hi))
+            if key == SLACK_KEY:  # one draw per servo (the key needs the twin: servos)
+                values[key] = [one(kind, v) for _ in self.servos]
             else:
-                values[key] = v[int(rng.integers(len(v)))]
-            if key == SLACK_KEY:  # one draw per servo
-                values[key] = [values[key]] + [
-                    float(rng.uniform(*v)) if kind == "uniform" else v[int(rng.integers(len(v)))]
-                    for _ in self.servos[1:]
-                ]
+                values[key] = one(kind, v)
         return self.apply(values)
 
     def apply(self, values: Mapping[str, Any]) -> Draw:

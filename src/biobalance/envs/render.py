@@ -17,7 +17,6 @@ there is one.
 from __future__ import annotations
 
 import os
-import struct
 import subprocess
 import sys
 import tempfile
@@ -377,7 +376,7 @@ def _read_states(m: Any, d: Any) -> Iterator[Any]:
     """``d`` at each ``qpos`` read from stdin (nq float64), until stdin ends."""
     size = 8 * m.nq
     while len(raw := sys.stdin.buffer.read(size)) == size:
-        d.qpos[:] = struct.unpack(f"{m.nq}d", raw)
+        d.qpos[:] = np.frombuffer(raw)
         yield d
 
 

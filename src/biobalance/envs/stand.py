@@ -244,17 +244,17 @@ class StandEnv(gym.Env):
         extra = self.plant.extra_columns
         self.columns = (*COLUMNS, *extra, *(DISTURBANCE_COLUMNS if self._dist_on else ()))
 
-    def _episode_plant(self, draw: Draw | None) -> None:
+    def _episode_plant(self, draw: Draw) -> None:
         """A fresh plant for the episode's parameters, the draw's unknowns applied."""
         hw = self._hw
-        if draw is not None and draw.hardware:
+        if draw.hardware:
             from biobalance.sim.twin import ServoTwinPlant
 
             physical = physical_hardware(hw, Deviation.from_keys(draw.hardware))
             self.plant = ServoTwinPlant.build(self.robot, self.params, hw, physical=physical)
         else:
             self.plant = build_plant(self.params, self.robot, hw)
-        if draw is not None and draw.bodies:
+        if draw.bodies:
             self.plant.scale_bodies(draw.bodies)
 
     def reset(
@@ -294,10 +294,6 @@ class StandEnv(gym.Env):
         self.draw = draw
         if draw is not None:
             self._episode_plant(draw)  # the episode's plant, friction and unknowns
-        elif self.kind == "twin" and self._k > 0:
-            # ServoTwinPlant.reset restarts the robot and the command clock but leaves the
-            # servos where the last episode left them; a fresh twin starts from neutral.
-            self._episode_plant(None)
         self._columns(self.params)
         q0 = np.array(options.get("q_rad", self.params.initial.q_rad), dtype=float)
         qd0 = np.array(options.get("qd_rad_s", self.params.initial.qd_rad_s), dtype=float)

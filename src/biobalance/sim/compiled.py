@@ -116,15 +116,9 @@ def void_pointer(typingctx, address):
     return sig, codegen
 
 
-# More of MuJoCo's C functions as external symbols (sim.compiled loads the library and
-# declares mj_step): the kernel is cached, not recompiled per process.
 _MJ_FORWARD = types.ExternalFunction("mj_forward", types.void(types.voidptr, types.voidptr))
-# mj_step is mj_forward then the integrator (after checks that, with autoreset off, only
-# warn). After the contact columns' mj_forward at the sample instant, the first step of the
-# period starts from the same qpos and qvel, so its position and velocity stages (kinematics,
-# collision, constraint rows: about half of a step) would recompute the same numbers:
-# mj_forwardSkip(mjSTAGE_VEL) and the integrator alone give the same bytes for less
-# (tests/sim/test_twin_engine.py checks them against the Python twin's plain mj_step).
+# The first step after the contact columns' mj_forward skips what that forward did (module
+# docstring, FINISH).
 _MJ_FORWARD_SKIP = types.ExternalFunction(
     "mj_forwardSkip", types.void(types.voidptr, types.voidptr, types.intc, types.intc)
 )
@@ -398,15 +392,13 @@ def run_compiled(
     """
     stage = plant.compiled_stage()
     mp, actuator = stage.physics, stage.actuator
-    servos = _NO_SERVOS if stage.servos is None else stage.servos
+    s = _NO_SERVOS if stage.servos is None else stage.servos
     m, d = mp.model, mp.data
     n = log.shape[0]
     contact = mp.feet == "contact"
     extra = mp.extra_columns
     pitch_col = extra.index("foot_pitch_rad") if "foot_pitch_rad" in extra else -1
-    cable = int(mp.meta["cable"][0]) if "cable" in mp.meta else -1
-    cable_k = float(mp.meta["cable"][1]) if "cable" in mp.meta else 0.0
-    cable_rest = float(mp.meta["cable"][2]) if "cable" in mp.meta else 0.0
+    cable, cable_k, cable_rest = mp.meta.get("cable", (-1, 0.0, 0.0))  # -1: no cable
     with_dist = dist is not None
     noise = np.zeros((0, 3))
     forces = np.zeros((0, 3))
@@ -425,7 +417,6 @@ def run_compiled(
             xfrc_samples = np.zeros((n, m.nbody, 6))
             for k in range(n):
                 forces[k] = dist.forces(k * cfg.period, xfrc_samples[k])
-    s = servos
     ints = np.array(
         [
             mp.substeps,
@@ -494,7 +485,8 @@ def run_compiled(
         log,
         fall_rad,
     )
-    stage.finish(rows)
+    if stage.finish is not None:
+        stage.finish(rows)
     if with_dist:
         dist.k = rows
     return rows, code

@@ -101,28 +101,6 @@ class Disturbances:
         self.history = np.zeros((2, self.delay_samples + 1, 3))
         self.k = 0
 
-    @property
-    def active(self) -> bool:
-        """Whether any disturbance acts (``DisturbanceParams.active``)."""
-        return self.p.disturbances.active()
-
-    def floor_accel(self, t: float) -> float:
-        """The floor's acceleration along x at a time.
-
-        Parameters
-        ----------
-        t : float
-            Time [s].
-
-        Returns
-        -------
-        float
-            Sum of the pulses active at ``t`` [m/s^2].
-        """
-        return sum(
-            a for start, dur, a in self.p.disturbances.floor_accel if start <= t < start + dur
-        )
-
     def forces(self, t: float, xfrc: np.ndarray) -> tuple[float, float, float]:
         """The external forces of the sample at a time, held over the sample.
 
@@ -140,7 +118,7 @@ class Disturbances:
         push_fx, push_fz : float
             Total push force, x and z [N].
         floor_accel : float
-            The floor's acceleration [m/s^2].
+            The floor's acceleration [m/s^2]: the sum of the pulses active at ``t``.
         """
         xfrc[:] = 0.0
         fx = fz = 0.0
@@ -150,7 +128,8 @@ class Disturbances:
                 xfrc[bid, 2] += push.force_N[1]
                 fx += push.force_N[0]
                 fz += push.force_N[1]
-        a = self.floor_accel(t)
+        pulses = self.p.disturbances.floor_accel
+        a = sum(accel for start, dur, accel in pulses if start <= t < start + dur)
         if a:
             xfrc[:, 0] -= self.model.body_mass * a  # inertial force in the floor's frame
         return fx, fz, a
@@ -159,7 +138,7 @@ class Disturbances:
         """The sensor noise of the next ``n`` samples, drawn as :meth:`measured` draws it.
 
         The generator's draws in :meth:`measured`'s order (three per sample), for a loop
-        that adds them itself (the compiled twin); the generator advances as if
+        that adds them itself (the compiled engine); the generator advances as if
         :meth:`measured` had run ``n`` times.
 
         Parameters
@@ -223,7 +202,7 @@ def sensor_errors(
 ) -> None:
     """Sample k's reading: the true angles plus bias and noise, then the feedback delay.
 
-    The one form of :meth:`Disturbances.measured`, which the compiled twin calls too.
+    The one form of :meth:`Disturbances.measured`, which the compiled engine calls too.
 
     Parameters
     ----------

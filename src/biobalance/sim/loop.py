@@ -152,16 +152,10 @@ def _check_cases() -> list[tuple[Params, Plant, Plant]]:
     from biobalance.config.robot import load_robot
     from biobalance.hardware.config import example_path, load_hardware
 
-    robot, base = load_robot(), load_params()
-    sim = base.simulation.model_copy(update={"duration_s": _CHECK_DURATION_S})
-    fixed = base.model_copy(update={"simulation": sim})
-    twin = fixed.model_copy(
-        update={
-            "plant": base.plant.model_copy(update={"feet": "contact"}),
-            "disturbances": base.disturbances.model_copy(
-                update={"sensor_noise_deg": [0.1, 0.1, 0.1]}
-            ),
-        }
+    robot = load_robot()
+    fixed = load_params().with_updates({"simulation.duration_s": _CHECK_DURATION_S})
+    twin = fixed.with_updates(
+        {"plant.feet": "contact", "disturbances.sensor_noise_deg": [0.1, 0.1, 0.1]}
     )
     hw = load_hardware(example_path("maestro"))
     return [
@@ -258,8 +252,8 @@ def run_python(
 ) -> tuple[int, int]:
     """The plain per-step loop of Fig. 4 over any plant, with zero-order hold.
 
-    The reference for the compiled engine, and the engine for contact, the actuator twin and
-    disturbances.
+    The reference the compiled engine is tested against, and the engine for every plant the
+    compiled one does not run (:attr:`~biobalance.sim.plant.Plant.compiled` False).
 
     Parameters
     ----------

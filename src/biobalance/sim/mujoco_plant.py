@@ -1,14 +1,7 @@
 """The plant: the robot's rigid bodies (and, by default, its muscles), integrated by MuJoCo.
 
-Every plant has the same small interface (here: feet fixed or on the floor with contact,
-optionally hung from a cable; ``twin.py``: the actuator twin; ``hardware/``: the real robot):
-
-    reset(q, qd)          set the initial state [rad, rad/s]
-    sense() -> q, qd      what the controller measures
-    apply(sig)            the controller's output for this sample (held until the next)
-    push(force)           external forces for this sample (disturbances.py), (nbody, 6)
-    advance()             integrate one controller period
-    measure(out)          extra logged quantities (``extra_columns``) at this sample
+:class:`MujocoPlant` is a :class:`~biobalance.sim.plant.Plant` (the interface every plant
+has): feet fixed or on the floor with contact, optionally hung from the rig's cable.
 
 Where the muscle model runs (``simulation.muscles``):
 
@@ -69,6 +62,7 @@ __all__ = [
     "foot_forces",
     "link_bodies",
     "scale_bodies",
+    "sole_x",
 ]
 
 #: The robot's four bodies (robot.xml), as a deviation names them
@@ -130,11 +124,11 @@ def _add_muscles(spec: mujoco.MjSpec, p: params.Params) -> None:
 
 FOOT_JOINTS = ("foot_x", "foot_z", "foot_pitch")  # planar freedom of the feet (contact)
 
-# The foot columns come from MuJoCo's contact sensor (``<sensor><contact>``, MuJoCo >= 3.3.5),
-# one per colliding foot geom: for each contact of that geom (with anything), the contact
-# force in the contact frame, the contact's position and the frame's normal and tangent, in
-# ``MjData.sensordata``. It is the documented way to read contacts into an array, which the
-# compiled engines read as the Python one does; nothing walks mjData's contact array by address.
+# The foot columns come from MuJoCo's contact sensor (``<sensor><contact>``), one per colliding
+# foot geom: for each contact of that geom (with anything), the contact force in the contact
+# frame, the contact's position and the frame's normal and tangent, in ``MjData.sensordata``.
+# It is the documented way to read contacts into an array, which the compiled engines read as
+# the Python one does; nothing walks mjData's contact array by address.
 # The sensor orients the frame from the sensor's geom (the foot) to the other geom and gives the
 # force on the other geom (MuJoCo's convention: on geom2), so the force on the foot is minus
 # normal * f[0] + tangent * f[1] + (normal x tangent) * f[2].
@@ -517,7 +511,8 @@ class MujocoPlant(Plant):
             self.meta["foot_qpos"] = _index(
                 m, tuple(PREFIX + j for j in FOOT_JOINTS), "jnt_qposadr"
             ).tolist()
-            self.meta.update(_sole(m, geoms))
+            if geoms:  # the sole, for the lift and the centre of pressure's margin
+                self.meta["heel_x_m"], self.meta["toe_x_m"] = sole_x(m)
         if p.suspension.enabled:
             cols.append("suspension_tension_N")
             t = m.tendon(PREFIX + "suspension")
@@ -608,17 +603,13 @@ class MujocoPlant(Plant):
             applied (the muscles' R^T F at the state it started from, or the held torque of
             sampled muscles). The compiled loops sum in this order too.
         """
-        m, d = self.model, self.data
-        if tau_mean is None:
-            for _ in range(self.substeps):
-                mujoco.mj_step(m, d)
-            return
-        dof = self.dof_index
+        m, d, dof = self.model, self.data, self.dof_index
         total = np.zeros(3)
         for _ in range(self.substeps):
             mujoco.mj_step(m, d)
             total += d.qfrc_actuator[dof] + d.qfrc_applied[dof]
-        tau_mean[:] = total / self.substeps
+        if tau_mean is not None:
+            tau_mean[:] = total / self.substeps
 
     def measure(self, out: np.ndarray) -> None:
         """Write the foot and cable quantities of this instant.
@@ -715,15 +706,24 @@ def foot_forces(sensordata: np.ndarray, adr: int, slots: int, out: np.ndarray) -
     out[3] = 1.0 if n > 0 else 0.0
 
 
-def _sole(model: mujoco.MjModel, geoms: list[int]) -> dict:
-    """Heel and toe x of the sole in the foot frame (box geoms), for the lift and margin."""
+def sole_x(model: mujoco.MjModel) -> tuple[float, float]:
+    """Where the sole ends, from the foot body's colliding geoms.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model of the robot (with or without the simulation's additions).
+
+    Returns
+    -------
+    heel_x, toe_x : float
+        Heel and toe x in the foot frame [m] (a box's half length, another geom's bounding
+        radius, about its centre); nan without colliding geoms.
+    """
     xs = []
-    for g in geoms:
+    for g in colliding_foot_geoms(model):
         cx = model.geom_pos[g, 0]
-        half = (
-            model.geom_size[g, 0]
-            if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-            else (model.geom_rbound[g])
-        )
+        box = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        half = model.geom_size[g, 0] if box else model.geom_rbound[g]
         xs += [cx - half, cx + half]
-    return {"heel_x_m": float(min(xs)), "toe_x_m": float(max(xs))} if xs else {}
+    return (float(min(xs)), float(max(xs))) if xs else (np.nan, np.nan)

@@ -33,16 +33,6 @@ __all__ = ["CONTINUOUS_MUSCLES", "SAMPLED_MUSCLES", "SERVOS", "CompiledStage", "
 SERVOS, CONTINUOUS_MUSCLES, SAMPLED_MUSCLES = 0, 1, 2
 
 
-def _keep_nothing(rows: int) -> None:
-    """The default :attr:`CompiledStage.finish`: nothing kept beyond the plant's arrays.
-
-    Parameters
-    ----------
-    rows : int
-        The rows the loop filled.
-    """
-
-
 @dataclass(frozen=True)
 class CompiledStage:
     """What the compiled engine (:mod:`biobalance.sim.compiled`) runs of a plant.
@@ -59,13 +49,13 @@ class CompiledStage:
         the muscles.
     finish : callable, optional
         Called with the number of rows the loop filled: what the plant keeps of a run beyond
-        its arrays (the twin's command count and shaper).
+        its arrays (the twin's command count and shaper); None where it keeps nothing more.
     """
 
     physics: Any
     actuator: int
     servos: Any = None
-    finish: Callable[[int], None] = _keep_nothing
+    finish: Callable[[int], None] | None = None
 
 
 @runtime_checkable

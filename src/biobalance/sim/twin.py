@@ -18,13 +18,8 @@ command, the robot held until they are there (:meth:`ServoTwinPlant._wind_to_fir
 The realisation (:data:`~biobalance.hardware.pipeline.REALISATIONS`) decides how the
 controller's output becomes pulses: the paper's torque chain (Fig. 5, the default) or the
 equilibrium-point chain (s_f sets each spring's rest length), both through
-:func:`biobalance.hardware.pipeline.command_pulses`. ``physical`` is the hardware the robot
-really has (springs, servo speed, slack angles) where it differs from what the pipeline
-believes: the uncertainty studies of sweep and tune.
-
-Two engines run it: ``engine="python"`` (:func:`biobalance.sim.loop.run_python` over this
-plant) and ``engine="compiled"`` (:mod:`biobalance.sim.compiled`, the same stages composed
-in one numba function, the same bytes).
+:func:`biobalance.hardware.pipeline.command_pulses`. Both engines of :mod:`biobalance.sim.loop`
+run it, to the same bytes.
 
 Three options, all off by default:
 
@@ -34,7 +29,8 @@ Three options, all off by default:
   difference (:class:`~biobalance.hardware.sensors.VelocityFilter`), as on the robot; off,
   it sees the true angles and velocities.
 - ``physical``: the hardware the emulated robot really has (springs, servo model, slack
-  angles) when it differs from what the pipeline believes (``hw``): miscalibration studies.
+  angles) when it differs from what the pipeline believes (``hw``): the miscalibration and
+  uncertainty studies of sweep and tune.
 - ``reference``: a pulse source, t [s] -> one pulse per servo [us], that replaces the
   pipeline's pulses (``simulate --excite``: :class:`~biobalance.hardware.excite.Excitation`'s
   schedule), as ``run --excite`` replaces them on the robot (``hardware.runner.Runner``): the
@@ -122,7 +118,7 @@ class ServoOptions:
     quantization: bool = True  # pulses are rounded to the protocol's step
     pulse_limits: bool = True  # pulses are clamped to [min_us, max_us]
     slack: bool = True  # the soft spring's slack zone before a wire pulls hard
-    friction: bool = True  # joint friction (emulator.JOINT_DAMPING_N_M_S)
+    friction: bool = True  # joint friction (servo_robot.JOINT_DAMPING_N_M_S)
     joint_angle_error: bool = True  # Fig. 5 ignores the joints' rotation (see pipeline)
     command_rate: bool = True  # commands only as often as the serial budget allows
     stall: bool = True  # tension saturates at the servo's stall torque over its horn radius
@@ -231,7 +227,6 @@ class ServoStage:
     vf_a: float = 0.0
     vf_period: float = 1.0
     max_step_us: float = math.nan
-    max_step: float | None = None
     start_stretch_m: float = 0.0
 
 
@@ -611,14 +606,14 @@ class ServoTwinPlant(Plant):
             vf_a=vf_a,
             vf_period=vf_period,
             max_step_us=math.nan if max_step is None else max_step,
-            max_step=max_step,
             start_stretch_m=start_stretch_m(self.hw, self.realisation),
         )
         return CompiledStage(self.plant, SERVOS, stage, partial(self._compiled_finish, stage))
 
     def _compiled_finish(self, stage: ServoStage, rows: int) -> None:
         if stage.shaping and rows > 0:  # the shaper where the Python loop leaves it
-            self.shaper = CommandShaper(stage.shape[0].copy(), stage.max_step, self.ramp_commands)
+            max_step = self.hw.safety.max_step_us  # None: no limit (stage.max_step_us nan)
+            self.shaper = CommandShaper(stage.shape[0].copy(), max_step, self.ramp_commands)
             self.shaper.last = stage.shape[1].copy()
             self.shaper.k = (rows - 1) // self.command_every + 1
         self.k = rows

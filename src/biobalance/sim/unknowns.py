@@ -1,9 +1,10 @@
 """The robot's unknowns: what the physical robot may have other than its files say.
 
 One vocabulary, the same keys wherever a robot's deviations are given: a sweep's axes, a
-trial's updates, a deviation file's ``[deviation]`` table (``simulate --physical``,
-``emulate --physical``, what ``identify`` writes, ``tune``), the Gymnasium environments'
-randomisation. Scales are 1 and offsets 0 where not given:
+trial's updates (:mod:`biobalance.experiments.trials`), a deviation file's ``[deviation]``
+table (``simulate --physical``, ``emulate --physical``, what ``identify`` writes, ``tune``),
+the Gymnasium environments' per-episode randomisation (:mod:`biobalance.envs.stand`). Scales
+are 1 and offsets 0 where not given:
 
 - ``mass_scale.<body>`` (mass and inertia), ``inertia_scale.<body>`` (inertia only),
   ``com_scale.<body>`` (the centre-of-mass offset from the body's frame), body one of
@@ -19,9 +20,6 @@ randomisation. Scales are 1 and offsets 0 where not given:
 The hardware keys make the hardware the actuator twin's robot really has
 (:func:`physical_hardware`) while its pipeline keeps the file's. A :class:`Deviation` holds a
 set of them; deviations compose (:meth:`Deviation.compose`: scales multiply, offsets add).
-Trials (:mod:`biobalance.experiments.trials`), the twin of ``simulate``/``emulate --physical``,
-identification and the Gymnasium environments' per-episode randomisation
-(:mod:`biobalance.envs.stand`) all use these functions.
 """
 
 from __future__ import annotations
@@ -92,9 +90,8 @@ def kind_of(key: str) -> str | None:
     kind, _, name = key.partition(".")
     if kind in BODY_SCALES and name:
         return "body"
-    if key in HARDWARE_SCALES or key in SPRING_KEYS:
-        return "hardware"
-    if (kind == SLACK_KEY and name) or (kind in JOINT_OFFSETS and name):
+    per_name = kind == SLACK_KEY or kind in JOINT_OFFSETS  # a servo's or a joint's
+    if key in HARDWARE_SCALES or key in SPRING_KEYS or (per_name and name):
         return "hardware"
     return None
 

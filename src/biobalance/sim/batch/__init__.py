@@ -36,13 +36,9 @@ states the tolerances and what they catch), because it integrates the same discr
 equations; per core it runs ~10x as many controller steps per second as the compiled MuJoCo
 loop (three links written out, no general-purpose engine).
 
-Trials run on ``threads`` worker threads, each calling the kernel (numba, ``nogil``) on one
-trial at a time into its own log buffer, then summarising that log with ``summarize`` and
-dropping it: memory holds ``threads`` logs (7.8 MB each for 20 s), whatever the number of
-trials. Only a window of trials is in flight at once; the results list is the only thing
-that grows (~1-2 kB per trial). The log is ``simulate``'s (COLUMNS, plus the disturbance
-columns with the true state when the sensors err, so ``summarize`` reads the robot's own
-motion, as it does for ``simulate``).
+Trials run on worker threads (:mod:`~biobalance.sim.batch.pool`). The log is ``simulate``'s
+(COLUMNS, plus the disturbance columns with the true state when the sensors err, so
+``summarize`` reads the robot's own motion, as it does for ``simulate``).
 
 What it does not model (contact feet, the cable, sampled muscles, another integrator,
 pushes, floor motion, feedback delay), and robots that are not a plain chain (see

@@ -27,9 +27,6 @@ __all__ = [
 LINKS = ("shanks", "thighs", "trunk")  # generic names of the three moving links, in order
 
 
-# --- the robot as a closed-form chain ---------------------------------------------------------
-
-
 @dataclass(frozen=True)
 class Chain:
     """The three moving links' numbers, read from the compiled robot model (SI units).
@@ -133,11 +130,7 @@ class Chain:
             row = rot.reshape(3, 3)[1]
             iyy[i] = float(np.sum(row**2 * model.body_inertia[b]))
         return cls(
-            names=(
-                model.body(bodies[0]).name,
-                model.body(bodies[1]).name,
-                model.body(bodies[2]).name,
-            ),
+            names=tuple(model.body(b).name for b in bodies),
             mass=model.body_mass[bodies].astype(float).copy(),
             com=model.body_ipos[bodies][:, [0, 2]].astype(float).copy(),
             offset=model.body_pos[bodies][:, [0, 2]].astype(float).copy(),

@@ -43,9 +43,6 @@ assert (
 )
 
 
-# --- the compiled plant step and trial loop ---------------------------------------------------
-
-
 # Scratch layout of plant_step (offsets into ``work``): joint origins, COMs, their
 # velocities (x, z per link), the mass matrix (row-major) and the force vector; _T: the
 # muscles' joint torque summed over the steps (plant_step adds to it, the caller zeroes it).

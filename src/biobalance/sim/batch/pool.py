@@ -3,7 +3,8 @@
 Each worker thread calls the compiled kernel (numba, ``nogil``) on one trial at a time into
 its own log buffer and workspace, reduces the log (e.g. to
 :func:`biobalance.analysis.outcome.summarize`) and reuses the buffer: memory holds one log per
-thread, whatever the number of trials, and only a window of trials is in flight at once.
+thread (7.8 MB for 20 s), whatever the number of trials, and only a window of trials is in
+flight at once; the results list is the only thing that grows (~1-2 kB per trial).
 """
 
 from __future__ import annotations
@@ -69,9 +70,10 @@ def run_batch(
     reduce : callable
         ``reduce(trajectory, params)``, what to keep of each trial.
     progress : callable, optional
-        ``progress(n)``, called with the number of trials finished so far.
+        ``progress(n)``, called from the calling thread with the number of trials finished
+        so far.
     threads : int, optional
-        Worker threads (default: :func:`default_threads`).
+        Worker threads (default: :func:`default_threads`, the cores available).
 
     Returns
     -------
@@ -92,9 +94,7 @@ def run_batch(
     Fixed-feet trials (continuous muscles, ``implicitfast``, sensor noise and bias allowed)
     run on the compiled engine; any other trial, or every trial of a robot the closed form
     does not describe, runs on MuJoCo (:func:`mujoco_trial`, as ``simulate``) in the same
-    pool: same results, at MuJoCo's speed. ``progress(n)`` is called from the calling thread
-    with the number of trials finished so far. ``threads``: worker threads (default: the
-    cores available). Bad keys or values raise InputError.
+    pool: same results, at MuJoCo's speed. Bad keys or values raise InputError.
     """
     if not trials:
         return []

@@ -52,9 +52,6 @@ PERTURBATIONS = ("mass_scale.", "inertia_scale.")  # trial keys that are not Par
 NOISE_KEY = "sensor_noise_deg"  # trial key for disturbances.sensor_noise_deg
 
 
-# --- one trial from parameters ----------------------------------------------------------------
-
-
 def unsupported(p: Params) -> list[str]:
     """Why the batched engine cannot run these parameters.
 
