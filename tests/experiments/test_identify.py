@@ -10,6 +10,7 @@ ones (``identify.fit.hac_covariance``), checked here against the closed form.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -471,3 +472,21 @@ def test_identify_gives_the_same_answer_on_one_thread_and_on_several():
     assert np.array_equal(one.fitted_deg[0], three.fitted_deg[0])
     with pytest.raises(InputError, match="workers must be at least 1"):
         identify([clean], hw, p, rob, fit, workers=0)
+
+
+def test_mujoco_sysid_is_still_empty_in_the_installed_release():
+    """identify/fit.py and docs/identification.md say ``mujoco.sysid`` imports as an empty
+    module in the locked MuJoCo, one of the two reasons the fit uses scipy; when a release
+    makes it usable, this fails and the choice (and the prose) is to be looked at again."""
+    import mujoco
+    import mujoco.sysid
+
+    public = [n for n in dir(mujoco.sysid) if not n.startswith("_")]
+    assert public == [], f"mujoco {mujoco.__version__}: mujoco.sysid now exports {public[:5]}"
+    lock = Path(__file__).parents[2] / "requirements.lock"
+    locked = next(
+        ln.split("==")[1] for ln in lock.read_text().splitlines() if ln.startswith("mujoco==")
+    )
+    for doc in ("src/biobalance/experiments/identify/fit.py", "docs/identification.md"):
+        text = (Path(__file__).parents[2] / doc).read_text()
+        assert re.search(rf"to {re.escape(locked)}\W+the locked release", text), doc

@@ -137,9 +137,9 @@ def emulate(
         hw, dev = _physical_robot(hw, perturb, perturb_only, physical, truth)
     emu = EmulatedRobot.build(hw, p, rob, np.array([ic_ankle, 0.0, 0.0]), joint_damping, feet=feet)
     if perturb is not None or physical is not None:
-        from biobalance.experiments.identify.deviation import apply_to_model
+        from biobalance.sim.unknowns import scale_bodies
 
-        apply_to_model(emu.plant.model, dev)
+        scale_bodies(emu.plant.model, dev.body_scales())
     emu.jig = jig
     recorder = None
     if record_truth is not None:
@@ -165,7 +165,8 @@ def emulate(
             link,
             duration,
             on_ready=lambda: err.print(f"emulating on {where}", highlight=False),
-            on_tick=_both(ticks) if ticks else None,
+            # each in turn; serve drops what on_tick returns
+            on_tick=(lambda: [tick() for tick in ticks]) if ticks else None,
             pot_noise=pot_noise,
             adc_lose_after=lose_adc_replies_after,
         )
@@ -275,16 +276,6 @@ class _Jig:
         if deg is not None:
             self.emu.hold_at(np.radians(deg))
             err.print(f"jig: holding the robot at {deg} deg", highlight=False)
-
-
-def _both(calls):
-    """One ``on_tick`` that makes each of ``calls`` in turn."""
-
-    def tick() -> None:
-        for call in calls:
-            call()
-
-    return tick
 
 
 def _pot_noise(p, text: str | None, seed: int | None):

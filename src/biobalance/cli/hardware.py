@@ -164,16 +164,6 @@ def _check_run_options(
         raise InputError(f"run: --max-overruns-pct {overruns_pct:g} is not in 0-100")
 
 
-def _usb_timeout(board) -> float | None:
-    """A Maestro's serial timeout read over USB, or None where that is not possible."""
-    try:
-        from biobalance.hardware.pololu.maestro_usb import MaestroUsb
-
-        return MaestroUsb.find().serial_timeout_s()
-    except Exception:  # no pyusb, no backend, no device, no permission: unknown
-        return None
-
-
 def run(
     hardware: HardwareOpt,
     duration: Annotated[float, typer.Option("--duration", help="Run length [s].")],
@@ -268,10 +258,14 @@ def run(
     # (docs/servo-pipeline.md, "Device-side watchdog"); a dry run powers nothing, so it only warns.
     held_s: list[float] = []  # what the devices hold, where read over USB
 
-    def read_timeout(board) -> float | None:
-        t = _usb_timeout(board)
-        if t is not None:
-            held_s.append(t)
+    def read_timeout(board) -> float | None:  # any board: USB finds the one Maestro attached
+        try:
+            from biobalance.hardware.pololu.maestro_usb import MaestroUsb
+
+            t = MaestroUsb.find().serial_timeout_s()
+        except Exception:  # no pyusb, no backend, no device, no permission: unknown
+            return None
+        held_s.append(t)
         return t
 
     dog = safety.device_watchdog(hw, None if dry_run else read_timeout)
@@ -366,16 +360,9 @@ def run(
     table.add_column("measure")
     table.add_column("value", justify="right")
     for key in (
-        "samples",
-        "period_p50_ms",
-        "period_p99_ms",
-        "period_max_ms",
-        "overruns",
-        "step_p50_us",
-        "step_p99_us",
-        "clamped_pulses",
-        "step_limited_pulses",
-    ):
+        "samples period_p50_ms period_p99_ms period_max_ms overruns step_p50_us step_p99_us "
+        "clamped_pulses step_limited_pulses"
+    ).split():
         v = getattr(report, key)
         table.add_row(key, f"{v:.3f}" if isinstance(v, float) else str(v))
     err.print(table)

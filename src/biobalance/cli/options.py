@@ -266,22 +266,21 @@ def _as_option(message: str, updates: dict[str, Any]) -> str:
     return message
 
 
-def log_bytes(p: Params, columns: int = 64) -> int:
+def log_bytes(p: Params) -> int:
     """The size of a run's ``trajectory.csv`` [bytes], for the disk check.
 
     Parameters
     ----------
     p : Params
         ``simulation.duration_s`` and ``controller.rate_hz``.
-    columns : int
-        Log columns (at most 64 with contact, cable and disturbances).
 
     Returns
     -------
     int
-        Samples x columns x :data:`CSV_BYTES_PER_VALUE`.
+        Samples x 64 columns (the most a log has: contact, cable and disturbances) x
+        :data:`CSV_BYTES_PER_VALUE`.
     """
-    return int(_samples(p) * columns * CSV_BYTES_PER_VALUE)
+    return int(_samples(p) * 64 * CSV_BYTES_PER_VALUE)
 
 
 def _samples(p: Params) -> float:
@@ -332,11 +331,11 @@ def check_memory(p: Params, runs: int = 1, option: str = "--duration") -> None:
 
 
 def _size(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024:
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1024
-    return f"{n:.1f} PiB"
+    return f"{n:.1f} PiB"  # the largest unit, however large n still is
 
 
 # --- the Rerun destinations of simulate, emulate, run and view ---------------------------------

@@ -21,8 +21,6 @@ alone. ``--json`` prints the same on stdout as JSON (the budget as ``stiffness_b
 input (an unreadable or invalid hardware file, a command that is not finite numbers, an input
 of the other realisation) raises InputError, which the main CLI prints as one line
 ``error: ...`` with exit code 2.
-
-Wire it into the main app with ``register(app)``.
 """
 
 from __future__ import annotations

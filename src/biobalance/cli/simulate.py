@@ -1,10 +1,4 @@
-"""``biobalance simulate``: one closed-loop run into a run folder.
-
-With ``--actuators servo --excite KIND`` the actuator twin's servos follow the identification
-excitation (:mod:`biobalance.hardware.excite`) instead of the controller, as ``run --excite``
-drives the robot: the run folder is a log ``biobalance identify --log`` reads. ``--physical
-FILE`` gives the twin a known deviation (a deviation file, as ``emulate --physical``).
-"""
+"""``biobalance simulate``: one closed-loop run into a run folder."""
 
 from __future__ import annotations
 
@@ -408,7 +402,7 @@ def _run(
     ``reference``), which only the Python twin takes: the engine reads
     "python (--excite: ...)". ``dev`` deviates the twin's robot: its hardware
     (``identify.deviation.physical_hardware``) and its masses, COM heights and inertia
-    (``apply_to_model``); its sensor offsets are already in the parameters' sensor bias.
+    (``sim.unknowns.scale_bodies``); its sensor offsets are already in the parameters' sensor bias.
 
     ``auto`` takes the closed-form batch engine where it can run the case (fixed feet, the
     muscle model, a plain chain robot: :func:`biobalance.sim.batch.unsupported`), the fastest
@@ -464,9 +458,9 @@ def _deviated_twin(
         reference = lambda t: excitation.pulses(hw, t)  # noqa: E731
     plant = ServoTwinPlant.build(rob, p, hw, servo_options, physical=physical, reference=reference)
     if dev is not None:
-        from biobalance.experiments.identify.deviation import apply_to_model
+        from biobalance.sim.unknowns import scale_bodies
 
-        apply_to_model(plant.model, dev)
+        scale_bodies(plant.model, dev.body_scales())
     return plant
 
 

@@ -96,13 +96,7 @@ def _connect(address: str, source: str, timeout: float) -> Any:
 
 
 def register(app: typer.Typer) -> None:
-    """Add the ``sweep`` and ``tune`` commands to ``app``.
-
-    Parameters
-    ----------
-    app : typer.Typer
-        ``cli.main.app``, which gets both commands.
-    """
+    """Add the ``sweep`` and ``tune`` commands to ``app`` (``cli.main.app``)."""
     app.command("sweep")(sweep)
     app.command("tune")(tune)
 
@@ -355,25 +349,54 @@ def tune(
             "names one; --scheduler local for this machine)"
         )
     cluster = (scheduler, source, connect_timeout)
-    if spec is not None or keys:
-        _tune_robot(
-            spec,
-            keys,
-            out_dir,
-            extra_ics,
-            budget,
-            seed,
-            popsize,
-            workers,
-            duration,
-            overwrite,
-            params,
-            robot,
-            cluster,
-            resume,
-        )
-        return
     ics = _search_sizes(extra_ics, budget, seed, popsize)
+    if spec is not None or keys:
+        # the actuator twin (tn.tune_robot), its runs kept as they are made (--resume, the
+        # same checkpoint as the muscle tune's)
+        from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
+
+        if workers is not None and workers < 1:
+            raise InputError("--workers must be at least 1")
+        p, rob = load_inputs(params, robot, {})
+        if spec is not None:
+            p, twin = load_twin_spec(spec, p, keys)
+        else:
+            twin, twin_feet = twin_setup(keys, "tune")
+            if twin_feet is not None:
+                p = p.with_updates({"plant.feet": twin_feet})
+            if twin is not None:  # the hardware file's own gains (the search starts there)
+                p = p.with_updates(twin.gain_updates())
+        if twin is None:
+            raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
+        p = with_options(p, duration_update(duration))
+        claim = _claim(p, ics, out_dir, overwrite)
+        bar = LazyProgress("tune on the twin (CMA-ES)", "gain sets")
+        pop = max(2, min(popsize or 6, budget))
+        bar.set_total(1 + pop * (budget // pop))
+
+        def search_twin() -> dict[str, Any]:
+            return tn.tune_robot(
+                p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
+            )
+
+        result = _tune_into(out_dir, bar, search_twin, cluster, claim, resume)
+        if twin.physical_path is not None:
+            out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
+        for which in ("start", "best"):
+            g = result[which]
+            outcomes = ", ".join(
+                f"{r['outcome']}"
+                f"{'' if r['meets_target'] else ' (' + (r['failure'] or 'ankle') + ')'}"
+                for r in result["runs"][which]
+            )
+            out.print(
+                f"{which}: Kp ankle {g['kp_ankle']:.4g}, Kd/Kp {g['kd_over_kp']:.4g}, cost "
+                f"{g['cost']:.4g}, meets the target at {g['n_met']} of {len(result['ics_rad'])} "
+                f"ICs; outcomes: {outcomes}",
+                highlight=False,
+            )
+        out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)
+        return
     p, rob = load_inputs(params, robot, duration_update(duration))
     claim = _claim(p, ics, out_dir, overwrite)
     bar = LazyProgress("tune (CMA-ES)", "gain sets")
@@ -484,67 +507,3 @@ def _tune_into(
         tn.write_tune(folder, result)
     saved.unlink(missing_ok=True)  # the tune is written: its evaluations are in tune.json
     return result
-
-
-def _tune_robot(
-    spec: Path | None,
-    keys: dict[str, Any],
-    out_dir: Path,
-    extra_ics: str | None,
-    budget: int,
-    seed: int,
-    popsize: int | None,
-    workers: int | None,
-    duration: float | None,
-    overwrite: bool,
-    params: Path | None,
-    robot: Path | None,
-    cluster: tuple[str | None, str, float] = (None, "", 10.0),
-    resume: bool = False,
-) -> None:
-    """``tune`` on the actuator twin (:func:`biobalance.experiments.tune.tune_robot`), its
-    runs kept as they are made (``--resume``, the same checkpoint as the muscle tune's)."""
-    from biobalance.experiments import tune as tn
-    from biobalance.experiments.sweep.twin import load_twin_spec, twin_setup
-
-    ics = _search_sizes(extra_ics, budget, seed, popsize)
-    if workers is not None and workers < 1:
-        raise InputError("--workers must be at least 1")
-    p, rob = load_inputs(params, robot, {})
-    if spec is not None:
-        p, twin = load_twin_spec(spec, p, keys)
-    else:
-        twin, feet = twin_setup(keys, "tune")
-        if feet is not None:
-            p = p.with_updates({"plant.feet": feet})
-        if twin is not None:  # the hardware file's own gains (the search starts there)
-            p = p.with_updates(twin.gain_updates())
-    if twin is None:
-        raise InputError('tune: the robot tune needs the twin (actuators = "servo", hardware)')
-    p = with_options(p, duration_update(duration))
-    claim = _claim(p, ics, out_dir, overwrite)
-    bar = LazyProgress("tune on the twin (CMA-ES)", "gain sets")
-    pop = max(2, min(popsize or 6, budget))
-    bar.set_total(1 + pop * (budget // pop))
-
-    def search() -> dict[str, Any]:
-        return tn.tune_robot(
-            p, rob, twin, budget, seed, popsize, ics, workers=workers, progress=bar.advance
-        )
-
-    result = _tune_into(out_dir, bar, search, cluster, claim, resume)
-    if twin.physical_path is not None:
-        out.print(f"physical robot: {twin.physical_path}", highlight=False, soft_wrap=True)
-    for which in ("start", "best"):
-        g = result[which]
-        outcomes = ", ".join(
-            f"{r['outcome']}{'' if r['meets_target'] else ' (' + (r['failure'] or 'ankle') + ')'}"
-            for r in result["runs"][which]
-        )
-        out.print(
-            f"{which}: Kp ankle {g['kp_ankle']:.4g}, Kd/Kp {g['kd_over_kp']:.4g}, cost "
-            f"{g['cost']:.4g}, meets the target at {g['n_met']} of {len(result['ics_rad'])} "
-            f"ICs; outcomes: {outcomes}",
-            highlight=False,
-        )
-    out.print(f"wrote {out_dir}/tune.json, report.md", highlight=False)

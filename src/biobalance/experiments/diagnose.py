@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from biobalance.analysis.ground import sole_extent
 from biobalance.analysis.outcome import OUTCOMES, STANDING
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
@@ -109,18 +110,11 @@ def _scaled_updates(p: Params, scale: float) -> dict[str, list[float]]:
     return {"controller.kp": [k * scale for k in p.controller.kp]}
 
 
-def _lifted(s: dict) -> bool:
-    """The feet left the floor (contact) or would have (fixed: the weld had to pull, or hold
-    the centre of pressure beyond the sole)."""
-    if s.get("feet") == "contact":
-        return bool(s.get("feet_lifted"))
-    return s.get("weld_would_lift_at_s") is not None
-
-
-def _slipped(s: dict) -> bool:
-    if s.get("feet") == "contact":
-        return bool(s.get("feet_slipped"))
-    return s.get("weld_would_slip_at_s") is not None
+def _broke(s: dict, contact: str, weld: str) -> bool:
+    """The feet lifted (slipped) on the floor, ``s[contact]``, or would have with fixed feet,
+    ``s[weld]`` set: the weld had to pull or hold the centre of pressure beyond the sole
+    (out-grip friction)."""
+    return bool(s.get(contact)) if s.get("feet") == "contact" else s.get(weld) is not None
 
 
 def _row(s: dict[str, Any], mode: Mode, scale: float, ic: float, folder: str) -> dict[str, Any]:
@@ -131,8 +125,8 @@ def _row(s: dict[str, Any], mode: Mode, scale: float, ic: float, folder: str) ->
         "ic_rad": ic,
         "outcome": s["outcome"],
         "t_end_s": s["t_end_s"],
-        "lifted": _lifted(s),
-        "slipped": _slipped(s),
+        "lifted": _broke(s, "feet_lifted", "weld_would_lift_at_s"),
+        "slipped": _broke(s, "feet_slipped", "weld_would_slip_at_s"),
         "lift_at_s": s.get("feet_lifted_at_s", s.get("weld_would_lift_at_s")),
         "lift_how": s.get("feet_lifted_how"),
         "slip_at_s": s.get("feet_slipped_at_s", s.get("weld_would_slip_at_s")),
@@ -282,7 +276,7 @@ def _plot_matrix(rows: list[dict], path: Path) -> None:
 def _plot_traces(p: Params, robot: Robot, out: Path, path: Path) -> None:
     """IC +0.01 rad, gains x1: ankle angle, centre-of-pressure margin, friction ratio."""
     fig, axes = pyplot().subplots(3, 1, figsize=(9, 7), sharex=True)
-    heel_toe = None
+    heel, toe = sole_extent(robot)
     for mode in MODES:
         folder = out / _folder(mode, 1.0, PAPER_ICS_RAD[0])
         header, data = read_trajectory_csv(folder / "trajectory.csv")
@@ -298,11 +292,6 @@ def _plot_traces(p: Params, robot: Robot, out: Path, path: Path) -> None:
             n = names[0].removesuffix("_normal_N")
             fz, fx = data[:, col[f"{n}_normal_N"]], data[:, col[f"{n}_tangential_N"]]
             cop, x0 = data[:, col[f"{n}_cop_x_m"]], data[:, col["foot_x_m"]]
-        if heel_toe is None:
-            from biobalance.analysis.ground import sole_extent
-
-            heel_toe = sole_extent(robot)
-        heel, toe = heel_toe
         rel = cop - x0
         axes[1].plot(t, 1e3 * np.minimum(rel - heel, toe - rel), lw=0.8)
         with np.errstate(invalid="ignore", divide="ignore"):

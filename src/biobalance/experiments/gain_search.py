@@ -93,7 +93,6 @@ def search(
     robot: Robot,
     grid: dict[str, Sequence[float]] = GRID,
     progress: Callable[[], None] | None = None,
-    engine: str = "batch",
 ) -> tuple[Gains | None, list[dict]]:
     """Evaluate every point of the grid and pick the best qualifying one.
 
@@ -106,10 +105,9 @@ def search(
     grid : dict
         The axes (:func:`grid_points`).
     progress : callable, optional
-        Called once per evaluated point.
-    engine : {"batch", "mujoco"}
-        :func:`~biobalance.experiments.trials.run_trials`' engine; every point's runs go in
-        one call, so the batch engine keeps every core busy.
+        Called once per evaluated point. Every point's runs go to the batch engine
+        (:func:`~biobalance.experiments.trials.run_trials`) in one call: it keeps every core
+        busy.
 
     Returns
     -------
@@ -131,7 +129,7 @@ def search(
             done[0] += 1
             progress()
 
-    summaries = run_trials(p, robot, trials, engine=engine, progress=tick)
+    summaries = run_trials(p, robot, trials, engine="batch", progress=tick)
     rows = [
         _row(p, point, ics, summaries[k * len(ics) : (k + 1) * len(ics)])
         for k, point in enumerate(points)

@@ -58,10 +58,10 @@ from biobalance.analysis.outcome import summarize
 from biobalance.config.errors import InputError
 from biobalance.config.params import Params, is_finite_number
 from biobalance.config.robot import Robot
+from biobalance.sim.batch import default_threads, run_batch
 from biobalance.sim.factory import build_plant
 from biobalance.sim.loop import simulate
 from biobalance.sim.unknowns import (
-    BODY_SCALES,
     HARDWARE_SCALES,
     MODEL_BODIES,
     SLACK_KEY,
@@ -79,7 +79,6 @@ if TYPE_CHECKING:
     from biobalance.sim.twin import ServoOptions
 
 __all__ = [
-    "BODY_SCALES",
     "ENGINES",
     "HARDWARE_SCALES",
     "MODEL_BODIES",
@@ -362,19 +361,6 @@ def robot_output(stand_ankle_deg: float = STAND_ANKLE_DEG) -> Output:
     return functools.partial(_robot_output, stand_ankle_deg)
 
 
-def default_threads() -> int:
-    """The worker threads a set of trials uses when it should use every core.
-
-    Returns
-    -------
-    int
-        The cores this process may run on (:func:`biobalance.sim.batch.default_threads`).
-    """
-    from biobalance.sim.batch import default_threads as cores
-
-    return cores()
-
-
 def _one(base: Params, robot: Robot, trial: Trial, k: int, output: Output) -> Any:
     p = trial_params(base, trial)
     return output(k, simulate(p, build_trial_plant(p, robot, trial)), p)
@@ -443,21 +429,15 @@ def run_trials(
     if client is not None and items:
         return _on_dask(base, robot, items, output, progress, engine, client)
     if engine == "batch":
-        from biobalance.sim.batch import run_batch
-
         updates = [t.updates for t in items]
         return run_batch(base, robot, updates, summarize, progress, threads)
     if threads and processes:
         raise ValueError("run_trials: threads or processes, not both")
     output = output or _summary
     n_workers = min(len(items), max(threads or 1, processes or 1))
-    if n_workers <= 1:
-        results = []
-        for k, trial in enumerate(items):
-            results.append(_one(base, robot, trial, k, output))
-            if progress is not None:
-                progress(k + 1)
-        return results
+    if n_workers <= 1:  # one after another, each its own chunk
+        runs = (([(k, t)], [_one(base, robot, t, k, output)]) for k, t in enumerate(items))
+        return _gather(len(items), runs, progress)
     return _pooled(base, robot, items, output, progress, n_workers, bool(processes))
 
 
@@ -516,8 +496,6 @@ def _gather(n: int, finished: Iterable[tuple[list[tuple[int, Trial]], list]], pr
 
 def _batch_chunk(base: Params, robot: Robot, updates: list) -> list:
     """A chunk of the batch engine's trials on one thread (a Dask task)."""
-    from biobalance.sim.batch import run_batch
-
     return run_batch(base, robot, updates, summarize, None, 1)
 
 

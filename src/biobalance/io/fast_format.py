@@ -30,9 +30,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numba import njit, uint64
 
-__all__ = ["PRECISION", "format_rows", "format_rows_chunks"]
+__all__ = ["format_rows", "format_rows_chunks"]
 
-PRECISION = 10  # significant digits of trajectory.csv (module docstring of io.trajectory_csv)
 _MAX_CHARS = 24  # per value: sign, 10 digits, point, "e-XX" (17) with room to spare
 _SPLIT = 134217729.0  # 2**27 + 1: Dekker's splitting constant for 53-bit doubles
 _FAST_TOL = 1e-5  # [estimate] ten times the 2**-20 error of one rounded product below 1e10

@@ -115,13 +115,6 @@ def _check_utf8(path: Path, option: str) -> None:
         raise InputError(f"{option} {shown}: the path is not UTF-8 text; choose another") from None
 
 
-def _first_existing(path: Path) -> Path:
-    path = path.absolute()
-    while not path.exists() and path != path.parent:
-        path = path.parent
-    return path
-
-
 def _probe_writable(folder: Path, option: str, shown: Path) -> None:
     """Create and remove a file in ``folder``: the only test that also holds for root and
     for read-only mounts (``os.access`` answers yes to root whatever the mode)."""
@@ -145,6 +138,18 @@ def _check_space(folder: Path, need_bytes: int, option: str, shown: Path) -> Non
             f"{option} {shown}: about {need_bytes / 2**20:.0f} MiB to write, "
             f"{free / 2**20:.0f} MiB free on {folder}"
         )
+
+
+def _check_writable(start: Path, option: str, shown: Path, need_bytes: int = 0) -> None:
+    """Refuse ``shown`` where the first folder that exists on the way to ``start`` (the one
+    it will be created in) is a file, cannot be written or lacks ``need_bytes`` of space."""
+    base = start.absolute()
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise InputError(f"{option} {shown}: {base} is a file, not a folder")
+    _probe_writable(base, option, shown)
+    _check_space(base, need_bytes, option, shown)
 
 
 def check_out_dir(
@@ -182,9 +187,8 @@ def check_out_dir(
     _check_utf8(out, option)
     if out.exists() and not out.is_dir():
         raise InputError(f"{option} {out}: is a file, not a folder")
-    base = _first_existing(out)
-    if not base.is_dir():
-        raise InputError(f"{option} {out}: {base} is a file, not a folder")
+    # Content before writability: an existing ``out`` is its own first existing folder, so
+    # _check_writable's "is a file" cannot fire where this check can.
     if out.is_dir() and not reuse and any(out.iterdir()):
         if not holds_run(out):
             raise InputError(
@@ -196,15 +200,13 @@ def check_out_dir(
                 f"{option} {out}: holds another run; give --overwrite to replace it "
                 "or choose a new folder"
             )
-    _probe_writable(base, option, out)
-    _check_space(base, need_bytes, option, out)
+    _check_writable(out, option, out, need_bytes)
 
 
 def check_out_file(
     path: Path,
     *,
     option: str = "--out",
-    need_bytes: int = 0,
     overwrite: bool = True,
     beside: Sequence[Path] = (),
 ) -> None:
@@ -216,8 +218,6 @@ def check_out_file(
         The file (it need not exist).
     option : str
         The option the user gave it with.
-    need_bytes : int
-        Its expected size [bytes] (0: not checked).
     overwrite : bool
         Replace an existing file (``--overwrite``, or a command whose files are always
         replaced); False refuses one, ``path`` or one of ``beside``.
@@ -241,11 +241,7 @@ def check_out_file(
                 f"{option} {path}: {which}exists; give --overwrite to replace it or choose "
                 "another name"
             )
-    base = _first_existing(path.parent)
-    if not base.is_dir():
-        raise InputError(f"{option} {path}: {base} is a file, not a folder")
-    _probe_writable(base, option, path)
-    _check_space(base, need_bytes, option, path)
+    _check_writable(path.parent, option, path)
 
 
 class OutDir:
@@ -405,16 +401,14 @@ def claim_out_dir(
     return OutDir(out, command, fd)
 
 
-def lock_out_dir(out: Path, option: str = "--out") -> OutDir:
+def lock_out_dir(out: Path) -> OutDir:
     """Take an output folder's lock only (a writer that manages its folder's content itself,
     a resumable sweep): one writer per folder.
 
     Parameters
     ----------
     out : pathlib.Path
-        The folder.
-    option : str
-        The option that named it, for messages.
+        The folder (``--out`` in messages).
 
     Returns
     -------
@@ -426,7 +420,7 @@ def lock_out_dir(out: Path, option: str = "--out") -> OutDir:
     InputError
         A folder another process is writing.
     """
-    return OutDir(out, "biobalance", _lock(lock_path(out), option, out))
+    return OutDir(out, "biobalance", _lock(lock_path(out), "--out", out))
 
 
 _HELD: dict[str, OutDir] = {}  # lock file -> this process's holder

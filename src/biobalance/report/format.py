@@ -22,7 +22,6 @@ def fmt(
     digits: int = 3,
     *,
     spec: str = "f",
-    missing: str = "-",
     nan: str | None = None,
     yes_no: bool = False,
     unit: str = "",
@@ -32,20 +31,18 @@ def fmt(
     Parameters
     ----------
     x : Any
-        The value; floats are formatted, other values printed with ``str``.
+        The value; ``None`` is ``-``, floats are formatted, other values printed with ``str``.
     digits : int
         Digits after the point (``spec="f"``) or significant digits (``spec="g"``).
     spec : {"f", "g"}
         The float presentation type.
-    missing : str
-        Text for ``None``.
     nan : str, optional
         Text for a NaN float (default: Python's own ``nan``).
     yes_no : bool
         Print booleans as ``yes`` / ``no`` instead of ``True`` / ``False``.
     unit : str
         Appended after a space to a number (``1.234 deg``); a missing value or a NaN gets
-        ``missing`` alone (never ``nan deg``).
+        ``-`` alone (never ``nan deg``).
 
     Returns
     -------
@@ -53,14 +50,14 @@ def fmt(
         The cell's text.
     """
     if x is None:
-        return missing
+        return "-"
     if isinstance(x, bool):
         return ("yes" if x else "no") if yes_no else str(x)
     tail = f" {unit}" if unit else ""
     if isinstance(x, float):
         if math.isnan(x):
             if unit:
-                return missing if nan is None else nan
+                return "-" if nan is None else nan
             if nan is not None:
                 return nan
         return f"{x:.{digits}{spec}}{tail}"

@@ -3,13 +3,12 @@ and what ``biobalance identify`` fits.
 
 A :class:`~biobalance.sim.unknowns.Deviation` is a set of named scalars in the one vocabulary of
 the robot's unknowns (:mod:`biobalance.sim.unknowns`: the keys a sweep's axes use, e.g.
-``mass_scale.trunk``, ``spring_scale.stiff``, ``sensor_offset_deg.knee``) plus, optionally,
-one slack-angle error per servo. :data:`PRIORS` gives each fitted scalar's nominal value and its
-prior
-range: the Monte Carlo ranges of the realisations study
-(``studies/realisations.py``, ``robust_cases``; masses and COM heights +-20 %, spring stiffnesses
-+-20 %, servo speed +-30 %, sensor bias +-0.5 deg, slack miscalibration +-1 deg) and trunk
-inertia +-30 % (``examples/sweeps/robot-robust.toml``).
+``mass_scale.trunk``, ``spring_scale.stiff``, ``sensor_offset_deg.knee``) plus, optionally, one
+slack-angle error per servo. :data:`PRIORS` gives each fitted scalar's nominal value and its
+prior range: the Monte Carlo ranges of the realisations study (``studies/realisations.py``,
+``robust_cases``; masses and COM heights +-20 %, spring stiffnesses +-20 %, servo speed +-30 %,
+sensor bias +-0.5 deg, slack miscalibration +-1 deg) and trunk inertia +-30 %
+(``examples/sweeps/robot-robust.toml``).
 
 Per-joint slack offsets. In the stiff spring, a wire's tension is linear in its contraction, so
 a joint's torque depends on its servos' slack errors e_i only through sum_i s_i e_i (s_i = +1
@@ -32,7 +31,6 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from biobalance.config.errors import InputError
@@ -45,7 +43,6 @@ from biobalance.sim.unknowns import (
     kind_of,
     nominal,
     physical_hardware,
-    scale_bodies,
     value_problem,
 )
 
@@ -55,7 +52,6 @@ __all__ = [
     "PRIORS",
     "Deviation",
     "Prior",
-    "apply_to_model",
     "canonical",
     "deviation_toml",
     "draw",
@@ -191,26 +187,7 @@ def equivalent_slack_offsets(hw: HardwareConfig, dev: Deviation) -> dict[str, fl
     return out
 
 
-def apply_to_model(model: mujoco.MjModel, dev: Deviation) -> float:
-    """Scale the robot's masses, COM offsets and inertias in place (:func:`scale_bodies` of the
-    deviation's :meth:`~biobalance.sim.unknowns.Deviation.body_scales`, as a trial's).
-
-    Parameters
-    ----------
-    model : mujoco.MjModel
-        The robot's model (bodies :data:`BODIES`), of a plant not yet reset.
-    dev : Deviation
-        The scales.
-
-    Returns
-    -------
-    float
-        The robot's weight after scaling [N].
-    """
-    return scale_bodies(model, dev.body_scales())
-
-
-def deviation_toml(values: dict[str, float], header: str = "", slack: tuple = ()) -> str:
+def deviation_toml(values: dict[str, float], header: str = "") -> str:
     """A deviation file's text.
 
     Parameters
@@ -219,8 +196,6 @@ def deviation_toml(values: dict[str, float], header: str = "", slack: tuple = ()
         :data:`PRIORS` names and values.
     header : str
         Comment lines to put first (each without its ``#``).
-    slack : tuple of float
-        Per-servo slack errors [deg] (omitted when empty).
 
     Returns
     -------
@@ -231,8 +206,6 @@ def deviation_toml(values: dict[str, float], header: str = "", slack: tuple = ()
     lines.append("[deviation]")
     for k, v in values.items():
         lines.append(f"{k} = {v:.6g}")
-    if slack:
-        lines.append("slack_error_deg = [" + ", ".join(f"{e:.6g}" for e in slack) + "]")
     return "\n".join(lines) + "\n"
 
 

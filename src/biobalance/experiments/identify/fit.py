@@ -7,13 +7,13 @@ simulated minus the measured potentiometer angle at every logged sample [deg].
 Jacobian) minimises its sum of squares over theta, scaled to the prior ranges
 (x = (theta - nominal) / half_range, bounds |x| <= ``BOUND_FACTOR``).
 
-Why scipy and not ``mujoco.sysid``: the installed mujoco 4.0.1 ships the ``mujoco.sysid``
-package, but importing it gives an empty module (its dependencies, absl among them, are not
-installed: its ``__init__`` swallows the ModuleNotFoundError), and its rollouts are MuJoCo
-models driven through MuJoCo actuators' ``ctrl``; this robot's actuators are Python (servo
-latch, speed limit, dead band, springs with slack and stall applied as ``qfrc_applied``,
-``sim.servo_robot``), which its rollout cannot step. Its own optimiser is
-scipy's ``least_squares`` too, and its intervals are the same (J^T J)^-1 s^2 formula.
+Why scipy and not ``mujoco.sysid``: MuJoCo (4.0.1 to 4.2.0, the locked release) ships the
+``mujoco.sysid`` package, but importing it gives an empty module (its dependencies, absl among
+them, are not installed: its ``__init__`` swallows the ModuleNotFoundError), and its rollouts
+are MuJoCo models driven through MuJoCo actuators' ``ctrl``; this robot's actuators are Python
+(servo latch, speed limit, dead band, springs with slack and stall applied as ``qfrc_applied``,
+``sim.servo_robot``), which its rollout cannot step. Its own optimiser is scipy's
+``least_squares`` too, and its intervals are the same (J^T J)^-1 s^2 formula.
 
 Confidence intervals. The textbook cov = s^2 (J^T J)^-1 (what ``mujoco.sysid`` and most
 tools report) assumes independent residuals. At 1 kHz they are not: the potentiometer's
@@ -55,7 +55,7 @@ true servo speed to 0.168 half a prior half-range off). So the fit runs in stage
 only while the rms is above what the measurement explains (:data:`FLOOR_RATIO` x
 :func:`noise_floor`):
 
-1. from the nominal model (as before: most robots stop here, at the cost of one fit);
+1. from the nominal model (most robots stop here, at the cost of one fit);
 2. a multi-start: a scrambled Sobol set (``scipy.stats.qmc``, fixed seed, so every run tries
    the same starts) of :data:`MULTI_STARTS` points over the prior box and the phase, each
    screened by one replay per log with its sensor offsets profiled out (an offset adds to its
@@ -257,15 +257,6 @@ class Identification:
     effective_samples: float = math.nan
     residuals: int = 0
     noise_floor_deg: float = math.nan
-
-    def deviation(self) -> Deviation:
-        """The identifiable estimates as a deviation (the rest nominal).
-
-        Returns
-        -------
-        Deviation
-        """
-        return Deviation({e.name: e.value for e in self.estimates if e.identifiable})
 
 
 def _deviation(names: tuple[str, ...], x: np.ndarray) -> Deviation:

@@ -26,15 +26,12 @@ import numpy as np
 from biobalance.config.errors import InputError
 from biobalance.config.params import JOINTS, Params
 from biobalance.config.robot import Robot
-from biobalance.experiments.identify.deviation import (
-    Deviation,
-    apply_to_model,
-    physical_hardware,
-)
+from biobalance.experiments.identify.deviation import Deviation, physical_hardware
 from biobalance.experiments.identify.kernel import run_replay
 from biobalance.hardware.config import HardwareConfig
 from biobalance.io.trajectory_csv import read_trajectory_csv
 from biobalance.sim.servo_robot import EmulatedRobot
+from biobalance.sim.unknowns import scale_bodies
 
 __all__ = ["MIN_MOVING_S", "TICK_S", "RunLog", "load_log", "replay"]
 
@@ -167,7 +164,7 @@ def replay(
     offsets = np.array(dev.sensor_offsets())
     q0 = np.radians(log.q_deg[0] - offsets)
     emu = EmulatedRobot.build(physical_hardware(hw, dev), p, robot, q0, feet=feet)
-    apply_to_model(emu.plant.model, dev)
+    scale_bodies(emu.plant.model, dev.body_scales())
     n_ticks = int(np.ceil(log.t_s[-1] / TICK_S)) + 1
     read_tick = np.minimum(np.round(log.t_s / TICK_S).astype(int), n_ticks - 1)
     sent = log.t_s if log.t_sent_s is None else log.t_sent_s

@@ -11,15 +11,13 @@ report itself uses:
   gains it was tuned with (:func:`equilibrium_gains`).
 
 Every run: contact feet (the report's friction), every imperfection of the twin
-(``sim.twin.ServoOptions``), commands
-at the hardware's serial budget, the robot's sensing where the hardware file has a
-potentiometer on every joint (its resolution, :data:`SENSOR_NOISE_DEG` rms noise, the runner's
-velocity filter), from the paper's four initial ankle angles, for :func:`robot_duration` of
-the report's run length. :func:`run_on_robot` runs them on every core (:func:`run_row` is
-what it keeps of each);
-:func:`write_on_robot` writes ``on_robot.png`` and ``on_robot.csv``; :func:`on_robot_section`
-writes the Markdown, whose every number is computed from the runs, the robot (MuJoCo), the
-parameters and the hardware file.
+(``sim.twin.ServoOptions``), commands at the hardware's serial budget, the robot's sensing where
+the hardware file has a potentiometer on every joint (its resolution, :data:`SENSOR_NOISE_DEG`
+rms noise, the runner's velocity filter), from the paper's four initial ankle angles, for
+:func:`robot_duration` of the report's run length. :func:`run_on_robot` runs them on every core
+(:func:`run_row` is what it keeps of each); :func:`write_on_robot` writes ``on_robot.png`` and
+``on_robot.csv``; :func:`on_robot_section` writes the Markdown, whose every number is computed
+from the runs, the robot (MuJoCo), the parameters and the hardware file.
 """
 
 from __future__ import annotations
@@ -547,7 +545,7 @@ def _gains_text(gains: tuple[list[float], float]) -> str:
     return f"Kp = diag({', '.join(f'{k:g}' for k in kp)}), Kd = {kdr:g} Kp"
 
 
-def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##") -> list[str]:
+def on_robot_section(runs: OnRobot, p: Params, robot: Robot) -> list[str]:
     """The Markdown of the section, every number from the runs, robot, parameters, hardware.
 
     Parameters
@@ -558,8 +556,6 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         The report's parameters (the muscle model's damping and stiffness at the hip).
     robot : Robot
         The report's robot (gravity's toppling stiffness, the hip's effective inertia).
-    heading : str
-        The section's heading mark.
 
     Returns
     -------
@@ -608,7 +604,7 @@ def on_robot_section(runs: OnRobot, p: Params, robot: Robot, heading: str = "##"
         "potentiometer on every joint, so its sensing is not modelled)"
     )
     lines = [
-        f"{heading} On the robot",
+        "## On the robot",
         "",
         "The paper's realisation of the controller against the one that stands, in the actuator "
         f"twin (the study of docs/realisations.md) with {runs.hardware_name}: "

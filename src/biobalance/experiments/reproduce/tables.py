@@ -56,14 +56,7 @@ MATCHED_COLUMNS = (
     "matched",
     "constant_kp_ankle",
     "constant_kp_knee",
-    "scheduled_outcome",
-    "constant_outcome",
-    "scheduled_ankle_mean_deg",
-    "constant_ankle_mean_deg",
-    "scheduled_active_tension_time_Ns",
-    "constant_active_tension_time_Ns",
-    "scheduled_active_positive_work_J",
-    "constant_active_positive_work_J",
+    *(f"{who}_{k}" for k in ("outcome", *_MATCHED_METRICS) for who in ("scheduled", "constant")),
 )
 
 

@@ -46,17 +46,8 @@ from typing import Any
 
 from biobalance.config.errors import InputError
 from biobalance.config.robot import Robot
-from biobalance.experiments.sweep.axes import (
-    BODIES,
-    TWIN_BODIES,
-    Axis,
-    AxisContext,
-    resolve_axis,
-    trial_updates,
-)
 from biobalance.experiments.sweep.columns import METRIC_COLUMNS
 from biobalance.experiments.sweep.executors import (
-    DEFAULT_CHUNK_MAX,
     chunks,
     connect,
     dask_workers,
@@ -65,24 +56,10 @@ from biobalance.experiments.sweep.executors import (
     execute,
     run_chunk,
 )
-from biobalance.experiments.sweep.report import map_grid, plot_heatmap, summary_markdown
+from biobalance.experiments.sweep.report import plot_heatmap, summary_markdown
 from biobalance.experiments.sweep.result import SweepResult
-from biobalance.experiments.sweep.spec import (
-    Choice,
-    MapSpec,
-    RandomSpec,
-    Range,
-    Sweep,
-    SweepSpec,
-    TrialSet,
-    load_spec,
-)
-from biobalance.experiments.sweep.stats import (
-    OUTCOMES,
-    WILSON_Z95,
-    monte_carlo_summary,
-    wilson_interval,
-)
+from biobalance.experiments.sweep.spec import Sweep, load_spec
+from biobalance.experiments.sweep.stats import OUTCOMES, monte_carlo_summary, wilson_interval
 from biobalance.experiments.sweep.store import (
     chunk_table,
     finished_ids,
@@ -94,45 +71,26 @@ from biobalance.experiments.sweep.store import (
     trial_id,
     write_parquet,
 )
-from biobalance.experiments.sweep.twin import TWIN_KEYS, TwinSetup, twin_setup
 from biobalance.io.atomic import atomic_write
 
 __all__ = [
-    "BODIES",
-    "DEFAULT_CHUNK_MAX",
     "METRIC_COLUMNS",
     "OUTCOMES",
-    "TWIN_BODIES",
-    "TWIN_KEYS",
-    "WILSON_Z95",
-    "Axis",
-    "AxisContext",
-    "Choice",
-    "MapSpec",
-    "RandomSpec",
-    "Range",
     "Sweep",
     "SweepResult",
-    "SweepSpec",
-    "TrialSet",
-    "TwinSetup",
     "chunks",
     "connect",
     "default_chunk",
     "default_workers",
     "finished_ids",
     "load_spec",
-    "map_grid",
     "merge_parts",
     "monte_carlo_summary",
     "plot_heatmap",
-    "resolve_axis",
     "run_chunk",
     "run_sweep",
     "summary_markdown",
     "trial_id",
-    "trial_updates",
-    "twin_setup",
     "wilson_interval",
 ]
 

@@ -179,17 +179,7 @@ def chunks(pending: Sequence[int], size: int) -> list[list[int]]:
     return out
 
 
-def default_workers() -> int:
-    """Local worker processes by default.
-
-    Returns
-    -------
-    int
-        The cores this process may run on.
-    """
-    from biobalance.experiments.trials import default_threads
-
-    return default_threads()
+default_workers = runner.default_threads  # local worker processes by default: every core
 
 
 def default_chunk(n_pending: int, workers: int) -> int:

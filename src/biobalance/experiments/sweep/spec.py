@@ -12,7 +12,6 @@ may name the actuator twin the trials run (:mod:`biobalance.experiments.sweep.tw
 from __future__ import annotations
 
 import hashlib
-import itertools
 import json
 import math
 from collections.abc import Iterable, Iterator, Mapping
@@ -303,12 +302,7 @@ class TrialSet:
         return {k: self.samples[k][i].item() for k in self.columns}
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
-        if self.grid is not None:
-            for values in itertools.product(*(self.grid[k] for k in self.columns)):
-                yield dict(zip(self.columns, values, strict=True))
-        else:
-            for i in range(self.n):
-                yield self[i]
+        return (self[i] for i in range(self.n))
 
     def engine_trial(self, base: Params, i: int) -> dict[str, Any]:
         """Trial ``i`` as a trial of the one runner.
@@ -491,6 +485,9 @@ def _random(
     ranges: dict[str, Range | Choice],
     servos: tuple[str, ...],
 ) -> TrialSet:
+    """Every value of ``[random]``'s axes checked, then n trials, uniform or log-uniform per
+    axis (or one of its choices), from numpy's PCG64 seeded with ``seed``; axes drawn in the
+    spec's order, then the per-trial noise seeds."""
     data_p = p.model_dump()
     for key, range_ in ranges.items():
         axis = axes[key]
@@ -503,17 +500,7 @@ def _random(
                     f"(this one is {now!r})"
                 )
         _check_values(p, axes, key, _checked(range_), f"{where}: 'random.{key}'")
-    return _sample(spec.random, axes, ranges, servos)
-
-
-def _sample(
-    rnd: RandomSpec,
-    axes: dict[str, Axis],
-    ranges: dict[str, Range | Choice],
-    servos: tuple[str, ...],
-) -> TrialSet:
-    """n trials, uniform or log-uniform per axis (or one of its choices), from numpy's PCG64
-    seeded with ``seed``; axes drawn in the spec's order, then the per-trial noise seeds."""
+    rnd = spec.random
     rng = np.random.default_rng(rnd.seed)
     samples: dict[str, np.ndarray] = {}
     logs = set()

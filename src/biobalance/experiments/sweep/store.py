@@ -356,7 +356,7 @@ def prepare_folder(out: Path, sweep: Sweep) -> None:
             "biobalance_version": __version__,
             "spec": sweep.spec.model_dump(mode="json"),
         }
-        if sweep.twin is not None:  # absent without a twin: such a folder is as before
+        if sweep.twin is not None:  # absent without a twin: the record names only what was used
             record["twin"] = sweep.twin.record()
         atomic_write(out / "spec.toml", sweep.text)
         atomic_write(meta, json.dumps(record, indent=2) + "\n")

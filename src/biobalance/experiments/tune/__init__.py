@@ -34,7 +34,8 @@ multiplied (up) or divided (down) with every IC still swaying, found by bisectio
 scale in [1, ``MARGIN_MAX``]; ">= MARGIN_MAX" when the edge itself still sways.
 
 Modules: :mod:`~biobalance.experiments.tune.gains` (the muscle model's search space,
-:class:`Gains`, :func:`evaluate`), :mod:`~biobalance.experiments.tune.cost` (the cost above),
+:class:`Gains`, :func:`~biobalance.experiments.tune.gains.evaluate`),
+:mod:`~biobalance.experiments.tune.cost` (the cost above),
 :mod:`~biobalance.experiments.tune.margins` (the robustness margins),
 :mod:`~biobalance.experiments.tune.cma_options` (cma's options and its generation loop,
 shared by both searches), :mod:`~biobalance.experiments.tune.muscle_search` (:func:`tune`),
@@ -46,30 +47,13 @@ importable from ``biobalance.experiments.tune`` itself.
 
 from __future__ import annotations
 
-from biobalance.experiments.tune.cma_options import SIGMA0
-from biobalance.experiments.tune.cost import (
-    PENALTY,
-    SWAY_TERM_CAP,
-    cost,
-    mean_active_tension,
-    reference_tension,
-)
-from biobalance.experiments.tune.gains import BOUNDS, GAIN_NAMES, STDS, Gains, evaluate, ic_trial
-from biobalance.experiments.tune.margins import (
-    MARGIN_MAX,
-    MARGIN_STEPS,
-    margins,
-    n_margin_evaluations,
-)
-from biobalance.experiments.tune.muscle_search import n_evaluations, population, tune
-from biobalance.experiments.tune.report import report_markdown, robot_report_markdown, write_tune
+from biobalance.experiments.tune.cost import PENALTY, cost
+from biobalance.experiments.tune.gains import BOUNDS, Gains
+from biobalance.experiments.tune.muscle_search import n_evaluations, tune
+from biobalance.experiments.tune.report import report_markdown, write_tune
 from biobalance.experiments.tune.twin_search import (
     FALL_MISS,
     LIFT_MISS,
-    ROBOT_ANKLE_DEG,
-    ROBOT_BOUNDS,
-    ROBOT_GAIN_NAMES,
-    ROBOT_STDS,
     RobotGains,
     evaluate_robot,
     robot_cost,
@@ -80,34 +64,16 @@ from biobalance.experiments.tune.twin_search import (
 __all__ = [
     "BOUNDS",
     "FALL_MISS",
-    "GAIN_NAMES",
     "LIFT_MISS",
-    "MARGIN_MAX",
-    "MARGIN_STEPS",
     "PENALTY",
-    "ROBOT_ANKLE_DEG",
-    "ROBOT_BOUNDS",
-    "ROBOT_GAIN_NAMES",
-    "ROBOT_STDS",
-    "SIGMA0",
-    "STDS",
-    "SWAY_TERM_CAP",
     "Gains",
     "RobotGains",
     "cost",
-    "evaluate",
     "evaluate_robot",
-    "ic_trial",
-    "margins",
-    "mean_active_tension",
     "n_evaluations",
-    "n_margin_evaluations",
-    "population",
-    "reference_tension",
     "report_markdown",
     "robot_cost",
     "robot_ic_cost",
-    "robot_report_markdown",
     "tune",
     "tune_robot",
     "write_tune",

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import biobalance.experiments.tune.checkpoint as checkpoint
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_GAINS, ic_updates
@@ -167,8 +168,6 @@ def evaluate(
     list of list of dict
         Per point, its summaries in IC order.
     """
-    import biobalance.experiments.tune.checkpoint as checkpoint
-
     trials = [ic_trial(g, ic) for g in points for ic in ics]
     cp = checkpoint.active()
     if cp is None:

@@ -64,7 +64,7 @@ def n_evaluations(budget: int, popsize: int | None = None, steps: int = MARGIN_S
     """The most gain sets :func:`tune` evaluates: the progress bar's total.
 
     CMA-ES runs whole generations only, so a budget that is not a multiple of the population
-    leaves its remainder unevaluated; counting it (``1 + budget + ...``) left the bar short.
+    leaves its remainder unevaluated (and uncounted).
 
     Parameters
     ----------

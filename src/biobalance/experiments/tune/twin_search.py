@@ -19,7 +19,7 @@ from biobalance.config.errors import InputError
 from biobalance.config.params import Params
 from biobalance.config.robot import Robot
 from biobalance.experiments.paper import PAPER_ICS_RAD, ic_updates
-from biobalance.experiments.trials import run_trials
+from biobalance.experiments.trials import default_threads, robot_output, run_trials
 from biobalance.experiments.tune.cma_options import generations, require_cma, strategy
 
 __all__ = [
@@ -209,8 +209,6 @@ def evaluate_robot(
     list of list of dict
         Per point, its :func:`~biobalance.experiments.trials.robot_summary` per IC.
     """
-    from biobalance.experiments.trials import default_threads, robot_output
-
     updates = [{**g.updates(), **ic_updates(ic)} for g in points for ic in ics]
     trials = [twin.trial(u) for u in updates]
     n = workers or default_threads()

@@ -106,7 +106,7 @@ class Scene:
     poses : sequence of Pose
         The robot in each frame.
     arrows : sequence of list
-        Each frame's ground reaction arrows (``forces.grf_arrows``) [m].
+        Each frame's ground reaction arrows (:func:`grf_arrows`) [m].
     times : ndarray
         Each frame's time [s].
     step : float
@@ -187,10 +187,7 @@ class Scene:
         self._n_sides = n_sides = len(contact_sides(run.header))
         if n_sides:
             self._quiver = ax.quiver(
-                np.zeros(n_sides),
-                np.zeros(n_sides),
-                np.zeros(n_sides),
-                np.zeros(n_sides),
+                *np.zeros((4, n_sides)),  # X, Y, U, V: each frame sets them
                 angles="xy",
                 scale_units="xy",
                 scale=1.0,

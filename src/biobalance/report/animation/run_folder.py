@@ -135,10 +135,6 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     header, data = read_trajectory_csv(path)  # InputError naming the file, for any bad value
     if data.shape[0] == 0:
         raise InputError(f"{path}: no samples after the header")
-    if data.shape[1] != len(header):
-        raise InputError(
-            f"{path}: {data.shape[1]} values per row but {len(header)} columns in the header"
-        )
     t = data[:, 0]
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise InputError(f"{path}: column t must be finite and increasing")

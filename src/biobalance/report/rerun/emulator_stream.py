@@ -1,9 +1,6 @@
 """``biobalance emulate --rerun``: the emulated robot recorded while the emulator runs.
 
-:class:`EmulatorStream` copies the robot's state into a row after each emulator tick
-(:func:`biobalance.hardware.emulator.serve`'s ``on_tick``) and hands every
-:data:`EMULATOR_BLOCK_S` of rows to a sender thread, so the real-time loop only copies
-numbers; :func:`emulator_columns` names what is recorded.
+:class:`EmulatorStream` records it; :func:`emulator_columns` names what is recorded.
 """
 
 from __future__ import annotations

@@ -276,23 +276,10 @@ class Recorder:
 def _record(
     columns: Sequence[str],
     rows: np.ndarray,
-    robot: Robot | None,
-    save: Path | None,
-    spawn: bool,
-    name: str,
-    viewer: Viewer | None = None,
-    hold: Callable[[str], None] | None = None,
-    robot_file: bool = False,
+    hold: Callable[[str], None] | None,
+    **recording: Any,
 ) -> Path | None:
-    recorder = open_recording(
-        columns,
-        robot=robot,
-        save=save,
-        spawn=spawn,
-        name=name,
-        viewer=viewer,
-        robot_file=robot_file,
-    )
+    recorder = open_recording(columns, **recording)
     try:
         recorder.send(rows)
     except BaseException:
@@ -345,7 +332,9 @@ def record_run(
         columns += list(REACTION_COLUMNS)
         rows = np.column_stack([rows, reaction])
     name = f"biobalance simulate ({traj.stop})"
-    return _record(columns, rows, robot, save, spawn, name, viewer, hold)
+    return _record(
+        columns, rows, hold, robot=robot, save=save, spawn=spawn, name=name, viewer=viewer
+    )
 
 
 def record_run_folder(
@@ -405,4 +394,14 @@ def record_run_folder(
         rows = np.column_stack([rows, gdata[:, 1:]])
     outcome = run.summary.get("outcome", "")
     name = f"{Path(run_dir).name} ({outcome})" if outcome else Path(run_dir).name
-    return _record(columns, rows, run.robot, save, spawn, name, viewer, hold, robot_file)
+    return _record(
+        columns,
+        rows,
+        hold,
+        robot=run.robot,
+        save=save,
+        spawn=spawn,
+        name=name,
+        viewer=viewer,
+        robot_file=robot_file,
+    )
