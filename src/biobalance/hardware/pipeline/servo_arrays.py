@@ -15,7 +15,7 @@ same numbers to the same functions.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -65,6 +65,7 @@ __all__ = [
     C_ORIGIN,
     C_STALL,
 ) = range(15)
+_N_COLUMNS = 15
 
 
 # --- per-servo constants as arrays ----------------------------------------------------------
@@ -72,8 +73,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ServoArrays:
-    """Each servo's constants, in ``cfg.servos`` order, for vectorised stages (fields in
-    column order: :data:`C_JOINT` ... :data:`C_MAX`)."""
+    """Each servo's constants, in ``cfg.servos`` order, for vectorised stages."""
 
     joint_index: np.ndarray  # 0 ankle, 1 knee, 2 hip
     muscle_index: np.ndarray  # the model muscle "<joint>_<side>" (SPEC 2 order)
@@ -122,12 +122,23 @@ class ServoArrays:
         numpy.ndarray, shape (n_servos, 15)
             Columns :data:`C_JOINT` ... :data:`C_STALL`.
         """
-        n = self.joint_index.size
-        extra = (step_us, origin_us, stall_force_N)  # columns C_STEP, C_ORIGIN, C_STALL
-        columns = [getattr(self, f.name) for f in fields(self)]
-        # float extras make the table float64 whatever the fields' dtypes (two are int)
-        columns += [np.broadcast_to(np.asarray(x, dtype=float), n) for x in extra]
-        return np.column_stack(columns)
+        c = np.zeros((self.joint_index.size, _N_COLUMNS))
+        c[:, C_JOINT] = self.joint_index
+        c[:, C_MUSCLE] = self.muscle_index
+        c[:, C_SIDE] = self.side_sign
+        c[:, C_N_MOTORS] = self.n_motors
+        c[:, C_ARM] = self.moment_arm_m
+        c[:, C_HORN] = self.horn_radius_m
+        c[:, C_TAUT] = self.taut_angle_deg
+        c[:, C_NEUTRAL] = self.neutral_us
+        c[:, C_US_PER_DEG] = self.us_per_deg
+        c[:, C_DIRECTION] = self.direction
+        c[:, C_MIN] = self.min_us
+        c[:, C_MAX] = self.max_us
+        c[:, C_STEP] = step_us
+        c[:, C_ORIGIN] = origin_us
+        c[:, C_STALL] = stall_force_N
+        return c
 
     @classmethod
     def of(cls, cfg: HardwareConfig) -> ServoArrays:
