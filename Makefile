@@ -14,6 +14,8 @@ UV_VERSION := 0.13.15
 TOOLS  := .tools
 UV     := $(TOOLS)/bin/uv
 export UV_PYTHON_DOWNLOADS := never
+# A plain `make` builds .venv (README): without this the first rule, $(UV), would be the goal.
+.DEFAULT_GOAL := install
 
 .PHONY: install test check lint reproduce bench mutate docs lock test-latest test-lowest clean
 

@@ -617,6 +617,20 @@ def make_recipe(target: str) -> list[str]:
     return [ln.strip().replace("$(BIN)/", "") for ln in m[1].splitlines()]
 
 
+def test_a_plain_make_installs():
+    """The README's "`make` installs into `.venv/`": the goal of a bare `make` is install."""
+    r = subprocess.run(
+        ["make", "-n", "-p", "-f", str(ROOT / "Makefile")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=False,
+    )
+    goal = re.search(r"^\.DEFAULT_GOAL := (\S+)$", r.stdout, re.M)
+    assert goal is not None and goal[1] == "install", r.stderr[-500:]
+    assert re.search(r"^install: \$\(STAMP\)$", (ROOT / "Makefile").read_text(), re.M)
+
+
 def test_make_reproduce_is_the_readme_reproduce_command():
     recipe = make_recipe("reproduce")
     assert recipe == ["biobalance reproduce --out results/paper"]
