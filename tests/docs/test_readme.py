@@ -625,6 +625,8 @@ def test_a_plain_make_installs():
         text=True,
         cwd=ROOT,
         check=False,
+        # as typed at a shell, not as a child of `make test` (whose flags make would inherit)
+        env={k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")},
     )
     goal = re.search(r"^\.DEFAULT_GOAL := (\S+)$", r.stdout, re.M)
     assert goal is not None and goal[1] == "install", r.stderr[-500:]
