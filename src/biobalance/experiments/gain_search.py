@@ -29,8 +29,8 @@ from biobalance.experiments.tune.gains import Gains, ic_trial
 
 __all__ = ["GRID", "grid_points", "search"]
 
-# The axes. The first grid (ankle 12.5-185, knee 20-185, Kd/Kp 0.2-0.75) put its optimum on
-# two edges (the lowest ankle gain and the lowest ratio); the axes now reach below it (ankle
+# The axes. On ankle 12.5-185, knee 20-185 and Kd/Kp 0.2-0.75 alone the optimum sits on two
+# edges (the lowest ankle gain and the lowest ratio), so the axes reach below them (ankle
 # 6.25, Kd/Kp 0.1 and 0.15, knee 10), and the report says on which edge, if any, the optimum
 # still sits and how much the cost changes towards it (``markdown``). ``reproduce`` runs it on
 # the batch engine (960 runs).

@@ -7,7 +7,7 @@ simulated minus the measured potentiometer angle at every logged sample [deg].
 Jacobian) minimises its sum of squares over theta, scaled to the prior ranges
 (x = (theta - nominal) / half_range, bounds |x| <= ``BOUND_FACTOR``).
 
-Why scipy and not ``mujoco.sysid``: MuJoCo (4.0.1 to 4.2.0, the locked release) ships the
+Why scipy and not ``mujoco.sysid``: MuJoCo (4.0.1 and 4.2.0, the locked release) ships the
 ``mujoco.sysid`` package, but importing it gives an empty module (its dependencies, absl among
 them, are not installed: its ``__init__`` swallows the ModuleNotFoundError), and its rollouts
 are MuJoCo models driven through MuJoCo actuators' ``ctrl``; this robot's actuators are Python

@@ -3,7 +3,7 @@
 
 Search space: x = (ln Kp_ankle, ln Kp_knee, Kd/Kp); the hip gain stays 0 as in the paper.
 The search starts at the paper's gains (185, 185, 0.75) with step sizes (1, 1, 0.6) x
-``SIGMA0`` = (0.5, 0.5, 0.3), inside the box ``BOUNDS``.
+``cma_options.SIGMA0`` = (0.5, 0.5, 0.3), inside the box ``BOUNDS``.
 
 Cost of a gain set g over the initial conditions I (ankle angles, knee, hip and velocities
 zero), each run for ``simulation.duration_s``:
@@ -24,14 +24,14 @@ zero), each run for ``simulation.duration_s``:
   2 - min(1, (ankle_max - ankle_min) / 0.75 deg) in [1, 2] (the less the ankle still moved
   in the window, against the paper's 0.75 deg of sway, the worse).
 
-Each IC's sway term is capped at ``SWAY_TERM_CAP`` = 5, so any gain set that sways
+Each IC's sway term is capped at ``cost.SWAY_TERM_CAP`` = 5, so any gain set that sways
 everywhere (cost <= 5) costs less than any that does not (cost >= 10). ``--budget N`` is
 the number of gain sets CMA-ES evaluates (whole generations of ``popsize``, never more than
 N), besides the paper's reference. Deterministic for a seed.
 
 Robustness margin of the result: for each gain alone, the largest factor by which it can be
 multiplied (up) or divided (down) with every IC still swaying, found by bisection on a log
-scale in [1, ``MARGIN_MAX``]; ">= MARGIN_MAX" when the edge itself still sways.
+scale in [1, ``margins.MARGIN_MAX``]; ">= MARGIN_MAX" when the edge itself still sways.
 
 Modules: :mod:`~biobalance.experiments.tune.gains` (the muscle model's search space,
 :class:`Gains`, :func:`~biobalance.experiments.tune.gains.evaluate`),
