@@ -489,4 +489,4 @@ def test_mujoco_sysid_is_still_empty_in_the_installed_release():
     )
     for doc in ("src/biobalance/experiments/identify/fit.py", "docs/identification.md"):
         text = (Path(__file__).parents[2] / doc).read_text()
-        assert re.search(rf"to {re.escape(locked)}\W+the locked release", text), doc
+        assert re.search(rf"\b{re.escape(locked)}\W+the locked release", text), doc
